@@ -1,0 +1,149 @@
+"""Solver-independent evaluation of a plan: throughput, per-user bits and feasibility.
+
+Quadrature rule
+---------------
+Each segment is split into ``ceil(length / (altitude / 4))`` equal pieces (one piece for a
+hover segment) and each piece is integrated with 10-point Gauss-Legendre quadrature
+(exact for polynomials of degree 19). C varies on the length scale of the altitude and is
+analytic in a strip of that width, so the error of a piece decays like (1/8)^20: relative
+error well below 1e-10 on every smooth case we test against a much finer rule.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from uavap.model.channel import _CHUNK_ENTRIES, rates
+from uavap.model.scenario import Scenario
+from uavap.model.trajectory import Trajectory
+
+GAUSS_ORDER = 10
+PIECES_PER_ALTITUDE = 4
+POSITION_TOLERANCE = 1e-9
+SPEED_TOLERANCE = 1e-9
+
+_NODES, _WEIGHTS = np.polynomial.legendre.leggauss(GAUSS_ORDER)
+
+
+@dataclass(frozen=True)
+class FeasibilityReport:
+    """How well a plan meets the constraints of its scenario.
+
+    Attributes
+    ----------
+    start_error, end_error : float
+        Distance of the first/last waypoint from the scenario's start/end.
+    horizon_error : float
+        |times[-1] - horizon|.
+    max_speed_ratio : float
+        max over segments of |step| / (max_speed * dt); <= 1 means within the limit.
+    violating_segments : tuple of int
+        Segments whose ratio exceeds ``1 + SPEED_TOLERANCE``.
+    feasible : bool
+        Endpoints and horizon within ``POSITION_TOLERANCE`` and no violating segment.
+    """
+
+    start_error: float
+    end_error: float
+    horizon_error: float
+    max_speed_ratio: float
+    violating_segments: tuple[int, ...]
+    feasible: bool
+
+    def summary(self) -> str:
+        """One line for humans."""
+        if self.feasible:
+            return f"feasible (max speed ratio {self.max_speed_ratio:.9f})"
+        parts = []
+        if self.start_error > POSITION_TOLERANCE:
+            parts.append(f"start off by {self.start_error:.3g}")
+        if self.end_error > POSITION_TOLERANCE:
+            parts.append(f"end off by {self.end_error:.3g}")
+        if self.horizon_error > POSITION_TOLERANCE:
+            parts.append(f"ends at the wrong time (off by {self.horizon_error:.3g})")
+        if self.violating_segments:
+            parts.append(
+                f"{len(self.violating_segments)} segment(s) over the speed limit "
+                f"(max ratio {self.max_speed_ratio:.9f})"
+            )
+        return "infeasible: " + "; ".join(parts)
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Throughput, per-user bits and feasibility of a plan."""
+
+    throughput: float
+    per_user_bits: np.ndarray
+    feasibility: FeasibilityReport
+
+
+def quadrature_nodes(scenario: Scenario, trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """Points and weights of the evaluator's quadrature along ``trajectory``.
+
+    Returns
+    -------
+    points : ndarray, shape (M, 2)
+    weights : ndarray, shape (M,)
+        ``sum(weights * f(points))`` approximates the time integral of f along the path.
+    """
+    piece_length = scenario.uav.altitude / PIECES_PER_ALTITUDE
+    lengths = trajectory.step_lengths
+    pieces = np.maximum(1, np.ceil(lengths / piece_length)).astype(np.int64)
+    segment = np.repeat(np.arange(trajectory.n_segments), pieces)
+    first_piece = np.cumsum(pieces) - pieces
+    index_in_segment = np.arange(segment.size) - np.repeat(first_piece, pieces)
+    # Fractions along each segment of every quadrature node: (n_pieces, GAUSS_ORDER).
+    share = 1.0 / pieces[segment]
+    frac = (index_in_segment[:, None] + (_NODES[None, :] + 1.0) / 2.0) * share[:, None]
+    starts = trajectory.waypoints[:-1][segment]
+    steps = trajectory.steps[segment]
+    points = starts[:, None, :] + frac[..., None] * steps[:, None, :]
+    weights = (trajectory.durations[segment] * share)[:, None] * (_WEIGHTS[None, :] / 2.0)
+    return points.reshape(-1, 2), weights.reshape(-1)
+
+
+def per_user_bits(scenario: Scenario, trajectory: Trajectory) -> np.ndarray:
+    """Integral of each user's rate R_k over the flight (unweighted), shape (K,)."""
+    points, weights = quadrature_nodes(scenario, trajectory)
+    bits = np.zeros(scenario.n_users)
+    step = max(1, _CHUNK_ENTRIES // scenario.n_users)
+    for lo in range(0, points.shape[0], step):
+        hi = lo + step
+        bits += weights[lo:hi] @ rates(scenario, points[lo:hi])
+    return bits
+
+
+def throughput(scenario: Scenario, trajectory: Trajectory) -> float:
+    """Throughput: the integral of C(s(t)) dt over the plan (see module docstring)."""
+    return float(per_user_bits(scenario, trajectory) @ scenario.weights)
+
+
+def check_feasibility(scenario: Scenario, trajectory: Trajectory) -> FeasibilityReport:
+    """Check endpoints, horizon and the speed limit on every segment."""
+    start_error = math.dist(trajectory.waypoints[0], scenario.uav.start)
+    end_error = math.dist(trajectory.waypoints[-1], scenario.uav.end)
+    horizon_error = abs(trajectory.horizon - scenario.horizon)
+    ratios = trajectory.step_lengths / (scenario.uav.max_speed * trajectory.durations)
+    max_ratio = float(ratios.max()) if ratios.size else 0.0
+    violating = tuple(int(i) for i in np.flatnonzero(ratios > 1.0 + SPEED_TOLERANCE))
+    feasible = (
+        start_error <= POSITION_TOLERANCE
+        and end_error <= POSITION_TOLERANCE
+        and horizon_error <= POSITION_TOLERANCE * max(1.0, scenario.horizon)
+        and not violating
+    )
+    return FeasibilityReport(start_error, end_error, horizon_error, max_ratio, violating, feasible)
+
+
+def evaluate(scenario: Scenario, trajectory: Trajectory) -> Evaluation:
+    """Throughput, per-user bits and feasibility report in one call."""
+    bits = per_user_bits(scenario, trajectory)
+    return Evaluation(
+        throughput=float(bits @ scenario.weights),
+        per_user_bits=bits,
+        feasibility=check_feasibility(scenario, trajectory),
+    )

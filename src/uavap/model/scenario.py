@@ -1,0 +1,352 @@
+"""Scenario: the ground users, the channel, the UAV and the horizon.
+
+All classes are frozen dataclasses validated on construction; every error is a
+:class:`uavap.errors.ValidationError` that names the field, the rule and the value.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from uavap.errors import ValidationError
+
+Point = tuple[float, float]
+
+
+def _number(value: Any, name: str) -> float:
+    """Coerce to a finite float or raise naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValidationError(name, "must be a number", value)
+    out = float(value)
+    if not math.isfinite(out):
+        raise ValidationError(name, "must be finite", out)
+    return out
+
+
+def _point(value: Any, name: str) -> Point:
+    """Coerce to a finite 2-D point or raise naming ``name``."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise ValidationError(name, "must be a pair of numbers [x, y]", value)
+    if len(value) != 2:
+        raise ValidationError(name, "must have exactly 2 coordinates", value)
+    return (_number(value[0], f"{name}[0]"), _number(value[1], f"{name}[1]"))
+
+
+def _check_keys(data: Mapping[str, Any], allowed: Iterable[str], where: str) -> None:
+    """Reject unknown keys with a did-you-mean hint."""
+    if not isinstance(data, Mapping):
+        raise ValidationError(where or "scenario", "must be a table/object", data)
+    allowed = list(allowed)
+    for key in data:
+        if key not in allowed:
+            hint = difflib.get_close_matches(str(key), allowed, n=1)
+            tip = f"; did you mean {hint[0]!r}?" if hint else f"; allowed: {', '.join(allowed)}"
+            raise ValidationError(
+                f"{where}.{key}" if where else str(key), f"is not a known field{tip}", data[key]
+            )
+
+
+def _require(data: Mapping[str, Any], key: str, where: str) -> Any:
+    if key not in data:
+        raise ValidationError(f"{where}.{key}" if where else key, "is required", None)
+    return data[key]
+
+
+@dataclass(frozen=True)
+class User:
+    """A static ground user.
+
+    Parameters
+    ----------
+    position : tuple of float
+        Ground coordinates (x, y).
+    weight : float
+        Weight w_k >= 0 in the weighted sum-rate.
+    power : float
+        Transmit power P_k > 0.
+    """
+
+    position: Point
+    weight: float = 1.0
+    power: float = 1.0
+
+    def __post_init__(self) -> None:
+        self._validate("user")
+
+    def _validate(self, name: str) -> None:
+        object.__setattr__(self, "position", _point(self.position, f"{name}.position"))
+        weight = _number(self.weight, f"{name}.weight")
+        if weight < 0:
+            raise ValidationError(f"{name}.weight", "must be >= 0", weight)
+        power = _number(self.power, f"{name}.power")
+        if power <= 0:
+            raise ValidationError(f"{name}.power", "must be > 0", power)
+        object.__setattr__(self, "weight", weight)
+        object.__setattr__(self, "power", power)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], name: str = "user") -> User:
+        """Build from ``{"position": [x, y], "weight": w, "power": p}``."""
+        _check_keys(data, [f.name for f in fields(cls)], name)
+        _require(data, "position", name)
+        try:
+            return cls(**data)
+        except ValidationError as err:
+            raise ValidationError(err.field.replace("user", name, 1), err.rule, err.value) from None
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form, the same structure as in a scenario file."""
+        return {"position": list(self.position), "weight": self.weight, "power": self.power}
+
+
+@dataclass(frozen=True)
+class Channel:
+    """Path-loss channel shared by all users.
+
+    Parameters
+    ----------
+    noise_power : float
+        Noise power sigma^2 > 0.
+    path_loss_exponent : float
+        alpha >= 2 (the paper's model).
+    """
+
+    noise_power: float = 1.0
+    path_loss_exponent: float = 2.0
+
+    def __post_init__(self) -> None:
+        noise = _number(self.noise_power, "channel.noise_power")
+        if noise <= 0:
+            raise ValidationError("channel.noise_power", "must be > 0", noise)
+        alpha = _number(self.path_loss_exponent, "channel.path_loss_exponent")
+        if alpha < 2:
+            raise ValidationError("channel.path_loss_exponent", "must be >= 2", alpha)
+        object.__setattr__(self, "noise_power", noise)
+        object.__setattr__(self, "path_loss_exponent", alpha)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Channel:
+        """Build from the ``[channel]`` table of a scenario file."""
+        _check_keys(data, [f.name for f in fields(cls)], "channel")
+        return cls(**data)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form."""
+        return {"noise_power": self.noise_power, "path_loss_exponent": self.path_loss_exponent}
+
+
+@dataclass(frozen=True)
+class Uav:
+    """The UAV: start and end points, constant altitude, maximum speed.
+
+    Parameters
+    ----------
+    start, end : tuple of float
+        Ground positions at t = 0 and t = T.
+    altitude : float
+        Constant altitude h > 0.
+    max_speed : float
+        Maximum speed V > 0.
+    """
+
+    start: Point
+    end: Point
+    altitude: float = 1.0
+    max_speed: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "start", _point(self.start, "uav.start"))
+        object.__setattr__(self, "end", _point(self.end, "uav.end"))
+        altitude = _number(self.altitude, "uav.altitude")
+        if altitude <= 0:
+            raise ValidationError("uav.altitude", "must be > 0", altitude)
+        speed = _number(self.max_speed, "uav.max_speed")
+        if speed <= 0:
+            raise ValidationError("uav.max_speed", "must be > 0", speed)
+        object.__setattr__(self, "altitude", altitude)
+        object.__setattr__(self, "max_speed", speed)
+
+    @property
+    def travel_distance(self) -> float:
+        """Straight-line distance from start to end."""
+        return math.dist(self.start, self.end)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Uav:
+        """Build from the ``[uav]`` table of a scenario file."""
+        _check_keys(data, [f.name for f in fields(cls)], "uav")
+        _require(data, "start", "uav")
+        _require(data, "end", "uav")
+        return cls(**data)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form."""
+        return {
+            "start": list(self.start),
+            "end": list(self.end),
+            "altitude": self.altitude,
+            "max_speed": self.max_speed,
+        }
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete problem instance.
+
+    Parameters
+    ----------
+    users : tuple of User
+        At least one user; weights not all zero.
+    channel : Channel
+        Noise and path-loss exponent.
+    uav : Uav
+        Start, end, altitude and maximum speed.
+    horizon : float
+        Flight time T > 0 with ``max_speed * horizon >= |end - start|``.
+    name : str
+        Free-form label.
+    """
+
+    users: tuple[User, ...]
+    channel: Channel = field(default_factory=Channel)
+    uav: Uav = field(default_factory=lambda: Uav((0.0, 0.0), (0.0, 0.0)))
+    horizon: float = 1.0
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        users = self.users
+        if isinstance(users, (User, Mapping)) or not isinstance(users, Iterable):
+            raise ValidationError("users", "must be a list of users", users)
+        users = tuple(users)
+        if not users:
+            raise ValidationError("users", "must contain at least one user", [])
+        for index, user in enumerate(users):
+            if not isinstance(user, User):
+                raise ValidationError(f"users[{index}]", "must be a User", user)
+        if all(user.weight == 0 for user in users):
+            raise ValidationError("users[*].weight", "must not all be zero", 0.0)
+        if not isinstance(self.channel, Channel):
+            raise ValidationError("channel", "must be a Channel", self.channel)
+        if not isinstance(self.uav, Uav):
+            raise ValidationError("uav", "must be a Uav", self.uav)
+        horizon = _number(self.horizon, "horizon")
+        if horizon <= 0:
+            raise ValidationError("horizon", "must be > 0", horizon)
+        shortest = self.uav.travel_distance / self.uav.max_speed
+        # A relative slack of 1e-12 keeps T = |end-start|/V itself feasible despite rounding.
+        if horizon < shortest * (1 - 1e-12):
+            raise ValidationError(
+                "horizon",
+                f"must be >= |end - start| / max_speed = {shortest:.6g} (the shortest feasible "
+                "horizon)",
+                horizon,
+            )
+        object.__setattr__(self, "users", users)
+        object.__setattr__(self, "horizon", horizon)
+        object.__setattr__(self, "name", str(self.name))
+
+    # Cached numpy views used by every evaluator; the dataclass is frozen so they never go stale.
+    @cached_property
+    def user_positions(self) -> np.ndarray:
+        """User positions, shape (K, 2)."""
+        out = np.array([u.position for u in self.users], dtype=float)
+        out.flags.writeable = False
+        return out
+
+    @cached_property
+    def weights(self) -> np.ndarray:
+        """User weights, shape (K,)."""
+        out = np.array([u.weight for u in self.users], dtype=float)
+        out.flags.writeable = False
+        return out
+
+    @cached_property
+    def snr_gains(self) -> np.ndarray:
+        """P_k / sigma^2, shape (K,)."""
+        out = np.array([u.power for u in self.users], dtype=float) / self.channel.noise_power
+        out.flags.writeable = False
+        return out
+
+    @property
+    def n_users(self) -> int:
+        """Number of users K."""
+        return len(self.users)
+
+    @property
+    def start(self) -> np.ndarray:
+        """Start point as an array."""
+        return np.asarray(self.uav.start, dtype=float)
+
+    @property
+    def end(self) -> np.ndarray:
+        """End point as an array."""
+        return np.asarray(self.uav.end, dtype=float)
+
+    @property
+    def min_horizon(self) -> float:
+        """Shortest feasible horizon |end - start| / max_speed."""
+        return self.uav.travel_distance / self.uav.max_speed
+
+    def with_horizon(self, horizon: float) -> Scenario:
+        """Return a copy with another horizon (validated)."""
+        return replace(self, horizon=horizon)
+
+    def with_weights(self, weights: Sequence[float]) -> Scenario:
+        """Return a copy with new user weights (validated)."""
+        weights = list(weights)
+        if len(weights) != self.n_users:
+            raise ValidationError("weights", f"must have {self.n_users} entries", len(weights))
+        users = []
+        for index, (user, weight) in enumerate(zip(self.users, weights, strict=True)):
+            try:
+                users.append(replace(user, weight=weight))
+            except ValidationError as err:
+                raise ValidationError(f"users[{index}].weight", err.rule, err.value) from None
+        users = tuple(users)
+        return replace(self, users=users)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Scenario:
+        """Build from the plain-data structure of a scenario file.
+
+        Parameters
+        ----------
+        data : mapping
+            Keys ``name`` (optional), ``horizon``, ``uav``, ``channel`` (optional) and
+            ``users`` (a list of tables), exactly as documented in
+            ``docs/scenario-format.md``.
+
+        Raises
+        ------
+        ValidationError
+            On a missing, unknown or invalid field.
+        """
+        _check_keys(data, ["name", "horizon", "uav", "channel", "users"], "")
+        horizon = _require(data, "horizon", "")
+        uav = Uav.from_dict(_require(data, "uav", ""))
+        channel = Channel.from_dict(data.get("channel", {}))
+        raw_users = _require(data, "users", "")
+        if isinstance(raw_users, (str, bytes, Mapping)) or not isinstance(raw_users, Sequence):
+            raise ValidationError("users", "must be a list of user tables", raw_users)
+        users = tuple(User.from_dict(u, f"users[{i}]") for i, u in enumerate(raw_users))
+        name = data.get("name", "")
+        if not isinstance(name, str):
+            raise ValidationError("name", "must be a string", name)
+        return cls(users=users, channel=channel, uav=uav, horizon=horizon, name=name)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form; ``Scenario.from_dict(s.to_dict()) == s``."""
+        return {
+            "name": self.name,
+            "horizon": self.horizon,
+            "uav": self.uav.to_dict(),
+            "channel": self.channel.to_dict(),
+            "users": [u.to_dict() for u in self.users],
+        }
