@@ -1,0 +1,1 @@
+"""Analysis of scenarios and plans: static optimum, bounds, optimality checks."""

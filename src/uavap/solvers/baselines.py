@@ -1,0 +1,153 @@
+"""Constructed plans: ``straight`` and the paper's large-T ``flyhover`` plan (Props. 1-2)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from uavap.analysis.static import StaticOptimum, reachable_optimum, static_optimum
+from uavap.errors import ValidationError
+from uavap.model.scenario import Scenario
+from uavap.model.trajectory import Trajectory
+from uavap.solvers.base import HEURISTIC, Result, make_result, register
+
+MIN_INTERVALS = 20
+MAX_INTERVALS = 5000
+
+
+def default_n_intervals(scenario: Scenario) -> int:
+    """Smallest N with ``max_speed * T / N <= altitude / 10``, clipped to [20, 5000].
+
+    The altitude sets the length scale of C's features, so one step per tenth of it
+    resolves them.
+    """
+    needed = math.ceil(10.0 * scenario.uav.max_speed * scenario.horizon / scenario.uav.altitude)
+    return int(min(MAX_INTERVALS, max(MIN_INTERVALS, needed)))
+
+
+def _check_intervals(n_intervals: int | None) -> int | None:
+    if n_intervals is None:
+        return None
+    if isinstance(n_intervals, bool) or not isinstance(n_intervals, (int, np.integer)):
+        raise ValidationError("n_intervals", "must be an integer", n_intervals)
+    if n_intervals < 1:
+        raise ValidationError("n_intervals", "must be >= 1", n_intervals)
+    return int(n_intervals)
+
+
+def straight_trajectory(scenario: Scenario, n_intervals: int = 1) -> Trajectory:
+    """Constant speed along the segment start -> end on ``n_intervals`` uniform steps."""
+    fractions = np.linspace(0.0, 1.0, n_intervals + 1)[:, None]
+    points = scenario.start + fractions * (scenario.end - scenario.start)
+    return Trajectory.uniform(points, scenario.horizon)
+
+
+def default_hover_point(scenario: Scenario, optimum: StaticOptimum | None = None) -> np.ndarray:
+    """x* if it can be visited within the horizon, else the best reachable point of C."""
+    optimum = static_optimum(scenario) if optimum is None else optimum
+    point = optimum.array
+    detour = np.linalg.norm(point - scenario.start) + np.linalg.norm(scenario.end - point)
+    if detour > scenario.uav.max_speed * scenario.horizon:
+        point = np.asarray(reachable_optimum(scenario, optimum).point)
+    return point
+
+
+def flyhover_trajectory(
+    scenario: Scenario,
+    n_intervals: int | None = None,
+    *,
+    hover_point: np.ndarray | None = None,
+    optimum: StaticOptimum | None = None,
+) -> Trajectory:
+    """Fly at max speed to the hover point, hover, fly at max speed to the end.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    n_intervals : int, optional
+        Sample the plan on this many uniform intervals (each a chord of the exact path, so
+        still within the speed limit). By default the exact plan with 3 segments.
+    hover_point : array_like, optional
+        Where to hover; default x*, or, when x* cannot be visited in time, the best point
+        of C inside the reachable ellipse ``|p - start| + |p - end| <= max_speed * T``.
+        A given point must itself be reachable.
+    optimum : StaticOptimum, optional
+        A precomputed static optimum, to avoid recomputing it.
+    """
+    start, end = scenario.start, scenario.end
+    speed, horizon = scenario.uav.max_speed, scenario.horizon
+    if hover_point is None:
+        point = default_hover_point(scenario, optimum)
+    else:
+        point = np.asarray(hover_point, dtype=float)
+    t_in = float(np.linalg.norm(point - start)) / speed
+    t_out = float(np.linalg.norm(end - point)) / speed
+    slack = horizon - t_in - t_out
+    if slack < -1e-9 * max(1.0, horizon):
+        raise ValidationError(
+            "hover_point", f"must be reachable within the horizon (needs {t_in + t_out:.6g})",
+            point.tolist(),
+        )
+    # Breakpoints of the exact plan; zero-length legs are dropped (times must increase).
+    times, points = [0.0], [start]
+    for t, p in ((t_in, point), (t_in + max(slack, 0.0), point), (horizon, end)):
+        if t > times[-1]:
+            times.append(t)
+            points.append(p)
+        else:
+            points[-1] = p
+    times[-1] = horizon
+    points[-1] = end
+    exact = Trajectory(np.array(times), np.array(points))
+    return exact if n_intervals is None else exact.resample(n_intervals)
+
+
+@dataclass(frozen=True)
+class BaselineOptions:
+    """Options of ``straight`` and ``flyhover``.
+
+    Attributes
+    ----------
+    n_intervals : int or None
+        Return the plan sampled on this many uniform intervals; None: the exact plan
+        (``straight``: 1 segment; ``flyhover``: up to 3 segments).
+    """
+
+    n_intervals: int | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "n_intervals", _check_intervals(self.n_intervals))
+
+
+@register("straight", BaselineOptions)
+def solve_straight(scenario: Scenario, options: BaselineOptions) -> Result:
+    """Constant speed along the straight segment from start to end."""
+    trajectory = straight_trajectory(scenario, options.n_intervals or 1)
+    return make_result(
+        scenario, trajectory, method="straight", status=HEURISTIC,
+        message="straight line at constant speed (not optimised)",
+        stats={"iterations": 0},
+    )
+
+
+@register("flyhover", BaselineOptions)
+def solve_flyhover(scenario: Scenario, options: BaselineOptions) -> Result:
+    """The large-T plan: to x* at max speed, hover, to the end at max speed."""
+    optimum = static_optimum(scenario)
+    hover = default_hover_point(scenario, optimum)
+    trajectory = flyhover_trajectory(scenario, options.n_intervals, hover_point=hover)
+    reached = bool(np.array_equal(hover, optimum.array))
+    where = "x*" if reached else "the best reachable point (x* is out of reach)"
+    return make_result(
+        scenario, trajectory, method="flyhover", status=HEURISTIC,
+        message=f"fly-hover-fly through {where} (not optimised)",
+        stats={
+            "iterations": 0,
+            "hover_point": [float(v) for v in hover],
+            "static_optimum": list(optimum.point),
+            "static_value": optimum.value,
+            "reaches_static_optimum": reached,
+        },
+    )
