@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
+#: Placeholder value for a required field that is absent.
+MISSING: Any = type("Missing", (), {"__repr__": lambda self: "<missing>"})()
+
 
 class ValidationError(ValueError):
     """A value broke a rule; the message names the field, the rule and the value.
@@ -25,7 +28,7 @@ class ValidationError(ValueError):
         self.rule = rule
         self.value = value
         self.source = source
-        text = f"{field} {rule}, got {value!r}"
+        text = f"{field} {rule}" if value is MISSING else f"{field} {rule}, got {value!r}"
         if source:
             text = f"{source}: {text}"
         super().__init__(text)

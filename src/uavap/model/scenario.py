@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from uavap.errors import ValidationError
+from uavap.errors import MISSING, ValidationError
 
 Point = tuple[float, float]
 
@@ -55,7 +55,8 @@ def _check_keys(data: Mapping[str, Any], allowed: Iterable[str], where: str) -> 
 
 def _require(data: Mapping[str, Any], key: str, where: str) -> Any:
     if key not in data:
-        raise ValidationError(f"{where}.{key}" if where else key, "is required", None)
+        name = f"{where}.{key}" if where else key
+        raise ValidationError(name, "is required but missing", MISSING)
     return data[key]
 
 

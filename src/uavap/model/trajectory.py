@@ -34,7 +34,9 @@ class Trajectory:
         times = np.asarray(self.times, dtype=float)
         points = np.asarray(self.waypoints, dtype=float)
         if times.ndim != 1 or times.size < 2:
-            raise ValidationError("times", "must be a 1-D array with at least 2 entries", times.shape)
+            raise ValidationError(
+                "times", "must be a 1-D array with at least 2 entries", times.shape
+            )
         if points.shape != (times.size, 2):
             raise ValidationError(
                 "waypoints", f"must have shape ({times.size}, 2) to match times", points.shape
@@ -50,7 +52,9 @@ class Trajectory:
         if np.any(steps <= 0):
             bad = int(np.argmax(steps <= 0))
             raise ValidationError(
-                f"times[{bad + 1}]", f"must be > times[{bad}] = {times[bad]!r}", float(times[bad + 1])
+                f"times[{bad + 1}]",
+                f"must be > times[{bad}] = {times[bad]!r}",
+                float(times[bad + 1]),
             )
         object.__setattr__(self, "times", _frozen(times))
         object.__setattr__(self, "waypoints", _frozen(points))

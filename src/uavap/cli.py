@@ -1,0 +1,191 @@
+"""The ``uavap`` command line: a thin layer over the library, one function per subcommand.
+
+Exit codes: 0 success, 1 solver failure (a non-success status), 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from uavap import __version__
+from uavap.analysis.static import static_optimum
+from uavap.errors import FileFormatError, ValidationError
+from uavap.io.results import jsonable, load_result, result_to_json, write_result
+from uavap.io.scenarios import load_scenario
+from uavap.solvers import DEFAULT_METHOD, Result, methods, options_type, solve
+
+EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class UsageError(Exception):
+    """A command-line argument is wrong (exit 2)."""
+
+
+def _stencil(text: str) -> Any:
+    """``paper`` or ``disk:R``."""
+    if text.startswith("disk:"):
+        try:
+            return ("disk", float(text.split(":", 1)[1]))
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"--stencil disk:R needs a number R, got {text!r}"
+            ) from None
+    return text
+
+
+def _init(text: str) -> Any:
+    """``straight``, ``flyhover`` or a result JSON to start from."""
+    if text in {"straight", "flyhover"}:
+        return text
+    return load_result(text)
+
+
+# CLI flag -> option name; a flag is passed only to methods whose options have that field.
+_OPTION_FLAGS = {
+    "intervals": "n_intervals",
+    "init": "init",
+    "grid_step": "grid_step",
+    "stencil": "stencil",
+}
+
+
+def _method_options(args: argparse.Namespace) -> dict[str, Any]:
+    known = {f.name for f in dataclasses.fields(options_type(args.method))}
+    options: dict[str, Any] = {}
+    for flag, name in _OPTION_FLAGS.items():
+        value = getattr(args, flag, None)
+        if value is None:
+            continue
+        if name not in known:
+            raise UsageError(f"--{flag.replace('_', '-')} does not apply to method {args.method!r}")
+        options[name] = _init(value) if flag == "init" else value
+    return options
+
+
+def _summary(result: Result) -> str:
+    lines = [
+        f"method      {result.method}",
+        f"status      {result.status}" + (f" ({result.message})" if result.message else ""),
+        f"throughput  {result.throughput:.6f} bit/Hz",
+    ]
+    if result.upper_bound is not None:
+        lines.append(f"upper bound {result.upper_bound:.6f}  (gap {100 * (result.gap or 0):.3f} %)")
+    if result.feasibility is not None:
+        traj = result.trajectory
+        lines.append(
+            f"plan        {result.feasibility.summary()}, {traj.n_segments} segments, "
+            f"length {traj.length:.4f}"
+        )
+    wall = result.stats.get("wall_time_s")
+    if wall is not None:
+        lines.append(f"wall time   {wall:.3f} s")
+    return "\n".join(lines)
+
+
+def cmd_solve(args: argparse.Namespace) -> int:
+    """Solve a scenario file."""
+    scenario = load_scenario(args.scenario)
+    if args.horizon is not None:
+        scenario = scenario.with_horizon(args.horizon)
+    result = solve(scenario, method=args.method, options=_method_options(args))
+    if args.out:
+        write_result(args.out, result)
+    if args.plot:
+        from uavap import plotting
+
+        handles = plotting.plot_trajectory(result)
+        plotting.save_figure(handles.ax.figure, args.plot)
+        plotting.close(handles.ax.figure)
+    if args.json:
+        sys.stdout.write(result_to_json(result))
+    else:
+        print(_summary(result))
+        for label, path in (("result", args.out), ("figure", args.plot)):
+            if path:
+                print(f"{label:<11} {path}")
+    return EXIT_OK if result.success else EXIT_FAILURE
+
+
+def cmd_optimum(args: argparse.Namespace) -> int:
+    """Print x*, C* and every local maximum of C."""
+    scenario = load_scenario(args.scenario)
+    optimum = static_optimum(scenario)
+    if args.json:
+        print(json.dumps(jsonable(dataclasses.asdict(optimum)), indent=2))
+        return EXIT_OK
+    print(f"x*  = ({optimum.point[0]:.6f}, {optimum.point[1]:.6f})")
+    print(f"C*  = {optimum.value:.6f} bit/s/Hz")
+    if optimum.tie:
+        print("warning: the best two local maxima tie; the static optimum is not unique")
+    print(f"{len(optimum.local_maxima)} local maxima:")
+    for m in optimum.local_maxima:
+        print(f"  ({m.point[0]:10.6f}, {m.point[1]:10.6f})  C = {m.value:.6f}")
+    return EXIT_OK
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    """Check a scenario file."""
+    scenario = load_scenario(args.scenario)
+    print(
+        f"{args.scenario}: valid: {scenario.n_users} users, horizon {scenario.horizon:g} "
+        f"(shortest feasible {scenario.min_horizon:.6g})"
+    )
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (exposed for documentation and tests)."""
+    parser = argparse.ArgumentParser(
+        prog="uavap", description="Throughput-optimal trajectories for a UAV access point."
+    )
+    parser.add_argument("--version", action="version", version=f"uavap {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("solve", help="solve a scenario file")
+    p.add_argument("scenario", help="scenario file (.toml or .json)")
+    p.add_argument("--method", default=DEFAULT_METHOD, choices=methods(),
+                   help=f"solution method (default {DEFAULT_METHOD})")
+    p.add_argument("--horizon", type=float, help="override the scenario's horizon T")
+    p.add_argument("--intervals", type=int, help="number of time intervals N")
+    p.add_argument("--init", help="NLP initial guess: straight, flyhover or a result JSON")
+    p.add_argument("--grid-step", dest="grid_step", type=float, help="DP lattice step")
+    p.add_argument("--stencil", type=_stencil, help="DP moves: paper or disk:R")
+    p.add_argument("--out", help="write the result JSON here (atomically)")
+    p.add_argument("--plot", help="write a trajectory figure here (PNG, SVG, PDF)")
+    p.add_argument("--json", action="store_true", help="print the result JSON on stdout")
+    p.set_defaults(handler=cmd_solve)
+
+    p = sub.add_parser("optimum", help="static optimum x*, C* and all local maxima of C")
+    p.add_argument("scenario")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(handler=cmd_optimum)
+
+    p = sub.add_parser("validate", help="check a scenario file")
+    p.add_argument("scenario")
+    p.set_defaults(handler=cmd_validate)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit code instead of exiting."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse exits on --help/--version and on usage errors
+        return int(exc.code or 0) if isinstance(exc.code, int) else EXIT_BAD_INPUT
+    handler: Callable[[argparse.Namespace], int] = args.handler
+    try:
+        return handler(args)
+    except (ValidationError, FileFormatError, FileNotFoundError, IsADirectoryError,
+            UsageError) as err:
+        print(f"uavap {args.command}: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,15 @@
+"""File formats: scenario files (TOML/JSON) and result JSON. The only package that parses files."""
+
+from uavap.io.atomic import atomic_path, atomic_write_text
+from uavap.io.results import load_result, result_to_dict, write_result
+from uavap.io.scenarios import load_scenario, scenario_to_json
+
+__all__ = [
+    "atomic_path",
+    "atomic_write_text",
+    "load_result",
+    "load_scenario",
+    "result_to_dict",
+    "scenario_to_json",
+    "write_result",
+]

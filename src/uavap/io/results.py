@@ -1,0 +1,110 @@
+"""Result JSON: written atomically; readable back into a :class:`~uavap.solvers.Result`.
+
+Keys: ``format, method, status, message, success, throughput, upper_bound, gap, times,
+waypoints, per_user_bits, feasibility, stats, scenario`` (the scenario in the same
+structure as a scenario file).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uavap.errors import FileFormatError, ValidationError
+from uavap.io.atomic import atomic_write_text
+from uavap.io.scenarios import read_structured
+from uavap.model.scenario import Scenario
+from uavap.model.trajectory import Trajectory
+from uavap.solvers.base import Result, make_result
+
+FORMAT = "uavap-result/1"
+
+
+def jsonable(value: Any) -> Any:
+    """Convert numpy scalars/arrays, tuples and dataclasses into JSON-compatible data.
+
+    Non-finite floats become None (JSON has no NaN).
+    """
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        value = float(value)
+        return value if math.isfinite(value) else None
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return jsonable(dataclasses.asdict(value))
+    if value is None or isinstance(value, str):
+        return value
+    return str(value)
+
+
+def result_to_dict(result: Result) -> dict[str, Any]:
+    """Plain-data form of a Result."""
+    return jsonable(
+        {
+            "format": FORMAT,
+            "method": result.method,
+            "status": result.status,
+            "message": result.message,
+            "success": result.success,
+            "throughput": result.throughput,
+            "upper_bound": result.upper_bound,
+            "gap": result.gap,
+            "times": result.trajectory.times,
+            "waypoints": result.trajectory.waypoints,
+            "per_user_bits": result.per_user_bits,
+            "feasibility": result.feasibility,
+            "stats": result.stats,
+            "scenario": result.scenario.to_dict(),
+        }
+    )
+
+
+def result_to_json(result: Result) -> str:
+    """The result JSON text."""
+    return json.dumps(result_to_dict(result), indent=2) + "\n"
+
+
+def write_result(path: str | os.PathLike[str], result: Result) -> Path:
+    """Write the result JSON atomically (temporary file + rename); return the path."""
+    atomic_write_text(path, result_to_json(result))
+    return Path(path)
+
+
+def load_result(path: str | os.PathLike[str]) -> Result:
+    """Read a result JSON back; the throughput is re-evaluated from its trajectory."""
+    data = read_structured(path)
+    missing = [k for k in ("method", "status", "times", "waypoints", "scenario") if k not in data]
+    if missing:
+        raise FileFormatError(f"{path}: not a uavap result (missing {', '.join(missing)})")
+    try:
+        scenario = Scenario.from_dict(data["scenario"])
+        trajectory = Trajectory(np.asarray(data["times"]), np.asarray(data["waypoints"]))
+    except ValidationError as err:
+        raise err.with_source(str(path)) from None
+    except (TypeError, ValueError) as err:
+        raise FileFormatError(f"{path}: malformed times/waypoints ({err})") from None
+    result = make_result(
+        scenario,
+        trajectory,
+        method=str(data["method"]),
+        status=str(data["status"]),
+        message=str(data.get("message", "")),
+        stats=data.get("stats") or {},
+    )
+    if data.get("upper_bound") is not None:
+        result = dataclasses.replace(result, upper_bound=float(data["upper_bound"]))
+    return result
