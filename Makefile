@@ -24,12 +24,12 @@ demo: $(VENV)/.stamp-install
 	$(VENV)/bin/uavap solve examples/scenarios/default.toml --out $(OUT)/result.json --plot $(OUT)/trajectory.png
 
 test: $(VENV)/.stamp-test
-	$(VENV)/bin/ruff check src tests benchmarks examples
+	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q
 
 lint: $(VENV)/.stamp-test
-	$(VENV)/bin/ruff check src tests benchmarks examples
-	$(VENV)/bin/ruff format --check src tests benchmarks examples
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 
 clean:
 	rm -rf $(OUT) .pytest_cache .ruff_cache
