@@ -2,10 +2,13 @@
 
 Method: a batch of starts (every user, the weighted centroid and a coarse grid over the
 users' bounding box) climbs C together by safeguarded Newton steps (gradient steps where
-the Hessian is not negative definite), each step accepted only if C does not decrease.
-Converged points are merged when closer than ``merge_tol`` and kept if they are local
-maxima (gradient ~ 0, Hessian negative semidefinite). All work is vectorised over the
-starts, so K = 1000 users takes well under a second.
+the Hessian is not negative definite), each step accepted only if C does not decrease
+(or, for a Newton step whose gain is below rounding, if the gradient shrinks). Value,
+gradient and Hessian come from one fused, cache-blocked pass per trial point; climbs that
+meet (closer than ``merge_tol``) continue as one. End points are merged when closer than
+``merge_tol`` and kept if they are local maxima (gradient ~ 0, Hessian negative
+semidefinite). All work is vectorised over the starts: K = 1000 users takes ~0.2 s
+(``benchmarks/static_scaling.py``).
 
 Only the model is imported: solvers use this module for the fly-hover-fly plan.
 """
@@ -17,11 +20,16 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import minimize_scalar
+from scipy.spatial import cKDTree
 
-from uavap.model.channel import sum_rate, sum_rate_gradient, sum_rate_hessian
+from uavap.model.channel import sum_rate
 from uavap.model.scenario import Scenario
 
 MAX_STARTS = 2000
+_LN2 = math.log(2.0)
+_BLOCK_ENTRIES = 1 << 16  # points x users per block of the fused kernel (cache-sized)
+_MAX_HALVINGS = 40
+_ROUNDING = 1e-14  # relative noise of C in the acceptance test
 
 
 @dataclass(frozen=True)
@@ -70,57 +78,156 @@ def _starts(scenario: Scenario, grid: int) -> np.ndarray:
     lo = scenario.user_positions.min(axis=0)
     hi = scenario.user_positions.max(axis=0)
     gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], grid), np.linspace(lo[1], hi[1], grid))
-    return np.vstack([users, centroid[None, :], np.column_stack([gx.ravel(), gy.ravel()])])
+    starts = np.vstack([users, centroid[None, :], np.column_stack([gx.ravel(), gy.ravel()])])
+    # Co-located users (and a grid node on a user) would climb the same path twice.
+    _, first = np.unique(starts, axis=0, return_index=True)
+    return starts[np.sort(first)]
+
+
+def _value_grad_hess(
+    scenario: Scenario, points: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """C, its gradient and its Hessian at ``points`` (M, 2) in one fused pass.
+
+    The same formulas as :mod:`uavap.model.channel`, written for speed: the x and y
+    offsets are kept as separate (M, K) arrays, the derivatives are expressed through
+    q = SNR (``phi' = -(b/ln2) q / (z (1 + q))``, ``phi'' = -phi' ((b + 1) + q) / (z (1 + q))``),
+    alpha = 2 avoids ``pow``, and the work is split in cache-sized blocks.
+
+    Returns
+    -------
+    value : ndarray, shape (M,)
+    gradient : ndarray, shape (M, 2)
+    hessian : ndarray, shape (M, 2, 2)
+    """
+    users = scenario.user_positions
+    ux, uy = users[:, 0], users[:, 1]
+    gamma, w = scenario.snr_gains, scenario.weights
+    h2 = scenario.uav.altitude**2
+    half = scenario.channel.path_loss_exponent / 2.0
+    m = points.shape[0]
+    value = np.empty(m)
+    grad = np.empty((m, 2))
+    hess = np.empty((m, 2, 2))
+    step = max(1, _BLOCK_ENTRIES // users.shape[0])
+    for lo in range(0, m, step):
+        hi = min(lo + step, m)
+        dx = points[lo:hi, 0, None] - ux
+        dy = points[lo:hi, 1, None] - uy
+        z = dx * dx
+        z += dy * dy
+        z += h2
+        q = gamma / z if half == 1.0 else gamma * z**-half
+        value[lo:hi] = np.log1p(q) @ w / _LN2
+        zq = q + 1.0
+        zq *= z  # z (1 + q)
+        first = (w * q) / zq
+        first *= -half / _LN2  # w_k phi'(z_k)
+        second = q + (half + 1.0)
+        second /= zq
+        second *= first
+        second = -second  # w_k phi''(z_k)
+        grad[lo:hi, 0] = 2.0 * np.einsum("mk,mk->m", first, dx)
+        grad[lo:hi, 1] = 2.0 * np.einsum("mk,mk->m", first, dy)
+        diag = 2.0 * first.sum(axis=1)
+        sdx = second * dx
+        hxy = 4.0 * np.einsum("mk,mk->m", sdx, dy)
+        hess[lo:hi, 0, 0] = 4.0 * np.einsum("mk,mk->m", sdx, dx) + diag
+        hess[lo:hi, 1, 1] = 4.0 * np.einsum("mk,mk->m", second * dy, dy) + diag
+        hess[lo:hi, 0, 1] = hxy
+        hess[lo:hi, 1, 0] = hxy
+    return value, grad, hess
 
 
 def _climb(
-    scenario: Scenario, points: np.ndarray, max_iter: int = 200, grad_tol: float = 1e-10
-) -> np.ndarray:
-    """Batch ascent of C from ``points`` (M, 2); returns the end points."""
-    x = points.copy()
-    value = sum_rate(scenario, x)
-    active = np.ones(x.shape[0], dtype=bool)
+    scenario: Scenario,
+    points: np.ndarray,
+    max_iter: int = 200,
+    grad_tol: float = 1e-10,
+    merge_tol: float | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Batch ascent of C from ``points`` (M, 2).
+
+    Each active point takes a safeguarded Newton step (a gradient step of one altitude
+    where -H is not positive definite; every step capped at three altitudes), halved until
+    C does not decrease. A point stops when its gradient is ~0, when no halving helps, or
+    when it comes within ``merge_tol`` of a point that climbs on (same basin: the pair
+    would finish at the same maximum).
+
+    Returns
+    -------
+    ends : ndarray, shape (M', 2)
+        End points of the climbs that were not merged into another.
+    values : ndarray, shape (M',)
+        C at those points.
+    hessians : ndarray, shape (M', 2, 2)
+        The Hessian of C there.
+    """
     scale = scenario.uav.altitude
+    merge_tol = 1e-4 * scale if merge_tol is None else merge_tol
+    x = np.array(points, dtype=float)
+    value, grad, hess = _value_grad_hess(scenario, x)
+    keep = np.ones(x.shape[0], dtype=bool)  # False: merged into another climb
+    active = np.ones(x.shape[0], dtype=bool)
     for _ in range(max_iter):
         idx = np.flatnonzero(active)
         if idx.size == 0:
             break
-        xa = x[idx]
-        grad = sum_rate_gradient(scenario, xa)
-        gnorm = np.linalg.norm(grad, axis=1)
-        converged = gnorm <= grad_tol * max(1.0, float(np.max(np.abs(value))))
-        hess = sum_rate_hessian(scenario, xa)
+        tol = grad_tol * max(1.0, float(np.max(np.abs(value[idx]))))
+        gnorm = np.linalg.norm(grad[idx], axis=1)
+        done = gnorm <= tol
+        active[idx[done]] = False
+        idx = idx[~done]
+        if idx.size == 0:
+            break
+        g, h, gn = grad[idx], hess[idx], gnorm[~done]
         # Newton where -H is positive definite, else a gradient step of length ~ altitude.
-        det = hess[:, 0, 0] * hess[:, 1, 1] - hess[:, 0, 1] ** 2
-        concave = (hess[:, 0, 0] < 0) & (det > 0)
-        step = np.empty_like(xa)
-        if np.any(concave):
-            step[concave] = -np.linalg.solve(hess[concave], grad[concave][..., None])[..., 0]
-        flat = ~concave
-        step[flat] = grad[flat] * (scale / np.maximum(gnorm[flat], 1e-300))[:, None]
+        det = h[:, 0, 0] * h[:, 1, 1] - h[:, 0, 1] ** 2
+        concave = (h[:, 0, 0] < 0) & (det > 0)
+        safe_det = np.where(concave, det, 1.0)
+        newton_x = h[:, 1, 1] * g[:, 0] - h[:, 0, 1] * g[:, 1]
+        newton_y = h[:, 0, 0] * g[:, 1] - h[:, 0, 1] * g[:, 0]
+        newton = np.column_stack([newton_x, newton_y]) / -safe_det[:, None]  # -H^-1 g
+        step = np.where(concave[:, None], newton, g * (scale / np.maximum(gn, 1e-300))[:, None])
         # Cap steps at a few altitudes: C's features live on that scale.
         length = np.linalg.norm(step, axis=1)
         step *= np.minimum(1.0, 3.0 * scale / np.maximum(length, 1e-300))[:, None]
-        old = value[idx]
-        accepted = np.zeros(idx.size, dtype=bool)
-        trial_step = step.copy()
-        for _ in range(40):
-            pending = ~accepted
-            if not np.any(pending):
+        pending = np.arange(idx.size)
+        for _ in range(_MAX_HALVINGS):
+            trial = x[idx[pending]] + step[pending]
+            t_value, t_grad, t_hess = _value_grad_hess(scenario, trial)
+            old = value[idx[pending]]
+            # Ascent, or (a Newton step whose gain is below rounding) a smaller gradient.
+            ok = (t_value >= old) | (
+                concave[pending]
+                & (t_value >= old - _ROUNDING * np.abs(old))
+                & (np.linalg.norm(t_grad, axis=1) < 0.5 * gn[pending])
+            )
+            good = idx[pending[ok]]
+            x[good], value[good] = trial[ok], t_value[ok]
+            grad[good], hess[good] = t_grad[ok], t_hess[ok]
+            pending = pending[~ok]
+            if pending.size == 0:
                 break
-            trial = xa[pending] + trial_step[pending]
-            trial_value = sum_rate(scenario, trial)
-            ok = trial_value >= old[pending]
-            where = np.flatnonzero(pending)
-            good = where[ok]
-            xa[good] = trial[ok]
-            value[idx[good]] = trial_value[ok]
-            accepted[good] = True
-            trial_step[pending] *= 0.5
-        moved = np.linalg.norm(xa - x[idx], axis=1)
-        x[idx] = xa
-        active[idx[converged | (moved <= 1e-13 * scale)]] = False
-    return x
+            step[pending] *= 0.5
+        # No halving raised C: the point sits at a maximum to rounding.
+        active[idx[pending]] = False
+        # Climbs that meet share a basin from here on: keep the higher one only.
+        idx = np.flatnonzero(active)
+        if idx.size > 1:
+            pairs = cKDTree(x[idx]).query_pairs(merge_tol, output_type="ndarray")
+            if pairs.size:
+                a, b = idx[pairs[:, 0]], idx[pairs[:, 1]]
+                lower = np.where(value[a] >= value[b], b, a)
+                keep[lower] = False
+                active[lower] = False
+    return x[keep], value[keep], hess[keep]
+
+
+def _is_local_max(hess: np.ndarray) -> np.ndarray:
+    """Largest Hessian eigenvalue <= 0 up to a relative 1e-7 (negative semidefinite)."""
+    eig = np.linalg.eigvalsh(hess)
+    return eig[:, -1] <= 1e-7 * (np.abs(eig).max(axis=1) + 1e-300)
 
 
 def static_optimum(
@@ -144,32 +251,33 @@ def static_optimum(
     StaticOptimum
     """
     merge_tol = 1e-4 * scenario.uav.altitude if merge_tol is None else merge_tol
-    ends = _climb(scenario, _starts(scenario, grid))
-    values = sum_rate(scenario, ends)
-    hess = sum_rate_hessian(scenario, ends)
-    eig_max = np.linalg.eigvalsh(hess)[:, -1]
-    curvature_scale = np.abs(np.linalg.eigvalsh(hess)).max(axis=1) + 1e-300
-    is_max = eig_max <= 1e-7 * curvature_scale
-    order = np.argsort(-values, kind="stable")
-    kept: list[LocalMaximum] = []
-    kept_points: list[np.ndarray] = []
-    for i in order:
-        if not is_max[i]:
+    ends, climb_values, hess = _climb(scenario, _starts(scenario, grid), merge_tol=merge_tol)
+    order = np.argsort(-climb_values, kind="stable")
+    # Greedy merge, best first, of the end points that are local maxima (saddles dropped).
+    is_max = _is_local_max(hess)
+    distinct: list[int] = []
+    for i in order[is_max[order]]:
+        if distinct and np.min(np.linalg.norm(ends[distinct] - ends[i], axis=1)) <= merge_tol:
             continue
-        if any(np.linalg.norm(ends[i] - p) <= merge_tol for p in kept_points):
-            continue
-        kept_points.append(ends[i])
-        kept.append(LocalMaximum((float(ends[i, 0]), float(ends[i, 1])), float(values[i])))
+        distinct.append(int(i))
+    values = sum_rate(scenario, ends[distinct]) if distinct else np.empty(0)
+    kept = [
+        LocalMaximum((float(ends[i, 0]), float(ends[i, 1])), float(v))
+        for i, v in zip(distinct, values, strict=True)
+    ]
+    kept.sort(key=lambda m: -m.value)
     if not kept:  # degenerate flat case: take the best end point anyway
         i = int(order[0])
-        kept.append(LocalMaximum((float(ends[i, 0]), float(ends[i, 1])), float(values[i])))
+        value = float(sum_rate(scenario, ends[i]))
+        kept.append(LocalMaximum((float(ends[i, 0]), float(ends[i, 1])), value))
     tie = len(kept) > 1 and (kept[0].value - kept[1].value) <= tie_tol * abs(kept[0].value)
     return StaticOptimum(kept[0].point, kept[0].value, tuple(kept), tie)
 
 
 def reachable_optimum(scenario: Scenario, optimum: StaticOptimum | None = None) -> LocalMaximum:
-    """Best point of C the UAV can visit and still make it: max C over the ellipse
-    ``{p : |p - start| + |p - end| <= max_speed * horizon}``.
+    """Best point of C the UAV can visit and still make it to the end in time.
+
+    That is max C over the ellipse ``{p : |p - start| + |p - end| <= max_speed * horizon}``.
 
     Candidates are the local maxima of C inside the ellipse and the best point of its
     boundary (dense sampling in the eccentric angle, refined by a bounded scalar search).
