@@ -42,7 +42,7 @@ class Trajectory:
                 "waypoints", f"must have shape ({times.size}, 2) to match times", points.shape
             )
         if not np.all(np.isfinite(times)):
-            raise ValidationError("times", "must be finite", times[~np.isfinite(times)][0])
+            raise ValidationError("times", "must be finite", float(times[~np.isfinite(times)][0]))
         if not np.all(np.isfinite(points)):
             bad = int(np.argwhere(~np.isfinite(points))[0, 0])
             raise ValidationError(f"waypoints[{bad}]", "must be finite", points[bad].tolist())
@@ -53,7 +53,7 @@ class Trajectory:
             bad = int(np.argmax(steps <= 0))
             raise ValidationError(
                 f"times[{bad + 1}]",
-                f"must be > times[{bad}] = {times[bad]!r}",
+                f"must be > times[{bad}] = {float(times[bad])!r}",
                 float(times[bad + 1]),
             )
         object.__setattr__(self, "times", _frozen(times))
