@@ -11,6 +11,7 @@ from typing import Any
 
 from uavap.model.scenario import Scenario
 from uavap.solvers import baselines  # noqa: F401  (registers straight, flyhover)
+from uavap.solvers import dp  # noqa: F401  (registers dp)
 from uavap.solvers.base import (
     ERROR,
     HEURISTIC,
