@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
+import functools
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
@@ -10,6 +12,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from uavap.analysis.bounds import upper_bound
 from uavap.errors import ValidationError
 from uavap.model.evaluation import FeasibilityReport, check_feasibility, per_user_bits
 from uavap.model.scenario import Scenario
@@ -183,4 +186,17 @@ def run(scenario: Scenario, method: str, options: Mapping[str, Any] | None) -> R
     started = time.perf_counter()
     result = function(scenario, parsed)
     result.stats.setdefault("wall_time_s", time.perf_counter() - started)
-    return result
+    return with_upper_bound(result)
+
+
+@functools.lru_cache(maxsize=128)
+def scenario_upper_bound(scenario: Scenario) -> float:
+    """The rigorous upper bound of ``scenario`` (cached: scenarios are immutable)."""
+    return upper_bound(scenario).value
+
+
+def with_upper_bound(result: Result) -> Result:
+    """Attach the scenario's upper bound (and so the gap) to ``result``."""
+    if result.upper_bound is not None:
+        return result
+    return dataclasses.replace(result, upper_bound=scenario_upper_bound(result.scenario))

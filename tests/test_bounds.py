@@ -1,0 +1,106 @@
+"""Upper bounds: rigorous (never below any feasible plan nor the exact lens integral)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from uavap import Channel, Scenario, Trajectory, Uav, User, solve, static_optimum, throughput
+from uavap.analysis.bounds import _distance_to_lens, upper_bound
+from uavap.model.channel import sum_rate
+from uavap.solvers.baselines import flyhover_trajectory
+
+
+def brute_force_lens_integral(scenario: Scenario, n_times: int = 300, n_grid: int = 161) -> float:
+    """Integral over t of the max of C over a point grid inside the lens (a lower estimate)."""
+    horizon, speed = scenario.horizon, scenario.uav.max_speed
+    centre = (scenario.start + scenario.end) / 2
+    half = speed * horizon / 2
+    axis = np.linspace(-half, half, n_grid)
+    gx, gy = np.meshgrid(centre[0] + axis, centre[1] + axis)
+    points = np.column_stack([gx.ravel(), gy.ravel()])
+    values = sum_rate(scenario, points)
+    to_start = np.linalg.norm(points - scenario.start, axis=1)
+    to_end = np.linalg.norm(points - scenario.end, axis=1)
+    times = (np.arange(n_times) + 0.5) * horizon / n_times
+    best = [
+        values[(to_start <= speed * t) & (to_end <= speed * (horizon - t))].max(initial=0.0)
+        for t in times
+    ]
+    return float(np.sum(best) * horizon / n_times)
+
+
+@st.composite
+def scenarios(draw):
+    k = draw(st.integers(1, 6))
+    width = draw(st.floats(2.0, 12.0))
+    users = [
+        User((draw(st.floats(0, width)), draw(st.floats(0, width))),
+             weight=draw(st.floats(0.1, 2.0)), power=draw(st.floats(0.2, 5.0)))
+        for _ in range(k)
+    ]
+    start = (draw(st.floats(0, width)), draw(st.floats(0, width)))
+    end = (draw(st.floats(0, width)), draw(st.floats(0, width)))
+    speed = draw(st.floats(0.5, 2.0))
+    altitude = draw(st.floats(0.5, 2.0))
+    distance = float(np.hypot(end[0] - start[0], end[1] - start[1]))
+    horizon = max(distance / speed, 0.5) * draw(st.floats(1.0, 3.0))
+    alpha = draw(st.floats(2.0, 4.0))
+    return Scenario(users, Channel(1.0, alpha), Uav(start, end, altitude, speed), horizon)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios())
+def test_bound_dominates_brute_force_and_baselines(scenario):
+    bound = upper_bound(scenario)
+    assert bound.value <= bound.trivial
+    assert bound.value >= brute_force_lens_integral(scenario) * (1 - 1e-12)
+    for method in ("straight", "flyhover"):
+        result = solve(scenario, method)
+        assert result.upper_bound == pytest.approx(bound.value, rel=1e-12)
+        assert result.throughput <= bound.value * (1 + 1e-12)
+        assert 0.0 <= result.gap <= 1.0
+
+
+def test_bound_is_tight_on_the_default_scenario(default_scenario):
+    # The exact lens integral is about 32.01 at T = 24 and our best plan 32.009.
+    bound = upper_bound(default_scenario)
+    assert 32.009 < bound.value < 32.009 * 1.012
+    assert bound.trivial == pytest.approx(24 * static_optimum(default_scenario).value, rel=1e-9)
+
+
+def test_one_user_long_horizon_bound_is_near_the_closed_form(one_user):
+    # Hovering above the user is optimal up to the legs; the bound sits between.
+    s = one_user
+    best_plan = throughput(s, flyhover_trajectory(s))
+    bound = upper_bound(s).value
+    assert best_plan <= bound <= best_plan * 1.02
+
+
+def test_distance_to_lens_against_sampling():
+    rng = np.random.default_rng(3)
+    for _ in range(60):
+        a, b = rng.uniform(-2, 2, 2), rng.uniform(-2, 2, 2)
+        gap = np.linalg.norm(a - b)
+        ra = rng.uniform(0.01, 3)
+        rb = max(gap - ra, 0) + rng.uniform(0.05, 3)
+        points = rng.uniform(-5, 5, (6, 2))
+        exact = _distance_to_lens(points, a, np.array([ra]), b, np.array([rb]))[0]
+        angle = rng.uniform(0, 2 * np.pi, 40_000)
+        radius = np.sqrt(rng.uniform(0, 1, 40_000)) * ra
+        disk = a + np.column_stack([radius * np.cos(angle), radius * np.sin(angle)])
+        lens = disk[np.linalg.norm(disk - b, axis=1) <= rb]
+        if len(lens) < 100:
+            continue
+        sampled = np.linalg.norm(points[:, None] - lens[None], axis=-1).min(axis=1)
+        assert np.all(exact <= sampled + 1e-12)
+        assert np.all(sampled - exact <= 0.08)
+
+
+def test_hover_plan_bound_at_minimum_horizon():
+    # T = |end - start| / V: the only plan is the straight line; bound >= its throughput.
+    s = Scenario([User((1.0, 1.0))], Channel(), Uav((0, 0), (3, 0), 1.0, 1.0), 3.0)
+    plan = Trajectory.uniform(np.linspace([0, 0], [3, 0], 31), 3.0)
+    assert upper_bound(s).value >= throughput(s, plan)
