@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,30 +78,73 @@ def flyhover_trajectory(
     optimum : StaticOptimum, optional
         A precomputed static optimum, to avoid recomputing it.
     """
-    start, end = scenario.start, scenario.end
-    speed, horizon = scenario.uav.max_speed, scenario.horizon
     if hover_point is None:
         point = default_hover_point(scenario, optimum)
     else:
         point = np.asarray(hover_point, dtype=float)
-    t_in = float(np.linalg.norm(point - start)) / speed
-    t_out = float(np.linalg.norm(end - point)) / speed
-    slack = horizon - t_in - t_out
+    try:
+        return tour_trajectory(scenario, [point], n_intervals=n_intervals)
+    except ValidationError as err:
+        raise ValidationError("hover_point", err.rule, point.tolist()) from None
+
+
+def tour_trajectory(
+    scenario: Scenario,
+    stops: Sequence[np.ndarray],
+    hover_times: Sequence[float] | None = None,
+    *,
+    n_intervals: int | None = None,
+) -> Trajectory:
+    """Visit ``stops`` in order at max speed, hovering at each, then fly to the end.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    stops : sequence of points
+        Where to hover, in order.
+    hover_times : sequence of float, optional
+        Hover duration at each stop; by default the spare time is shared equally. Their
+        sum must not exceed the spare time ``T - tour length / V``.
+    n_intervals : int, optional
+        Sample on this many uniform intervals (chords: still within the speed limit).
+
+    Raises
+    ------
+    ValidationError
+        If the tour is longer than the UAV can fly within the horizon.
+    """
+    speed, horizon = scenario.uav.max_speed, scenario.horizon
+    nodes = [scenario.start, *[np.asarray(p, dtype=float) for p in stops], scenario.end]
+    legs = [float(np.linalg.norm(b - a)) / speed for a, b in itertools.pairwise(nodes)]
+    slack = horizon - sum(legs)
     if slack < -1e-9 * max(1.0, horizon):
         raise ValidationError(
-            "hover_point", f"must be reachable within the horizon (needs {t_in + t_out:.6g})",
-            point.tolist(),
+            "stops", f"must be reachable within the horizon (the tour needs {sum(legs):.6g})",
+            [p.tolist() for p in nodes[1:-1]],
         )
-    # Breakpoints of the exact plan; zero-length legs are dropped (times must increase).
-    times, points = [0.0], [start]
-    for t, p in ((t_in, point), (t_in + max(slack, 0.0), point), (horizon, end)):
-        if t > times[-1]:
-            times.append(t)
-            points.append(p)
-        else:
-            points[-1] = p
+    slack = max(slack, 0.0)
+    if hover_times is None:
+        hover_times = [slack / max(len(stops), 1)] * len(stops)
+    if len(hover_times) != len(stops) or sum(hover_times) > slack * (1 + 1e-12) + 1e-12:
+        raise ValidationError("hover_times", f"must be {len(stops)} values summing to <= "
+                              f"{slack:.6g}", list(hover_times))
+    # Breakpoints of the exact plan; zero-length pieces are dropped (times must increase).
+    times, points = [0.0], [scenario.start]
+    clock = 0.0
+    for leg, stop, hover in zip(legs, nodes[1:], [*hover_times, 0.0], strict=True):
+        for duration in (leg, hover):
+            clock += duration
+            if clock > times[-1]:
+                times.append(clock)
+                points.append(stop)
+            else:
+                points[-1] = stop
+    # Spare time not spent hovering is spent at the end point.
+    if horizon > times[-1]:
+        times.append(horizon)
+        points.append(scenario.end)
     times[-1] = horizon
-    points[-1] = end
+    points[-1] = scenario.end
     exact = Trajectory(np.array(times), np.array(points))
     return exact if n_intervals is None else exact.resample(n_intervals)
 
