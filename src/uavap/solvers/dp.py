@@ -135,7 +135,7 @@ def stencil_moves(stencil: str | tuple = "paper") -> np.ndarray:
     if kind == "paper":
         grid = [(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
     else:
-        reach = int(math.floor(radius + 1e-9))
+        reach = math.floor(radius + 1e-9)
         limit = radius * radius * (1 + 1e-12)
         grid = [
             (dx, dy)
@@ -251,7 +251,8 @@ class DpOptions:
     def __post_init__(self) -> None:
         step = self.grid_step
         if step is not None:
-            if isinstance(step, bool) or not isinstance(step, (int, float, np.integer, np.floating)):
+            number = (int, float, np.integer, np.floating)
+            if isinstance(step, bool) or not isinstance(step, number):
                 raise ValidationError("grid_step", "must be a number or None", step)
             step = float(step)
             if not math.isfinite(step) or step <= 0:
@@ -362,7 +363,7 @@ class LatticeProblem:
 
 
 def default_grid_step(scenario: Scenario) -> float:
-    """altitude / 10: the paper's 0.1 for altitude 1."""
+    """Altitude / 10: the paper's 0.1 for altitude 1."""
     return scenario.uav.altitude / 10.0
 
 
@@ -412,7 +413,7 @@ def build_problem(scenario: Scenario, options: DpOptions | None = None) -> Latti
     speed, horizon = scenario.uav.max_speed, scenario.horizon
     delta = st.longest * g / speed
     end_index = (scenario.end - scenario.start) / g
-    n = int(math.floor(horizon / delta * (1 + 1e-12)))
+    n = math.floor(horizon / delta * (1 + 1e-12))
     while True:
         tau = max(horizon - n * delta, 0.0)
         radius = speed * tau / g * (1 + _REACH_RTOL) + _SLACK
