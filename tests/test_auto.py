@@ -1,0 +1,82 @@
+"""``auto``: near-global answers, robust to failing seeds."""
+
+from __future__ import annotations
+
+import pytest
+
+from uavap import solve
+from uavap.errors import ValidationError
+from uavap.model.evaluation import check_feasibility
+from uavap.solvers import DEFAULT_METHOD, auto
+
+# Best known values on the default scenario with N = 10 T (issue 5).
+TARGETS = {12: 8.620, 14: 13.038, 16: 16.833, 20: 24.421, 24: 32.009}
+
+
+def test_auto_is_the_default_method():
+    assert DEFAULT_METHOD == "auto"
+
+
+@pytest.mark.parametrize("horizon", sorted(TARGETS))
+def test_auto_reaches_the_best_known_values(default_scenario, horizon):
+    scenario = default_scenario.with_horizon(float(horizon))
+    result = solve(scenario, "auto", {"n_intervals": 10 * horizon})
+    assert result.success and check_feasibility(scenario, result.trajectory).feasible
+    assert result.throughput >= TARGETS[horizon]
+    assert result.throughput <= result.upper_bound
+    straight = solve(scenario, "nlp", {"n_intervals": 10 * horizon, "init": "straight"})
+    assert result.throughput >= straight.throughput * (1 - 1e-9)
+    # It beats (or equals) every seed it polished.
+    polished = [c["coarse_throughput"] for c in result.stats["candidates"]
+                if "coarse_throughput" in c]
+    assert len(polished) >= 3
+    assert result.throughput >= max(polished) * (1 - 1e-6)
+    assert result.stats["winner"] in {c["seed"] for c in result.stats["candidates"]}
+
+
+def test_straight_start_is_stuck_where_auto_is_not(default_scenario):
+    # The reason auto exists: at T = 14 the straight-start NLP stays on the poor side.
+    scenario = default_scenario.with_horizon(14.0)
+    straight = solve(scenario, "nlp", {"n_intervals": 140, "init": "straight"})
+    best = solve(scenario, "auto", {"n_intervals": 140})
+    assert best.throughput > 1.1 * straight.throughput
+
+
+def test_a_failing_seed_is_skipped_not_fatal(default_scenario, monkeypatch):
+    def broken(*_args, **_kwargs):
+        raise RuntimeError("lattice exploded")
+
+    monkeypatch.setattr(auto, "_dp_seed", broken)
+    result = solve(default_scenario.with_horizon(16.0), "auto", {"n_intervals": 80})
+    assert result.success
+    failed = [c for c in result.stats["candidates"] if c["seed"] == "dp"]
+    assert failed and "lattice exploded" in failed[0]["error"]
+
+
+def test_random_seeds_are_reproducible(default_scenario):
+    options = {"n_intervals": 60, "n_random": 3, "seed": 7, "dp": False}
+    scenario = default_scenario.with_horizon(14.0)
+    first, second = solve(scenario, "auto", options), solve(scenario, "auto", options)
+    assert [c["seed"] for c in first.stats["candidates"]][-3:] == ["random0", "random1", "random2"]
+    assert first.throughput == second.throughput
+
+
+def test_one_user_auto_hovers_above_the_user(one_user):
+    result = solve(one_user, "auto", {"n_intervals": 200})
+    middle = result.trajectory.sample(one_user.horizon / 2)
+    assert middle == pytest.approx(one_user.users[0].position, abs=1e-3)
+
+
+@pytest.mark.parametrize(
+    ("options", "field"),
+    [
+        ({"n_final": 0}, "n_final"),
+        ({"significance": 2.0}, "significance"),
+        ({"dp_radius": float("nan")}, "dp_radius"),
+        ({"nlp_options": {"init": "straight"}}, "nlp_options.init"),
+        ({"n_intervals": 1}, "n_intervals"),
+    ],
+)
+def test_bad_options_name_the_field(default_scenario, options, field):
+    with pytest.raises(ValidationError, match=field.replace(".", r"\.")):
+        solve(default_scenario, "auto", options)
