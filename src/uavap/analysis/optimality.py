@@ -21,15 +21,17 @@ Problem: maximise ``J = int_0^T C(s(t)) dt`` with ``|s'| <= V``, ``s(0) = start`
 
 Costates
 --------
-*Integrated* (any plan): ``lambda(t) = lambda_T + int_t^T grad C(s(tau)) dtau``. The plan
-is first split (without changing it) into pieces no longer in time than
-``altitude / (4 V)`` (C's length scale, the evaluator's quadrature piece), and on each piece
-the **time average** of lambda is used: for a plan on a time grid this is exactly the
+*Integrated* (any plan): ``lambda(t) = lambda_T + int_t^T grad C(s(tau)) dtau``. On each
+segment the **time average** of lambda is used. A plan on a uniform grid (more than 3
+segments) is taken as it is; any other plan (an exact construction with long segments) is
+first split, without changing it, into pieces no longer in time than ``altitude / (4 V)``
+(C's length scale, the evaluator's quadrature piece). For a plan on a grid this is exactly the
 discrete costate of the grid problem with the exact integral as objective (the KKT
 conditions of ``max J(p_1..p_{N-1})`` give ``lambda_i - lambda_{i-1} = -dJ/dp_i`` with
 ``dJ/dp_i = int grad C phi_i dt``, ``phi_i`` the hat function, and the sums of hat
 functions are the ramps of the piece averages), so a converged NLP solution satisfies the
-alignment condition up to its quadrature error, with no O(delta) artefact. ``lambda_T`` is
+alignment condition up to the difference between its quadrature and the exact integral.
+``lambda_T`` is
 anchored by ``lambda = 0`` on the hover pieces (their mean) when the plan hovers, else fitted
 by linear least squares so that lambda is parallel to the heading on the moving pieces
 (``cross(lambda_T + G_i, e_i) = 0`` is linear in ``lambda_T``, weighted by duration; if all
@@ -55,8 +57,10 @@ waypoints exactly at x*.
 when ``speed >= (1 - SPEED_TOL) V``; far above the solvers' feasibility noise (~1e-8) and
 below any slowdown that matters. A plan on a time grid cannot arrive at x* exactly on a
 grid time, so each hover arc may have one partial-speed segment on each side: Prop. 2
-allows an intermediate-speed time of ``2 max(1, n_hover_arcs) * delta_max`` (``delta_max``
-the longest moving segment's duration).
+allows an intermediate-speed time of ``2 max(1, n_hover_arcs) * delta`` for a plan on a
+uniform grid of step ``delta`` (:func:`grid_step`), none for an exact construction. Time at
+an intermediate speed within the distance tolerance of x* does not count (it is "at x*";
+the discrete optimum slows down geometrically over its last few steps to x*).
 
 ``LOSS_RTOL = 1e-6``: Prop. 3's loss check passes when ``J >= J_flyhover - LOSS_RTOL C* T``.
 
@@ -65,8 +69,11 @@ the RMS of ``|lambda|`` over the moving pieces) count as zero and their directio
 undefined; ``MAX_ANGLE_DEG = 5`` and ``RMS_ANGLE_DEG = 1`` for the heading alignment,
 ``HOVER_COSTATE_RTOL = 0.02`` for ``max |lambda| / lambda_ref`` on hover arcs and
 ``HAMILTONIAN_RTOL = 0.02`` for the spread of H relative to the range of C along the plan.
-A converged NLP solution at the default step is orders of magnitude inside them; the
-fly-hover-fly plan of a multi-user scenario (straight legs, not an extremal) is not.
+A converged NLP solution at the default step (``V delta = h / 10``) is orders of magnitude
+inside them (coarse grids, ``V delta >~ h / 2``, start to fail them: discretisation error);
+the fly-hover-fly plan of a multi-user scenario (straight legs, not an extremal) is not.
+At the shortest horizon ``T = |end - start| / V`` the straight line is the only feasible
+plan and Pontryagin's conditions hold only in abnormal form: those checks are "n/a".
 """
 
 from __future__ import annotations
@@ -97,7 +104,7 @@ HAMILTONIAN_RTOL = 0.02
 KKT_RTOL = 1e-5
 PIECES_PER_ALTITUDE = 4
 #: Prop. 3 verdict: the time away may grow by ``BOUNDED_RTOL`` of its value over the last
-#: doubling of T, plus ``2 delta_max`` (one grid step at each end of the hover arc).
+#: doubling of T, plus twice the largest :func:`grid_step` of the plans.
 BOUNDED_RTOL = 0.1
 
 _GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(10)
@@ -429,6 +436,23 @@ def time_within(trajectory: Trajectory, point: np.ndarray, radius: float) -> flo
     return float(_shares_within(trajectory, point, radius) @ trajectory.durations)
 
 
+def _is_uniform(trajectory: Trajectory) -> bool:
+    dt = trajectory.durations
+    return bool(np.allclose(dt, dt.mean(), rtol=1e-9, atol=0.0))
+
+
+def grid_step(trajectory: Trajectory) -> float:
+    """The time step of a plan on a uniform grid of more than 3 segments, else 0.
+
+    Such a plan cannot switch speed exactly where the continuous optimum does (arrival at
+    and departure from x*), so the checks allow it one partial step there; a plan with
+    few or non-uniform segments (an exact construction) gets no such allowance.
+    """
+    if trajectory.n_segments > 3 and _is_uniform(trajectory):
+        return float(trajectory.horizon / trajectory.n_segments)
+    return 0.0
+
+
 def _runs(mask: np.ndarray) -> int:
     """Number of maximal runs of True in a boolean array."""
     m = np.asarray(mask, dtype=bool)
@@ -508,15 +532,11 @@ def prop2_report(
     outside = 1.0 - _shares_within(trajectory, point, tol)
     slow_away = float((dt * outside)[slow].sum())
     arcs = _runs(hover)
-    delta_max = float(dt[~hover].max()) if np.any(~hover) else 0.0
-    allowance = 2.0 * max(1, arcs) * delta_max if np.any(slow) else 0.0
+    allowance = 2.0 * max(1, arcs) * grid_step(trajectory) * (1.0 + 1e-9)
     return Prop2Report(hover_time, fast_time, float(dt[slow].sum()), slow_away,
                        min(1.0, fraction), allowance, arcs, speed_tol)
 
 
-def _is_uniform(trajectory: Trajectory) -> bool:
-    dt = trajectory.durations
-    return bool(np.allclose(dt, dt.mean(), rtol=1e-9, atol=0.0))
 
 
 def prop3_report(
@@ -532,8 +552,7 @@ def prop3_report(
     from uavap.solvers.baselines import flyhover_trajectory
 
     if reference is None:
-        grid = trajectory.n_segments if trajectory.n_segments > 3 and _is_uniform(
-            trajectory) else None
+        grid = trajectory.n_segments if grid_step(trajectory) > 0 else None
         reference = flyhover_trajectory(scenario, grid, optimum=optimum)
     j = throughput(scenario, trajectory)
     j_ref = throughput(scenario, reference)
@@ -658,7 +677,7 @@ def integrated_costate(
         On the refined pieces of the plan.
     """
     piece_time = scenario.uav.altitude / (PIECES_PER_ALTITUDE * scenario.uav.max_speed)
-    plan = _refine(trajectory, piece_time)
+    plan = trajectory if grid_step(trajectory) > 0 else _refine(trajectory, piece_time)
     full, ramp, mean_c = _piece_integrals(scenario, plan)
     # Piece average of int_t^T g: int over the piece of g * (s - t_i)/dt_i, plus all later.
     later = np.cumsum(full[::-1], axis=0)[::-1]
@@ -728,25 +747,37 @@ def multiplier_costate(
                        speed_tol=speed_tol, floor=floor, kkt_residual=kkt)
 
 
-def _costate_checks(rep: CostateReport, prefix: str, thresholds: Mapping[str, float]) -> list[
-        Check]:
+def _costate_checks(
+    rep: CostateReport, prefix: str, thresholds: Mapping[str, float], *, abnormal: bool = False
+) -> list[Check]:
     moving = not math.isnan(rep.max_angle_deg)
     hovering = not math.isnan(rep.hover_costate_ratio)
+    speed_known = not math.isnan(rep.max_speed_deficit)
+    why = "T is the shortest horizon: only the straight line is feasible (abnormal case)"
+
+    def detail(ok: bool, text: str) -> str:
+        return why if abnormal else ("" if ok else text)
+
     out = [
         _check(f"{prefix}_max_angle", "max angle(lambda, heading) on moving pieces [deg]",
-               rep.max_angle_deg, thresholds["max_angle_deg"], "<=", applicable=moving,
-               detail="" if moving else "no moving piece with |lambda| > 0"),
+               rep.max_angle_deg, thresholds["max_angle_deg"], "<=",
+               applicable=moving and not abnormal,
+               detail=detail(moving, "no moving piece with |lambda| > 0")),
         _check(f"{prefix}_rms_angle", "RMS angle(lambda, heading) on moving pieces [deg]",
-               rep.rms_angle_deg, thresholds["rms_angle_deg"], "<=", applicable=moving,
-               detail="" if moving else "no moving piece with |lambda| > 0"),
+               rep.rms_angle_deg, thresholds["rms_angle_deg"], "<=",
+               applicable=moving and not abnormal,
+               detail=detail(moving, "no moving piece with |lambda| > 0")),
         _check(f"{prefix}_speed", "max 1 - speed/V where |lambda| > 0",
                rep.max_speed_deficit, thresholds["speed_tol"], "<=",
-               applicable=not math.isnan(rep.max_speed_deficit)),
+               applicable=speed_known and not abnormal,
+               detail=detail(speed_known, "no piece with |lambda| > 0")),
         _check(f"{prefix}_hover_costate", "max |lambda| / lambda_ref on hover arcs",
                rep.hover_costate_ratio, thresholds["hover_costate_rtol"], "<=",
-               applicable=hovering, detail="" if hovering else "the plan never hovers"),
+               applicable=hovering and not abnormal,
+               detail=detail(hovering, "the plan never hovers")),
         _check(f"{prefix}_hamiltonian", "spread of H = C + V|lambda| / range of C",
-               rep.hamiltonian_spread, thresholds["hamiltonian_rtol"], "<="),
+               rep.hamiltonian_spread, thresholds["hamiltonian_rtol"], "<=",
+               applicable=not abnormal, detail=detail(True, "")),
     ]
     if rep.kkt_residual is not None:
         out.append(_check(f"{prefix}_kkt_costate",
@@ -800,6 +831,8 @@ def check_result(
     travel = _travel_time(scenario, x)
     reachable = travel <= scenario.horizon * (1 + 1e-12)
     asymptotic = reachable and not optimum.tie
+    abnormal = scenario.uav.max_speed * scenario.horizon <= scenario.uav.travel_distance * (
+        1.0 + 1e-9)
     why = "" if asymptotic else (
         "x* is not unique (tie)" if optimum.tie else
         f"x* is out of reach (needs T >= {travel:.4g})")
@@ -826,10 +859,10 @@ def check_result(
         _check("prop3_loss", "J_flyhover - J (loss beyond the bounded fly-hover loss)",
                p3.deficit, loss_rtol * optimum.value * scenario.horizon, "<=",
                applicable=asymptotic, detail=why),
-        *_costate_checks(costate, "pontryagin", thresholds),
+        *_costate_checks(costate, "pontryagin", thresholds, abnormal=abnormal),
     ]
     if mult is not None:
-        checks.extend(_costate_checks(mult, "multipliers", thresholds))
+        checks.extend(_costate_checks(mult, "multipliers", thresholds, abnormal=abnormal))
     passed = all(c.passed for c in checks)
     return OptimalityReport(
         method=result.method, status=result.status, horizon=scenario.horizon,
@@ -897,7 +930,7 @@ class HorizonPoint:
     throughput: float
     loss: float
     status: str
-    delta_max: float
+    grid_step: float
 
 
 @dataclass(frozen=True)
@@ -991,7 +1024,6 @@ def time_away_vs_horizon(
     *,
     distance_tol: float | None = None,
     rel_tol: float = BOUNDED_RTOL,
-    speed_tol: float = SPEED_TOL,
 ) -> HorizonSweep:
     """Solve for growing horizons and check that the time away from x* stays bounded.
 
@@ -1008,10 +1040,8 @@ def time_away_vs_horizon(
     distance_tol : float, optional
         Radius of "at x*" (default ``altitude * DISTANCE_TOL_PER_ALTITUDE``).
     rel_tol : float
-        Relative allowance of :func:`bounded_verdict`; the absolute one is twice the longest
-        moving-segment duration over all the plans (a grid step at each end of the hover).
-    speed_tol : float
-        Hover tolerance used to find the moving segments.
+        Relative allowance of :func:`bounded_verdict`; the absolute one is twice the largest
+        :func:`grid_step` of the plans (a grid step at each end of the hover arc).
 
     Returns
     -------
@@ -1027,13 +1057,10 @@ def time_away_vs_horizon(
         sc = scenario.with_horizon(float(horizon))
         res = solve(sc, method, options)
         p1 = prop1_report(sc, res.trajectory, x, distance_tol)
-        hover, _ = speed_classes(sc, res.trajectory, speed_tol)
-        dt = res.trajectory.durations
-        delta_max = float(dt[~hover].max()) if np.any(~hover) else 0.0
         points.append(HorizonPoint(float(horizon), p1.time_away, res.throughput,
                                    optimum.value * sc.horizon - res.throughput, res.status,
-                                   delta_max))
-    abs_tol = 2.0 * max(p.delta_max for p in points)
+                                   grid_step(res.trajectory)))
+    abs_tol = 2.0 * max(p.grid_step for p in points)
     verdict = bounded_verdict([p.horizon for p in points], [p.time_away for p in points],
                               rel_tol=rel_tol, abs_tol=abs_tol)
     return HorizonSweep(method, tuple(points), verdict)
