@@ -138,6 +138,18 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_check(args: argparse.Namespace) -> int:
+    """Check a result file against Props. 1-3 and Pontryagin's conditions (exit 1 on a FAIL)."""
+    from uavap.analysis.optimality import check_result, format_report
+
+    report = check_result(load_result(args.result))
+    if args.json:
+        print(json.dumps(report.to_dict(), indent=2))
+    else:
+        print(format_report(report))
+    return EXIT_OK if report.passed else EXIT_FAILURE
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for documentation and tests)."""
     parser = argparse.ArgumentParser(
@@ -168,6 +180,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("validate", help="check a scenario file")
     p.add_argument("scenario")
     p.set_defaults(handler=cmd_validate)
+
+    p = sub.add_parser("check", help="check a result file against the optimality conditions")
+    p.add_argument("result", help="result JSON written by 'uavap solve --out'")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(handler=cmd_check)
     return parser
 
 
