@@ -923,7 +923,22 @@ def format_report(report: OptimalityReport) -> str:
 
 @dataclass(frozen=True)
 class HorizonPoint:
-    """One horizon of :func:`time_away_vs_horizon`."""
+    """One horizon of :func:`time_away_vs_horizon`.
+
+    Attributes
+    ----------
+    horizon : float
+    time_away : float
+        ``T`` minus the time spent within the distance tolerance of x*.
+    throughput : float
+        J of the solver's plan.
+    loss : float
+        ``C* T - J``.
+    status : str
+        The solver's status word.
+    grid_step : float
+        :func:`grid_step` of the plan (0 for an exact construction).
+    """
 
     horizon: float
     time_away: float
