@@ -316,6 +316,12 @@ def reachable_optimum(scenario: Scenario, optimum: StaticOptimum | None = None) 
     )
     theta = refined.x if -refined.fun >= values[k] else thetas[k]
     point = boundary(theta)
+    # On a (near-)degenerate ellipse, T ~ |end - start| / V, the best boundary point can sit
+    # a rounding-sized distance from a focus; it is then the endpoint itself (always
+    # reachable), which keeps the flight legs through it free of rounding-sized slivers.
+    for focus in (start, end):
+        if np.linalg.norm(point - focus) <= 1e-9 * max(reach, scenario.uav.altitude):
+            point = focus.copy()
     candidate = LocalMaximum((float(point[0]), float(point[1])), float(sum_rate(scenario, point)))
     if best is None or candidate.value > best.value:
         best = candidate
