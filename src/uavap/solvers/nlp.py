@@ -1,0 +1,550 @@
+"""The direct method (paper Sec. V-A, eq. 11): the discretised trajectory as one NLP for IPOPT.
+
+Discretisation
+--------------
+``[0, T]`` is split into ``N`` intervals of length ``delta = T / N``. The waypoints
+``p_0 = start`` and ``p_N = end`` are fixed; ``p_1 .. p_{N-1}`` are the ``2 (N - 1)``
+decision variables. Between waypoints the UAV flies straight at constant speed, exactly the
+plan :class:`~uavap.model.trajectory.Trajectory` describes, and the speed limit becomes the
+``N`` convex constraints, written in the squared, unscaled form
+
+    |p_{i+1} - p_i|^2 <= (V delta)^2,        i = 0, ..., N - 1.
+
+(The scaled form ``|d|^2 / (V delta)^2 <= 1`` was seen to make IPOPT fail at large N.)
+
+Quadrature
+----------
+The objective is the **composite Simpson rule along each straight segment**: with the
+midpoint ``m_i = (p_i + p_{i+1}) / 2``,
+
+    J = sum_i delta / 6 * (C(p_i) + 4 C(m_i) + C(p_{i+1})),
+
+which integrates C along the piecewise-linear path with error O(delta^4) (the paper's
+eq. 11a is the left rectangle rule, O(delta)). So the NLP maximises, up to O(delta^4), the
+very quantity the evaluator reports, and the evaluator's throughput of the optimum converges
+to the continuous optimum at the rate of the path discretisation alone.
+
+Scaling
+-------
+IPOPT minimises ``f = -J / (delta * C_ref)`` where
+``C_ref = sum_k w_k log2(1 + g_k h^-alpha)`` bounds C from above (every user at ground
+distance 0). Each waypoint's share of ``f`` is then O(1) and its gradient O(1 / h) whatever
+the horizon, N, the powers or the weights, so IPOPT's absolute tolerances mean the same in
+every scenario. ``delta`` does not appear in ``f``, only in the constraint bound
+``(V delta)^2``, which is a solve-time input of ``nlpsol``.
+
+Derivatives are exact (CasADi algorithmic differentiation, exact Hessian of the Lagrangian,
+block-tridiagonal); the linear solver is IPOPT's bundled MUMPS.
+
+Build once, solve many
+----------------------
+:class:`DirectSolver` builds the NLP once for the *structure*: user positions and powers,
+the number of users, altitude, path-loss exponent, noise, start, end and N. Without a
+rebuild one may change the **horizon**, the **maximum speed** (both enter only through the
+bound ``(V T / N)^2``), the **user weights** (an NLP parameter) and the **initial guess**.
+
+Feasibility
+-----------
+IPOPT's default ``bound_relax_factor = 1e-8`` lets ``|d|^2`` exceed ``(V delta)^2`` by
+~1e-8 absolute, i.e. a relative speed excess far above the evaluator's 1e-9 at large N;
+we set it to 0. What is left (the primal residual of the slack equations, ~1e-12) is removed
+by a final projection (:func:`project_to_feasible`): the plan is blended with the straight
+line at constant speed by the smallest factor that brings every step within the limit
+(a factor of ~1e-10 moves waypoints by ~1e-9). The returned plan is always re-checked by
+the evaluator (``make_result``).
+
+Multipliers
+-----------
+``stats["speed_multipliers"]`` holds the N multipliers ``lambda_i >= 0`` of the constraints
+``|p_{i+1} - p_i|^2 <= (V delta)^2`` for *maximising J itself* (unscaled, in bits per
+squared length): ``grad J = sum_i lambda_i grad |p_{i+1} - p_i|^2`` at a KKT point.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from uavap.errors import ValidationError
+from uavap.model.scenario import Scenario
+from uavap.model.trajectory import Trajectory
+from uavap.solvers.base import (
+    ERROR,
+    INFEASIBLE,
+    MAX_ITERATIONS,
+    OPTIMAL,
+    OPTIMAL_INACCURATE,
+    Result,
+    make_result,
+    parse_options,
+    register,
+)
+from uavap.solvers.baselines import default_n_intervals, flyhover_trajectory, straight_trajectory
+
+INIT_NAMES = ("straight", "flyhover")
+
+#: IPOPT return_status -> uavap status word.
+IPOPT_STATUS = {
+    "Solve_Succeeded": OPTIMAL,
+    "Solved_To_Acceptable_Level": OPTIMAL_INACCURATE,
+    "Maximum_Iterations_Exceeded": MAX_ITERATIONS,
+    "Infeasible_Problem_Detected": INFEASIBLE,
+}
+
+#: Options uavap sets itself; ``ipopt_options`` may not override them.
+_RESERVED_IPOPT = frozenset(
+    {"linear_solver", "hessian_approximation", "bound_relax_factor", "max_iter", "tol",
+     "print_level"}
+)
+
+#: Expand the NLP to scalar (SX) expressions when K * (2N + 1) is at most this; above it,
+#: keep the compact mapped (MX) graph so that memory stays O(K + N).
+EXPAND_LIMIT = 2_000_000
+
+
+def _status_word(ipopt_status: str) -> str:
+    return IPOPT_STATUS.get(ipopt_status, ERROR)
+
+
+@dataclass(frozen=True)
+class NlpOptions:
+    """Options of ``method="nlp"``.
+
+    Attributes
+    ----------
+    n_intervals : int or None
+        Number N >= 2 of uniform time intervals; default ``default_n_intervals(scenario)``
+        (smallest N with ``V T / N <= h / 10``, within [20, 5000]).
+    init : {"straight", "flyhover"} or Trajectory or Result
+        Initial guess. A trajectory (or a Result's trajectory) is rescaled in time to the
+        horizon, resampled onto the N-grid (:meth:`Trajectory.resample`), pinned to start
+        and end and projected to feasibility if needed.
+    max_iter : int
+        IPOPT iteration limit (>= 0).
+    tol : float
+        IPOPT's convergence tolerance ``tol`` (> 0) on the scaled NLP (see module docstring).
+    verbose : bool
+        Print IPOPT's iteration log.
+    ipopt_options : mapping or None
+        Extra IPOPT options (e.g. ``{"mu_strategy": "adaptive"}``). The linear solver
+        (MUMPS), the exact Hessian, ``bound_relax_factor``, ``max_iter``, ``tol`` and
+        ``print_level`` are set by uavap and may not appear here.
+    """
+
+    n_intervals: int | None = None
+    init: str | Trajectory | Result = "flyhover"
+    max_iter: int = 3000
+    tol: float = 1e-9
+    verbose: bool = False
+    ipopt_options: Mapping[str, Any] | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        n = self.n_intervals
+        if n is not None:
+            if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
+                raise ValidationError("n_intervals", "must be an integer or None", n)
+            if n < 2:
+                raise ValidationError("n_intervals", "must be >= 2", n)
+            object.__setattr__(self, "n_intervals", int(n))
+        _check_init(self.init, "init")
+        m = self.max_iter
+        if isinstance(m, bool) or not isinstance(m, (int, np.integer)):
+            raise ValidationError("max_iter", "must be an integer", m)
+        if m < 0:
+            raise ValidationError("max_iter", "must be >= 0", m)
+        object.__setattr__(self, "max_iter", int(m))
+        tol = self.tol
+        if isinstance(tol, bool) or not isinstance(tol, (int, float, np.integer, np.floating)):
+            raise ValidationError("tol", "must be a number", tol)
+        if not math.isfinite(float(tol)) or tol <= 0:
+            raise ValidationError("tol", "must be finite and > 0", tol)
+        object.__setattr__(self, "tol", float(tol))
+        if not isinstance(self.verbose, (bool, np.bool_)):
+            raise ValidationError("verbose", "must be a boolean", self.verbose)
+        object.__setattr__(self, "verbose", bool(self.verbose))
+        extra = self.ipopt_options
+        if extra is not None:
+            if not isinstance(extra, Mapping):
+                raise ValidationError("ipopt_options", "must be a mapping", extra)
+            for key in extra:
+                if not isinstance(key, str):
+                    raise ValidationError("ipopt_options", "keys must be strings", key)
+                if key in _RESERVED_IPOPT:
+                    raise ValidationError(
+                        f"ipopt_options.{key}", "is set by uavap and may not be overridden", key
+                    )
+            object.__setattr__(self, "ipopt_options", dict(extra))
+
+
+def _check_init(init: Any, name: str) -> None:
+    if isinstance(init, str):
+        if init not in INIT_NAMES:
+            raise ValidationError(name, f"must be one of {INIT_NAMES}, a Trajectory or a Result",
+                                  init)
+    elif not isinstance(init, (Trajectory, Result)):
+        raise ValidationError(name, f"must be one of {INIT_NAMES}, a Trajectory or a Result",
+                              type(init).__name__)
+
+
+# --------------------------------------------------------------------------- projections
+
+
+def project_to_feasible(
+    waypoints: np.ndarray, start: np.ndarray, end: np.ndarray, step_limit: float
+) -> tuple[np.ndarray, float]:
+    """Pin the end points and bring every step within ``step_limit``.
+
+    The plan is blended with the straight line at constant speed,
+    ``p(lam) = (1 - lam) p + lam q``, by the smallest ``lam`` in [0, 1] that makes every
+    step no longer than ``step_limit`` (steps are convex in ``lam`` and the straight line's
+    steps ``|end - start| / N`` are within the limit whenever the scenario is feasible).
+
+    Parameters
+    ----------
+    waypoints : ndarray, shape (N+1, 2)
+    start, end : ndarray, shape (2,)
+    step_limit : float
+        ``V * delta``.
+
+    Returns
+    -------
+    waypoints : ndarray, shape (N+1, 2)
+        A copy, pinned and projected.
+    lam : float
+        The blend factor used (0 when nothing had to change but the end points).
+    """
+    p = np.array(waypoints, dtype=float, copy=True)
+    p[0], p[-1] = start, end
+    n = p.shape[0] - 1
+    line = start + np.linspace(0.0, 1.0, n + 1)[:, None] * (end - start)
+    line[-1] = end
+    line_step = float(np.linalg.norm(end - start)) / n
+    lengths = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    over = lengths > step_limit
+    if not np.any(over):
+        return p, 0.0
+    if line_step >= step_limit:
+        return line, 1.0
+    # |(1 - lam) d + lam s| <= (1 - lam)|d| + lam |s| <= limit  <=  lam >= (|d|-limit)/(|d|-|s|)
+    need = (lengths[over] - step_limit) / (lengths[over] - line_step)
+    lam = float(min(1.0, need.max() * (1.0 + 1e-6) + 1e-15))
+    out = (1.0 - lam) * p + lam * line
+    out[0], out[-1] = start, end
+    return out, lam
+
+
+def _initial_waypoints(
+    scenario: Scenario, init: str | Trajectory | Result, n: int, hover_cache: dict
+) -> np.ndarray:
+    """The initial guess on the N-grid, before projection."""
+    if isinstance(init, Result):
+        init = init.trajectory
+    if isinstance(init, Trajectory):
+        # Rescale time to the horizon (a plan for another T warm-starts this one).
+        fractions = np.linspace(0.0, 1.0, n + 1)
+        return init.sample(fractions * init.horizon)
+    if init == "straight":
+        return straight_trajectory(scenario, n).waypoints
+    key = (*scenario.weights.tolist(), scenario.horizon, scenario.uav.max_speed)
+    if key not in hover_cache:
+        if len(hover_cache) > 32:
+            hover_cache.clear()
+        hover_cache[key] = flyhover_trajectory(scenario, n).waypoints
+    return hover_cache[key]
+
+
+# --------------------------------------------------------------------------- the solver
+
+
+def _structure_key(scenario: Scenario) -> tuple:
+    """What fixes the compiled NLP (everything but horizon, speed and weights)."""
+    return (
+        tuple(u.position for u in scenario.users),
+        tuple(u.power for u in scenario.users),
+        scenario.channel.noise_power,
+        scenario.channel.path_loss_exponent,
+        scenario.uav.altitude,
+        scenario.uav.start,
+        scenario.uav.end,
+    )
+
+
+def rate_reference(scenario: Scenario, weights: np.ndarray | None = None) -> float:
+    """``C_ref = sum_k w_k log2(1 + g_k h^-alpha)``, an upper bound of C (objective scale)."""
+    w = scenario.weights if weights is None else np.asarray(weights, dtype=float)
+    h = scenario.uav.altitude
+    peak = np.log1p(scenario.snr_gains * h ** (-scenario.channel.path_loss_exponent)) / math.log(2)
+    return float(w @ peak)
+
+
+class DirectSolver:
+    """The NLP (11) built once for a scenario's structure and N, solved many times.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Fixes the structure (user positions and powers, K, altitude, alpha, noise, start,
+        end) and the defaults of horizon, maximum speed and weights.
+    n_intervals : int, optional
+        N; default ``options.n_intervals`` or else ``default_n_intervals(scenario)``.
+    options : NlpOptions or mapping, optional
+        Solver options (``init`` is only the default initial guess of :meth:`solve`).
+
+    Notes
+    -----
+    Reusable without rebuild: horizon, maximum speed, weights, initial guess. The IPOPT
+    options are fixed at construction. Not thread-safe: use one instance per thread.
+
+    Examples
+    --------
+    >>> solver = DirectSolver(scenario, 240)                          # doctest: +SKIP
+    >>> results = [solver.solve(horizon=t) for t in (16.0, 20.0, 24.0)]  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        n_intervals: int | None = None,
+        *,
+        options: NlpOptions | Mapping[str, Any] | None = None,
+    ) -> None:
+        if not isinstance(scenario, Scenario):
+            raise ValidationError("scenario", "must be a Scenario", type(scenario).__name__)
+        opts = parse_options(NlpOptions, options, "nlp")
+        if n_intervals is not None:
+            opts = replace(opts, n_intervals=n_intervals)
+        if opts.n_intervals is None:
+            opts = replace(opts, n_intervals=default_n_intervals(scenario))
+        self.scenario = scenario
+        self.options = opts
+        self.n_intervals = int(opts.n_intervals)  # type: ignore[arg-type]
+        self._key = _structure_key(scenario)
+        self._hover_cache: dict = {}
+        self.n_solves = 0
+        started = time.perf_counter()
+        self._build()
+        self.build_time_s = time.perf_counter() - started
+
+    # ------------------------------------------------------------------ construction
+
+    def _build(self) -> None:
+        sc = self.scenario
+        n = self.n_intervals
+        k = sc.n_users
+        users = sc.user_positions
+        gains = np.asarray(sc.snr_gains, dtype=float)
+        h2 = sc.uav.altitude**2
+        half = sc.channel.path_loss_exponent / 2.0
+
+        # C(s) / C_ref for one point s; the weights (already divided by C_ref) are a parameter.
+        s = ca.SX.sym("s", 2)
+        w = ca.SX.sym("w", k)
+        z = h2 + (s[0] - ca.DM(users[:, 0])) ** 2 + (s[1] - ca.DM(users[:, 1])) ** 2
+        snr = ca.DM(gains) / z if half == 1.0 else ca.DM(gains) * z ** (-half)
+        rate = ca.Function("rate", [s, w], [ca.dot(w, ca.log1p(snr)) / math.log(2.0)])
+
+        x = ca.MX.sym("x", 2 * (n - 1))
+        wp = ca.MX.sym("w", k)
+        inner = ca.reshape(x, 2, n - 1)
+        start = ca.DM(sc.start)
+        end = ca.DM(sc.end)
+        path = ca.horzcat(start, inner, end)
+        steps = path[:, 1:] - path[:, :-1]
+        mids = (path[:, 1:] + path[:, :-1]) / 2
+        # Map over points, broadcast the weights, sum the outputs.
+        sum_inner = rate.map("rate_inner", "serial", n - 1, [1], [0])(inner, wp)
+        sum_mids = rate.map("rate_mids", "serial", n, [1], [0])(mids, wp)
+        ends = rate(start, wp) + rate(end, wp)
+        # f = -J / (delta C_ref): Simpson's 1-4-1 per segment, interior nodes counted twice.
+        objective = -(ends + 2.0 * sum_inner + 4.0 * sum_mids) / 6.0
+        constraints = ca.transpose(ca.sum1(steps**2))  # |p_{i+1} - p_i|^2, shape (N, 1)
+
+        expand = k * (2 * n + 1) <= EXPAND_LIMIT
+        ipopt: dict[str, Any] = {
+            "linear_solver": "mumps",
+            "hessian_approximation": "exact",
+            "bound_relax_factor": 0.0,
+            "honor_original_bounds": "yes",
+            "max_iter": self.options.max_iter,
+            "tol": self.options.tol,
+            "print_level": 5 if self.options.verbose else 0,
+            "sb": "yes",
+        }
+        ipopt.update(self.options.ipopt_options or {})
+        self._solver = ca.nlpsol(
+            "uavap_nlp",
+            "ipopt",
+            {"x": x, "p": wp, "f": objective, "g": constraints},
+            {
+                "ipopt": ipopt,
+                "expand": expand,
+                "print_time": False,
+                "error_on_fail": False,
+                "verbose_init": False,
+            },
+        )
+        self.expanded = expand
+
+    # ------------------------------------------------------------------ solving
+
+    def scenario_for(
+        self,
+        scenario: Scenario | None = None,
+        *,
+        horizon: float | None = None,
+        weights: Sequence[float] | None = None,
+        max_speed: float | None = None,
+    ) -> Scenario:
+        """The scenario a :meth:`solve` call with these arguments solves (validated)."""
+        sc = self.scenario if scenario is None else scenario
+        if not isinstance(sc, Scenario):
+            raise ValidationError("scenario", "must be a Scenario", type(sc).__name__)
+        if _structure_key(sc) != self._key:
+            raise ValidationError(
+                "scenario",
+                "differs from the built one in structure (user positions/powers, channel, "
+                "altitude, start or end); build a new DirectSolver",
+                sc.name,
+            )
+        if max_speed is not None:
+            sc = replace(sc, uav=replace(sc.uav, max_speed=max_speed))
+        if horizon is not None:
+            sc = sc.with_horizon(horizon)
+        if weights is not None:
+            sc = sc.with_weights(weights)
+        return sc
+
+    def solve(
+        self,
+        scenario: Scenario | None = None,
+        *,
+        horizon: float | None = None,
+        weights: Sequence[float] | None = None,
+        max_speed: float | None = None,
+        init: str | Trajectory | Result | None = None,
+    ) -> Result:
+        """Solve for a scenario of the built structure.
+
+        Parameters
+        ----------
+        scenario : Scenario, optional
+            Same structure as the built one (default: the built one); its horizon, speed
+            and weights are used.
+        horizon, weights, max_speed : optional
+            Override those of ``scenario``.
+        init : optional
+            Initial guess (default ``options.init``), see :class:`NlpOptions`.
+
+        Returns
+        -------
+        Result
+            Never raises for a failed solve; ``status`` says what happened. The plan is
+            always feasible (see :func:`project_to_feasible`).
+        """
+        sc = self.scenario_for(scenario, horizon=horizon, weights=weights, max_speed=max_speed)
+        init = self.options.init if init is None else init
+        _check_init(init, "init")
+        n = self.n_intervals
+        delta = sc.horizon / n
+        limit = sc.uav.max_speed * delta
+        init_name = init if isinstance(init, str) else type(init).__name__
+        base_stats: dict[str, Any] = {
+            "n_intervals": n,
+            "init": init_name,
+            "build_time_s": self.build_time_s,
+            "reused_build": self.n_solves > 0,
+            "expanded": self.expanded,
+        }
+        self.n_solves += 1
+        if sc.uav.max_speed * sc.horizon <= sc.uav.travel_distance * (1.0 + 1e-12):
+            # T is the shortest horizon: the straight line at full speed is the only plan.
+            plan = straight_trajectory(sc, n)
+            return make_result(
+                sc, plan, method="nlp", status=OPTIMAL,
+                message="horizon = |end - start| / V: the straight line is the only feasible plan",
+                stats={**base_stats, "iterations": 0, "ipopt_status": "not_run",
+                       "solve_time_s": 0.0, "max_constraint_violation": 0.0,
+                       "objective": _simpson(sc, plan.waypoints),
+                       "speed_multipliers": [0.0] * n, "projection_blend": 0.0},
+            )
+
+        raw_init = _initial_waypoints(sc, init, n, self._hover_cache)
+        start_points, init_blend = project_to_feasible(raw_init, sc.start, sc.end, limit)
+        c_ref = rate_reference(sc)
+        x0 = start_points[1:-1].reshape(-1)
+        started = time.perf_counter()
+        try:
+            sol = self._solver(
+                x0=x0, p=sc.weights / c_ref, lbg=-np.inf, ubg=limit**2,
+            )
+            stats = self._solver.stats()
+            ipopt_status = str(stats.get("return_status", "unknown"))
+            iterations = int(stats.get("iter_count", 0))
+            x_opt = np.asarray(sol["x"], dtype=float).reshape(-1)
+            lam = np.asarray(sol["lam_g"], dtype=float).reshape(-1) * delta * c_ref
+            f_opt = float(sol["f"])
+            message = f"IPOPT: {ipopt_status}"
+        except Exception as err:  # nlpsol rarely raises; never let a failed solve escape
+            ipopt_status = f"exception: {type(err).__name__}"
+            iterations = 0
+            x_opt = x0
+            lam = np.zeros(n)
+            f_opt = float("nan")
+            message = f"IPOPT raised {type(err).__name__}: {err}; returning the initial guess"
+        solve_time = time.perf_counter() - started
+        status = _status_word(ipopt_status)
+        if not np.all(np.isfinite(x_opt)):
+            status, x_opt = ERROR, x0
+            message += "; non-finite iterate, returning the initial guess"
+        points = np.vstack([sc.start, x_opt.reshape(n - 1, 2), sc.end])
+        sq = np.sum(np.diff(points, axis=0) ** 2, axis=1)
+        violation = float(max(0.0, (sq - limit**2).max()))
+        plan_points, blend = project_to_feasible(points, sc.start, sc.end, limit)
+        plan = Trajectory.uniform(plan_points, sc.horizon)
+        objective = -f_opt * delta * c_ref if math.isfinite(f_opt) else _simpson(sc, plan_points)
+        stats_out = {
+            **base_stats,
+            "iterations": iterations,
+            "ipopt_status": ipopt_status,
+            "solve_time_s": solve_time,
+            "max_constraint_violation": violation,
+            "objective": float(objective),
+            "speed_multipliers": [float(v) for v in lam],
+            "projection_blend": blend,
+            "init_projection_blend": init_blend,
+        }
+        return make_result(sc, plan, method="nlp", status=status, message=message,
+                           stats=stats_out)
+
+
+def _simpson(scenario: Scenario, waypoints: np.ndarray) -> float:
+    """The NLP's objective J (Simpson along each segment) for uniform waypoints (N+1, 2)."""
+    from uavap.model.channel import sum_rate
+
+    n = waypoints.shape[0] - 1
+    delta = scenario.horizon / n
+    nodes = sum_rate(scenario, waypoints)
+    mids = sum_rate(scenario, (waypoints[1:] + waypoints[:-1]) / 2.0)
+    return float(delta / 6.0 * (nodes[:-1].sum() + nodes[1:].sum() + 4.0 * mids.sum()))
+
+
+@register("nlp", NlpOptions)
+def solve_nlp(scenario: Scenario, options: NlpOptions) -> Result:
+    """The direct method: the discretised problem (11) solved by IPOPT (see module docstring)."""
+    return DirectSolver(scenario, options=options).solve()
+
+
+__all__ = [
+    "IPOPT_STATUS",
+    "DirectSolver",
+    "NlpOptions",
+    "project_to_feasible",
+    "rate_reference",
+    "solve_nlp",
+]

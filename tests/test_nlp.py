@@ -1,0 +1,298 @@
+"""Tests of the direct method ``method="nlp"`` (uavap.solvers.nlp)."""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uavap.errors import ValidationError
+from uavap.model.evaluation import check_feasibility, throughput
+from uavap.model.scenario import Channel, Scenario, Uav, User
+from uavap.model.trajectory import Trajectory
+from uavap.solvers import MAX_ITERATIONS, OPTIMAL, SUCCESS_STATUSES, methods, solve
+from uavap.solvers.baselines import flyhover_trajectory, straight_trajectory
+from uavap.solvers.nlp import (
+    IPOPT_STATUS,
+    DirectSolver,
+    NlpOptions,
+    _status_word,
+    project_to_feasible,
+)
+
+DEFAULT_TOML = Path(__file__).resolve().parents[1] / "examples" / "scenarios" / "default.toml"
+GLOBAL_OPTIMUM_T24 = 32.009  # known global optimum of the default scenario, T = 24, N = 240
+
+
+@pytest.fixture(scope="module")
+def default() -> Scenario:
+    with DEFAULT_TOML.open("rb") as handle:
+        return Scenario.from_dict(tomllib.load(handle))
+
+
+@pytest.fixture(scope="module")
+def solver240(default: Scenario) -> DirectSolver:
+    return DirectSolver(default, 240)
+
+
+@pytest.fixture(scope="module")
+def one_user() -> Scenario:
+    # The user is well off the straight line (0,0)-(8,8); 12.65 s of flight, 27.35 s hover.
+    return Scenario(
+        users=(User((6.0, 2.0)),),
+        channel=Channel(1.0, 2.0),
+        uav=Uav((0.0, 0.0), (8.0, 8.0), altitude=1.0, max_speed=1.0),
+        horizon=40.0,
+    )
+
+
+def assert_feasible(result) -> None:
+    report = check_feasibility(result.scenario, result.trajectory)
+    assert report.feasible, report.summary()
+    assert report.max_speed_ratio <= 1.0 + 1e-9
+
+
+def test_registered() -> None:
+    assert "nlp" in methods()
+
+
+# ------------------------------------------------------------------- one user: Props. 1-2
+
+
+@pytest.mark.parametrize("n_intervals", [100, 400])
+def test_one_user_fly_hover_fly(one_user: Scenario, n_intervals: int) -> None:
+    result = solve(one_user, "nlp", {"n_intervals": n_intervals})
+    assert result.status == OPTIMAL
+    assert_feasible(result)
+    delta = one_user.horizon / n_intervals
+    user = one_user.user_positions[0]
+    t = result.trajectory.times
+    # Distance to the user under the fly-hover-fly plan: the fastest approach, latest departure.
+    d_in = np.linalg.norm(user - one_user.start)
+    d_out = np.linalg.norm(one_user.end - user)
+    expected = np.maximum.reduce([np.zeros_like(t), d_in - t, d_out - (one_user.horizon - t)])
+    dist = np.linalg.norm(result.trajectory.waypoints - user, axis=1)
+    assert np.max(np.abs(dist - expected)) <= 1.5 * delta
+    # Hover: inside the hover window the plan sits on the user (the discrete optimum settles
+    # geometrically within a few steps of the off-grid switching times).
+    hovering = (t > d_in + 2 * delta) & (t < one_user.horizon - d_out - 2 * delta)
+    assert hovering.sum() > 0.6 * n_intervals
+    assert np.max(dist[hovering]) <= 0.05 * delta
+    assert np.median(dist[hovering]) <= 1e-6
+    # Max speed on the legs (away from the two switching intervals).
+    speeds = result.trajectory.speeds
+    mid = (t[:-1] + t[1:]) / 2
+    legs = (mid < d_in - 2 * delta) | (mid > one_user.horizon - d_out + 2 * delta)
+    assert np.min(speeds[legs]) >= 1.0 - 1e-6
+    # Its throughput approaches the exact plan's from below at O(delta^2).
+    exact = throughput(one_user, flyhover_trajectory(one_user))
+    assert result.throughput <= exact + 1e-9
+    assert exact - result.throughput <= 2.0 * delta**2
+
+
+# ------------------------------------------------------------------- default scenario
+
+
+def test_beats_flyhover_and_matches_reference(default: Scenario, solver240: DirectSolver) -> None:
+    baseline = solve(default, "flyhover", {"n_intervals": 240})
+    result = solver240.solve(init="flyhover")
+    assert result.status == OPTIMAL
+    assert_feasible(result)
+    assert result.throughput > baseline.throughput + 0.1
+    assert result.throughput == pytest.approx(GLOBAL_OPTIMUM_T24, abs=2e-3)
+    # The NLP's own Simpson objective agrees with the evaluator to O(delta^4).
+    assert result.stats["objective"] == pytest.approx(result.throughput, abs=1e-5)
+
+
+def test_convergence_in_n(default: Scenario) -> None:
+    ns = [30, 60, 120, 240, 480]
+    values = [solve(default, "nlp", {"n_intervals": n}).throughput for n in ns]
+    diffs = np.diff(values)
+    # Doubling N nests the grids, so the optimum can only rise ...
+    assert np.all(diffs > 0)
+    # ... toward a limit, at second order in delta (observed order fitted over 4 differences).
+    order = -np.polyfit(np.log2(ns[1:]), np.log2(diffs), 1)[0]
+    assert 1.5 <= order <= 3.5, (values, order)
+    assert values[-1] == pytest.approx(GLOBAL_OPTIMUM_T24, abs=1e-3)
+
+
+@pytest.mark.parametrize("init", ["straight", "flyhover"])
+def test_not_worse_than_initial_guess(default: Scenario, solver240, init: str) -> None:
+    result = solver240.solve(init=init)
+    assert result.status in SUCCESS_STATUSES
+    assert_feasible(result)
+    guess = (
+        straight_trajectory(default, 240) if init == "straight"
+        else flyhover_trajectory(default, 240)
+    )
+    assert result.throughput >= throughput(default, guess) - 1e-9
+    assert result.stats["init"] == init
+
+
+def test_initial_guess_from_trajectory_and_result(default: Scenario, solver240) -> None:
+    coarse = solve(default, "nlp", {"n_intervals": 60})
+    from_result = solver240.solve(init=coarse)
+    from_plan = solver240.solve(init=coarse.trajectory)
+    assert from_result.status == from_plan.status == OPTIMAL
+    assert from_result.throughput == pytest.approx(from_plan.throughput, rel=1e-12)
+    assert from_result.throughput >= coarse.throughput
+    # An infeasible guess (far too fast) is projected first and still solves.
+    wild = Trajectory.uniform(np.array([[0.0, 0.0], [40.0, -30.0], [8.0, 8.0]]), 24.0)
+    result = solver240.solve(init=wild)
+    assert result.stats["init_projection_blend"] > 0
+    assert result.success
+    assert_feasible(result)
+
+
+def test_large_n_is_exactly_feasible(default: Scenario) -> None:
+    result = solve(default, "nlp", {"n_intervals": 2000})
+    assert result.status == OPTIMAL
+    assert_feasible(result)
+    assert result.throughput == pytest.approx(32.0094828, abs=1e-6)
+    assert result.stats["n_intervals"] == 2000
+
+
+def test_stats(default: Scenario, solver240: DirectSolver) -> None:
+    result = solver240.solve()
+    stats = result.stats
+    json.dumps(stats)  # plain Python types only
+    for key in ("iterations", "ipopt_status", "build_time_s", "solve_time_s",
+                "max_constraint_violation", "objective", "n_intervals", "init"):
+        assert key in stats
+    assert stats["ipopt_status"] == "Solve_Succeeded"
+    assert stats["iterations"] > 0
+    lam = np.array(stats["speed_multipliers"])
+    assert lam.shape == (240,)
+    assert np.all(lam >= -1e-9)
+    # Flying legs are at full speed (positive multipliers), hovering ones are not.
+    steps = result.trajectory.step_lengths
+    limit = default.uav.max_speed * default.horizon / 240
+    assert np.all(lam[steps < 0.5 * limit] < 1e-6)
+    assert lam.max() > 1e-3
+    assert stats["max_constraint_violation"] <= 1e-9
+
+
+def test_max_iter_one_still_returns_a_result(default: Scenario) -> None:
+    result = solve(default, "nlp", {"n_intervals": 100, "max_iter": 1, "init": "straight"})
+    assert result.status == MAX_ITERATIONS
+    assert not result.success
+    assert result.stats["ipopt_status"] == "Maximum_Iterations_Exceeded"
+    assert result.trajectory.n_segments == 100
+    assert math.isfinite(result.throughput)
+    assert_feasible(result)  # the returned iterate is projected even when not converged
+
+
+def test_status_mapping() -> None:
+    assert _status_word("Solve_Succeeded") == "optimal"
+    assert _status_word("Solved_To_Acceptable_Level") == "optimal_inaccurate"
+    assert _status_word("Maximum_Iterations_Exceeded") == "max_iterations"
+    assert _status_word("Infeasible_Problem_Detected") == "infeasible"
+    assert _status_word("Restoration_Failed") == "error"
+    assert set(IPOPT_STATUS.values()) <= {"optimal", "optimal_inaccurate", "max_iterations",
+                                          "infeasible"}
+
+
+def test_shortest_horizon_is_the_straight_line(default: Scenario) -> None:
+    tight = default.with_horizon(default.min_horizon)
+    result = solve(tight, "nlp", {"n_intervals": 50})
+    assert result.status == OPTIMAL
+    assert_feasible(result)
+    np.testing.assert_allclose(result.trajectory.waypoints,
+                               straight_trajectory(tight, 50).waypoints, atol=1e-12)
+
+
+# ------------------------------------------------------------------- build once, solve many
+
+
+def test_reuse_across_horizons_matches_fresh_builds(default: Scenario) -> None:
+    solver = DirectSolver(default, 120)
+    for horizon in (16.0, 24.0, 30.0, 20.0):
+        reused = solver.solve(horizon=horizon)
+        fresh = DirectSolver(default.with_horizon(horizon), 120).solve()
+        assert reused.status == fresh.status == OPTIMAL
+        assert reused.scenario.horizon == horizon
+        assert reused.throughput == pytest.approx(fresh.throughput, rel=1e-10)
+        np.testing.assert_allclose(reused.trajectory.waypoints, fresh.trajectory.waypoints,
+                                   atol=1e-7)
+        assert_feasible(reused)
+    assert solver.n_solves == 4
+    assert reused.stats["reused_build"] is True
+
+
+def test_reuse_across_weights_matches_fresh_builds(default: Scenario) -> None:
+    solver = DirectSolver(default, 120)
+    for weights in ([3.0, 1.0, 1.0, 1.0, 1.0], [1.0, 0.0, 2.0, 0.5, 4.0]):
+        reused = solver.solve(weights=weights)
+        fresh = DirectSolver(default.with_weights(weights), 120).solve()
+        assert reused.status == fresh.status == OPTIMAL
+        np.testing.assert_array_equal(reused.scenario.weights, weights)
+        assert reused.throughput == pytest.approx(fresh.throughput, rel=1e-10)
+        np.testing.assert_allclose(reused.trajectory.waypoints, fresh.trajectory.waypoints,
+                                   atol=1e-7)
+    # A scenario object of the same structure is accepted too.
+    again = solver.solve(default.with_horizon(20.0).with_weights([3.0, 1.0, 1.0, 1.0, 1.0]))
+    assert again.status == OPTIMAL
+
+
+def test_reuse_rejects_other_structure(default: Scenario) -> None:
+    solver = DirectSolver(default, 40)
+    moved = Scenario(users=(User((1.0, 1.0)),), uav=default.uav, horizon=24.0)
+    with pytest.raises(ValidationError) as err:
+        solver.solve(moved)
+    assert err.value.field == "scenario"
+    with pytest.raises(ValidationError) as err:
+        solver.solve(horizon=1.0)  # shorter than |end - start| / V
+    assert err.value.field == "horizon"
+
+
+# ------------------------------------------------------------------- options
+
+
+@pytest.mark.parametrize(
+    ("options", "field"),
+    [
+        ({"n_intervals": 0}, "n_intervals"),
+        ({"n_intervals": 1}, "n_intervals"),
+        ({"n_intervals": 2.5}, "n_intervals"),
+        ({"init": "zigzag"}, "init"),
+        ({"init": 3}, "init"),
+        ({"tol": float("nan")}, "tol"),
+        ({"tol": 0.0}, "tol"),
+        ({"max_iter": -1}, "max_iter"),
+        ({"verbose": "yes"}, "verbose"),
+        ({"ipopt_options": {"linear_solver": "ma27"}}, "ipopt_options.linear_solver"),
+        ({"n_interval": 10}, "options.n_interval"),
+    ],
+)
+def test_bad_options_raise(default: Scenario, options: dict, field: str) -> None:
+    with pytest.raises(ValidationError) as err:
+        solve(default, "nlp", options)
+    assert err.value.field == field
+
+
+def test_options_defaults_and_direct_construction(default: Scenario) -> None:
+    opts = NlpOptions()
+    assert opts.n_intervals is None and opts.init == "flyhover" and opts.max_iter == 3000
+    with pytest.raises(ValidationError) as err:
+        NlpOptions(tol=float("nan"))
+    assert err.value.field == "tol"
+    solver = DirectSolver(default)  # default N: V T / N <= h / 10  ->  240
+    assert solver.n_intervals == 240
+    with pytest.raises(ValidationError) as err:
+        solver.solve(init="nope")
+    assert err.value.field == "init"
+
+
+def test_project_to_feasible() -> None:
+    start, end = np.array([0.0, 0.0]), np.array([3.0, 0.0])
+    points = np.array([[0.0, 0.0], [1.0, 2.0], [2.0, -2.0], [3.0, 0.0]])
+    projected, lam = project_to_feasible(points, start, end, 1.5)
+    assert 0 < lam < 1
+    assert np.max(np.linalg.norm(np.diff(projected, axis=0), axis=1)) <= 1.5 * (1 + 1e-12)
+    same, lam0 = project_to_feasible(projected, start, end, 1.5)
+    assert lam0 == 0.0
+    np.testing.assert_array_equal(same, projected)
