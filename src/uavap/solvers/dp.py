@@ -60,6 +60,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from uavap.errors import ValidationError
 from uavap.model.channel import sum_rate
@@ -72,8 +73,8 @@ QUADRATURES = ("trapezoid", "left")
 MAX_DISK_RADIUS = 100
 _SLACK = 1e-9  # lattice units: geometric tests are supersets by this much
 _REACH_RTOL = 1e-12  # relative slack on "within reach of the end"
-_NS_PER_CELL_PASS = 0.6e-9  # rough numpy cost of one pass over one float64 cell (progress/auto)
-_CALL_OVERHEAD_S = 2.0e-6  # rough cost of one numpy call
+_NS_PER_CELL_PASS = 0.35e-9  # rough numpy cost of one pass over one cell (planning)
+_CALL_OVERHEAD_S = 1.5e-6  # rough cost of one numpy call
 
 
 # ----------------------------------------------------------------------------- stencils
@@ -320,33 +321,40 @@ class LatticeProblem:
             return 0.5 * self.step_duration
         return self.step_duration
 
-    def row_spans(self, i: int, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def row_spans(self, i: int | np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Inclusive column bounds ``lo <= ix <= hi`` of the band of step ``i`` on ``rows``.
 
         Rows outside the band get ``lo > hi``. The band is a superset of the states that
         are reachable from the start in i steps and can reach a terminal node in N - i.
+        ``i`` may be an array of steps: the result then has shape ``(len(i), len(rows))``.
         """
         rows = np.asarray(rows, dtype=np.int64)
-        lo = np.full(rows.shape, -np.inf)
-        hi = np.full(rows.shape, np.inf)
-        ok = np.ones(rows.shape, dtype=bool)
+        steps = np.asarray(i, dtype=float)[..., None]
+        shape = np.broadcast_shapes(steps.shape, rows.shape)
+        if np.ndim(i) == 0:
+            shape = rows.shape
+            steps = steps[0]
+        lo = np.full(shape, -np.inf)
+        hi = np.full(shape, np.inf)
+        ok = np.ones(shape, dtype=bool)
         st = self.stencil
         rho = self.scenario.uav.max_speed * self.leg_duration / self.grid_step
         norms = np.hypot(st.normals[:, 0], st.normals[:, 1])
-        left = self.n_steps - i
-        # forward: n . x <= i b ; backward: -n . x <= left b + |n| rho - n . e
-        for sign, bound in (
-            (1.0, i * st.offsets.astype(float) + _SLACK),
-            (-1.0, left * st.offsets + norms * rho - st.normals @ self.end_index + _SLACK),
-        ):
-            for (a, b), c in zip(sign * st.normals, bound, strict=True):
-                rhs = c - b * rows
-                if a > 0:
-                    hi = np.minimum(hi, np.floor(rhs / a))
-                elif a < 0:
-                    lo = np.maximum(lo, np.ceil(rhs / a))
+        left = self.n_steps - steps
+        # forward: n . x <= i b ; backward: -n . x <= (N - i) b + |n| rho - n . e
+        shift = norms * rho - st.normals @ self.end_index + _SLACK
+        for j, (a, b) in enumerate(st.normals):
+            forward = steps * st.offsets[j] + _SLACK
+            for sign, c in ((1, forward), (-1, left * st.offsets[j] + shift[j])):
+                rhs = c - sign * b * rows
+                aa = sign * a
+                if aa > 0:
+                    np.minimum(hi, np.floor(rhs / aa), out=hi)
+                elif aa < 0:
+                    np.maximum(lo, np.ceil(rhs / aa), out=lo)
                 else:
                     ok &= rhs >= 0
+        ok &= lo <= hi
         lo = np.where(ok, lo, 1.0)
         hi = np.where(ok, hi, 0.0)
         return lo.astype(np.int64), hi.astype(np.int64)
@@ -462,6 +470,8 @@ def shifted_max(
         Next-step values with a halo of ``reach`` cells on every side.
     moves : ndarray, shape (M, 2)
         Displacements (dx, dy), |dx| <= reach_x, |dy| <= reach_y.
+    reach_x, reach_y : int
+        Halo widths.
 
     Returns
     -------
@@ -473,35 +483,54 @@ def shifted_max(
     h = source.shape[0] - 2 * reach_y
     w = source.shape[1] - 2 * reach_x
     dtype = np.uint8 if len(moves) <= 256 else np.uint16
-    best = np.full((h, w), -np.inf)
+
+    def view(k: int) -> np.ndarray:
+        dx, dy = moves[k]
+        return source[reach_y + dy : reach_y + dy + h, reach_x + dx : reach_x + dx + w]
+
+    best = view(0).copy()
     arg = np.zeros((h, w), dtype=dtype)
     mask = np.empty((h, w), dtype=bool)
-    for k, (dx, dy) in enumerate(moves):
-        view = source[reach_y + dy : reach_y + dy + h, reach_x + dx : reach_x + dx + w]
-        np.greater(view, best, out=mask)
-        np.copyto(best, view, where=mask)
-        np.copyto(arg, k, where=mask, casting="unsafe")
+    tmp = np.empty((h, w), dtype=dtype)
+    for k in range(1, len(moves)):
+        cand = view(k)
+        np.greater(cand, best, out=mask)
+        np.maximum(best, cand, out=best)
+        _assign(arg, k, mask, tmp)
     return best, arg
+
+
+def _assign(target: np.ndarray, value: Any, mask: np.ndarray, tmp: np.ndarray) -> None:
+    """``target[mask] = value`` for unsigned integer arrays, without a masked write.
+
+    ``target += mask * (value - target)`` in modular (wrap-around) arithmetic: several times
+    faster than ``np.copyto(..., where=mask)`` on the irregular masks of the DP.
+    """
+    np.subtract(value, target, out=tmp, dtype=tmp.dtype, casting="unsafe")
+    np.multiply(tmp, mask, out=tmp)
+    np.add(target, tmp, out=target)
 
 
 def decomposed_max(source: np.ndarray, stencil: _Stencil) -> tuple[np.ndarray, np.ndarray]:
     """Same result as :func:`shifted_max` for a row-convex stencil, in fewer passes.
 
-    A running max over ``|dx| <= w`` along rows (argmax dx carried in int8/int16), then a
-    max over the row offsets dy using the width w(dy) of each; the move index comes from
-    ``stencil.table[dy, dx]``. Ties go to the smaller |dx|, then the smaller |dy|; the
-    value is identical to :func:`shifted_max`, and so is the index whenever the maximum
-    is attained by a single move.
+    A running max over ``|dx| <= w`` along rows (argmax dx carried as a small unsigned
+    code), then a max over the row offsets dy using the width w(dy) of each; the move index
+    comes from ``stencil.table[dy, dx]``. Ties go to the smaller |dx|, then the smaller
+    |dy|; the value is identical to :func:`shifted_max`, and so is the index whenever the
+    maximum is attained by a single move.
     """
     rx, ry = stencil.reach_x, stencil.reach_y
     hh = source.shape[0]
     h = hh - 2 * ry
     w = source.shape[1] - 2 * rx
-    idt = np.int8 if rx < 127 else np.int16
+    span = 2 * rx + 1
+    cdt = np.uint8 if span <= 256 else np.uint16
     needed = set(int(v) for v in stencil.widths)
     run = source[:, rx : rx + w].copy()
-    run_dx = np.zeros((hh, w), dtype=idt)
+    run_dx = np.full((hh, w), rx, dtype=cdt)  # dx + rx
     mask = np.empty((hh, w), dtype=bool)
+    tmp = np.empty((hh, w), dtype=cdt)
     saved: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     top = max(needed)
     for width in range(top + 1):
@@ -509,54 +538,61 @@ def decomposed_max(source: np.ndarray, stencil: _Stencil) -> tuple[np.ndarray, n
             for s in (-width, width):
                 view = source[:, rx + s : rx + s + w]
                 np.greater(view, run, out=mask)
-                np.copyto(run, view, where=mask)
-                np.copyto(run_dx, s, where=mask, casting="unsafe")
+                np.maximum(run, view, out=run)
+                _assign(run_dx, s + rx, mask, tmp)
         if width in needed:
             last = width == top
             saved[width] = (run, run_dx) if last else (run.copy(), run_dx.copy())
     order = sorted(range(-ry, ry + 1), key=abs)  # dy = 0, -1, 1, -2, 2, ...
+    codes = (2 * ry + 1) * span
+    kdt = np.uint8 if codes <= 256 else (np.uint16 if codes <= 65536 else np.uint32)
     m0, d0 = saved[int(stencil.widths[ry])]
     best = m0[ry : ry + h].copy()
-    best_dx = d0[ry : ry + h].astype(np.int64)
-    best_dy = np.zeros((h, w), dtype=np.int64)
+    code = d0[ry : ry + h].astype(kdt)
+    code += ry * span
     mask = mask[:h]
+    tmp = np.empty((h, w), dtype=kdt)
     for dy in order[1:]:
         vals, dxs = saved[int(stencil.widths[dy + ry])]
         view = vals[ry + dy : ry + dy + h]
         np.greater(view, best, out=mask)
-        np.copyto(best, view, where=mask)
-        np.copyto(best_dx, dxs[ry + dy : ry + dy + h], where=mask)
-        np.copyto(best_dy, dy, where=mask)
-    best_dy += ry
-    best_dy *= 2 * rx + 1
-    best_dy += best_dx
-    best_dy += rx
-    arg = stencil.table.ravel().astype(stencil.index_dtype)[best_dy]
+        np.maximum(best, view, out=best)
+        # code <- (dy + ry) * span + dx where mask
+        np.subtract(dxs[ry + dy : ry + dy + h], code, out=tmp, dtype=kdt, casting="unsafe")
+        tmp += kdt((dy + ry) * span)
+        np.multiply(tmp, mask, out=tmp)
+        code += tmp
+    arg = stencil.table.ravel().astype(stencil.index_dtype).take(code)
     return best, arg
 
 
-def _passes(stencil: _Stencil, rows: int) -> tuple[float, float]:
-    """Approximate (float64-cell passes, numpy calls) per output cell of each kernel."""
-    generic = 3.0 * stencil.n_moves
+def _kernel_cost(stencil: _Stencil, decomposed: bool) -> tuple[float, float, int]:
+    """(seconds per output cell, seconds per call of the kernel on a strip, halo rows)."""
+    if not decomposed:
+        passes = 1.0 + 5.0 * (stencil.n_moves - 1)
+        calls = 4.0 + 5.0 * (stencil.n_moves - 1)
+        return passes * _NS_PER_CELL_PASS, calls * _CALL_OVERHEAD_S, 0
     top = int(stencil.widths.max())
-    halo = (rows + 2 * stencil.reach_y) / max(rows, 1)
-    decomposed = (3.0 * 2 * top + 2) * halo + 5.0 * 2 * stencil.reach_y + 6
-    return generic, decomposed
+    n_saved = len(set(int(v) for v in stencil.widths))
+    row = 2.0 + 10.0 * top + 2.0 * (n_saved - 1)
+    col = 3.0 + 6.0 * 2 * stencil.reach_y + 2.0
+    calls = 6.0 + 10.0 * top + 2.0 * (n_saved - 1) + 6.0 * 2 * stencil.reach_y + 6.0
+    # Row-stage work is spread over the halo rows too: charged per output cell with the
+    # halo added by the caller.
+    return (row + col) * _NS_PER_CELL_PASS, calls * _CALL_OVERHEAD_S, 2 * stencil.reach_y
 
 
 # ----------------------------------------------------------------------------- plan of the run
 
 
-@dataclass(frozen=True, eq=False)
 class _Strip:
-    row0: int  # box rows [row0, row1)
-    row1: int
-    col0: int  # box cols [col0, col1)
-    col1: int
+    """A rectangle of box cells: rows [row0, row1), cols [col0, col1)."""
 
-    @property
-    def cells(self) -> int:
-        return (self.row1 - self.row0) * (self.col1 - self.col0)
+    __slots__ = ("cells", "col0", "col1", "row0", "row1")
+
+    def __init__(self, row0: int, row1: int, col0: int, col1: int) -> None:
+        self.row0, self.row1, self.col0, self.col1 = row0, row1, col0, col1
+        self.cells = (row1 - row0) * (col1 - col0)
 
 
 @dataclass(eq=False)
@@ -575,89 +611,130 @@ class _Plan:
 
 
 def _group_rows(
-    rows: np.ndarray, lo: np.ndarray, hi: np.ndarray, halo_rows: int, call_cells: float
+    lo: np.ndarray, hi: np.ndarray, cell_s: float, call_s: float, halo: int
 ) -> list[tuple[int, int, int, int]]:
-    """Greedily group consecutive band rows into rectangles (row0, row1, col0, col1+1).
+    """Group consecutive band rows into rectangles ``(row0, row1, col0, col1)`` (half-open).
 
-    Merging is accepted while the extra cells it processes cost less than the numpy call
-    overhead it saves (``call_cells`` cells per strip, halo rows included).
+    ``lo``/``hi`` are the inclusive spans of rows 0 .. len - 1. Rows are taken in blocks
+    (at most 8 per step), and a block is merged into the previous rectangle while the
+    extra cells cost less than the kernel call it saves (cost model ``cell_s`` per cell,
+    halo rows included, plus ``call_s`` per strip).
     """
+    n = len(lo)
+    block = max(4, -(-n // 8))
+    starts = np.arange(0, n, block)
+    blo = np.minimum.reduceat(lo, starts).tolist()
+    bhi = (np.maximum.reduceat(hi, starts) + 1).tolist()
+    ends = [*starts[1:].tolist(), n]
     out: list[tuple[int, int, int, int]] = []
-    block = 4
-    for start in range(0, len(rows), block):
-        r0, r1 = int(rows[start]), int(rows[min(start + block, len(rows)) - 1]) + 1
-        c0 = int(lo[start : start + block].min())
-        c1 = int(hi[start : start + block].max()) + 1
+    for r0, r1, c0, c1 in zip(starts.tolist(), ends, blo, bhi, strict=True):
         if out:
-            p0, p1, q0, q1 = out[-1]
-            cost_apart = (p1 - p0 + halo_rows) * (q1 - q0) + (r1 - r0 + halo_rows) * (c1 - c0)
+            p0, _, q0, q1 = out[-1]
+            apart = (r0 - p0 + halo) * (q1 - q0) + (r1 - r0 + halo) * (c1 - c0)
             m0, m1 = min(q0, c0), max(q1, c1)
-            cost_merged = (r1 - p0 + halo_rows) * (m1 - m0)
-            if cost_merged <= cost_apart + call_cells:
+            if (r1 - p0 + halo) * (m1 - m0) * cell_s <= apart * cell_s + call_s:
                 out[-1] = (p0, r1, m0, m1)
                 continue
         out.append((r0, r1, c0, c1))
     return out
 
 
-def _plan(problem: LatticeProblem) -> _Plan:
-    """Bands, lattice box, strips, cost and peak-memory estimate of the run."""
+def _bands(problem: LatticeProblem) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """Per step 0 .. N: (first row, lo, hi) of the band (rows are contiguous: it is convex)."""
+    n = problem.n_steps
+    ry = problem.stencil.reach_y
+    rho = problem.scenario.uav.max_speed * problem.leg_duration / problem.grid_step
+    ey = problem.end_index[1]
+    low = max(-n * ry, math.floor(ey - n * ry - rho) - 1)
+    high = min(n * ry, math.ceil(ey + n * ry + rho) + 1)
+    rows = np.arange(low, high + 1)
+    chunk = max(1, (1 << 22) // rows.size)
+    out = []
+    for i0 in range(0, n + 1, chunk):
+        steps = np.arange(i0, min(n + 1, i0 + chunk))
+        lo, hi = problem.row_spans(steps, rows)
+        nonempty = lo <= hi
+        for j in range(len(steps)):
+            idx = np.flatnonzero(nonempty[j])
+            if idx.size:
+                a, b = idx[0], idx[-1] + 1
+                out.append((int(rows[a]), lo[j, a:b], hi[j, a:b]))
+            else:  # pragma: no cover - every step has the optimal path's node
+                out.append((0, np.zeros(0, np.int64), np.zeros(0, np.int64)))
+    return out
+
+
+def _plan(problem: LatticeProblem, kernel: str = "auto") -> _Plan:
+    """Bands, lattice box, strips, kernel choice, cost and peak-memory estimate of the run."""
     st = problem.stencil
     n = problem.n_steps
-    spans = []
-    ymin = xmin = math.inf
-    ymax = xmax = -math.inf
-    active = 0
-    for i in range(n + 1):
-        r_lo, r_hi = problem.row_range(i)
-        rows = np.arange(r_lo, r_hi + 1)
-        lo, hi = problem.row_spans(i, rows)
-        keep = lo <= hi
-        rows, lo, hi = rows[keep], lo[keep], hi[keep]
-        spans.append((rows, lo, hi))
-        if rows.size:
-            ymin, ymax = min(ymin, rows[0]), max(ymax, rows[-1])
-            xmin, xmax = min(xmin, lo.min()), max(xmax, hi.max())
-            active += int((hi - lo + 1).sum())
+    bands = _bands(problem)
+    ymin = min(r0 for r0, lo, _ in bands if lo.size)
+    ymax = max(r0 + lo.size - 1 for r0, lo, _ in bands if lo.size)
+    xmin = min(int(lo.min()) for _, lo, _ in bands if lo.size)
+    xmax = max(int(hi.max()) for _, _, hi in bands if hi.size)
     origin = (int(xmin), int(ymin))
     shape = (int(ymax - ymin + 1), int(xmax - xmin + 1))
-    union = np.zeros(shape, dtype=bool)
-    # Choose the kernel on a typical strip height, then group rows accordingly.
-    generic, decomposed = _passes(st, 32)
-    use_decomposed = decomposed < generic
-    per_cell = decomposed if use_decomposed else generic
-    calls = (4 * st.widths.max() + 5 * st.reach_y + 8) if use_decomposed else 3 * st.n_moves
-    call_cells = calls * _CALL_OVERHEAD_S / (per_cell * _NS_PER_CELL_PASS)
-    halo = 2 * st.reach_y if use_decomposed else 0
+    active = int(sum(int((hi - lo + 1).sum()) for _, lo, hi in bands))
+    # Distinct states: difference array over the union of all bands.
+    width = shape[1] + 1
+    starts, stops = [], []
+    for r0, lo, hi in bands:
+        base = (np.arange(lo.size) + r0 - origin[1]) * width
+        starts.append(base + lo - origin[0])
+        stops.append(base + hi + 1 - origin[0])
+    size = shape[0] * width
+    diff = np.bincount(np.concatenate(starts), minlength=size).astype(np.int32)
+    diff -= np.bincount(np.concatenate(stops), minlength=size).astype(np.int32)
+    union = int((np.cumsum(diff.reshape(shape[0], width), axis=1)[:, :-1] > 0).sum())
+    del diff
+
+    # Pick the kernel on a sample of steps, then group every step for it.
+    options = [False, True] if kernel == "auto" else [kernel == "decomposed"]
+    sample = sorted(set(np.linspace(0, n - 1, 9).astype(int).tolist())) if n else []
+    costs = []
+    for decomposed in options:
+        cell_s, call_s, halo = _kernel_cost(st, decomposed)
+        total = 0.0
+        for i in sample:
+            _, lo, hi = bands[i]
+            for g in _group_rows(lo, hi, cell_s, call_s, halo):
+                total += (g[1] - g[0] + halo) * (g[3] - g[2]) * cell_s + call_s
+        costs.append(total)
+    decomposed = options[int(np.argmin(costs))] if costs else False
+    cell_s, call_s, halo = _kernel_cost(st, decomposed)
     strips: list[list[_Strip]] = []
     cells = 0
     work = 0.0
     biggest = 0
+    ox, oy = origin
     for i in range(n):
-        rows, lo, hi = spans[i]
-        groups = _group_rows(rows - origin[1], lo - origin[0], hi - origin[0], halo, call_cells)
-        step = [_Strip(*g) for g in groups]
+        r0, lo, hi = bands[i]
+        row = r0 - oy
+        step = [
+            _Strip(g[0] + row, g[1] + row, g[2] - ox, g[3] - ox)
+            for g in _group_rows(lo, hi, cell_s, call_s, halo)
+        ]
         strips.append(step)
         for s in step:
             cells += s.cells
-            biggest = max(biggest, (s.row1 - s.row0 + halo) * (s.col1 - s.col0))
-            work += s.cells * per_cell * _NS_PER_CELL_PASS + calls * _CALL_OVERHEAD_S
-    for rows, lo, hi in spans:
-        for r, a, b in zip(rows - origin[1], lo - origin[0], hi - origin[0], strict=True):
-            union[r, a : b + 1] = True
-    plan = _Plan(
+            padded = (s.row1 - s.row0 + halo) * (s.col1 - s.col0)
+            biggest = max(biggest, padded)
+            work += padded * cell_s + call_s
+    best_plan = _Plan(
         origin=origin,
         shape=shape,
         strips=strips,
         active_states=active,
-        union_states=int(union.sum()),
+        union_states=union,
         cells=cells,
         max_strip_cells=biggest,
-        decomposed=use_decomposed,
+        decomposed=decomposed,
         est_seconds=work,
     )
-    plan.peak_bytes = _peak_bytes(problem, plan)
-    return plan
+    assert best_plan is not None
+    best_plan.peak_bytes = _peak_bytes(problem, best_plan)
+    return best_plan
 
 
 def _peak_bytes(problem: LatticeProblem, plan: _Plan) -> int:
@@ -749,9 +826,11 @@ def solve_lattice(
         When the estimated peak memory exceeds ``options.memory_limit_bytes``.
     """
     options = DpOptions() if options is None else options
+    if kernel not in ("auto", "generic", "decomposed"):
+        raise ValueError(f"unknown kernel {kernel!r}")
     started = time.perf_counter()
     problem = build_problem(scenario, options)
-    plan = _plan(problem)
+    plan = _plan(problem, kernel)
     if plan.peak_bytes > options.memory_limit_bytes:
         raise ValidationError(
             "memory_limit_bytes",
@@ -762,20 +841,14 @@ def solve_lattice(
             options.memory_limit_bytes,
         )
     st = problem.stencil
-    if kernel == "auto":
-        decomposed = plan.decomposed
-    elif kernel in ("generic", "decomposed"):
-        decomposed = kernel == "decomposed"
-    else:
-        raise ValueError(f"unknown kernel {kernel!r}")
+    decomposed = plan.decomposed
     setup_s = time.perf_counter() - started
-
-    dp_started = time.perf_counter()
     n = problem.n_steps
     ny, nx = plan.shape
     ox, oy = plan.origin
     rx, ry = st.reach_x, st.reach_y
     rate = _rate_box(problem, plan)
+    rate *= problem.step_duration
     buffers = [np.full((ny + 2 * ry, nx + 2 * rx), -np.inf) for _ in range(2)]
     dirty: list[list[_Strip]] = [[], []]
     term = problem.terminal_nodes
@@ -786,32 +859,32 @@ def solve_lattice(
         _Strip(int(rows.min()), int(rows.max()) + 1, int(cols.min()), int(cols.max()) + 1)
     ]
     back: list[list[np.ndarray]] = [[] for _ in range(n)]
-    from tqdm.auto import tqdm
-
-    bar = tqdm(
-        total=n, desc=f"dp {st.label} g={problem.grid_step:g}", unit="step", leave=False,
-        disable=not _show_progress(options.progress, plan.est_seconds),
-    )
+    bar = None
+    if _show_progress(options.progress, plan.est_seconds):
+        bar = tqdm(total=n, desc=f"dp {st.label} g={problem.grid_step:g}", unit="step",
+                   leave=False)
     for i in range(n - 1, -1, -1):
         src = buffers[(i + 1) % 2]
         cur = buffers[i % 2]
         for s in dirty[i % 2]:
             cur[s.row0 + ry : s.row1 + ry, s.col0 + rx : s.col1 + rx] = -np.inf
-        weight = problem.node_weight(i)
+        half = problem.node_weight(i) != problem.step_duration
         for s in plan.strips[i]:
             window = src[s.row0 : s.row1 + 2 * ry, s.col0 : s.col1 + 2 * rx]
             if decomposed:
                 best, arg = decomposed_max(window, st)
             else:
                 best, arg = shifted_max(window, st.moves, rx, ry)
-            best += weight * rate[s.row0 : s.row1, s.col0 : s.col1]
-            cur[s.row0 + ry : s.row1 + ry, s.col0 + rx : s.col1 + rx] = best
+            reward = rate[s.row0 : s.row1, s.col0 : s.col1]
+            out = cur[s.row0 + ry : s.row1 + ry, s.col0 + rx : s.col1 + rx]
+            np.add(best, 0.5 * reward if half else reward, out=out)
             back[i].append(arg)
         dirty[i % 2] = plan.strips[i]
-        bar.update(1)
-    bar.close()
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
     value = float(buffers[0][-oy + ry, -ox + rx])
-    dp_s = time.perf_counter() - dp_started
     if not math.isfinite(value):  # pragma: no cover - N is chosen so that a path exists
         raise RuntimeError("no lattice path reaches the end; please report this scenario")
 
@@ -827,6 +900,7 @@ def solve_lattice(
         nodes[i + 1] = nodes[i] + move
     last = np.flatnonzero(np.all(term == nodes[-1], axis=1))[0]
     hover_at_end = bool(problem.terminal_hover_at_end[last])
+    dp_s = time.perf_counter() - started  # everything: set-up, rate map, DP, back-tracking
     stats = {
         "lattice_value": value,
         "dp_time_s": dp_s,

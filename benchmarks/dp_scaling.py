@@ -1,0 +1,206 @@
+"""How the cost of method="dp" grows with states x steps x moves (prints a table).
+
+Default scenario (examples/scenarios/default.toml), T = 20 and 24, grid_step 0.1 with the
+stencils paper, disk:1, disk:3, disk:10, then finer lattices at T = 24.
+
+Columns
+-------
+N, M            lattice steps and moves per step
+states          lattice nodes that some admissible plan can visit (union of the bands)
+active          sum over steps of the band sizes (state-steps the DP must touch)
+cells           state-steps actually processed (bands rounded up to strips) = back-pointers
+dp s            wall time of our DP (rate map + backward pass + back-tracking)
+est MiB         our peak-memory estimate (checked against memory_limit_bytes before the run)
+peak MiB        our measured peak: tracemalloc's peak of traced (numpy) allocations during a
+                second, untimed run of the same problem
+full s, full MiB  the comparison: wall time, and peak memory as the increase of ru_maxrss
+                (resource.getrusage) during its run, in a fresh spawned process after a
+                tiny warm-up (its int64 back-pointers dominate); a straightforward vectorised
+                numpy DP over the full bounding box of the reachable ellipse, no pruning,
+                int64 back-pointers (loop over moves; ``np.where`` on the shifted view);
+                skipped (and marked) when its back-pointers alone exceed 4 GiB or its
+                estimated time exceeds 120 s
+speedup         full s / dp s
+value           lattice optimum (both methods solve the same lattice problem and agree to 1e-12)
+thr             the evaluator's throughput of the returned plan
+
+Run: ``.venv/bin/python benchmarks/dp_scaling.py`` (about four minutes on 2 cores;
+``--quick``: grid_step 0.1 rows only).
+"""
+
+from __future__ import annotations
+
+import math
+import resource
+import sys
+import time
+import tomllib
+import tracemalloc
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+FULL_MEMORY_LIMIT = 4 * 2**30
+FULL_TIME_LIMIT_S = 120.0
+FULL_NS_PER_CELL_MOVE = 3.0e-9  # measured on this machine at grid_step 0.1 (for skipping)
+
+ROWS = [
+    *[(t, 0.1, s) for t in (20.0, 24.0) for s in ("paper", "disk:1", "disk:3", "disk:10")],
+    (24.0, 0.05, "paper"), (24.0, 0.05, "disk:3"),
+    (24.0, 0.02, "paper"), (24.0, 0.02, "disk:3"),
+    (24.0, 0.01, "paper"), (24.0, 0.01, "disk:1"),
+]
+
+
+def load(horizon: float):
+    from uavap.model.scenario import Scenario
+
+    with (ROOT / "examples" / "scenarios" / "default.toml").open("rb") as f:
+        return Scenario.from_dict(tomllib.load(f)).with_horizon(horizon)
+
+
+def _maxrss_bytes() -> int:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: KiB
+
+
+def ellipse_box(problem) -> tuple[np.ndarray, np.ndarray]:
+    """Lattice index bounds (inclusive) of the bounding box of the reachable ellipse."""
+    scenario = problem.scenario
+    start, end = scenario.start, scenario.end
+    a = scenario.uav.max_speed * scenario.horizon / 2
+    f = np.linalg.norm(end - start) / 2
+    b = math.sqrt(max(a * a - f * f, 0.0))
+    u = (end - start) / (2 * f) if f > 0 else np.array([1.0, 0.0])
+    half = np.sqrt(a * a * u**2 + b * b * u[::-1] ** 2)
+    center = (start + end) / 2
+    g = problem.grid_step
+    return np.floor((center - half - start) / g).astype(int), np.ceil(
+        (center + half - start) / g
+    ).astype(int)
+
+
+def full_box_dp(problem) -> tuple[float, np.ndarray]:
+    """The comparison: plain vectorised DP over the whole ellipse bounding box."""
+    from uavap.model.channel import sum_rate
+
+    st = problem.stencil
+    lo, hi = ellipse_box(problem)
+    nx, ny = hi - lo + 1
+    r = max(st.reach_x, st.reach_y)
+    xs = np.arange(lo[0], hi[0] + 1)
+    ys = np.arange(lo[1], hi[1] + 1)
+    gx, gy = np.meshgrid(xs, ys)
+    rate = sum_rate(problem.scenario, problem.points(np.stack([gx, gy], axis=-1)))
+    n = problem.n_steps
+    value = np.full((ny + 2 * r, nx + 2 * r), -np.inf)
+    term = problem.terminal_nodes
+    value[term[:, 1] - lo[1] + r, term[:, 0] - lo[0] + r] = problem.terminal_values
+    back = np.empty((n, ny, nx), dtype=np.int64)
+    for i in range(n - 1, -1, -1):
+        best = np.full((ny, nx), -np.inf)
+        arg = np.zeros((ny, nx), dtype=np.int64)
+        for k, (dx, dy) in enumerate(st.moves):
+            cand = value[r + dy : r + dy + ny, r + dx : r + dx + nx]
+            better = cand > best
+            best = np.where(better, cand, best)
+            arg[better] = k
+        value = np.full_like(value, -np.inf)
+        value[r : r + ny, r : r + nx] = best + problem.node_weight(i) * rate
+        back[i] = arg
+    nodes = np.zeros((n + 1, 2), dtype=np.int64)
+    for i in range(n):
+        x, y = nodes[i]
+        nodes[i + 1] = nodes[i] + st.moves[back[i, y - lo[1], x - lo[0]]]
+    return float(value[r - lo[1], r - lo[0]]), nodes
+
+
+def run_ours(horizon: float, grid_step: float, stencil: str) -> dict:
+    from uavap.solvers import solve
+
+    scenario = load(horizon)
+    solve(load(12.0), "dp", {"grid_step": 0.5, "stencil": stencil})  # warm-up
+    started = time.perf_counter()
+    result = solve(scenario, "dp", {"grid_step": grid_step, "stencil": stencil,
+                                    "progress": False})
+    wall = time.perf_counter() - started
+    tracemalloc.start()
+    solve(scenario, "dp", {"grid_step": grid_step, "stencil": stencil, "progress": False})
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    s = result.stats
+    return {
+        "N": s["n_steps"], "M": s["n_moves"], "states": s["n_states"],
+        "active": s["n_active_state_steps"], "cells": s["n_cells_processed"],
+        "dp_s": s["dp_time_s"], "wall_s": wall, "est": s["peak_memory_estimate_bytes"],
+        "peak": peak, "value": s["lattice_value"], "thr": result.throughput,
+        "feasible": result.feasibility.feasible, "kernel": s["kernel"],
+    }
+
+
+def run_full(horizon: float, grid_step: float, stencil: str) -> dict:
+    from uavap.solvers.dp import DpOptions, build_problem
+
+    problem = build_problem(load(horizon), DpOptions(grid_step=grid_step, stencil=stencil))
+    full_box_dp(build_problem(load(12.0), DpOptions(grid_step=0.5, stencil=stencil)))  # warm-up
+    lo, hi = ellipse_box(problem)
+    cells = int(np.prod(hi - lo + 1))
+    need = cells * problem.n_steps * 8
+    est_s = cells * problem.n_steps * problem.stencil.n_moves * FULL_NS_PER_CELL_MOVE
+    if need > FULL_MEMORY_LIMIT:
+        return {"skip": f"skipped: int64 back-pointers {need / 2**30:.1f} GiB > 4 GiB"}
+    if est_s > FULL_TIME_LIMIT_S:
+        return {"skip": f"skipped: ~{est_s:.0f} s estimated"}
+    base = _maxrss_bytes()
+    started = time.perf_counter()
+    value, _ = full_box_dp(problem)
+    return {"full_s": time.perf_counter() - started, "rss": _maxrss_bytes() - base,
+            "value": value, "box": cells}
+
+
+def in_fresh_process(function, *args):
+    with ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn")) as pool:
+        return pool.submit(function, *args).result()
+
+
+def main() -> None:
+    mib = 2**20
+    header = (
+        f"{'T':>4} {'g':>5} {'stencil':>8} {'N':>5} {'M':>4} {'states':>9} {'active':>11} "
+        f"{'cells':>11} {'dp s':>7} {'est MiB':>8} {'peak MiB':>8} {'full s':>7} "
+        f"{'full MiB':>8} {'speedup':>7} {'value':>9} {'thr':>9}"
+    )
+    print(f"# uavap dp scaling, default scenario; python {sys.version.split()[0]}, "
+          f"numpy {np.__version__}")
+    print(header)
+    print("-" * len(header))
+    notes = []
+    rows = ROWS if "--quick" not in sys.argv else [r for r in ROWS if r[1] == 0.1]
+    for horizon, g, stencil in rows:
+        ours = in_fresh_process(run_ours, horizon, g, stencil)
+        full = in_fresh_process(run_full, horizon, g, stencil)
+        assert ours["feasible"]
+        if "skip" in full:
+            notes.append(f"T={horizon:g} g={g:g} {stencil}: full-box comparison {full['skip']}")
+            full_s = full_mb = speed = "-"
+        else:
+            rel = abs(full["value"] - ours["value"]) / abs(ours["value"])
+            assert rel < 1e-12, (full["value"], ours["value"])
+            full_s = f"{full['full_s']:.3f}"
+            full_mb = f"{full['rss'] / mib:.0f}"
+            speed = f"{full['full_s'] / ours['dp_s']:.1f}x"
+        print(
+            f"{horizon:4g} {g:5g} {stencil:>8} {ours['N']:5d} {ours['M']:4d} "
+            f"{ours['states']:9,d} {ours['active']:11,d} {ours['cells']:11,d} "
+            f"{ours['dp_s']:7.3f} {ours['est'] / mib:8.0f} {ours['peak'] / mib:8.1f} "
+            f"{full_s:>7} {full_mb:>8} {speed:>7} {ours['value']:9.4f} {ours['thr']:9.4f}",
+            flush=True,
+        )
+    for note in notes:
+        print(note)
+
+
+if __name__ == "__main__":
+    main()
