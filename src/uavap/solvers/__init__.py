@@ -10,8 +10,9 @@ from collections.abc import Mapping
 from typing import Any
 
 from uavap.model.scenario import Scenario
-from uavap.solvers import baselines  # noqa: F401  (registers straight, flyhover)
-from uavap.solvers import dp  # noqa: F401  (registers dp)
+
+# Importing a method module registers it.
+from uavap.solvers import auto, baselines, dp, nlp  # noqa: F401
 from uavap.solvers.base import (
     ERROR,
     HEURISTIC,
@@ -28,7 +29,7 @@ from uavap.solvers.base import (
     run,
 )
 
-DEFAULT_METHOD = "flyhover"
+DEFAULT_METHOD = "auto"
 
 
 def solve(
