@@ -177,22 +177,6 @@ def test_reachable_optimum_is_best_in_ellipse(s):
 # ----- feasibility of every baseline, and the bound T * C* -----------------------------------
 
 
-def sliver_last_leg(s) -> bool:
-    """True when the hover point is a rounding-sized (< 1e-6 T) flight from the end.
-
-    Known bug in ``tour_trajectory``: the clock's rounding (an ulp of T) can shorten such a
-    last leg by a relative 1e-9 or more (see ``test_tiny_last_leg_keeps_speed_limit``).
-    """
-    p = default_hover_point(s)
-    leg = float(np.linalg.norm(s.end - p)) / s.uav.max_speed
-    return 0.0 < leg < 1e-6 * s.horizon
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug in tour_trajectory: times[-1] = horizon after accumulating the clock leaves "
-    "the last leg horizon - fl(t_in + hover) < t_out when t_out << T",
-)
 def test_tiny_last_leg_keeps_speed_limit():
     # x* = the user, 1e-7 from start = end; T = 2: the last leg lasts 1e-7 = 5e-8 T.
     s = make_scenario([[0.0, 1e-7]], horizon=2.0)
@@ -214,7 +198,6 @@ def test_reachable_point_at_the_end_focus_is_the_end():
 @settings(deadline=None, max_examples=40)
 @given(s=scenarios(max_users=5), n=st.one_of(st.none(), st.integers(1, 120)))
 def test_baselines_always_feasible(s, n):
-    assume(not sliver_last_leg(s))
     for method, function in BASELINES.items():
         r = function(s, BaselineOptions(n))
         rep = check_feasibility(s, r.trajectory)
@@ -229,9 +212,8 @@ def test_baselines_always_feasible(s, n):
 @settings(deadline=None, max_examples=30)
 @given(s=scenarios(max_users=4, min_slack=1.0, max_slack=1.0))
 def test_baselines_feasible_at_minimum_horizon(s):
-    assume(s.uav.travel_distance > 0)
+    assume(s.uav.travel_distance > 1e-6)  # else the strategy draws T freely
     assert s.horizon == pytest.approx(s.min_horizon, rel=1e-12)
-    assume(not sliver_last_leg(s))
     for n in (None, 1, 17):
         tr = flyhover_trajectory(s, n)
         assert check_feasibility(s, tr).feasible, check_feasibility(s, tr).summary()
@@ -268,13 +250,13 @@ def feasible_plans(draw, s):
     hover = spare * shares / shares.sum()
     durations, points = [], [pts[0]]
     for i in range(m + 1):
-        if hover[i] > 1e-9:
+        if hover[i] > 1e-12 * s.horizon:
             durations.append(hover[i])
             points.append(pts[i])
-        if move[i] > 1e-12:
+        if move[i] > 0.0:
             durations.append(move[i])
             points.append(pts[i + 1])
-    if hover[m + 1] > 1e-9 or not durations:
+    if hover[m + 1] > 1e-12 * s.horizon or not durations:
         durations.append(max(hover[m + 1], 1e-6))
         points.append(pts[-1])
     times = np.concatenate([[0.0], np.cumsum(durations)])
@@ -300,7 +282,6 @@ def test_no_feasible_plan_beats_T_times_C_star(data, s):
 @settings(deadline=None, max_examples=40)
 @given(s=scenarios(max_users=4, max_slack=3.0), n=st.integers(1, 300))
 def test_flyhover_sampled_keeps_speed_limit(s, n):
-    assume(not sliver_last_leg(s))
     tr = flyhover_trajectory(s, n)
     assert tr.n_segments == n
     assert np.all(tr.speeds <= s.uav.max_speed * (1 + 1e-9))

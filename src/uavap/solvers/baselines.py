@@ -123,11 +123,22 @@ def tour_trajectory(
             [p.tolist() for p in nodes[1:-1]],
         )
     slack = max(slack, 0.0)
+    # Give each flight leg a few ulps of the spare time so that rounding in the running
+    # clock can never make a leg (however short, however late) faster than V.
+    pad = 4.0 * float(np.spacing(horizon))
+    flights = sum(1 for leg in legs if leg > 0)
+    if slack >= pad * flights:
+        legs = [leg + pad if leg > 0 else leg for leg in legs]
+        slack -= pad * flights
     if hover_times is None:
         hover_times = [slack / max(len(stops), 1)] * len(stops)
-    if len(hover_times) != len(stops) or sum(hover_times) > slack * (1 + 1e-12) + 1e-12:
-        raise ValidationError("hover_times", f"must be {len(stops)} values summing to <= "
+    hover_times = [float(h) for h in hover_times]
+    if (len(hover_times) != len(stops) or min(hover_times, default=0.0) < 0
+            or sum(hover_times) > slack * (1 + 1e-12) + 1e-12):
+        raise ValidationError("hover_times", f"must be {len(stops)} values >= 0 summing to <= "
                               f"{slack:.6g}", list(hover_times))
+    if sum(hover_times) > slack:  # within rounding of the spare time: trim to fit exactly
+        hover_times = [h * slack / sum(hover_times) for h in hover_times]
     # Breakpoints of the exact plan; zero-length pieces are dropped (times must increase).
     times, points = [0.0], [scenario.start]
     clock = 0.0
