@@ -1,0 +1,277 @@
+"""Solution quality of ``method="auto"`` against NLP starts and multistart (prints a table).
+
+Not a test: a fixed-seed benchmark that prints one row per random scenario and a summary.
+
+Scenario generator
+------------------
+Case ``i`` of ``n`` (``--cases``, default 30; ``--seed``, default 2024) is drawn from
+``numpy.random.default_rng([seed, i])``. Every parameter is stratified over the cases
+(Latin hypercube: parameter ``j`` of case ``i`` uses the quantile ``(perm_j[i] + U) / n``,
+with one random permutation ``perm_j`` of the cases per parameter), so that each range is
+covered from end to end even by 30 cases. Lengths are in altitude units (``h = 1``, V = 1):
+
+* K, the number of users: log-uniform in [2, 50], rounded;
+* W, the width of the square map ``[0, W]^2``: log-uniform in [8, 100], i.e. altitude/width
+  from 1/8 (with many users: merged, flat rate maps) to 1/100 (isolated users: very peaked
+  maps with many local maxima; column ``nmax`` counts them);
+* layout: users uniform over the map, or (every third case) in 1-4 Gaussian clusters of
+  width W/10 around uniform centres, clipped to the map;
+* alpha, the path-loss exponent: uniform in [2, 4];
+* gamma = P / sigma^2, the SNR at distance 1 (directly below the UAV): log-uniform in
+  [0.1, 100], the same for every user;
+* weights: uniform in [0.1, 1] per user;
+* start and end: uniform over the map, redrawn until ``|end - start| >= W / 5``;
+* T: ``rho * |end - start| / V`` with rho log-uniform in [1.05, 8].
+
+Columns
+-------
+K, W, alpha, gamma, rho   the scenario (rho = T / T_min)
+nmax            local maxima of C (``static_optimum``)
+N               intervals of every NLP: ``min(default_n_intervals, 200)`` (``--max-n``)
+straight        throughput of ``nlp`` with ``init="straight"``
+flyhover        throughput of ``nlp`` with ``init="flyhover"``
+multi16         best of 16 NLP solves (one ``DirectSolver`` built once, all at N) from random
+                feasible starts: fly-hover-fly tours at max speed through 1-3 random points
+                of the reachable ellipse (within the bounding box of users, start and end),
+                with random hover times (``--multistart``)
+auto            throughput of ``auto`` (``n_intervals = N``, other options default)
+d_auto          auto / best column - 1 (0 when auto is the best; ``*`` marks a miss, i.e.
+                below -1e-6)
+UB, gap         ``result.upper_bound`` and the gap of auto
+t_str, t_fh, t_auto, t_multi   wall times in seconds (NLP build included)
+winner          the seed auto's answer came from
+
+Columns whose solve failed (not a success status) are shown with ``!`` and left out of the
+best.
+
+Run: ``.venv/bin/python benchmarks/quality.py`` (about 10-15 minutes on 2 cores with
+``--jobs 2``; ``--quick`` is a smoke run of 4 small cases). ``--json PATH`` also writes every
+case (scenario included) for later inspection.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import os
+import statistics
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+
+import uavap.solvers.auto  # noqa: E402  (registers nlp, dp, auto)
+import uavap.solvers.dp  # noqa: E402
+import uavap.solvers.nlp  # noqa: E402, F401
+from uavap.analysis.static import static_optimum  # noqa: E402
+from uavap.model.scenario import Channel, Scenario, Uav, User  # noqa: E402
+from uavap.solvers import solve  # noqa: E402
+from uavap.solvers.baselines import default_n_intervals, tour_trajectory  # noqa: E402
+from uavap.solvers.nlp import DirectSolver  # noqa: E402
+
+MISS_TOL = 1e-6
+N_PARAMS = 8
+
+
+def _log_uniform(u: float, low: float, high: float) -> float:
+    return float(math.exp(math.log(low) + u * (math.log(high) - math.log(low))))
+
+
+def make_scenario(seed: int, index: int, n_cases: int) -> tuple[Scenario, float]:
+    """Case ``index`` of the stratified random set (module docstring) and its map width."""
+    perms = np.random.default_rng([seed, n_cases]).permuted(
+        np.tile(np.arange(n_cases), (N_PARAMS, 1)), axis=1)
+    rng = np.random.default_rng([seed, index])
+    q = (perms[:, index] + rng.uniform(size=N_PARAMS)) / n_cases  # stratified quantiles
+    k = round(_log_uniform(q[0], 2, 50))
+    width = _log_uniform(q[1], 8, 100)
+    alpha = float(2 + 2 * q[2])
+    gamma = _log_uniform(q[3], 0.1, 100)
+    rho = _log_uniform(q[4], 1.05, 8)
+    if index % 3 == 2:
+        n_clusters = int(rng.integers(1, 5))
+        centres = rng.uniform(0, width, (n_clusters, 2))
+        which = rng.integers(0, n_clusters, k)
+        positions = np.clip(centres[which] + rng.normal(0, width / 10, (k, 2)), 0, width)
+    else:
+        positions = rng.uniform(0, width, (k, 2))
+    weights = rng.uniform(0.1, 1.0, k)
+    while True:
+        start, end = rng.uniform(0, width, (2, 2))
+        if np.linalg.norm(end - start) >= width / 5:
+            break
+    distance = float(np.linalg.norm(end - start))
+    users = tuple(User(tuple(p), weight=float(w), power=gamma)
+                  for p, w in zip(positions, weights, strict=True))
+    scenario = Scenario(
+        users=users,
+        channel=Channel(noise_power=1.0, path_loss_exponent=alpha),
+        uav=Uav(tuple(start), tuple(end), altitude=1.0, max_speed=1.0),
+        horizon=rho * distance,
+        name=f"case{index}",
+    )
+    return scenario, width
+
+
+def random_start(scenario: Scenario, rng: np.random.Generator):
+    """A random feasible plan: tour at max speed through 1-3 random reachable points."""
+    reach = scenario.uav.max_speed * scenario.horizon
+    s, e = scenario.start, scenario.end
+    box = np.vstack([scenario.user_positions, s, e])
+    low, high = box.min(axis=0), box.max(axis=0)
+    centre, half = (s + e) / 2, reach / 2
+    low, high = np.maximum(low, centre - half), np.minimum(high, centre + half)
+    stops: list[np.ndarray] = []
+    for _ in range(int(rng.integers(1, 4))):
+        for _ in range(200):
+            p = rng.uniform(low, high)
+            nodes = [s, *stops, p, e]
+            length = sum(np.linalg.norm(b - a) for a, b in itertools.pairwise(nodes))
+            if length <= reach * (1 - 1e-9):
+                stops.append(p)
+                break
+    if not stops:
+        stops = [centre]
+    nodes = [s, *stops, e]
+    length = sum(np.linalg.norm(b - a) for a, b in itertools.pairwise(nodes))
+    slack = max(0.0, scenario.horizon - length / scenario.uav.max_speed)
+    hover = rng.dirichlet(np.ones(len(stops))) * slack * rng.uniform(0.5, 1.0)
+    return tour_trajectory(scenario, stops, list(hover))
+
+
+def run_case(args: tuple[int, int, int, int, int]) -> dict[str, Any]:
+    """Every column for one case (runs in a worker process)."""
+    seed, index, n_cases, max_n, n_multi = args
+    sc, width = make_scenario(seed, index, n_cases)
+    n = min(default_n_intervals(sc), max_n)
+    opt = static_optimum(sc)
+    row: dict[str, Any] = {
+        "case": index, "K": sc.n_users, "W": width, "N": n,
+        "alpha": sc.channel.path_loss_exponent, "gamma": float(sc.snr_gains[0]),
+        "rho": sc.horizon / sc.min_horizon, "nmax": len(opt.local_maxima),
+        "scenario": sc.to_dict(),
+    }
+    for key, init in (("straight", "straight"), ("flyhover", "flyhover")):
+        r = solve(sc, "nlp", {"n_intervals": n, "init": init})
+        row[key] = r.throughput
+        row[f"{key}_ok"] = r.success
+        row[f"t_{key}"] = r.stats["wall_time_s"]
+    rng = np.random.default_rng([seed, index, 1])
+    started = time.perf_counter()
+    solver = DirectSolver(sc, n)
+    best, best_start, ok = -math.inf, -1, False
+    multi_values = []
+    for j in range(n_multi):
+        r = solver.solve(init=random_start(sc, rng))
+        multi_values.append(r.throughput if r.success else None)
+        if r.success and r.throughput > best:
+            best, best_start, ok = r.throughput, j, True
+    row.update(multi=best, multi_ok=ok, multi_start=best_start, multi_values=multi_values,
+               t_multi=time.perf_counter() - started)
+    r = solve(sc, "auto", {"n_intervals": n})
+    row.update(auto=r.throughput, auto_ok=r.success, t_auto=r.stats["wall_time_s"],
+               UB=r.upper_bound, gap=r.gap, winner=r.stats.get("winner"),
+               n_seeds=r.stats.get("n_seeds"), coarse=r.stats.get("coarse_intervals"),
+               candidates=r.stats.get("candidates"))
+    cols = [row[c] for c in ("straight", "flyhover", "multi", "auto") if row[f"{c}_ok"]]
+    row["best"] = max(cols) if cols else math.nan
+    row["d_auto"] = row["auto"] / row["best"] - 1 if row["auto_ok"] else math.nan
+    row["best_col"] = max((c for c in ("straight", "flyhover", "multi", "auto") if row[f"{c}_ok"]),
+                          key=lambda c: row[c], default=None)
+    return row
+
+
+def _value(row: dict[str, Any], key: str) -> str:
+    mark = "" if row[f"{key}_ok"] else "!"
+    return f"{row[key]:.7g}{mark}"
+
+
+def print_table(rows: list[dict[str, Any]]) -> None:
+    head = (f"{'case':>4} {'K':>3} {'W':>6} {'alpha':>5} {'gamma':>7} {'rho':>5} {'nmax':>4} "
+            f"{'N':>4} {'straight':>12} {'flyhover':>12} {'multi16':>12} {'auto':>12} "
+            f"{'d_auto':>10} {'UB':>12} {'gap':>7} {'t_str':>6} {'t_fh':>6} {'t_auto':>6} "
+            f"{'t_multi':>7}  winner")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        miss = "*" if r["d_auto"] < -MISS_TOL else " "
+        gap = f"{r['gap']:.4f}" if r["gap"] is not None else "-"
+        print(f"{r['case']:>4} {r['K']:>3} {r['W']:>6.1f} {r['alpha']:>5.2f} {r['gamma']:>7.3g} "
+              f"{r['rho']:>5.2f} {r['nmax']:>4} {r['N']:>4} {_value(r, 'straight'):>12} "
+              f"{_value(r, 'flyhover'):>12} {_value(r, 'multi'):>12} {_value(r, 'auto'):>12} "
+              f"{r['d_auto']:>9.2e}{miss} {r['UB']:>12.7g} {gap:>7} {r['t_straight']:>6.2f} "
+              f"{r['t_flyhover']:>6.2f} {r['t_auto']:>6.2f} {r['t_multi']:>7.2f}  {r['winner']}")
+
+
+def print_summary(rows: list[dict[str, Any]]) -> None:
+    misses = [r for r in rows if not r["d_auto"] >= -MISS_TOL]
+    print()
+    print(f"cases: {len(rows)}; auto below the best column by more than {MISS_TOL:g} relative: "
+          f"{len(misses)}")
+    for r in misses:
+        print(f"  case {r['case']}: auto {r['auto']:.7g} vs best {r['best']:.7g} "
+              f"({r['best_col']}), relative {r['d_auto']:.3e}; auto winner {r['winner']}")
+    for col in ("straight", "flyhover", "multi"):
+        below = [r[col] / r["best"] - 1 for r in rows if r[f"{col}_ok"]]
+        worse = [d for d in below if d < -MISS_TOL]
+        print(f"  {col:>8}: below the best in {len(worse)} cases"
+              + (f" (median {statistics.median(worse):.2e}, worst {min(worse):.2e})"
+                 if worse else ""))
+    t_str = statistics.median(r["t_straight"] for r in rows)
+    t_fh = statistics.median(r["t_flyhover"] for r in rows)
+    t_auto = statistics.median(r["t_auto"] for r in rows)
+    t_multi = statistics.median(r["t_multi"] for r in rows)
+    ratios = [r["t_auto"] / r["t_straight"] for r in rows if r["t_straight"] > 0]
+    print(f"median times [s]: straight {t_str:.3f}, flyhover {t_fh:.3f}, auto {t_auto:.3f}, "
+          f"multistart {t_multi:.3f}")
+    print(f"median auto / median straight = {t_auto / t_str:.2f} (target <= 3); median of "
+          f"per-case t_auto / t_straight = {statistics.median(ratios):.2f}; "
+          f"median multistart / median auto = {t_multi / t_auto:.2f}")
+    gaps = [r["gap"] for r in rows if r["gap"] is not None]
+    if gaps:
+        print(f"gap of auto to UB: median {statistics.median(gaps):.4f}, max {max(gaps):.4f}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cases", type=int, default=30, help="number of cases (default 30)")
+    parser.add_argument("--quick", action="store_true", help="smoke run: 4 cases, N <= 40")
+    parser.add_argument("--seed", type=int, default=2024)
+    parser.add_argument("--max-n", type=int, default=200, help="cap on N (default 200)")
+    parser.add_argument("--multistart", type=int, default=16, help="random starts (default 16)")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    parser.add_argument("--only", type=int, nargs="*", help="run only these case indices")
+    parser.add_argument("--json", help="also write every case to this JSON file")
+    args = parser.parse_args(argv)
+    n_cases, max_n, n_multi = args.cases, args.max_n, args.multistart
+    if args.quick:
+        n_cases, max_n, n_multi = 4, min(max_n, 40), min(n_multi, 4)
+    indices = args.only if args.only else list(range(n_cases))
+    jobs = [(args.seed, i, n_cases, max_n, n_multi) for i in indices]
+    started = time.perf_counter()
+    rows = []
+    with ProcessPoolExecutor(max(1, args.jobs)) as pool:
+        for row in pool.map(run_case, jobs):
+            rows.append(row)
+            print(f"[{time.perf_counter() - started:7.1f} s] case {row['case']} done "
+                  f"({len(rows)}/{len(jobs)})", file=sys.stderr, flush=True)
+    print(f"seed {args.seed}, {len(rows)} cases, N <= {max_n}, {n_multi} random starts, "
+          f"{args.jobs} jobs")
+    print_table(rows)
+    print_summary(rows)
+    print(f"total wall time {time.perf_counter() - started:.1f} s")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(rows, f, indent=1, default=float)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
