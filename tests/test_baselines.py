@@ -240,27 +240,37 @@ def feasible_plans(draw, s):
     else:
         pts = np.vstack([s.start, base, s.end])
         length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+    # Merge nodes closer than a sliver (a leg lasting ~an ulp of T is not a real plan).
+    tiny = 1e-6 * max(reach, s.uav.altitude)
+    nodes = [pts[0]]
+    for q in pts[1:-1]:
+        if np.linalg.norm(q - nodes[-1]) > tiny and np.linalg.norm(q - pts[-1]) > tiny:
+            nodes.append(q)
+    nodes.append(pts[-1])
+    pts = np.array(nodes)
     lengths = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    # Travel time per segment at a random fraction of V, the rest hovering at waypoints.
+    length = float(lengths.sum())
+    # Travel at a random fraction of V (at least what the path needs), hover the rest.
     speed = s.uav.max_speed * draw(st.floats(0.05, 1.0))
     speed = max(speed, length / s.horizon)
     move = lengths / speed
     spare = max(s.horizon - move.sum(), 0.0)
-    shares = np.array(draw(st.lists(st.floats(0, 1), min_size=m + 2, max_size=m + 2))) + 1e-3
+    k = len(pts)
+    shares = np.array(draw(st.lists(st.floats(0, 1), min_size=k, max_size=k))) + 1e-3
     hover = spare * shares / shares.sum()
     durations, points = [], [pts[0]]
-    for i in range(m + 1):
-        if hover[i] > 1e-12 * s.horizon:
+    for i in range(k):
+        if hover[i] > 1e-9 * s.horizon:
             durations.append(hover[i])
             points.append(pts[i])
-        if move[i] > 0.0:
+        if i + 1 < k and move[i] > 0.0:
             durations.append(move[i])
             points.append(pts[i + 1])
-    if hover[m + 1] > 1e-12 * s.horizon or not durations:
-        durations.append(max(hover[m + 1], 1e-6))
-        points.append(pts[-1])
+    if not durations:  # start == end and no hover long enough: hover all the time
+        durations, points = [s.horizon], [pts[0], pts[0]]
     times = np.concatenate([[0.0], np.cumsum(durations)])
-    times *= s.horizon / times[-1]  # exact horizon (only speeds up by rounding)
+    # Dropped sliver hovers leave times[-1] <= T: the last piece takes the rest (slower).
+    times[-1] = s.horizon
     return Trajectory(times, np.array(points))
 
 

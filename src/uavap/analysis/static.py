@@ -173,7 +173,8 @@ def _climb(
         idx = np.flatnonzero(active)
         if idx.size == 0:
             break
-        tol = grad_tol * max(1.0, float(np.max(np.abs(value[idx]))))
+        # Relative to C / h (C scales with the weights, its gradient as C / h).
+        tol = grad_tol * max(float(np.max(np.abs(value[idx]))), 1e-300) / scale
         gnorm = np.linalg.norm(grad[idx], axis=1)
         done = gnorm <= tol
         active[idx[done]] = False
