@@ -51,7 +51,8 @@ class AutoOptions:
     n_intervals : int or None
         N of the final NLP; default ``default_n_intervals(scenario)``.
     coarse_intervals : int or None
-        N of the polishing NLP; default ``max(20, ceil(N / 4))`` (never above N).
+        N of the polishing NLP; default ``max(20, ceil(N / 4), ceil(V T / (2 h)))`` (steps
+        no longer than two altitudes), never above N.
     n_final : int
         How many of the best distinct coarse optima are re-solved at full N.
     significance : float
@@ -170,7 +171,10 @@ def _dp_seed(scenario: Scenario, options: AutoOptions) -> Trajectory:
 def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
     """Seeds polished by a coarse NLP; the best re-solved at full N (module docstring)."""
     n_full = options.n_intervals or default_n_intervals(scenario)
-    n_coarse = options.coarse_intervals or max(20, math.ceil(n_full / 4))
+    # A coarse step longer than ~2 altitudes no longer sees the features of C and can polish
+    # a seed into the wrong basin (seen at K = 50, 100 altitudes wide, T = 8 T_min).
+    resolving = math.ceil(scenario.uav.max_speed * scenario.horizon / (2 * scenario.uav.altitude))
+    n_coarse = options.coarse_intervals or max(20, math.ceil(n_full / 4), resolving)
     n_coarse = min(n_coarse, n_full)
     optimum = static_optimum(scenario)
     nlp_options = dict(options.nlp_options)
