@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import os
 import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
 from hypothesis import strategies as st
 
 from uavap.model.scenario import Channel, Scenario, Uav, User
@@ -106,3 +108,9 @@ def scenarios(draw, max_users: int = 6, min_slack: float = 1.0, max_slack: float
         positions, weights, powers, start=start, end=end, altitude=altitude,
         max_speed=speed, horizon=horizon, noise=noise, alpha=alpha,
     )
+
+
+# CI runs the same examples every time (no flaky red runs); locally hypothesis explores.
+settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")

@@ -263,9 +263,11 @@ def feasible_plans(draw, s):
         if hover[i] > 1e-9 * s.horizon:
             durations.append(hover[i])
             points.append(pts[i])
-        if i + 1 < k and move[i] > 0.0:
+        if i + 1 < k and move[i] > 1e-12 * s.horizon:
             durations.append(move[i])
             points.append(pts[i + 1])
+        elif i + 1 < k:  # a rounding-sized move: fold it into the previous piece
+            points[-1] = pts[i + 1]
     if not durations:  # start == end and no hover long enough: hover all the time
         durations, points = [s.horizon], [pts[0], pts[0]]
     times = np.concatenate([[0.0], np.cumsum(durations)])

@@ -115,6 +115,14 @@ def tour_trajectory(
     """
     speed, horizon = scenario.uav.max_speed, scenario.horizon
     nodes = [scenario.start, *[np.asarray(p, dtype=float) for p in stops], scenario.end]
+    # A leg shorter than this is rounding-sized: its duration would be lost in the clock's
+    # ulps, so such a stop is snapped onto its neighbour (it moves by < 1e-6 of the reach).
+    sliver = 1e-6 * speed * horizon
+    for i in range(1, len(nodes) - 1):
+        if np.linalg.norm(nodes[i] - nodes[i - 1]) < sliver:
+            nodes[i] = nodes[i - 1]
+        elif np.linalg.norm(nodes[-1] - nodes[i]) < sliver:
+            nodes[i] = nodes[-1]
     legs = [float(np.linalg.norm(b - a)) / speed for a, b in itertools.pairwise(nodes)]
     slack = horizon - sum(legs)
     if slack < -1e-9 * max(1.0, horizon):
