@@ -139,7 +139,7 @@ def plot_trajectory(
         if ticks.size:
             at = traj.sample(ticks)
             out.time_ticks.append(
-                ax.scatter(*at.T, s=14, c=color, edgecolors="white", linewidths=0.5, zorder=4)
+                ax.scatter(*at.T, s=14, color=color, edgecolors="white", linewidths=0.5, zorder=4)
             )
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
@@ -195,3 +195,49 @@ def save_figure(figure: Any, path: str | os.PathLike[str], *, dpi: int = 130) ->
 def close(figure: Any) -> None:
     """Release a figure's memory."""
     plt.close(figure)
+
+
+def plot_stencil(
+    stencil: str | tuple = "paper", ax: Axes | None = None, *, grid_step: float = 1.0
+) -> list[Any]:
+    """The DP's action stencil (the paper's Fig. 5): the moves allowed from one state.
+
+    Parameters
+    ----------
+    stencil : str or tuple
+        ``"paper"`` (hover plus the 8 neighbours), ``("disk", r)`` or ``"disk:r"``.
+    ax : Axes, optional
+        Where to draw; a new figure by default.
+    grid_step : float
+        Lattice step used to scale the axes.
+
+    Returns
+    -------
+    list
+        The arrow artists, then the lattice and hover markers.
+    """
+    from uavap.solvers.dp import stencil_moves
+
+    moves = stencil_moves(stencil).astype(float) * grid_step
+    if ax is None:
+        _, ax = plt.subplots(figsize=(4.2, 4.2), layout="constrained")
+    reach = float(np.abs(moves).max()) if moves.size else grid_step
+    span = np.arange(-reach - grid_step, reach + 1.5 * grid_step, grid_step)
+    gx, gy = np.meshgrid(span, span)
+    handles: list[Any] = []
+    for dx, dy in moves:
+        if dx == 0 and dy == 0:
+            continue
+        handles.append(ax.annotate(
+            "", xy=(dx, dy), xytext=(0, 0),
+            arrowprops={"arrowstyle": "->", "color": "tab:blue", "lw": 1.4},
+        ))
+    handles.append(ax.scatter(gx.ravel(), gy.ravel(), s=6, color="0.6", zorder=1))
+    handles.append(ax.scatter([0], [0], s=80, c="tab:red", zorder=3, label="hover (stay)"))
+    label = stencil if isinstance(stencil, str) else f"{stencil[0]}:{stencil[1]:g}"
+    ax.set_title(f"DP actions: {label} ({len(moves)} moves incl. hover)")
+    ax.set_aspect("equal")
+    ax.set_xlabel("dx")
+    ax.set_ylabel("dy")
+    ax.legend(loc="upper right", fontsize="small")
+    return handles
