@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from uavap.errors import ValidationError
+from uavap.model.channel import sum_rate_gradient
 from uavap.model.evaluation import check_feasibility, throughput
 from uavap.model.scenario import Channel, Scenario, Uav, User
 from uavap.model.trajectory import Trajectory
@@ -174,6 +175,20 @@ def test_stats(default: Scenario, solver240: DirectSolver) -> None:
     assert np.all(lam[steps < 0.5 * limit] < 1e-6)
     assert lam.max() > 1e-3
     assert stats["max_constraint_violation"] <= 1e-9
+
+
+def test_multipliers_satisfy_kkt(default: Scenario, solver240: DirectSolver) -> None:
+    # grad J = sum_i lambda_i grad |p_{i+1} - p_i|^2 at the optimum (J: the Simpson integral).
+    result = solver240.solve()
+    p = result.trajectory.waypoints
+    delta = default.horizon / 240
+    grad_nodes = sum_rate_gradient(default, p[1:-1])
+    grad_mids = sum_rate_gradient(default, (p[1:] + p[:-1]) / 2)
+    grad_j = delta / 6 * (2 * grad_nodes + 2 * grad_mids[:-1] + 2 * grad_mids[1:])
+    lam = np.array(result.stats["speed_multipliers"])
+    d = np.diff(p, axis=0)
+    grad_g = 2 * lam[:-1, None] * d[:-1] - 2 * lam[1:, None] * d[1:]
+    np.testing.assert_allclose(grad_g, grad_j, atol=1e-6 * np.abs(grad_j).max())
 
 
 def test_max_iter_one_still_returns_a_result(default: Scenario) -> None:

@@ -47,11 +47,21 @@ Feasibility
 -----------
 IPOPT's default ``bound_relax_factor = 1e-8`` lets ``|d|^2`` exceed ``(V delta)^2`` by
 ~1e-8 absolute, i.e. a relative speed excess far above the evaluator's 1e-9 at large N;
-we set it to 0. What is left (the primal residual of the slack equations, ~1e-12) is removed
-by a final projection (:func:`project_to_feasible`): the plan is blended with the straight
-line at constant speed by the smallest factor that brings every step within the limit
-(a factor of ~1e-10 moves waypoints by ~1e-9). The returned plan is always re-checked by
-the evaluator (``make_result``).
+we set it to 0 (``honor_original_bounds`` only concerns variable bounds, of which there are
+none, and is set for safety). IPOPT then ends strictly inside (max speed ratio ~1 - 1e-8 at
+N = 2000, a throughput loss ~ T * mu * C_ref ~ 1e-7). Any residual excess (from the slack
+equations, or from a non-converged iterate) is removed by a final projection
+(:func:`project_to_feasible`): the plan is blended with the straight line at constant speed
+by the smallest factor that brings every step within the limit (a factor of ~1e-10 moves
+waypoints by ~1e-9); ``stats["projection_blend"]`` records it. The returned plan, success or
+not, is therefore always feasible, and it is re-checked by the evaluator (``make_result``).
+
+Failures
+--------
+A failed solve never raises: the status word says what happened (IPOPT return_status ->
+optimal / optimal_inaccurate / max_iterations / infeasible / error) and the trajectory is
+IPOPT's last iterate, projected. Should ``nlpsol`` itself raise, or return a non-finite
+iterate, the (projected) initial guess is returned with status ``error``.
 
 Multipliers
 -----------
