@@ -104,3 +104,17 @@ def test_hover_plan_bound_at_minimum_horizon():
     s = Scenario([User((1.0, 1.0))], Channel(), Uav((0, 0), (3, 0), 1.0, 1.0), 3.0)
     plan = Trajectory.uniform(np.linspace([0, 0], [3, 0], 31), 3.0)
     assert upper_bound(s).value >= throughput(s, plan)
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios())
+def test_bound_dominates_every_method(scenario):
+    cheap = {
+        "nlp": {"n_intervals": 40},
+        "dp": {"grid_step": max(scenario.uav.max_speed * scenario.horizon / 40, 0.05),
+               "stencil": "disk:2", "progress": False},
+        "auto": {"n_intervals": 40, "dp_cells": 30},
+    }
+    for method, options in cheap.items():
+        result = solve(scenario, method, options)
+        assert result.throughput <= result.upper_bound * (1 + 1e-12), method
