@@ -12,7 +12,7 @@ from typing import Any
 from uavap.model.scenario import Scenario
 
 # Importing a method module registers it.
-from uavap.solvers import auto, baselines, dp, nlp  # noqa: F401
+from uavap.solvers import auto, baselines, dp, nlp, sca  # noqa: F401
 from uavap.solvers.base import (
     ERROR,
     HEURISTIC,
