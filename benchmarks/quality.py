@@ -30,6 +30,9 @@ nmax            local maxima of C (``static_optimum``)
 N               intervals of every NLP: ``min(default_n_intervals, 200)`` (``--max-n``)
 straight        throughput of ``nlp`` with ``init="straight"``
 flyhover        throughput of ``nlp`` with ``init="flyhover"``
+sca             throughput of ``sca`` (successive convex approximation, CVXPY + Clarabel) with
+                ``init="flyhover"``, the start of the NLP column above (counts towards the best
+                like every column)
 multi16         best of 16 NLP solves (one ``DirectSolver`` built once, all at N) from random
                 feasible starts: fly-hover-fly tours at max speed through 1-3 random points
                 of the reachable ellipse (within the bounding box of users, start and end),
@@ -39,6 +42,7 @@ d_auto          auto / best column - 1 (0 when auto is the best; ``*`` marks a m
                 below -1e-6)
 UB, gap         ``result.upper_bound`` and the gap of auto
 t_str, t_fh, t_auto, t_multi   wall times in seconds (NLP build included)
+t_sca, it_sca   wall time of ``sca`` (CVXPY build included) and its number of sub-problems
 winner          the seed auto's answer came from
 
 Columns whose solve failed (not a success status) are shown with ``!`` and left out of the
@@ -78,6 +82,7 @@ from uavap.solvers.nlp import DirectSolver  # noqa: E402
 
 MISS_TOL = 1e-6
 N_PARAMS = 8
+COLUMNS = ("straight", "flyhover", "sca", "multi", "auto")
 
 
 def _log_uniform(u: float, low: float, high: float) -> float:
@@ -163,6 +168,9 @@ def run_case(args: tuple[int, int, int, int, int]) -> dict[str, Any]:
         row[key] = r.throughput
         row[f"{key}_ok"] = r.success
         row[f"t_{key}"] = r.stats["wall_time_s"]
+    r = solve(sc, "sca", {"n_intervals": n, "init": "flyhover"})
+    row.update(sca=r.throughput, sca_ok=r.success, t_sca=r.stats["wall_time_s"],
+               it_sca=r.stats.get("iterations"), sca_status=r.status)
     rng = np.random.default_rng([seed, index, 1])
     started = time.perf_counter()
     solver = DirectSolver(sc, n)
@@ -180,10 +188,10 @@ def run_case(args: tuple[int, int, int, int, int]) -> dict[str, Any]:
                UB=r.upper_bound, gap=r.gap, winner=r.stats.get("winner"),
                n_seeds=r.stats.get("n_seeds"), coarse=r.stats.get("coarse_intervals"),
                candidates=r.stats.get("candidates"))
-    cols = [row[c] for c in ("straight", "flyhover", "multi", "auto") if row[f"{c}_ok"]]
+    cols = [row[c] for c in COLUMNS if row[f"{c}_ok"]]
     row["best"] = max(cols) if cols else math.nan
     row["d_auto"] = row["auto"] / row["best"] - 1 if row["auto_ok"] else math.nan
-    row["best_col"] = max((c for c in ("straight", "flyhover", "multi", "auto") if row[f"{c}_ok"]),
+    row["best_col"] = max((c for c in COLUMNS if row[f"{c}_ok"]),
                           key=lambda c: row[c], default=None)
     return row
 
@@ -195,9 +203,9 @@ def _value(row: dict[str, Any], key: str) -> str:
 
 def print_table(rows: list[dict[str, Any]]) -> None:
     head = (f"{'case':>4} {'K':>3} {'W':>6} {'alpha':>5} {'gamma':>7} {'rho':>5} {'nmax':>4} "
-            f"{'N':>4} {'straight':>12} {'flyhover':>12} {'multi16':>12} {'auto':>12} "
+            f"{'N':>4} {'straight':>12} {'flyhover':>12} {'sca':>12} {'multi16':>12} {'auto':>12} "
             f"{'d_auto':>10} {'UB':>12} {'gap':>7} {'t_str':>6} {'t_fh':>6} {'t_auto':>6} "
-            f"{'t_multi':>7}  winner")
+            f"{'t_multi':>7} {'t_sca':>6} {'it_sca':>6}  winner")
     print(head)
     print("-" * len(head))
     for r in rows:
@@ -205,9 +213,11 @@ def print_table(rows: list[dict[str, Any]]) -> None:
         gap = f"{r['gap']:.4f}" if r["gap"] is not None else "-"
         print(f"{r['case']:>4} {r['K']:>3} {r['W']:>6.1f} {r['alpha']:>5.2f} {r['gamma']:>7.3g} "
               f"{r['rho']:>5.2f} {r['nmax']:>4} {r['N']:>4} {_value(r, 'straight'):>12} "
-              f"{_value(r, 'flyhover'):>12} {_value(r, 'multi'):>12} {_value(r, 'auto'):>12} "
+              f"{_value(r, 'flyhover'):>12} {_value(r, 'sca'):>12} {_value(r, 'multi'):>12} "
+              f"{_value(r, 'auto'):>12} "
               f"{r['d_auto']:>9.2e}{miss} {r['UB']:>12.7g} {gap:>7} {r['t_straight']:>6.2f} "
-              f"{r['t_flyhover']:>6.2f} {r['t_auto']:>6.2f} {r['t_multi']:>7.2f}  {r['winner']}")
+              f"{r['t_flyhover']:>6.2f} {r['t_auto']:>6.2f} {r['t_multi']:>7.2f} "
+              f"{r['t_sca']:>6.2f} {r['it_sca']:>6}  {r['winner']}")
 
 
 def print_summary(rows: list[dict[str, Any]]) -> None:
@@ -218,7 +228,7 @@ def print_summary(rows: list[dict[str, Any]]) -> None:
     for r in misses:
         print(f"  case {r['case']}: auto {r['auto']:.7g} vs best {r['best']:.7g} "
               f"({r['best_col']}), relative {r['d_auto']:.3e}; auto winner {r['winner']}")
-    for col in ("straight", "flyhover", "multi"):
+    for col in ("straight", "flyhover", "sca", "multi"):
         below = [r[col] / r["best"] - 1 for r in rows if r[f"{col}_ok"]]
         worse = [d for d in below if d < -MISS_TOL]
         print(f"  {col:>8}: below the best in {len(worse)} cases"
@@ -234,9 +244,34 @@ def print_summary(rows: list[dict[str, Any]]) -> None:
     print(f"median auto / median straight = {t_auto / t_str:.2f} (target <= 3); median of "
           f"per-case t_auto / t_straight = {statistics.median(ratios):.2f}; "
           f"median multistart / median auto = {t_multi / t_auto:.2f}")
+    print_sca_summary(rows)
     gaps = [r["gap"] for r in rows if r["gap"] is not None]
     if gaps:
         print(f"gap of auto to UB: median {statistics.median(gaps):.4f}, max {max(gaps):.4f}")
+
+
+def print_sca_summary(rows: list[dict[str, Any]]) -> None:
+    """SCA against the NLP from the same start (flyhover) and against auto."""
+    both = [r for r in rows if r["sca_ok"] and r["flyhover_ok"]]
+    statuses = statistics.multimode(r["sca_status"] for r in rows)
+    print(f"sca: success in {sum(r['sca_ok'] for r in rows)}/{len(rows)} cases (most common "
+          f"status {', '.join(statuses)}); median sub-problems "
+          f"{statistics.median(r['it_sca'] for r in rows):g}, max "
+          f"{max(r['it_sca'] for r in rows)}")
+    if both:
+        rel = [r["sca"] / r["flyhover"] - 1 for r in both]
+        worse = sum(d < -MISS_TOL for d in rel)
+        better = sum(d > MISS_TOL for d in rel)
+        print(f"  sca / nlp(flyhover) - 1: median {statistics.median(rel):.2e}, min "
+              f"{min(rel):.2e}, max {max(rel):.2e}; sca worse in {worse}, better in {better} "
+              f"cases (beyond {MISS_TOL:g})")
+        to_auto = [r["sca"] / r["auto"] - 1 for r in both if r["auto_ok"]]
+        if to_auto:
+            print(f"  sca / auto - 1: median {statistics.median(to_auto):.2e}, min "
+                  f"{min(to_auto):.2e}")
+        t_ratio = [r["t_sca"] / r["t_flyhover"] for r in both if r["t_flyhover"] > 0]
+        print(f"  median times [s]: sca {statistics.median(r['t_sca'] for r in rows):.3f}; "
+              f"median per-case t_sca / t_flyhover = {statistics.median(t_ratio):.2f}")
 
 
 def main(argv: list[str] | None = None) -> int:
