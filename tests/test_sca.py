@@ -257,3 +257,14 @@ def test_options_defaults_and_normalisation():
     assert "OSQP" not in conic_solvers()
     with pytest.raises(AttributeError):
         opts.tol = 1.0  # type: ignore[misc]
+
+
+def test_result_round_trips_through_json(two_users, tmp_path):
+    from uavap.io.results import load_result, write_result
+
+    r = solve(two_users, "sca", {"n_intervals": 30})
+    path = write_result(tmp_path / "sca.json", r)
+    back = load_result(path)
+    assert back.method == "sca" and back.status == r.status
+    assert back.stats["objective_history"] == r.stats["objective_history"]
+    assert back.throughput == pytest.approx(r.throughput, rel=1e-12)

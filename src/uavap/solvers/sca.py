@@ -370,7 +370,7 @@ def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
     history = [value]
     candidates: list[float] = []
     solve_times: list[float] = []
-    solver_times: list[float] = []
+    solver_times: list[float | None] = []
     statuses: list[str] = []
     blends: list[float] = []
     status, message = MAX_ITERATIONS, f"no convergence within max_iter = {options.max_iter}"
@@ -387,7 +387,7 @@ def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
             break
         solve_times.append(time.perf_counter() - tick)
         stats = sub.problem.solver_stats
-        solver_times.append(float(stats.solve_time) if stats and stats.solve_time else math.nan)
+        solver_times.append(float(stats.solve_time) if stats and stats.solve_time else None)
         statuses.append(sub_status)
         move = sub.displacement.value
         if sub_status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or move is None or not np.all(
