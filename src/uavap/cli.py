@@ -150,6 +150,30 @@ def cmd_check(args: argparse.Namespace) -> int:
     return EXIT_OK if report.passed else EXIT_FAILURE
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """Run or resume a parameter sweep (``--status``, ``--export`` report on it)."""
+    from uavap.sweeps import SweepError, cli_sweep
+
+    try:
+        return cli_sweep(args.sweep, store_path=args.store, workers=args.workers,
+                         scheduler=args.scheduler, status=args.status, export_path=args.export,
+                         retry_failed=args.retry_failed, prune=args.prune,
+                         progress=not args.quiet)
+    except SweepError as err:
+        raise UsageError(str(err)) from None
+
+
+def cmd_sweep_plot(args: argparse.Namespace) -> int:
+    """Plot throughput and gap of a sweep store against one swept parameter."""
+    from uavap.sweeps import SweepError, cli_sweep_plot
+
+    try:
+        cli_sweep_plot(args.store, args.x, args.out)
+    except SweepError as err:
+        raise UsageError(str(err)) from None
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for documentation and tests)."""
     parser = argparse.ArgumentParser(
@@ -185,6 +209,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("result", help="result JSON written by 'uavap solve --out'")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(handler=cmd_check)
+
+    p = sub.add_parser("sweep", help="run or resume a parameter sweep / Monte Carlo study")
+    p.add_argument("sweep", help="sweep file (.toml or .json, see docs/sweeps.md)")
+    p.add_argument("--store", help="SQLite result store (default: SWEEP.sqlite next to it)")
+    p.add_argument("--workers", type=int, help="local worker processes (default: every core)")
+    p.add_argument("--scheduler", help="run on a Dask cluster, e.g. tcp://host:8786")
+    p.add_argument("--status", action="store_true", help="print done / failed / remaining")
+    p.add_argument("--export", help="write the results to CSV or PARQUET (by suffix)")
+    p.add_argument("--retry-failed", dest="retry_failed", action="store_true",
+                   help="re-solve the pairs stored as failures")
+    p.add_argument("--prune", action="store_true",
+                   help="delete stored results that no longer belong to the sweep")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or progress lines")
+    p.set_defaults(handler=cmd_sweep)
+
+    p = sub.add_parser("sweep-plot", help="plot a sweep store against one parameter")
+    p.add_argument("store", help="SQLite store written by 'uavap sweep'")
+    p.add_argument("--x", default="horizon", help="parameter on the x axis (default horizon)")
+    p.add_argument("--out", help="figure file (default: STORE-X.png next to the store)")
+    p.set_defaults(handler=cmd_sweep_plot)
     return parser
 
 
