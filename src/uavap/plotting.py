@@ -241,3 +241,65 @@ def plot_stencil(
     ax.set_ylabel("dy")
     ax.legend(loc="upper right", fontsize="small")
     return handles
+
+
+def plot_sweep(
+    records: Sequence[Any],
+    x: str,
+    *,
+    y: str = "throughput",
+    ax: Axes | None = None,
+    level: float = 0.95,
+) -> dict[str, Any]:
+    """A sweep summary: ``y`` against the swept ``x``, one line per method.
+
+    Each point is the mean over the rows sharing the method and the value of ``x`` (the
+    user drops and any other axis); the band is the ``level`` Student-t interval of that
+    mean (see :func:`uavap.sweeps.summarise`).
+
+    Parameters
+    ----------
+    records : sequence of mapping
+        Rows with keys ``"method"``, ``x`` and ``y`` (e.g. from
+        :func:`uavap.sweeps.summary_records`); rows whose ``y`` is None are skipped.
+    x : str
+        The swept parameter (``"horizon"``, ``"n_users"``, ...).
+    y : str
+        ``"throughput"`` or ``"gap"`` (drawn in per cent).
+    ax : Axes, optional
+        Where to draw; a new figure by default.
+    level : float
+        Confidence level of the band, in (0, 1).
+
+    Returns
+    -------
+    dict
+        ``{"ax": Axes, "lines": {method: Line2D}, "bands": {method: PolyCollection}}``.
+    """
+    from uavap.sweeps import summarise
+
+    if not 0 < level < 1:
+        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    summary = summarise(records, x, y, level)
+    if not summary:
+        raise ValueError(f"plot_sweep: no rows with a value of {y!r}")
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5.5, 4.0), layout="constrained")
+    scale = 100.0 if y == "gap" else 1.0
+    lines: dict[str, Any] = {}
+    bands: dict[str, Any] = {}
+    for method in sorted(summary):
+        s = summary[method]
+        (line,) = ax.plot(s["x"], scale * s["mean"], marker="o", ms=3, label=method)
+        lines[method] = line
+        bands[method] = ax.fill_between(s["x"], scale * s["low"], scale * s["high"],
+                                        color=line.get_color(), alpha=0.2, lw=0)
+    n_max = max(int(s["n"].max()) for s in summary.values())
+    ax.set_xlabel(x.replace("_", " "))
+    ax.set_ylabel("gap to the upper bound [%]" if y == "gap" else
+                  "throughput [bit/Hz]" if y == "throughput" else y)
+    ax.set_title(f"{y} vs {x}: mean and {100 * level:g} % interval (up to {n_max} rows/point)",
+                 fontsize="medium")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="small")
+    return {"ax": ax, "lines": lines, "bands": bands}
