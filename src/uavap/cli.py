@@ -150,6 +150,55 @@ def cmd_check(args: argparse.Namespace) -> int:
     return EXIT_OK if report.passed else EXIT_FAILURE
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """Reproduce the paper's Figs. 3-6, the large-T properties and a summary (exit 1: a FAIL)."""
+    from uavap.reproduce import reproduce
+
+    report = reproduce(args.out, quick=args.quick, scenario=args.scenario,
+                       log=None if args.quiet else _print_flush)
+    return EXIT_OK if report.passed else EXIT_FAILURE
+
+
+def _print_flush(line: str) -> None:
+    print(line, flush=True)
+
+
+_PLOT_KINDS = ("trajectory", "speed", "rates")
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    """Draw a figure of a result file: trajectory on the rate map, speed, or per-user rates."""
+    from pathlib import Path
+
+    from uavap import plotting
+
+    result = load_result(args.result)
+    out = args.out or str(Path(args.result).with_name(f"{Path(args.result).stem}-{args.kind}.png"))
+    if args.kind == "trajectory":
+        figure = plotting.plot_trajectory(result).ax.figure
+    elif args.kind == "speed":
+        figure = plotting.plot_speed(result)[0].axes.figure
+    else:
+        figure = plotting.plot_user_rates(result).axes[0].figure
+    plotting.save_figure(figure, out)
+    plotting.close(figure)
+    print(f"figure      {out}")
+    return EXIT_OK
+
+
+def cmd_animate(args: argparse.Namespace) -> int:
+    """Write an animated GIF of a result file's flight."""
+    from uavap import plotting
+
+    if args.frames < 2 or args.fps < 1:
+        raise UsageError("--frames must be >= 2 and --fps >= 1")
+    result = load_result(args.result)
+    movie = plotting.animate(result, args.out, frames=args.frames, fps=args.fps, dpi=args.dpi)
+    plotting.close(movie.figure)
+    print(f"animation   {args.out} ({movie.n_frames} frames)")
+    return EXIT_OK
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Run or resume a parameter sweep (``--status``, ``--export`` report on it)."""
     from uavap.sweeps import SweepError, cli_sweep
@@ -209,6 +258,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("result", help="result JSON written by 'uavap solve --out'")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(handler=cmd_check)
+
+    p = sub.add_parser("reproduce", help="reproduce the paper: Figs. 3-6, large-T checks, summary")
+    p.add_argument("--out", default="uavap-out", help="output folder (default uavap-out)")
+    p.add_argument("--quick", action="store_true", help="coarse grids, small figures (tests)")
+    p.add_argument("--scenario", help="scenario file (default examples/scenarios/default.toml)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(handler=cmd_reproduce)
+
+    p = sub.add_parser("plot", help="draw a figure of a result file")
+    p.add_argument("result", help="result JSON (uavap solve --out, uavap reproduce)")
+    p.add_argument("--kind", choices=_PLOT_KINDS, default="trajectory",
+                   help="trajectory on the rate map (default), speed, or per-user rates")
+    p.add_argument("--out", help="figure file (default RESULT-KIND.png next to the result)")
+    p.set_defaults(handler=cmd_plot)
+
+    p = sub.add_parser("animate", help="animated GIF of a result file's flight")
+    p.add_argument("result", help="result JSON")
+    p.add_argument("--out", required=True, help="GIF to write (atomically)")
+    p.add_argument("--frames", type=int, default=60, help="number of frames (default 60)")
+    p.add_argument("--fps", type=int, default=12, help="frames per second (default 12)")
+    p.add_argument("--dpi", type=int, default=72, help="frame resolution (default 72)")
+    p.set_defaults(handler=cmd_animate)
 
     p = sub.add_parser("sweep", help="run or resume a parameter sweep / Monte Carlo study")
     p.add_argument("sweep", help="sweep file (.toml or .json, see docs/sweeps.md)")

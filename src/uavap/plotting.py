@@ -197,6 +197,19 @@ def close(figure: Any) -> None:
     plt.close(figure)
 
 
+def new_figure(
+    rows: int = 1, cols: int = 1, *, figsize: tuple[float, float] | None = None
+) -> tuple[Any, Any]:
+    """A new figure with a ``rows`` x ``cols`` grid of axes (constrained layout).
+
+    Returns
+    -------
+    figure, axes
+        One Axes when ``rows == cols == 1``, else an array of them (as ``plt.subplots``).
+    """
+    return plt.subplots(rows, cols, figsize=figsize, layout="constrained", squeeze=True)
+
+
 def plot_stencil(
     stencil: str | tuple = "paper", ax: Axes | None = None, *, grid_step: float = 1.0
 ) -> list[Any]:
@@ -241,6 +254,296 @@ def plot_stencil(
     ax.set_ylabel("dy")
     ax.legend(loc="upper right", fontsize="small")
     return handles
+
+
+@dataclass
+class UserRatesPlot:
+    """Artists drawn by :func:`plot_user_rates`.
+
+    Attributes
+    ----------
+    axes : list of Axes
+        The axes drawn into: ``[rates]``, ``[bits]`` or ``[rates, bits]``.
+    rate_lines : list
+        One line per user (rate against time), then the weighted sum C(t) when drawn.
+    bits_lines : list
+        One line per user (cumulative bits against time).
+    """
+
+    axes: list[Axes]
+    rate_lines: list[Any] = field(default_factory=list)
+    bits_lines: list[Any] = field(default_factory=list)
+
+
+_RATE_KINDS = ("both", "rate", "bits")
+
+
+def _dense_times(result: Result, samples: int) -> np.ndarray:
+    """A uniform time grid plus the plan's own waypoint times (so corners are kept)."""
+    traj = result.trajectory
+    return np.union1d(np.linspace(0.0, traj.horizon, max(int(samples), 2)), traj.times)
+
+
+def plot_user_rates(
+    result: Result,
+    ax: Axes | None = None,
+    *,
+    kind: str = "both",
+    samples: int = 600,
+    sum_rate_line: bool = True,
+    title: str | None = None,
+) -> UserRatesPlot:
+    """Per-user rate ``R_k(t)`` and cumulative bits ``int_0^t R_k`` along a plan.
+
+    Parameters
+    ----------
+    result : Result
+        The plan to draw.
+    ax : Axes, optional
+        Where to draw; only with ``kind="rate"`` or ``kind="bits"`` (one axes). By default a
+        new figure: two stacked axes for ``kind="both"``, one otherwise.
+    kind : {"both", "rate", "bits"}
+        What to draw.
+    samples : int
+        Uniform time samples (the waypoint times are added).
+    sum_rate_line : bool
+        Also draw the weighted sum-rate C(t) on the rate axes (black, dashed).
+    title : str, optional
+        Title of the top axes; default names the method, horizon and throughput.
+
+    Returns
+    -------
+    UserRatesPlot
+        The axes and the line artists.
+
+    Notes
+    -----
+    The cumulative bits use the trapezoidal rule on the dense time grid (a drawing, not the
+    evaluator); their end values agree with ``result.per_user_bits`` to plotting accuracy.
+    """
+    from uavap.model.channel import rates
+
+    if kind not in _RATE_KINDS:
+        raise ValueError(f"kind must be one of {_RATE_KINDS}, got {kind!r}")
+    if ax is not None and kind == "both":
+        raise ValueError("kind='both' draws two axes; pass ax only with kind='rate' or 'bits'")
+    scenario = result.scenario
+    if ax is not None:
+        axes = [ax]
+    elif kind == "both":
+        _, (top, bottom) = plt.subplots(2, 1, figsize=(6.4, 5.6), sharex=True,
+                                        layout="constrained")
+        axes = [top, bottom]
+    else:
+        _, single = plt.subplots(figsize=(6.4, 3.4), layout="constrained")
+        axes = [single]
+    t = _dense_times(result, samples)
+    r = rates(scenario, result.trajectory.sample(t))  # (M, K)
+    out = UserRatesPlot(axes=axes)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    names = [
+        f"user {k + 1} ({p[0]:g}, {p[1]:g})" for k, p in enumerate(scenario.user_positions)
+    ]
+    rate_ax = axes[0] if kind in ("both", "rate") else None
+    bits_ax = axes[-1] if kind in ("both", "bits") else None
+    if rate_ax is not None:
+        for k in range(scenario.n_users):
+            (line,) = rate_ax.plot(t, r[:, k], color=colors[k % len(colors)], lw=1.4,
+                                   label=names[k])
+            out.rate_lines.append(line)
+        if sum_rate_line:
+            (line,) = rate_ax.plot(t, r @ scenario.weights, "k--", lw=1.2, label="C(t)")
+            out.rate_lines.append(line)
+        rate_ax.set_ylabel("rate  [bit/s/Hz]")
+        top = float(np.max(r @ scenario.weights if sum_rate_line else r))
+        rate_ax.set_ylim(0.0, 1.4 * top)  # head room for the legend
+        rate_ax.legend(loc="upper center", fontsize="x-small", ncol=3, framealpha=0.8)
+    if bits_ax is not None:
+        increments = 0.5 * (r[1:] + r[:-1]) * np.diff(t)[:, None]
+        bits = np.vstack([np.zeros(scenario.n_users), np.cumsum(increments, axis=0)])
+        for k in range(scenario.n_users):
+            (line,) = bits_ax.plot(t, bits[:, k], color=colors[k % len(colors)], lw=1.4,
+                                   label=names[k])
+            out.bits_lines.append(line)
+        bits_ax.set_ylabel("cumulative bits  [bit/Hz]")
+        if rate_ax is None:
+            bits_ax.legend(loc="upper left", fontsize="x-small", framealpha=0.8)
+    axes[-1].set_xlabel("t")
+    axes[0].set_title(
+        title if title is not None
+        else f"{result.method}, T = {scenario.horizon:g}, J = {result.throughput:.4f}"
+    )
+    return out
+
+
+@dataclass
+class AnimationHandles:
+    """What :func:`animate` drew and wrote.
+
+    Attributes
+    ----------
+    figure : Figure
+        The figure the frames were drawn from (close it with :func:`close`).
+    background : TrajectoryPlot
+        The static rate map, users, x* and the full path (faint).
+    marker, trail, clock : Artist
+        The UAV marker, the path flown so far and the time label, updated per frame.
+    n_frames : int
+        Frames written.
+    path : str
+        The GIF written.
+    """
+
+    figure: Any
+    background: TrajectoryPlot
+    marker: Any
+    trail: Any
+    clock: Any
+    n_frames: int
+    path: str
+
+
+def animate(
+    result: Result,
+    path: str | os.PathLike[str],
+    ax: Axes | None = None,
+    *,
+    frames: int = 60,
+    fps: int = 12,
+    dpi: int = 72,
+    resolution: int = 120,
+    title: str | None = None,
+) -> AnimationHandles:
+    """Write an animated GIF of the flight (pillow writer; written atomically).
+
+    Parameters
+    ----------
+    result : Result
+        The plan to animate.
+    path : str or path-like
+        The GIF to write (any previous file is replaced only once the GIF is complete).
+    ax : Axes, optional
+        Where to draw (its figure is the one saved); a new figure by default.
+    frames : int
+        Number of frames (>= 2), at equally spaced times from 0 to T.
+    fps : int
+        Frames per second of the GIF.
+    dpi : int
+        Resolution of the frames (keep it modest: a GIF stores every frame).
+    resolution : int
+        Heat-map grid points per side.
+    title : str, optional
+        Axes title; default names the method and horizon.
+
+    Returns
+    -------
+    AnimationHandles
+        The figure, the artists and the number of frames written.
+    """
+    from matplotlib.animation import PillowWriter
+
+    frames = int(frames)
+    if frames < 2:
+        raise ValueError(f"frames must be >= 2, got {frames}")
+    if int(fps) < 1:
+        raise ValueError(f"fps must be >= 1, got {fps}")
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5.0, 4.4), layout="constrained")
+    traj = result.trajectory
+    horizon = traj.horizon
+    background = plot_trajectory(
+        result, ax=ax, resolution=resolution, time_tick_every=horizon, colorbar=False,
+        labels=[f"{result.method} ({result.throughput:.3f})"],
+        title=title if title is not None else f"{result.method}, T = {horizon:g}",
+    )
+    for line in background.paths:
+        line.set_alpha(0.3)
+    times = np.linspace(0.0, horizon, frames)
+    dense = _dense_times(result, 4 * frames)
+    dense_xy = traj.sample(dense)
+    (trail,) = ax.plot([], [], "-", color="tab:red", lw=2.4, zorder=6)
+    (marker,) = ax.plot([], [], "o", ms=9, color="tab:red", markeredgecolor="white", zorder=7)
+    clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", ha="left",
+                    fontsize="small", bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
+
+    def draw(index: int) -> None:
+        now = times[index]
+        here = traj.sample(now)
+        upto = dense <= now
+        trail.set_data(np.append(dense_xy[upto, 0], here[0]),
+                       np.append(dense_xy[upto, 1], here[1]))
+        marker.set_data([here[0]], [here[1]])
+        segment = min(int(np.searchsorted(traj.times, now, side="right")) - 1,
+                      traj.n_segments - 1)
+        clock.set_text(f"t = {now:5.2f} / {horizon:g}, speed {traj.speeds[segment]:.2f}")
+
+    figure = ax.figure
+    # Lay the figure out once; re-running the layout engine (and the legend's "best"
+    # placement) on every frame would cost several times the drawing itself.
+    figure.canvas.draw()
+    figure.set_layout_engine("none")
+    if ax.get_legend() is not None:  # the title names the plan; a legend costs ~30 % a frame
+        ax.get_legend().remove()
+    writer = PillowWriter(fps=int(fps))
+    with atomic_path(path) as tmp, writer.saving(figure, tmp, dpi):
+        for index in range(frames):
+            draw(index)
+            writer.grab_frame()
+    return AnimationHandles(figure=figure, background=background, marker=marker, trail=trail,
+                            clock=clock, n_frames=frames, path=os.fspath(path))
+
+
+def plot_time_away(
+    horizons: Sequence[float],
+    series: dict[str, Sequence[float]],
+    ax: Axes | None = None,
+    *,
+    travel_time: float | None = None,
+    ylabel: str = "time away from x*",
+    title: str | None = None,
+) -> list[Any]:
+    """Time spent away from x* (or any per-horizon quantity) against the horizon T (Prop. 3).
+
+    Parameters
+    ----------
+    horizons : sequence of float
+        The horizons, shared by every series.
+    series : dict of str to sequence of float
+        Label -> one value per horizon (None or NaN: not drawn).
+    ax : Axes, optional
+        Where to draw; a new figure by default.
+    travel_time : float, optional
+        Draw the least possible time away of a plan through x*, ``(|x* - start| +
+        |end - x*|) / V``, as a dotted line.
+    ylabel : str
+        Label of the y axis.
+    title : str, optional
+        Axes title; default "Prop. 3: time away from x* stays bounded".
+
+    Returns
+    -------
+    list
+        One line per series, then the travel-time line when drawn.
+    """
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6.4, 3.8), layout="constrained")
+    t = np.asarray(horizons, dtype=float)
+    lines = []
+    markers = "osD^v<>"
+    for index, (label, values) in enumerate(series.items()):
+        y = np.array([np.nan if v is None else float(v) for v in values], dtype=float)
+        if y.shape != t.shape:
+            raise ValueError(f"series {label!r} needs one value per horizon")
+        (line,) = ax.plot(t, y, marker=markers[index % len(markers)], label=label)
+        lines.append(line)
+    if travel_time is not None:
+        lines.append(ax.axhline(travel_time, color="k", ls=":", lw=1,
+                                label=f"travel time via x* ({travel_time:.3g})"))
+    ax.set_xlabel("horizon T")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title if title is not None else "Prop. 3: time away from x* stays bounded")
+    ax.legend(loc="upper left", fontsize="small")
+    return lines
 
 
 def plot_sweep(
