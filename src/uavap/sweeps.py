@@ -533,7 +533,7 @@ def expand_cases(spec: SweepSpec) -> list[Case]:
                         user["weight"] = weight
             seed = spec.users.seed if spec.users is not None else None
             if spec.users is not None:
-                params["drop"] = drop
+                params["drop_index"] = drop
                 params["seed"] = seed
             try:
                 scenario = Scenario.from_dict(data)
@@ -750,10 +750,10 @@ class SweepStore:
         else:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.conn = sqlite3.connect(self.path, timeout=30)
-            self.conn.execute("PRAGMA journal_mode=WAL")
-            self.conn.execute("PRAGMA synchronous=FULL")
         try:
             if not readonly:
+                self.conn.execute("PRAGMA journal_mode=WAL")
+                self.conn.execute("PRAGMA synchronous=FULL")
                 with self.conn:
                     self.conn.executescript(_SCHEMA)
                     self.conn.execute("INSERT OR IGNORE INTO meta VALUES ('format', ?)",
