@@ -19,9 +19,9 @@ $(VENV)/.stamp-test: pyproject.toml | $(PY)
 	$(PY) -m pip install --quiet -e ".[test,sweep]"
 	touch $@ $(VENV)/.stamp-install
 
+# Reproduce the paper (Figs. 3-6, large-T properties, summary) into $(OUT)/ (~30 s).
 demo: $(VENV)/.stamp-install
-	mkdir -p $(OUT)
-	$(VENV)/bin/uavap solve examples/scenarios/default.toml --out $(OUT)/result.json --plot $(OUT)/trajectory.png
+	$(VENV)/bin/uavap reproduce --out $(OUT)
 
 test: $(VENV)/.stamp-test
 	$(VENV)/bin/ruff check .
