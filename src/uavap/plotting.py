@@ -538,7 +538,7 @@ def plot_time_away(
         lines.append(line)
     if travel_time is not None:
         lines.append(ax.axhline(travel_time, color="k", ls=":", lw=1,
-                                label=f"travel time via x* ({travel_time:.3g})"))
+                                label=f"travel time via x* ({travel_time:.4g})"))
     ax.set_xlabel("horizon T")
     ax.set_ylabel(ylabel)
     ax.set_title(title if title is not None else "Prop. 3: time away from x* stays bounded")

@@ -34,6 +34,7 @@ about 30 s on two cores.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -58,7 +59,7 @@ from uavap.io.atomic import atomic_write_text
 from uavap.io.results import jsonable, write_result
 from uavap.io.scenarios import load_scenario
 from uavap.model.scenario import Scenario
-from uavap.solvers import Result, methods, solve
+from uavap.solvers import Result, methods, options_type, solve
 
 #: Horizons of Figs. 3-4 and of the summary table.
 HORIZONS: tuple[float, ...] = (12.0, 14.0, 16.0, 20.0, 24.0, 40.0)
@@ -276,7 +277,10 @@ def _solve_all(
     }
     out: dict[str, Result] = {}
     for method in compare:
-        out[method] = solve(sc, method, options.get(method))
+        if method not in options:  # e.g. sca: its defaults, on the same time grid
+            known = {f.name for f in dataclasses.fields(options_type(method))}
+            options[method] = {k: v for k, v in sized.items() if k in known}
+        out[method] = solve(sc, method, options[method])
     return out
 
 
@@ -387,7 +391,7 @@ def reproduce(
     # 5. Fig. 3 and Fig. 4
     auto_results = [results[t]["auto"] for t in HORIZONS]
     labels = [
-        f"T = {t:g}: J = {r.throughput:.2f}, at x* {checks[t]['auto'].prop1.time_within:.1f}"
+        f"T = {t:g}: J = {r.throughput:.2f}, at x* {checks[t]['auto'].prop1.time_within:.1f} s"
         for t, r in zip(HORIZONS, auto_results, strict=True)
     ]
     with progress.stage("fig3-4", "trajectories and speeds"):
