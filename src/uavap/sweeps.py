@@ -668,11 +668,36 @@ def run_batch(units: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     return rows
 
 
-def _worker_init() -> None:
-    """Pool worker set-up: Ctrl-C goes to the parent only."""
+def _parent_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # pragma: no cover - pid reused by another user's process
+        return False
+    return True
+
+
+def _watch_parent(pid: int, period: float) -> None:
+    while True:
+        time.sleep(period)
+        if not _parent_alive(pid):
+            os._exit(1)
+
+
+def _worker_init(parent: int | None = None, period: float = 1.0) -> None:
+    """Pool worker set-up: Ctrl-C goes to the parent only; exit when the parent is gone.
+
+    A parent killed with SIGKILL cannot shut its pool down, and a pool worker waiting for
+    work would wait for ever; a daemon thread checks every ``period`` seconds that
+    ``parent`` still exists and ends the worker otherwise.
+    """
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if parent is not None:
+        threading.Thread(target=_watch_parent, args=(parent, period), daemon=True,
+                         name="uavap-parent-watch").start()
 
 
 # --------------------------------------------------------------------------- the store
@@ -1007,6 +1032,23 @@ def configure_dask() -> None:
         del os.environ["MALLOC_TRIM_THRESHOLD_"]
 
 
+def _terminate(pool: cf.ProcessPoolExecutor) -> None:
+    """Shut ``pool`` down now: cancel what is queued, terminate the workers."""
+    processes = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        with contextlib.suppress(Exception):
+            process.terminate()
+    for process in processes:
+        with contextlib.suppress(Exception):
+            process.join(5)
+
+
+def _ready(_: int) -> int:
+    """A no-op task: the worker is up."""
+    return os.getpid()
+
+
 def _worker_trim_threshold() -> str | None:
     return os.environ.get("MALLOC_TRIM_THRESHOLD_")
 
@@ -1034,11 +1076,18 @@ def open_executor(workers: int | None = None, scheduler: str | None = None,
         ctx = multiprocessing.get_context(method)
         if method == "forkserver":
             ctx.set_forkserver_preload(["uavap.sweeps", "uavap.solvers"])
-        pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init)
+        pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init,
+                                      initargs=(os.getpid(),))
         try:
+            # Start the workers now (forkserver start-up and imports), not inside the first
+            # batches: start-up is a one-time cost, reported apart from the per-case cost.
+            list(pool.map(_ready, range(n)))
             yield pool, n
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+        except BaseException:
+            _terminate(pool)  # Ctrl-C or an error: do not wait for the batches in flight
+            raise
+        else:
+            pool.shutdown(wait=True)
         return
     try:
         configure_dask()
