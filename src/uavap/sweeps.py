@@ -161,6 +161,7 @@ class SweepSpec:
     batch_seconds: float = 1.0
     source: str = ""
     raw: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+    _cache: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     def method(self, name: str) -> MethodSpec:
         """The :class:`MethodSpec` called ``name``."""
@@ -501,6 +502,8 @@ def expand_cases(spec: SweepSpec) -> list[Case]:
     ValidationError
         When a combination is not a valid scenario; the message names the axis values.
     """
+    if "cases" in spec._cache:
+        return list(spec._cache["cases"])
     base = spec.base.to_dict()
     drops = range(spec.users.drops) if spec.users is not None else [None]
     cases: dict[str, Case] = {}
@@ -548,6 +551,7 @@ def expand_cases(spec: SweepSpec) -> list[Case]:
                 raise _err(name, rule, err.value, spec.source) from None
             cid = case_id_of(scenario, seed, drop)
             cases.setdefault(cid, Case(cid, scenario, params, seed, drop))
+    spec._cache["cases"] = tuple(cases.values())
     return list(cases.values())
 
 
