@@ -28,8 +28,11 @@ coordinates, which the paper does not give) and writes into ``out_dir``:
     animate``, ``uavap check``).
 
 Every file is written atomically. ``quick=True`` uses coarser grids (N = 2.5 T time steps,
-lattice step 0.2, fewer animation frames, lower resolution) for tests; the full run takes
-about 30 s on two cores.
+lattice step 0.2, fewer animation frames, lower resolution) for tests (about 10 s); the full
+run takes about 20 s on two idle cores (``auto`` for seven horizons is most of it).
+
+The default scenario is found relative to the source tree (an editable install, as
+``make demo`` makes); elsewhere pass ``scenario=`` (``--scenario``).
 """
 
 from __future__ import annotations
@@ -377,6 +380,8 @@ def reproduce(
             "straight": solve(extra_sc, "straight"),
         }
         sweep_t = [t for t in HORIZONS if checks[t]["auto"].asymptotic] + [EXTRA_HORIZON]
+        if len(sweep_t) < 2:  # another scenario: x* out of reach at every horizon but 80
+            sweep_t = [HORIZONS[-1], EXTRA_HORIZON]
         prop3: dict[str, Any] = {"horizons": sweep_t}
         for method in ("auto", "flyhover", "straight"):
             plans = [results[t][method] for t in sweep_t[:-1]] + [extra[method]]
@@ -577,7 +582,9 @@ def summary_markdown(summary: dict[str, Any]) -> str:
     names = list(rows[0]["auto"]["checks"]) if rows else []
     lines += [
         "",
-        "Props. 1-3 are `n/a` where x* cannot be reached within T (T = 12 here). \"Path to "
+        "Props. 1-3 are `n/a` where x* cannot be reached within T ("
+        + (", ".join(f"T = {r['horizon']:g}" for r in rows if not r["auto"]["asymptotic"])
+           or "none here") + "). \"Path to "
         "x*\" is the least distance of the path to x* (Prop. 1); the hover point is the mean "
         "of the longest hover arc (speed <= 1e-3 V). \"Non-hover time at V\" counts the few "
         "grid steps in which the discrete optimum slows down geometrically into x* (within "
