@@ -115,3 +115,15 @@ def test_load_result_rejects_non_results(tmp_path):
     path = write(tmp_path, json.dumps({"method": "x"}), "r.json")
     with pytest.raises(FileFormatError, match="not a uavap result"):
         load_result(path)
+
+
+def test_atomic_files_get_ordinary_permissions(tmp_path):
+    import os
+
+    umask = os.umask(0o022)
+    try:
+        with atomic_path(tmp_path / "r.json") as tmp:
+            tmp.write_text("{}")
+    finally:
+        os.umask(umask)
+    assert (tmp_path / "r.json").stat().st_mode & 0o777 == 0o644
