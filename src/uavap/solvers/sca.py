@@ -48,6 +48,9 @@ per solve and each iteration only assigns values:
 * ``steps0`` (shape (N, 2)) = ``p_{i+1}^0 - p_i^0`` and ``limit`` (nonneg) = ``V delta``; one
   vectorised cone constraint ``norm(steps0 + diff(D_full), 2, axis=1) <= limit``.
 
+The one-off compilation grows faster than N (measured: ~0.6 s at N = 500, ~8 s at
+N = 2000, one core); every later sub-problem costs ~10 ms per 250 intervals.
+
 Working in displacements keeps the problem well scaled whatever the map coordinates
 (``|p|^2`` would be ~1e4 on a 100-altitude map while the improvements are ~1e-9). The
 objective is scaled by ``1 / (delta C_ref)`` as the NLP's (:func:`nlp.rate_reference`).
@@ -134,7 +137,8 @@ class ScaOptions:
         Initial guess, handled exactly as by ``nlp`` (rescaled to the horizon, resampled on
         the N-grid, pinned and projected to feasibility).
     max_iter : int
-        Maximum number of convex sub-problems (>= 0; 0 returns the projected guess).
+        Maximum number of convex sub-problems (>= 0; 0 returns the projected guess). Most
+        cases converge in 3-30; crossing a flat stretch of C can take a few hundred.
     tol : float
         Stop when the relative improvement of the discretised throughput J is below this
         (> 0).
@@ -151,7 +155,7 @@ class ScaOptions:
 
     n_intervals: int | None = None
     init: str | Trajectory | Result = "flyhover"
-    max_iter: int = 200
+    max_iter: int = 1000
     tol: float = 1e-9
     solver: str = "CLARABEL"
     verbose: bool = False
