@@ -360,3 +360,30 @@ def test_store_rejects_other_files(tmp_path):
     with pytest.raises(sweeps.SweepError, match="not a uavap sweep store"):
         SweepStore(bogus)
     assert json.loads(sweeps.canonical_json({"b": 1, "a": [1.0]})) == {"a": [1.0], "b": 1}
+
+
+def test_a_failed_task_is_reported_and_retried(tmp_path):
+    import concurrent.futures as cf
+
+    class Flaky(cf.ThreadPoolExecutor):
+        calls = 0
+
+        def submit(self, fn, *args, **kwargs):
+            Flaky.calls += 1
+            if Flaky.calls == 1:
+                future: cf.Future = cf.Future()
+                future.set_exception(RuntimeError("worker lost"))
+                return future
+            return super().submit(fn, *args, **kwargs)
+
+    text = SMALL.replace('"straight", "flyhover", "nlp"', '"straight"')
+    path = write(tmp_path, text.replace("[options.nlp]\nn_intervals = 24\n", ""))
+    store = tmp_path / "flaky.sqlite"
+    stream = io.StringIO()
+    spec = load_sweep(path)
+    with Flaky(2) as ex, SweepStore(store) as st:
+        report = run_sweep(spec, st, executor=ex, slots=2, progress=False, stream=stream)
+    assert report.lost >= 1 and report.solved == 9 - report.lost
+    assert "worker lost" in stream.getvalue()
+    again = run(path, store, workers=1)
+    assert again.solved == report.lost and len(table(store)) == 9

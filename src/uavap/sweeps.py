@@ -31,6 +31,7 @@ import time
 import traceback
 import zlib
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -1144,6 +1145,8 @@ class SweepReport:
     startup_s : float
         Time until the executor was ready.
     interrupted : bool
+    lost : int
+        Pairs of tasks that failed as a whole (not stored; a re-run retries them).
     """
 
     total: int
@@ -1156,6 +1159,7 @@ class SweepReport:
     case_time_s: float = 0.0
     startup_s: float = 0.0
     interrupted: bool = False
+    lost: int = 0
     stale_keys: list[tuple[str, str]] = field(default_factory=list, repr=False)
 
 
@@ -1265,8 +1269,18 @@ def run_sweep(
                     finished, _ = cf.wait(list(pending), timeout=progress_interval,
                                           return_when=cf.FIRST_COMPLETED)
                     for future in finished:
-                        pending.pop(future)
-                        rows = future.result()
+                        batch = pending.pop(future)
+                        try:
+                            rows = future.result()
+                        except BrokenProcessPool:
+                            raise
+                        except Exception as err:  # e.g. a Dask worker lost for good
+                            lost = sum(u["cost"] for u in batch)
+                            report.lost += lost
+                            bar.update(0)
+                            out.write(f"warning: a task of {lost} results failed "
+                                      f"({type(err).__name__}: {err}); re-run to retry them\n")
+                            continue
                         store.add([_full_row(r, by_id[r["case_id"]], options[r["method"]])
                                    for r in rows])
                         bad = sum(1 for r in rows if not r["success"])
@@ -1284,7 +1298,7 @@ def run_sweep(
                 raise
     except KeyboardInterrupt:
         report.interrupted = True
-    except cf.process.BrokenProcessPool as err:
+    except BrokenProcessPool as err:
         raise SweepError(f"a worker process died ({err}); committed results are kept, "
                          "re-run to resume") from None
     finally:
@@ -1562,10 +1576,13 @@ def cli_sweep(
         print(f"wall time {report.wall_time_s:.1f} s ({rate:.1f} results/s)", file=out)
     for line in _stale_lines(report.stale_keys, ()):
         print(line, file=out)
+    if report.lost:
+        print(f"{report.lost} results were lost with failed tasks; re-run to retry them",
+              file=out)
     if report.interrupted:
         print("interrupted: committed results are kept; re-run to resume", file=err)
         return 1
-    return 1 if report.failed else 0
+    return 1 if report.failed or report.lost else 0
 
 
 def cli_sweep_plot(store_path: str | os.PathLike[str], x: str = "horizon",
