@@ -104,7 +104,10 @@ def main() -> None:
             got = results_of(path)
             if reference is None:
                 reference = got
-            same = got == reference
+            differ = [k for k in reference if got.get(k) != reference[k]]
+            worst = max((abs(got[k][0] - reference[k][0]) for k in differ if k in got),
+                        default=0.0)
+            same = "yes" if not differ else f"{len(differ)} differ ({worst:.1e})"
             rows.append((kind, workers, report, same))
             print(f"  {kind:<10} {workers} workers: {report.wall_time_s:6.1f} s "
                   f"(load {os.getloadavg()[0]:.2f})", flush=True)
@@ -112,7 +115,7 @@ def main() -> None:
     print()
     print(f"{'executor':<10} {'workers':>7} {'wall s':>8} {'startup s':>10} {'speed-up':>9} "
           f"{'run s':>7} {'speed-up':>9} {'case s':>8} {'overhead ms/case':>17} "
-          f"{'same results':>13}")
+          f"{'same results':>14}")
     print(f"{'':<10} {'':>7} {'':>8} {'':>10} {'(wall)':>9} {'':>7} {'(run)':>9}")
     for kind, workers, r, same in rows:
         one = base.get(kind.split("+")[0])
@@ -122,7 +125,7 @@ def main() -> None:
         overhead = (run * workers - r.case_time_s) / max(1, r.solved)
         print(f"{kind:<10} {workers:>7} {r.wall_time_s:>8.2f} {r.startup_s:>10.2f} {speed:>9} "
               f"{run:>7.2f} {speed_run:>9} {r.case_time_s:>8.2f} {1000 * overhead:>17.1f} "
-              f"{'yes' if same else 'NO':>13}")
+              f"{same:>14}")
     print(f"\nload average after: {os.getloadavg()[0]:.2f}; finished {time.strftime('%H:%M:%S')}")
 
 
