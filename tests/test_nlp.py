@@ -311,3 +311,15 @@ def test_project_to_feasible() -> None:
     same, lam0 = project_to_feasible(projected, start, end, 1.5)
     assert lam0 == 0.0
     np.testing.assert_array_equal(same, projected)
+
+
+def test_accurate_where_rates_are_far_below_their_bound():
+    # benchmarks/quality.py case 8: a wide, low-SNR map flown in a short horizon; the rates
+    # along the path are ~3e-5 of the bound C_ref. Scaling by C_ref there stopped IPOPT
+    # 3.4e-6 (relative) short of the optimum that SCA and a tight tolerance find.
+    data = json.loads((Path(__file__).parent / "data" / "wide_low_snr.json").read_text())
+    scenario = Scenario.from_dict(data)
+    default = solve(scenario, "nlp", {"n_intervals": 200})
+    tight = solve(scenario, "nlp", {"n_intervals": 200, "tol": 1e-12, "max_iter": 5000})
+    assert default.success
+    assert default.throughput >= tight.throughput * (1 - 1e-7)

@@ -26,9 +26,9 @@ to the continuous optimum at the rate of the path discretisation alone.
 
 Scaling
 -------
-IPOPT minimises ``f = -J / (delta * C_ref)`` where
-``C_ref = sum_k w_k log2(1 + g_k h^-alpha)`` bounds C from above (every user at ground
-distance 0). Each waypoint's share of ``f`` is then O(1) and its gradient O(1 / h) whatever
+IPOPT minimises ``f = -J / (delta * C_ref)`` where ``C_ref = sum_k w_k log2(1 + g_k h^-alpha)``
+bounds C from above, or, when the rates along the initial guess are below 1 % of that bound,
+their mean (:func:`objective_scale`). Each waypoint's share of ``f`` is then O(1) whatever
 the horizon, N, the powers or the weights, so IPOPT's absolute tolerances mean the same in
 every scenario. ``delta`` does not appear in ``f``, only in the constraint bound
 ``(V delta)^2``, which is a solve-time input of ``nlpsol``.
@@ -293,6 +293,23 @@ def rate_reference(scenario: Scenario, weights: np.ndarray | None = None) -> flo
     return float(w @ peak)
 
 
+def objective_scale(scenario: Scenario, waypoints: np.ndarray) -> float:
+    """The objective scale of one solve.
+
+    ``C_ref`` (the bound ``sum_k w_k log2(1 + g_k h^-alpha)``), unless the rates along the
+    initial waypoints are below 1 % of it (wide maps, low SNR): then their mean, floored at
+    ``1e-9 C_ref``. With ``C_ref`` there, IPOPT's tolerances were 10^4 times too loose in
+    relative terms: it stopped 3e-6 short of the optimum and took twice the iterations.
+    (Scaling by the mean everywhere was tried and made IPOPT slower on the default
+    scenario, so the switch is one-sided.)
+    """
+    from uavap.model.channel import sum_rate
+
+    bound = rate_reference(scenario)
+    mean = float(np.mean(sum_rate(scenario, waypoints)))
+    return bound if mean >= 0.01 * bound else max(mean, 1e-9 * bound)
+
+
 class DirectSolver:
     """The NLP (11) built once for a scenario's structure and N, solved many times.
 
@@ -486,7 +503,7 @@ class DirectSolver:
 
         raw_init = _initial_waypoints(sc, init, n, self._hover_cache)
         start_points, init_blend = project_to_feasible(raw_init, sc.start, sc.end, limit)
-        c_ref = rate_reference(sc)
+        c_ref = objective_scale(sc, start_points)
         x0 = start_points[1:-1].reshape(-1)
         started = time.perf_counter()
         try:
@@ -554,6 +571,7 @@ __all__ = [
     "IPOPT_STATUS",
     "DirectSolver",
     "NlpOptions",
+    "objective_scale",
     "project_to_feasible",
     "rate_reference",
     "solve_nlp",
