@@ -38,6 +38,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from uavap import __version__
 from uavap.errors import FileFormatError, ValidationError
 from uavap.io.atomic import atomic_path
 from uavap.io.results import jsonable
@@ -315,7 +316,8 @@ def _parse_methods(data: Mapping[str, Any], continuation: bool, chain_length: in
         except TypeError as err:
             raise _err(f"options.{name}", f"is invalid ({err})", opts, source) from None
         cont = continuation and name == "nlp"
-        config = {"method": name, "options": opts}
+        # The version is part of the configuration: results of an older uavap are stale.
+        config = {"method": name, "options": opts, "uavap": __version__}
         if cont:
             config["continuation"] = {"chain_length": chain_length}
         out.append(MethodSpec(name, opts, cont, stable_hash(config)))
