@@ -16,7 +16,7 @@ $(VENV)/.stamp-install: pyproject.toml | $(PY)
 	touch $@
 
 $(VENV)/.stamp-test: pyproject.toml | $(PY)
-	$(PY) -m pip install --quiet -e ".[test,sweep]"
+	$(PY) -m pip install --quiet -e ".[test,sweep,parquet]"
 	touch $@ $(VENV)/.stamp-install
 
 # Reproduce the paper (Figs. 3-6, large-T properties, summary) into $(OUT)/ (~30 s).
