@@ -11,11 +11,11 @@ $(PY):
 	$(PY) -m pip install --quiet --upgrade pip
 
 # Re-install only when the project metadata changes.
-$(VENV)/.stamp-install: pyproject.toml | $(PY)
+$(VENV)/.stamp-install: pyproject.toml Makefile | $(PY)
 	$(PY) -m pip install --quiet -e .
 	touch $@
 
-$(VENV)/.stamp-test: pyproject.toml | $(PY)
+$(VENV)/.stamp-test: pyproject.toml Makefile | $(PY)
 	$(PY) -m pip install --quiet -e ".[test,sweep,parquet]"
 	touch $@ $(VENV)/.stamp-install
 
