@@ -89,6 +89,7 @@ from uavap.errors import ValidationError
 from uavap.model.channel import _CHUNK_ENTRIES
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
+from uavap.solvers._checks import check_bool, check_int, check_positive
 from uavap.solvers.base import (
     ERROR,
     MAX_ITERATIONS,
@@ -162,26 +163,11 @@ class ScaOptions:
     solver_options: Mapping[str, Any] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
-        n = self.n_intervals
-        if n is not None:
-            if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
-                raise ValidationError("n_intervals", "must be an integer or None", n)
-            if n < 2:
-                raise ValidationError("n_intervals", "must be >= 2", n)
-            object.__setattr__(self, "n_intervals", int(n))
+        n = check_int(self.n_intervals, "n_intervals", 2, allow_none=True)
+        object.__setattr__(self, "n_intervals", n)
         _check_init(self.init, "init")
-        m = self.max_iter
-        if isinstance(m, bool) or not isinstance(m, (int, np.integer)):
-            raise ValidationError("max_iter", "must be an integer", m)
-        if m < 0:
-            raise ValidationError("max_iter", "must be >= 0", m)
-        object.__setattr__(self, "max_iter", int(m))
-        tol = self.tol
-        if isinstance(tol, bool) or not isinstance(tol, (int, float, np.integer, np.floating)):
-            raise ValidationError("tol", "must be a number", tol)
-        if not math.isfinite(float(tol)) or tol <= 0:
-            raise ValidationError("tol", "must be finite and > 0", tol)
-        object.__setattr__(self, "tol", float(tol))
+        object.__setattr__(self, "max_iter", check_int(self.max_iter, "max_iter", 0))
+        object.__setattr__(self, "tol", check_positive(self.tol, "tol"))
         if not isinstance(self.solver, str):
             raise ValidationError("solver", "must be a string", self.solver)
         name = self.solver.upper()
@@ -192,9 +178,7 @@ class ScaOptions:
                 self.solver,
             )
         object.__setattr__(self, "solver", name)
-        if not isinstance(self.verbose, (bool, np.bool_)):
-            raise ValidationError("verbose", "must be a boolean", self.verbose)
-        object.__setattr__(self, "verbose", bool(self.verbose))
+        object.__setattr__(self, "verbose", check_bool(self.verbose, "verbose"))
         extra = self.solver_options
         if extra is not None:
             if not isinstance(extra, Mapping):
