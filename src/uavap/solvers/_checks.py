@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -36,3 +37,17 @@ def check_bool(value: Any, name: str) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise ValidationError(name, "must be a boolean", value)
     return bool(value)
+
+
+def check_passthrough(value: Any, name: str, reserved: frozenset[str]) -> dict[str, Any] | None:
+    """Options passed through to a backend solver: a str-keyed mapping without ``reserved``."""
+    if value is None:
+        return None
+    if not isinstance(value, Mapping):
+        raise ValidationError(name, "must be a mapping", value)
+    for key in value:
+        if not isinstance(key, str):
+            raise ValidationError(name, "keys must be strings", key)
+        if key in reserved:
+            raise ValidationError(f"{name}.{key}", "is set by uavap and may not be overridden", key)
+    return dict(value)

@@ -84,7 +84,7 @@ import numpy as np
 from uavap.errors import ValidationError
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
-from uavap.solvers._checks import check_bool, check_int, check_positive
+from uavap.solvers._checks import check_bool, check_int, check_passthrough, check_positive
 from uavap.solvers.base import (
     ERROR,
     INFEASIBLE,
@@ -162,18 +162,8 @@ class NlpOptions:
         object.__setattr__(self, "max_iter", check_int(self.max_iter, "max_iter", 0))
         object.__setattr__(self, "tol", check_positive(self.tol, "tol"))
         object.__setattr__(self, "verbose", check_bool(self.verbose, "verbose"))
-        extra = self.ipopt_options
-        if extra is not None:
-            if not isinstance(extra, Mapping):
-                raise ValidationError("ipopt_options", "must be a mapping", extra)
-            for key in extra:
-                if not isinstance(key, str):
-                    raise ValidationError("ipopt_options", "keys must be strings", key)
-                if key in _RESERVED_IPOPT:
-                    raise ValidationError(
-                        f"ipopt_options.{key}", "is set by uavap and may not be overridden", key
-                    )
-            object.__setattr__(self, "ipopt_options", dict(extra))
+        extra = check_passthrough(self.ipopt_options, "ipopt_options", _RESERVED_IPOPT)
+        object.__setattr__(self, "ipopt_options", extra)
 
 
 def _check_init(init: Any, name: str) -> None:

@@ -89,7 +89,7 @@ from uavap.errors import ValidationError
 from uavap.model.channel import _CHUNK_ENTRIES
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
-from uavap.solvers._checks import check_bool, check_int, check_positive
+from uavap.solvers._checks import check_bool, check_int, check_passthrough, check_positive
 from uavap.solvers.base import (
     ERROR,
     MAX_ITERATIONS,
@@ -179,18 +179,8 @@ class ScaOptions:
             )
         object.__setattr__(self, "solver", name)
         object.__setattr__(self, "verbose", check_bool(self.verbose, "verbose"))
-        extra = self.solver_options
-        if extra is not None:
-            if not isinstance(extra, Mapping):
-                raise ValidationError("solver_options", "must be a mapping", extra)
-            for key in extra:
-                if not isinstance(key, str):
-                    raise ValidationError("solver_options", "keys must be strings", key)
-                if key in _RESERVED_SOLVE:
-                    raise ValidationError(
-                        f"solver_options.{key}", "is set by uavap and may not be overridden", key
-                    )
-            object.__setattr__(self, "solver_options", dict(extra))
+        extra = check_passthrough(self.solver_options, "solver_options", _RESERVED_SOLVE)
+        object.__setattr__(self, "solver_options", extra)
 
 
 # --------------------------------------------------------------------------- the surrogate
