@@ -18,6 +18,7 @@ from uavap.model.trajectory import Trajectory
 from uavap.solvers import MAX_ITERATIONS, OPTIMAL, SUCCESS_STATUSES, methods, solve
 from uavap.solvers.baselines import flyhover_trajectory, straight_trajectory
 from uavap.solvers.nlp import (
+    EXPAND_LIMIT,
     IPOPT_STATUS,
     DirectSolver,
     NlpOptions,
@@ -323,3 +324,16 @@ def test_accurate_where_rates_are_far_below_their_bound():
     tight = solve(scenario, "nlp", {"n_intervals": 200, "tol": 1e-12, "max_iter": 5000})
     assert default.success
     assert default.throughput >= tight.throughput * (1 - 1e-7)
+
+
+def test_many_users_keep_the_compact_graph():
+    # Expanding K * (2N + 1) scalar terms costs ~1e-4 s each to build (74 s at K = 1000,
+    # N = 200); above EXPAND_LIMIT the mapped graph is kept and still solves correctly.
+    rng = np.random.default_rng(0)
+    users = [User(tuple(p)) for p in rng.uniform(0, 20, (400, 2))]
+    scenario = Scenario(users, Channel(), Uav((0, 0), (20, 20), 1.0, 1.0), 40.0)
+    solver = DirectSolver(scenario, 40)
+    assert not solver.expanded and 400 * 81 > EXPAND_LIMIT
+    result = solver.solve()
+    assert result.success and check_feasibility(result.scenario, result.trajectory).feasible
+    assert result.throughput >= solve(scenario, "flyhover", {"n_intervals": 40}).throughput

@@ -115,8 +115,10 @@ _RESERVED_IPOPT = frozenset(
 )
 
 #: Expand the NLP to scalar (SX) expressions when K * (2N + 1) is at most this; above it,
-#: keep the compact mapped (MX) graph so that memory stays O(K + N).
-EXPAND_LIMIT = 2_000_000
+#: keep the compact mapped (MX) graph. Expanding evaluates ~2.5x faster but builds in
+#: ~1e-4 s per unit of K (2N + 1): at K = 1000, N = 200 the build took 74 s against 1.4 s
+#: mapped (then 7 s vs 14 s to solve). 25,000 keeps the default scenario expanded to N = 2000.
+EXPAND_LIMIT = 25_000
 
 
 def _status_word(ipopt_status: str) -> str:
