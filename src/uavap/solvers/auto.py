@@ -58,6 +58,9 @@ class AutoOptions:
     significance : float
         A local maximum of C seeds a fly-hover-fly plan when its value is at least this
         fraction of C*.
+    max_hover_seeds : int
+        At most this many of the best such maxima seed fly-hover-fly plans (many-user maps
+        can have hundreds of local maxima; each seed costs one coarse NLP solve).
     max_tour_stops : int
         Tours visit 2..max_tour_stops of the best local maxima (0 or 1: no tours).
     tour_candidates : int
@@ -80,6 +83,7 @@ class AutoOptions:
     coarse_intervals: int | None = None
     n_final: int = 2
     significance: float = 0.5
+    max_hover_seeds: int = 8
     max_tour_stops: int = 3
     tour_candidates: int = 3
     dp: bool = True
@@ -94,7 +98,8 @@ class AutoOptions:
         object.__setattr__(self, "coarse_intervals", _check_intervals(self.coarse_intervals))
         if self.n_intervals is not None and self.n_intervals < 2:
             raise ValidationError("n_intervals", "must be >= 2", self.n_intervals)
-        for name, low in (("n_final", 1), ("max_tour_stops", 0), ("tour_candidates", 1),
+        for name, low in (("n_final", 1), ("max_hover_seeds", 1), ("max_tour_stops", 0),
+                          ("tour_candidates", 1),
                           ("dp_cells", 10), ("n_random", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
@@ -126,6 +131,7 @@ def _seeds(
         scenario, [default_hover_point(scenario, optimum)])))
     threshold = options.significance * optimum.value
     maxima = [np.asarray(m.point) for m in optimum.local_maxima if m.value >= threshold]
+    maxima = maxima[: options.max_hover_seeds]
     for index, point in enumerate(maxima[1:], start=1):
         if _reachable(scenario, point):
             seeds.append((f"flyhover:max{index}", lambda p=point: tour_trajectory(scenario, [p])))
