@@ -15,7 +15,7 @@ from uavap.model.channel import sum_rate_gradient
 from uavap.model.evaluation import check_feasibility, throughput
 from uavap.model.scenario import Channel, Scenario, Uav, User
 from uavap.model.trajectory import Trajectory
-from uavap.solvers import MAX_ITERATIONS, OPTIMAL, SUCCESS_STATUSES, methods, solve
+from uavap.solvers import MAX_ITERATIONS, OPTIMAL, SUCCESS_STATUSES, methods, nlp, solve
 from uavap.solvers.baselines import flyhover_trajectory, straight_trajectory
 from uavap.solvers.nlp import (
     EXPAND_LIMIT,
@@ -23,6 +23,8 @@ from uavap.solvers.nlp import (
     DirectSolver,
     NlpOptions,
     _status_word,
+    interpolate_multipliers,
+    multilevel_sizes,
     project_to_feasible,
 )
 
@@ -337,3 +339,65 @@ def test_many_users_keep_the_compact_graph():
     result = solver.solve()
     assert result.success and check_feasibility(result.scenario, result.trajectory).feasible
     assert result.throughput >= solve(scenario, "flyhover", {"n_intervals": 40}).throughput
+
+
+# ------------------------------------------------------------------- multilevel solves
+
+
+def _levels(result) -> list[tuple[int, bool]]:
+    return [(lv["n_intervals"], lv["warm_start"]) for lv in result.stats["levels"]]
+
+
+def test_multilevel_sizes() -> None:
+    assert multilevel_sizes(240) == [240]
+    assert multilevel_sizes(479) == [479]
+    assert multilevel_sizes(480) == [120, 480]
+    assert multilevel_sizes(1001) == [251, 1001]
+    assert multilevel_sizes(2000) == [125, 500, 2000]
+
+
+def test_multilevel_matches_the_single_level_solve(default: Scenario) -> None:
+    multi = DirectSolver(default, 600).solve()
+    single = DirectSolver(default, 600, options={"multilevel": False}).solve()
+    assert multi.status == single.status == OPTIMAL
+    assert _levels(multi) == [(150, False), (600, True)]
+    assert _levels(single) == [(600, False)]
+    assert multi.throughput == pytest.approx(single.throughput, rel=1e-8)
+    assert_feasible(multi)
+    levels = multi.stats["levels"]
+    assert multi.stats["iterations"] == sum(lv["iterations"] for lv in levels)
+    # The warm start is what makes it pay: a few Newton steps on the finest grid
+    # (7 measured; the cold start at N = 600 takes 20).
+    assert levels[-1]["iterations"] <= 12
+    assert len(multi.stats["speed_multipliers"]) == 600
+
+
+def test_interpolated_multipliers(default: Scenario) -> None:
+    coarse = DirectSolver(default, 150).solve()
+    fine = DirectSolver(default, 600, options={"multilevel": False}).solve()
+    points = fine.trajectory.waypoints
+    exact = np.array(fine.stats["speed_multipliers"])
+    guess = interpolate_multipliers(
+        coarse.trajectory.waypoints, np.array(coarse.stats["speed_multipliers"]), points
+    )
+    # The costate 2 mu d does not depend on N: 150 -> 600 is within 0.3 % (measured).
+    assert np.abs(guess - exact).max() <= 0.01 * exact.max()
+    same = interpolate_multipliers(points, exact, points)
+    assert np.abs(same - exact).max() <= 1e-6 * exact.max()
+
+
+def test_failing_warm_level_is_resolved_cold(default: Scenario, monkeypatch) -> None:
+    monkeypatch.setitem(nlp.WARM_START_OPTIONS, "max_iter", 0)
+    result = DirectSolver(default, 480).solve()
+    assert _levels(result) == [(120, False), (480, True), (480, False)]
+    assert result.stats["levels"][1]["ipopt_status"] == "Maximum_Iterations_Exceeded"
+    assert result.status == OPTIMAL
+    assert_feasible(result)
+
+
+def test_failing_coarsest_level_falls_back_to_the_plain_solve(default: Scenario) -> None:
+    result = solve(default, "nlp", {"n_intervals": 480, "max_iter": 1, "init": "straight"})
+    assert _levels(result) == [(120, False), (480, False)]
+    assert result.status == MAX_ITERATIONS
+    assert result.trajectory.n_segments == 480
+    assert_feasible(result)

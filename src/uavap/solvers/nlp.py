@@ -43,6 +43,18 @@ the number of users, altitude, path-loss exponent, noise, start, end and N. With
 rebuild one may change the **horizon**, the **maximum speed** (both enter only through the
 bound ``(V T / N)^2``), the **user weights** (an NLP parameter) and the **initial guess**.
 
+Multilevel solves
+-----------------
+From N = 480 on, a solve runs on grids 4x coarser first (:func:`multilevel_sizes`:
+2000 -> 125, 500, 2000): the initial guess goes to the coarsest grid, and each finer grid
+starts from the coarser solution resampled in time together with its speed multipliers
+(the costate ``2 mu_i (p_{i+1} - p_i)`` does not depend on N, so it is interpolated and
+turned back into multipliers, :func:`interpolate_multipliers`), warm-started with a
+barrier parameter of 1e-9. Cold starts took 15 IPOPT iterations at N = 240 from the
+fly-hover plan and 46 at N = 2000 (the waypoints near the hover arc must slide by ~50
+steps, which an interior point method does in many short steps); the warm-started finest
+grid takes ~6. Switch it off with ``multilevel=False``.
+
 Feasibility
 -----------
 IPOPT's default ``bound_relax_factor = 1e-8`` lets ``|d|^2`` exceed ``(V delta)^2`` by
@@ -120,6 +132,22 @@ _RESERVED_IPOPT = frozenset(
 #: mapped (then 7 s vs 14 s to solve). 25,000 keeps the default scenario expanded to N = 2000.
 EXPAND_LIMIT = 25_000
 
+#: Multilevel solves (see :class:`DirectSolver`): each grid this many times coarser than
+#: the next, none coarser than ``MULTILEVEL_MIN`` intervals.
+MULTILEVEL_FACTOR = 4
+MULTILEVEL_MIN = 120
+
+#: IPOPT options of the warm-started finer levels: start from the given primal-dual point
+#: with a barrier parameter near the end of the barrier path (the point is within
+#: O(coarse delta^2) of the optimum) and keep it where it is.
+WARM_START_OPTIONS: dict[str, Any] = {
+    "warm_start_init_point": "yes",
+    "mu_init": 1e-9,
+    "warm_start_bound_push": 1e-9,
+    "warm_start_slack_bound_push": 1e-9,
+    "warm_start_mult_bound_push": 1e-9,
+}
+
 
 def _status_word(ipopt_status: str) -> str:
     return IPOPT_STATUS.get(ipopt_status, ERROR)
@@ -147,7 +175,12 @@ class NlpOptions:
     ipopt_options : mapping or None
         Extra IPOPT options (e.g. ``{"mu_strategy": "adaptive"}``). The linear solver
         (MUMPS), the exact Hessian, ``bound_relax_factor``, ``max_iter``, ``tol`` and
-        ``print_level`` are set by uavap and may not appear here.
+        ``print_level`` are set by uavap and may not appear here. They apply to every
+        level; the warm-start options of the finer levels override them there.
+    multilevel : bool
+        Solve on coarser grids first (nested iteration, see :class:`DirectSolver`) when
+        N >= ``MULTILEVEL_FACTOR * MULTILEVEL_MIN`` (480). ``max_iter`` and ``tol`` apply
+        to each level.
     """
 
     n_intervals: int | None = None
@@ -156,6 +189,7 @@ class NlpOptions:
     tol: float = 1e-9
     verbose: bool = False
     ipopt_options: Mapping[str, Any] | None = field(default=None, compare=False)
+    multilevel: bool = True
 
     def __post_init__(self) -> None:
         n = check_int(self.n_intervals, "n_intervals", 2, allow_none=True)
@@ -166,6 +200,7 @@ class NlpOptions:
         object.__setattr__(self, "verbose", check_bool(self.verbose, "verbose"))
         extra = check_passthrough(self.ipopt_options, "ipopt_options", _RESERVED_IPOPT)
         object.__setattr__(self, "ipopt_options", extra)
+        object.__setattr__(self, "multilevel", check_bool(self.multilevel, "multilevel"))
 
 
 def _check_init(init: Any, name: str) -> None:
@@ -286,6 +321,57 @@ def objective_scale(scenario: Scenario, waypoints: np.ndarray) -> float:
     return bound if mean >= 0.01 * bound else max(mean, 1e-9 * bound)
 
 
+@dataclass
+class _Run:
+    """What one IPOPT run on one level returned (before projection)."""
+
+    points: np.ndarray  # (N+1, 2), start and end pinned
+    multipliers: np.ndarray  # (N,), unscaled (see module docstring)
+    objective: float  # J, or nan if IPOPT raised
+    ipopt_status: str
+    iterations: int
+    solve_time_s: float
+    message: str
+
+
+def multilevel_sizes(n_intervals: int) -> list[int]:
+    """The grids of a multilevel solve, coarsest first, ending with ``n_intervals``.
+
+    A grid of at least ``MULTILEVEL_FACTOR * MULTILEVEL_MIN`` intervals gets a coarser one
+    of ``ceil(N / MULTILEVEL_FACTOR)``, recursively: ``240 -> [240]``, ``500 -> [125, 500]``,
+    ``2000 -> [125, 500, 2000]``.
+    """
+    sizes = [int(n_intervals)]
+    while sizes[0] >= MULTILEVEL_FACTOR * MULTILEVEL_MIN:
+        sizes.insert(0, math.ceil(sizes[0] / MULTILEVEL_FACTOR))
+    return sizes
+
+
+def interpolate_multipliers(
+    coarse_points: np.ndarray, coarse_multipliers: np.ndarray, fine_points: np.ndarray
+) -> np.ndarray:
+    """Speed multipliers for a finer grid from those of a coarser solution.
+
+    The costate ``Lambda_i = 2 mu_i (p_{i+1} - p_i)`` (bits per length) does not depend on
+    N: it is interpolated linearly in time (at the step midpoints) onto the fine steps
+    ``d``, and ``mu = max(0, Lambda . d) / (2 |d|^2)`` there (0 on steps shorter than
+    1e-3 of the longest: hover arcs carry no multiplier).
+    """
+    coarse_steps = np.diff(coarse_points, axis=0)
+    costate = 2.0 * np.asarray(coarse_multipliers, dtype=float)[:, None] * coarse_steps
+    n_coarse, n_fine = coarse_steps.shape[0], fine_points.shape[0] - 1
+    t_coarse = (np.arange(n_coarse) + 0.5) / n_coarse
+    t_fine = (np.arange(n_fine) + 0.5) / n_fine
+    fine_costate = np.column_stack(
+        [np.interp(t_fine, t_coarse, costate[:, j]) for j in range(2)]
+    )
+    steps = np.diff(fine_points, axis=0)
+    sq = np.sum(steps * steps, axis=1)
+    moving = sq > (1e-3 * np.sqrt(sq.max(initial=0.0))) ** 2
+    along = np.maximum(0.0, np.sum(fine_costate * steps, axis=1))
+    return np.where(moving, along / (2.0 * np.where(moving, sq, 1.0)), 0.0)
+
+
 class DirectSolver:
     """The NLP (11) built once for a scenario's structure and N, solved many times.
 
@@ -303,6 +389,18 @@ class DirectSolver:
     -----
     Reusable without rebuild: horizon, maximum speed, weights, initial guess. The IPOPT
     options are fixed at construction. Not thread-safe: use one instance per thread.
+
+    With ``options.multilevel`` (the default) and N of at least
+    ``MULTILEVEL_FACTOR * MULTILEVEL_MIN``, one NLP is built per grid of
+    :func:`multilevel_sizes` and a solve runs them coarsest first: the initial guess goes to
+    the coarsest (a cold IPOPT start, exactly as a single-level solve), and each finer grid
+    starts from the interpolated primal-dual solution of the coarser one (IPOPT warm start,
+    barrier parameter ``WARM_MU_INIT``). Nested iteration: the finest solve needs a few
+    Newton steps whatever N, so the whole solve costs about 4/3 of them, linear in N; a
+    cold start at N = 2000 took three times the iterations of one at N = 240. A warm
+    level that does not succeed is re-solved cold (its NLP built then), and a coarsest
+    level that does not succeed falls back to a cold single-level solve at N, so the
+    multilevel path never returns a worse status than the plain one.
 
     Examples
     --------
@@ -327,18 +425,32 @@ class DirectSolver:
         self.scenario = scenario
         self.options = opts
         self.n_intervals = int(opts.n_intervals)  # type: ignore[arg-type]
+        self.levels = (multilevel_sizes(self.n_intervals) if opts.multilevel
+                       else [self.n_intervals])
         self._key = _structure_key(scenario)
         self._hover_cache: dict = {}
         self.n_solves = 0
+        self.expanded = False
         started = time.perf_counter()
-        self._build()
+        # (n, warm) -> nlpsol; cold NLPs of the finer levels are built only if needed.
+        self._solvers: dict[tuple[int, bool], Any] = {}
+        self._nlp(self.levels[0], warm=False)
+        for n in self.levels[1:]:
+            self._nlp(n, warm=True)
+        self.expanded = scenario.n_users * (2 * self.n_intervals + 1) <= EXPAND_LIMIT
         self.build_time_s = time.perf_counter() - started
 
     # ------------------------------------------------------------------ construction
 
-    def _build(self) -> None:
+    def _nlp(self, n: int, *, warm: bool) -> Any:
+        """The compiled NLP on ``n`` intervals (built on first use)."""
+        key = (n, warm)
+        if key not in self._solvers:
+            self._solvers[key] = self._build(n, warm)
+        return self._solvers[key]
+
+    def _build(self, n: int, warm: bool) -> Any:
         sc = self.scenario
-        n = self.n_intervals
         k = sc.n_users
         users = sc.user_positions
         gains = np.asarray(sc.snr_gains, dtype=float)
@@ -380,8 +492,10 @@ class DirectSolver:
             "sb": "yes",
         }
         ipopt.update(self.options.ipopt_options or {})
-        self._solver = ca.nlpsol(
-            "uavap_nlp",
+        if warm:
+            ipopt.update(WARM_START_OPTIONS)
+        return ca.nlpsol(
+            f"uavap_nlp_{n}{'_warm' if warm else ''}",
             "ipopt",
             {"x": x, "p": wp, "f": objective, "g": constraints},
             {
@@ -392,7 +506,6 @@ class DirectSolver:
                 "verbose_init": False,
             },
         )
-        self.expanded = expand
 
     # ------------------------------------------------------------------ solving
 
@@ -423,6 +536,45 @@ class DirectSolver:
             sc = sc.with_weights(weights)
         return sc
 
+    def _run(
+        self, sc: Scenario, n: int, points: np.ndarray, *, warm: bool,
+        multipliers: np.ndarray | None = None,
+    ) -> _Run:
+        """One IPOPT run on ``n`` intervals from feasible ``points`` (N+1, 2)."""
+        solver = self._nlp(n, warm=warm)
+        delta = sc.horizon / n
+        limit = sc.uav.max_speed * delta
+        c_ref = objective_scale(sc, points)
+        x0 = points[1:-1].reshape(-1)
+        inputs: dict[str, Any] = {"x0": x0, "p": sc.weights / c_ref, "lbg": -np.inf,
+                                  "ubg": limit**2}
+        if multipliers is not None:
+            inputs["lam_g0"] = multipliers / (delta * c_ref)  # to the scaled NLP's units
+        started = time.perf_counter()
+        try:
+            sol = solver(**inputs)
+            stats = solver.stats()
+            ipopt_status = str(stats.get("return_status", "unknown"))
+            iterations = int(stats.get("iter_count", 0))
+            x_opt = np.asarray(sol["x"], dtype=float).reshape(-1)
+            lam = np.asarray(sol["lam_g"], dtype=float).reshape(-1) * delta * c_ref
+            f_opt = float(sol["f"])
+            message = f"IPOPT: {ipopt_status}"
+        except Exception as err:  # nlpsol rarely raises; never let a failed solve escape
+            ipopt_status = f"exception: {type(err).__name__}"
+            iterations = 0
+            x_opt = x0
+            lam = np.zeros(n)
+            f_opt = float("nan")
+            message = f"IPOPT raised {type(err).__name__}: {err}; returning the initial guess"
+        solve_time = time.perf_counter() - started
+        if not np.all(np.isfinite(x_opt)):
+            ipopt_status, x_opt = "non-finite iterate", x0
+            message += "; non-finite iterate, returning the initial guess"
+        out = np.vstack([sc.start, x_opt.reshape(n - 1, 2), sc.end])
+        objective = -f_opt * delta * c_ref if math.isfinite(f_opt) else float("nan")
+        return _Run(out, lam, objective, ipopt_status, iterations, solve_time, message)
+
     def solve(
         self,
         scenario: Scenario | None = None,
@@ -448,14 +600,15 @@ class DirectSolver:
         -------
         Result
             Never raises for a failed solve; ``status`` says what happened. The plan is
-            always feasible (see :func:`project_to_feasible`).
+            always feasible (see :func:`project_to_feasible`). ``stats["levels"]`` lists
+            the IPOPT runs (grid, warm or cold, iterations, status, time);
+            ``stats["iterations"]`` is their total.
         """
         sc = self.scenario_for(scenario, horizon=horizon, weights=weights, max_speed=max_speed)
         init = self.options.init if init is None else init
         _check_init(init, "init")
         n = self.n_intervals
-        delta = sc.horizon / n
-        limit = sc.uav.max_speed * delta
+        limit = sc.uav.max_speed * sc.horizon / n
         init_name = init if isinstance(init, str) else type(init).__name__
         base_stats: dict[str, Any] = {
             "n_intervals": n,
@@ -473,57 +626,81 @@ class DirectSolver:
                 message="horizon = |end - start| / V: the straight line is the only feasible plan",
                 stats={**base_stats, "iterations": 0, "ipopt_status": "not_run",
                        "solve_time_s": 0.0, "max_constraint_violation": 0.0,
-                       "objective": _simpson(sc, plan.waypoints),
+                       "objective": _simpson(sc, plan.waypoints), "levels": [],
                        "speed_multipliers": [0.0] * n, "projection_blend": 0.0},
             )
 
-        raw_init = _initial_waypoints(sc, init, n, self._hover_cache)
-        start_points, init_blend = project_to_feasible(raw_init, sc.start, sc.end, limit)
-        c_ref = objective_scale(sc, start_points)
-        x0 = start_points[1:-1].reshape(-1)
         started = time.perf_counter()
-        try:
-            sol = self._solver(
-                x0=x0, p=sc.weights / c_ref, lbg=-np.inf, ubg=limit**2,
-            )
-            stats = self._solver.stats()
-            ipopt_status = str(stats.get("return_status", "unknown"))
-            iterations = int(stats.get("iter_count", 0))
-            x_opt = np.asarray(sol["x"], dtype=float).reshape(-1)
-            lam = np.asarray(sol["lam_g"], dtype=float).reshape(-1) * delta * c_ref
-            f_opt = float(sol["f"])
-            message = f"IPOPT: {ipopt_status}"
-        except Exception as err:  # nlpsol rarely raises; never let a failed solve escape
-            ipopt_status = f"exception: {type(err).__name__}"
-            iterations = 0
-            x_opt = x0
-            lam = np.zeros(n)
-            f_opt = float("nan")
-            message = f"IPOPT raised {type(err).__name__}: {err}; returning the initial guess"
+        runs: list[tuple[int, bool, _Run]] = []
+        init_blend = 0.0
+
+        def step_limit(m: int) -> float:
+            return sc.uav.max_speed * sc.horizon / m
+
+        def start_points(m: int, guess: str | Trajectory | Result) -> np.ndarray:
+            nonlocal init_blend
+            raw = _initial_waypoints(sc, guess, m, self._hover_cache)
+            pts, blend = project_to_feasible(raw, sc.start, sc.end, step_limit(m))
+            if m == self.levels[0] or m == n:
+                init_blend = blend
+            return pts
+
+        run = self._run(sc, self.levels[0], start_points(self.levels[0], init), warm=False)
+        runs.append((self.levels[0], False, run))
+        if len(self.levels) > 1 and _status_word(run.ipopt_status) not in (OPTIMAL,
+                                                                            OPTIMAL_INACCURATE):
+            # The coarsest grid did not converge: solve the plain way instead.
+            run = self._run(sc, n, start_points(n, init), warm=False)
+            runs.append((n, False, run))
+        else:
+            for m in self.levels[1:]:
+                coarse = run
+                pts = _resample_points(coarse.points, m)
+                pts, _ = project_to_feasible(pts, sc.start, sc.end, step_limit(m))
+                lam0 = interpolate_multipliers(coarse.points, coarse.multipliers, pts)
+                run = self._run(sc, m, pts, warm=True, multipliers=lam0)
+                runs.append((m, True, run))
+                if _status_word(run.ipopt_status) not in (OPTIMAL, OPTIMAL_INACCURATE):
+                    run = self._run(sc, m, pts, warm=False)
+                    runs.append((m, False, run))
         solve_time = time.perf_counter() - started
-        status = _status_word(ipopt_status)
-        if not np.all(np.isfinite(x_opt)):
-            status, x_opt = ERROR, x0
-            message += "; non-finite iterate, returning the initial guess"
-        points = np.vstack([sc.start, x_opt.reshape(n - 1, 2), sc.end])
-        sq = np.sum(np.diff(points, axis=0) ** 2, axis=1)
+
+        status = _status_word(run.ipopt_status)
+        message = run.message
+        if len(runs) > 1:
+            message += f" (multilevel: {' -> '.join(str(m) for m, _, _ in runs)} intervals)"
+        sq = np.sum(np.diff(run.points, axis=0) ** 2, axis=1)
         violation = float(max(0.0, (sq - limit**2).max()))
-        plan_points, blend = project_to_feasible(points, sc.start, sc.end, limit)
+        plan_points, blend = project_to_feasible(run.points, sc.start, sc.end, limit)
         plan = Trajectory.uniform(plan_points, sc.horizon)
-        objective = -f_opt * delta * c_ref if math.isfinite(f_opt) else _simpson(sc, plan_points)
+        objective = run.objective if math.isfinite(run.objective) else _simpson(sc, plan_points)
         stats_out = {
             **base_stats,
-            "iterations": iterations,
-            "ipopt_status": ipopt_status,
+            "iterations": sum(r.iterations for _, _, r in runs),
+            "ipopt_status": run.ipopt_status,
             "solve_time_s": solve_time,
             "max_constraint_violation": violation,
             "objective": float(objective),
-            "speed_multipliers": [float(v) for v in lam],
+            "speed_multipliers": [float(v) for v in run.multipliers],
             "projection_blend": blend,
             "init_projection_blend": init_blend,
+            "levels": [
+                {"n_intervals": m, "warm_start": warm, "iterations": r.iterations,
+                 "ipopt_status": r.ipopt_status, "solve_time_s": r.solve_time_s}
+                for m, warm, r in runs
+            ],
         }
         return make_result(sc, plan, method="nlp", status=status, message=message,
                            stats=stats_out)
+
+
+def _resample_points(points: np.ndarray, n: int) -> np.ndarray:
+    """Uniform waypoints (N+1, 2) of a uniform plan resampled onto ``n`` intervals."""
+    fractions = np.linspace(0.0, 1.0, points.shape[0])
+    targets = np.linspace(0.0, 1.0, n + 1)
+    out = np.column_stack([np.interp(targets, fractions, points[:, j]) for j in range(2)])
+    out[0], out[-1] = points[0], points[-1]
+    return out
 
 
 def _simpson(scenario: Scenario, waypoints: np.ndarray) -> float:
