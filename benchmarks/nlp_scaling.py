@@ -2,7 +2,10 @@
 
 Default scenario, T = 24, N in {100, 240, 500, 1000, 2000}, inits straight and flyhover.
 
-* ``nlp``: :class:`uavap.solvers.nlp.DirectSolver` (vectorised ``nlpsol``, expanded to SX).
+* ``nlp``: :class:`uavap.solvers.nlp.DirectSolver` (vectorised ``nlpsol``, expanded to SX),
+  multilevel from N = 480 (``levels``: grid, c = cold / w = warm start, iterations); ``iter``
+  is the total over the levels, ``solve s`` includes all of them.
+* ``1-level``: the same DirectSolver with ``multilevel=False`` (one cold IPOPT run at N).
 * ``opti``: the same NLP (same Simpson objective and scaling, same squared constraints, same
   IPOPT options) written the straightforward way with ``casadi.Opti``: one constraint per
   step in a Python loop, MX expressions, no expansion. ``opti solve`` is IPOPT's own wall
@@ -145,11 +148,18 @@ def slsqp(scenario: Scenario, n: int, init: str) -> dict:
             "throughput": throughput(scenario, Trajectory.uniform(plan_points, scenario.horizon))}
 
 
+def _best_of(solver: DirectSolver, init: str):
+    """Fastest of two solves after a warm-up (the first call allocates IPOPT's workspace)."""
+    solver.solve(init=init)
+    return min((solver.solve(init=init) for _ in range(2)), key=lambda r: r.stats["solve_time_s"])
+
+
 def main() -> None:
     quick = "--quick" in sys.argv
     scenario = load_default().with_horizon(24.0)
     sizes = [100, 240, 500] if quick else [100, 240, 500, 1000, 2000]
     header = (f"{'N':>5} {'init':>8} | {'iter':>4} {'build s':>7} {'solve s':>7} {'throughput':>12}"
+              f" {'levels':>19} | {'1-level it':>10} {'solve s':>7}"
               f" | {'opti it':>7} {'build s':>7} {'solve s':>7} {'ratio':>5} {'throughput':>12}"
               f" | {'slsqp it':>8} {'solve s':>7} {'throughput':>12}")
     print(header)
@@ -158,17 +168,19 @@ def main() -> None:
     ratios = []
     for n in sizes:
         solver = DirectSolver(scenario, n)
+        single = DirectSolver(scenario, n, options={"multilevel": False})
         for init in ("straight", "flyhover"):
-            solver.solve(init=init)  # warm-up: first call allocates IPOPT's workspace
-            best = min((solver.solve(init=init) for _ in range(2)),
-                       key=lambda r: r.stats["solve_time_s"])
+            best, one = (_best_of(s, init) for s in (solver, single))
             ours = best.stats
+            levels = "/".join(f"{lv['n_intervals']}{'w' if lv['warm_start'] else 'c'}"
+                              f"{lv['iterations']}" for lv in ours["levels"])
             solve_times[(n, init)] = ours["solve_time_s"]
             opti = plain_opti(scenario, n, init)
             ratio = ours["solve_time_s"] / opti["solve"]
             ratios.append(ratio)
             line = (f"{n:>5} {init:>8} | {ours['iterations']:>4} {ours['build_time_s']:>7.3f}"
-                    f" {ours['solve_time_s']:>7.3f} {best.throughput:>12.6f}"
+                    f" {ours['solve_time_s']:>7.3f} {best.throughput:>12.6f} {levels:>19}"
+                    f" | {one.stats['iterations']:>10} {one.stats['solve_time_s']:>7.3f}"
                     f" | {opti['iterations']:>7} {opti['build']:>7.3f} {opti['solve']:>7.3f}"
                     f" {ratio:>5.2f} {opti['throughput']:>12.6f}")
             if n <= 200:
