@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as hs
 
 from uavap.errors import ValidationError
 from uavap.model import (
@@ -23,7 +25,7 @@ from uavap.model import (
     sum_rate_hessian,
     throughput,
 )
-from uavap.solvers import solve
+from uavap.solvers import _dp_kernel, solve
 from uavap.solvers.dp import (
     DpOptions,
     _Stencil,
@@ -93,6 +95,52 @@ def test_kernels_give_the_same_dp_value():
     assert a.value == pytest.approx(b.value, rel=1e-13)
     assert path_value(a.problem, a.nodes) == pytest.approx(a.value, rel=1e-12)
     assert path_value(b.problem, b.nodes) == pytest.approx(b.value, rel=1e-12)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    users=hs.lists(hs.tuples(hs.floats(-2, 4), hs.floats(-2, 4), hs.floats(0.1, 3)),
+                   min_size=1, max_size=4),
+    end=hs.tuples(hs.floats(-1, 3), hs.floats(-1, 3)),
+    slack=hs.floats(1.05, 3.0),
+    grid_step=hs.sampled_from([0.2, 0.3, 0.45]),
+    stencil=hs.sampled_from(["paper", "disk:1", "disk:2", "disk:3", "disk:9.5"]),
+    quadrature=hs.sampled_from(["trapezoid", "left"]),
+)
+def test_compiled_kernel_agrees_exactly_with_numpy(users, end, slack, grid_step, stencil,
+                                                   quadrature):
+    start = (0.3, -0.2)
+    shortest = max(math.dist(start, end), 0.5)
+    scenario = make([((x, y), w, 1.0) for x, y, w in users], start, end, shortest * slack,
+                    altitude=0.7)
+    options = DpOptions(grid_step=grid_step, stencil=stencil, quadrature=quadrature,
+                        progress=False)
+    compiled = solve_lattice(scenario, options, kernel="compiled")
+    plain = solve_lattice(scenario, options, kernel="generic")
+    assert compiled.stats["kernel"] == "compiled" and plain.stats["kernel"] == "generic"
+    # Same max, same single addition per state, same tie rule: bit-for-bit equal.
+    assert compiled.value == plain.value
+    assert np.array_equal(compiled.nodes, plain.nodes)
+    assert compiled.hover_at_end == plain.hover_at_end
+    # The compiled kernel visits the bands themselves, the numpy ones rectangles around them.
+    assert compiled.stats["n_cells_processed"] <= plain.stats["n_cells_processed"]
+
+
+def test_compiled_kernel_in_chunks_and_without_numba(monkeypatch):
+    scenario = default_scenario(12.0)
+    options = DpOptions(grid_step=0.2, stencil="disk:2", progress=False)
+    whole = solve_lattice(scenario, options, kernel="compiled")
+    # A large cost estimate makes the progress bar split the pass into one-step chunks.
+    monkeypatch.setattr(_dp_kernel, "NS_PER_STATE_MOVE", 1.0)
+    chunked = solve_lattice(scenario, DpOptions(grid_step=0.2, stencil="disk:2",
+                                                progress=True), kernel="compiled")
+    assert chunked.value == whole.value and np.array_equal(chunked.nodes, whole.nodes)
+    monkeypatch.setattr(_dp_kernel, "AVAILABLE", False)
+    fallback = solve_lattice(scenario, options)
+    assert fallback.stats["kernel"] in ("generic", "decomposed")
+    assert fallback.value == pytest.approx(whole.value, rel=1e-13)
+    with pytest.raises(ValueError, match="numba"):
+        solve_lattice(scenario, options, kernel="compiled")
 
 
 # ----------------------------------------------------------------------------- brute force
@@ -301,7 +349,10 @@ def test_memory_estimate_is_an_upper_bound_on_back_pointers():
     result = solve(default_scenario(20.0), "dp", {"stencil": "disk:3"})
     stats = result.stats
     assert stats["backpointer_bytes"] == stats["n_cells_processed"]  # one uint8 per cell
-    assert stats["n_cells_processed"] >= stats["n_active_state_steps"]
+    if stats["kernel"] == "compiled":  # the bands of steps 0 .. N-1 exactly
+        assert stats["n_cells_processed"] < stats["n_active_state_steps"]
+    else:  # rectangles around them
+        assert stats["n_cells_processed"] >= stats["n_active_state_steps"]
     assert stats["peak_memory_estimate_bytes"] > stats["backpointer_bytes"]
     big = solve(default_scenario(14.0), "dp", {"stencil": "disk:10"}).stats
     assert big["backpointer_bytes"] == 2 * big["n_cells_processed"]  # uint16 beyond 256 moves

@@ -24,7 +24,7 @@ import numpy as np
 from uavap.model.scenario import Scenario
 
 _LN2 = math.log(2.0)
-_CHUNK_ENTRIES = 1 << 21  # points x users per block
+_CHUNK_ENTRIES = 1 << 17  # points x users per block (cache-sized: 1 << 21 ran 1.5-2x slower)
 
 
 def _as_points(points: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:

@@ -43,9 +43,14 @@ Kernel.
     row offset dy the allowed dx form an interval ``|dx| <= w(dy)``) it is decomposed into a
     running row max over dx followed by a max over dy (``2 max w + 2 R`` shifts instead of
     M - 1), with the argmax carried along; :func:`shifted_max` (all moves, one by one) is
-    the plain reference it is tested against, and is used when it is cheaper.
+    the plain reference it is tested against, and is used when it is cheaper. Both work
+    on rectangles around the bands and pay ~1.5 us per numpy call, which dominates small
+    lattices; the compiled kernel (:mod:`uavap.solvers._dp_kernel`, numba) visits exactly
+    the band states, M moves each, and gives bit-for-bit the same values and back-pointers
+    as :func:`shifted_max`. A cost model picks the cheapest (the compiled one for the
+    paper stencil and small disks, the decomposed numpy one for large disks).
 Memory.
-    Back-pointers are one uint8 move index per active (state, step); stencils with more
+    Back-pointers are one uint8 move index per processed (state, step); stencils with more
     than 256 moves (disk radius >= 9) need uint16, two bytes. The peak memory is estimated
     before the run; above ``memory_limit_bytes`` a ValidationError names the estimate.
 """
@@ -67,6 +72,7 @@ from uavap.model.channel import sum_rate
 from uavap.model.evaluation import GAUSS_ORDER, PIECES_PER_ALTITUDE
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
+from uavap.solvers import _dp_kernel
 from uavap.solvers.base import OPTIMAL, Result, make_result, register
 
 QUADRATURES = ("trapezoid", "left")
@@ -608,6 +614,8 @@ class _Plan:
     est_seconds: float
     peak_bytes: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
+    compiled: bool = False  # the numba kernel over the exact bands (strips unused)
+    bands: list[tuple[int, np.ndarray, np.ndarray]] = field(default_factory=list)
 
 
 def _group_rows(
@@ -639,7 +647,16 @@ def _group_rows(
     return out
 
 
-def _bands(problem: LatticeProblem) -> list[tuple[int, np.ndarray, np.ndarray]]:
+@dataclass(eq=False)
+class _Bands:
+    """The bands of steps 0 .. N and what the plan needs of them."""
+
+    steps: list[tuple[int, np.ndarray, np.ndarray]]  # per step: (first row, lo, hi)
+    entries: np.ndarray  # (R, 3) int64: (row, lo, hi) of every band row of every step
+    active: int  # sum of the band sizes
+
+
+def _bands(problem: LatticeProblem) -> _Bands:
     """Per step 0 .. N: (first row, lo, hi) of the band (rows are contiguous: it is convex)."""
     n = problem.n_steps
     ry = problem.stencil.reach_y
@@ -649,47 +666,51 @@ def _bands(problem: LatticeProblem) -> list[tuple[int, np.ndarray, np.ndarray]]:
     high = min(n * ry, math.ceil(ey + n * ry + rho) + 1)
     rows = np.arange(low, high + 1)
     chunk = max(1, (1 << 22) // rows.size)
-    out = []
+    out: list[tuple[int, np.ndarray, np.ndarray]] = []
+    entries = []
     for i0 in range(0, n + 1, chunk):
         steps = np.arange(i0, min(n + 1, i0 + chunk))
         lo, hi = problem.row_spans(steps, rows)
         nonempty = lo <= hi
-        for j in range(len(steps)):
-            idx = np.flatnonzero(nonempty[j])
-            if idx.size:
-                a, b = idx[0], idx[-1] + 1
+        step_idx, row_idx = np.nonzero(nonempty)
+        entries.append(np.stack([rows[row_idx], lo[step_idx, row_idx], hi[step_idx, row_idx]],
+                                axis=1))
+        first = nonempty.argmax(axis=1)
+        stop = rows.size - nonempty[:, ::-1].argmax(axis=1)
+        for j, (a, b) in enumerate(zip(first.tolist(), stop.tolist(), strict=True)):
+            if nonempty[j, a]:
                 out.append((int(rows[a]), lo[j, a:b], hi[j, a:b]))
             else:  # pragma: no cover - every step has the optimal path's node
                 out.append((0, np.zeros(0, np.int64), np.zeros(0, np.int64)))
-    return out
+    flat = np.concatenate(entries)
+    return _Bands(out, flat, int((flat[:, 2] - flat[:, 1] + 1).sum()))
 
 
 def _plan(problem: LatticeProblem, kernel: str = "auto") -> _Plan:
     """Bands, lattice box, strips, kernel choice, cost and peak-memory estimate of the run."""
     st = problem.stencil
     n = problem.n_steps
-    bands = _bands(problem)
-    ymin = min(r0 for r0, lo, _ in bands if lo.size)
-    ymax = max(r0 + lo.size - 1 for r0, lo, _ in bands if lo.size)
-    xmin = min(int(lo.min()) for _, lo, _ in bands if lo.size)
-    xmax = max(int(hi.max()) for _, _, hi in bands if hi.size)
+    band_info = _bands(problem)
+    bands = band_info.steps
+    entries = band_info.entries
+    ymin, ymax = int(entries[:, 0].min()), int(entries[:, 0].max())
+    xmin, xmax = int(entries[:, 1].min()), int(entries[:, 2].max())
     origin = (int(xmin), int(ymin))
     shape = (int(ymax - ymin + 1), int(xmax - xmin + 1))
-    active = int(sum(int((hi - lo + 1).sum()) for _, lo, hi in bands))
+    active = band_info.active
     # Distinct states: difference array over the union of all bands.
     width = shape[1] + 1
-    starts, stops = [], []
-    for r0, lo, hi in bands:
-        base = (np.arange(lo.size) + r0 - origin[1]) * width
-        starts.append(base + lo - origin[0])
-        stops.append(base + hi + 1 - origin[0])
+    base = (entries[:, 0] - origin[1]) * width - origin[0]
     size = shape[0] * width
-    diff = np.bincount(np.concatenate(starts), minlength=size).astype(np.int32)
-    diff -= np.bincount(np.concatenate(stops), minlength=size).astype(np.int32)
+    diff = np.bincount(base + entries[:, 1], minlength=size).astype(np.int32)
+    diff -= np.bincount(base + entries[:, 2] + 1, minlength=size).astype(np.int32)
     union = int((np.cumsum(diff.reshape(shape[0], width), axis=1)[:, :-1] > 0).sum())
     del diff
 
-    # Pick the kernel on a sample of steps, then group every step for it.
+    # Pick the kernel (numpy ones costed on a sample of steps), then group every step for
+    # a numpy kernel; the compiled one works on the bands themselves.
+    if kernel == "compiled" and not _dp_kernel.AVAILABLE:
+        raise ValueError("kernel 'compiled' needs numba, which could not be imported")
     options = [False, True] if kernel == "auto" else [kernel == "decomposed"]
     sample = sorted(set(np.linspace(0, n - 1, 9).astype(int).tolist())) if n else []
     costs = []
@@ -702,6 +723,21 @@ def _plan(problem: LatticeProblem, kernel: str = "auto") -> _Plan:
                 total += (g[1] - g[0] + halo) * (g[3] - g[2]) * cell_s + call_s
         costs.append(total)
     decomposed = options[int(np.argmin(costs))] if costs else False
+    band_rows = entries.shape[0]
+    compiled_s = (active * st.n_moves * _dp_kernel.NS_PER_STATE_MOVE
+                  + band_rows * _dp_kernel.ROW_OVERHEAD_S)
+    numpy_s = min(costs) * n / len(sample) if sample else 0.0
+    if kernel == "compiled" or (kernel == "auto" and _dp_kernel.AVAILABLE
+                                and compiled_s < numpy_s):
+        _, last_lo, last_hi = bands[n]
+        plan = _Plan(  # cells: back-pointers, one per band state of steps 0 .. N-1
+            origin=origin, shape=shape, strips=[], active_states=active, union_states=union,
+            cells=active - int((last_hi - last_lo + 1).sum()), max_strip_cells=0,
+            decomposed=False,
+            est_seconds=compiled_s, compiled=True, bands=bands,
+        )
+        plan.peak_bytes = _peak_bytes(problem, plan)
+        return plan
     cell_s, call_s, halo = _kernel_cost(st, decomposed)
     strips: list[list[_Strip]] = []
     cells = 0
@@ -744,9 +780,12 @@ def _peak_bytes(problem: LatticeProblem, plan: _Plan) -> int:
     padded = (ny + 2 * st.reach_y) * (nx + 2 * st.reach_x)
     back = plan.cells * st.index_dtype.itemsize
     boxes = 2 * padded * 8 + ny * nx * (8 + 1)  # two value buffers, C, union mask
+    rates = min(ny * nx, 1 << 16) * (problem.scenario.n_users * 8 * 4 + 24)
+    if plan.compiled:  # band layout (four int64 per band row) and two scratch rows
+        rows = sum(lo.size for _, lo, _ in plan.bands)
+        return int(back + boxes + rates + rows * 4 * 8 + nx * 16 + (1 << 20))
     n_saved = len(set(int(v) for v in st.widths)) + 1
     scratch = plan.max_strip_cells * ((8 + 2) * n_saved + 8 * 4 + 2 + 1)
-    rates = min(ny * nx, 1 << 16) * (problem.scenario.n_users * 8 * 4 + 24)
     return int(back + boxes + scratch + rates + (1 << 20))
 
 
@@ -804,6 +843,61 @@ def _show_progress(option: bool | None, est_seconds: float) -> bool:
     return bool(isatty and isatty()) and est_seconds > 1.0
 
 
+def _band_layout(problem: LatticeProblem, plan: _Plan) -> dict[str, np.ndarray]:
+    """The bands of steps 0 .. N-1 as flat arrays for the compiled kernel (box coordinates)."""
+    n = problem.n_steps
+    ox, oy = plan.origin
+    if n == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        zero = np.zeros(1, dtype=np.int64)
+        return {"row_start": empty, "row_ptr": zero, "span_lo": empty, "span_hi": empty,
+                "cell_ptr": zero}
+    bands = plan.bands[:n]
+    sizes = np.array([lo.size for _, lo, _ in bands], dtype=np.int64)
+    row_ptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(sizes, out=row_ptr[1:])
+    span_lo = np.concatenate([lo for _, lo, _ in bands]).astype(np.int64) - ox
+    span_hi = np.concatenate([hi for _, _, hi in bands]).astype(np.int64) - ox
+    cell_ptr = np.zeros(span_lo.size + 1, dtype=np.int64)
+    np.cumsum(span_hi - span_lo + 1, out=cell_ptr[1:])
+    return {
+        "row_start": np.array([r0 - oy for r0, _, _ in bands], dtype=np.int64),
+        "row_ptr": row_ptr,
+        "span_lo": span_lo,
+        "span_hi": span_hi,
+        "cell_ptr": cell_ptr,
+    }
+
+
+def _backward_compiled(
+    problem: LatticeProblem, plan: _Plan, rate: np.ndarray, buffers: list[np.ndarray],
+    bar: Any,
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """The backward pass with the numba kernel (steps in chunks of ~0.2 s for the bar)."""
+    st = problem.stencil
+    n = problem.n_steps
+    layout = _band_layout(problem, plan)
+    back = np.empty(int(layout["cell_ptr"][-1]), dtype=st.index_dtype)
+    factors = np.array([problem.node_weight(i) / problem.step_duration for i in range(n)])
+    term = problem.terminal_nodes
+    width = plan.shape[1]
+    scratch = (np.empty(width), np.empty(width, dtype=st.index_dtype),
+               np.arange(st.n_moves).astype(st.index_dtype))
+    chunk = max(1, n if bar is None else int(n * 0.2 / max(plan.est_seconds, 1e-9)))
+    for stop in range(n, 0, -chunk):
+        first = max(0, stop - chunk)
+        _dp_kernel.backward_steps(
+            buffers[0], buffers[1], rate, factors, layout["row_start"], layout["row_ptr"],
+            layout["span_lo"], layout["span_hi"], layout["cell_ptr"],
+            np.ascontiguousarray(st.moves, dtype=np.int64), st.reach_x, st.reach_y,
+            (term[:, 1] - plan.origin[1]).astype(np.int64),
+            (term[:, 0] - plan.origin[0]).astype(np.int64), first, stop, *scratch, back,
+        )
+        if bar is not None:
+            bar.update(stop - first)
+    return layout, back
+
+
 def solve_lattice(
     scenario: Scenario, options: DpOptions | None = None, *, kernel: str = "auto"
 ) -> DpSolution:
@@ -813,8 +907,9 @@ def solve_lattice(
     ----------
     scenario : Scenario
     options : DpOptions, optional
-    kernel : {"auto", "generic", "decomposed"}
-        Force a max-over-moves kernel (for testing); "auto" picks the cheaper.
+    kernel : {"auto", "generic", "decomposed", "compiled"}
+        Force a max-over-moves kernel (for testing); "auto" picks the cheapest by the cost
+        model (the compiled one only when numba is importable).
 
     Returns
     -------
@@ -826,7 +921,7 @@ def solve_lattice(
         When the estimated peak memory exceeds ``options.memory_limit_bytes``.
     """
     options = DpOptions() if options is None else options
-    if kernel not in ("auto", "generic", "decomposed"):
+    if kernel not in ("auto", "generic", "decomposed", "compiled"):
         raise ValueError(f"unknown kernel {kernel!r}")
     started = time.perf_counter()
     problem = build_problem(scenario, options)
@@ -863,7 +958,8 @@ def solve_lattice(
     if _show_progress(options.progress, plan.est_seconds):
         bar = tqdm(total=n, desc=f"dp {st.label} g={problem.grid_step:g}", unit="step",
                    leave=False)
-    for i in range(n - 1, -1, -1):
+    compiled = _backward_compiled(problem, plan, rate, buffers, bar) if plan.compiled else None
+    for i in range(n - 1, -1, -1) if compiled is None else ():
         src = buffers[(i + 1) % 2]
         cur = buffers[i % 2]
         for s in dirty[i % 2]:
@@ -893,11 +989,16 @@ def solve_lattice(
     for i in range(n):
         x, y = nodes[i]
         r, c = y - oy, x - ox
-        strips = plan.strips[i]
-        k = bisect.bisect_right([s.row0 for s in strips], r) - 1
-        s = strips[k]
-        move = st.moves[int(back[i][k][r - s.row0, c - s.col0])]
-        nodes[i + 1] = nodes[i] + move
+        if compiled is not None:
+            layout, pointers = compiled
+            t = layout["row_ptr"][i] + r - layout["row_start"][i]
+            index = pointers[layout["cell_ptr"][t] + c - layout["span_lo"][t]]
+        else:
+            strips = plan.strips[i]
+            k = bisect.bisect_right([s.row0 for s in strips], r) - 1
+            s = strips[k]
+            index = back[i][k][r - s.row0, c - s.col0]
+        nodes[i + 1] = nodes[i] + st.moves[int(index)]
     last = np.flatnonzero(np.all(term == nodes[-1], axis=1))[0]
     hover_at_end = bool(problem.terminal_hover_at_end[last])
     dp_s = time.perf_counter() - started  # everything: set-up, rate map, DP, back-tracking
@@ -916,7 +1017,7 @@ def solve_lattice(
         "grid_step": problem.grid_step,
         "stencil": st.label,
         "n_moves": st.n_moves,
-        "kernel": "decomposed" if decomposed else "generic",
+        "kernel": "compiled" if plan.compiled else ("decomposed" if decomposed else "generic"),
         "quadrature": problem.quadrature,
         "backpointer_bytes": int(plan.cells * st.index_dtype.itemsize),
         "peak_memory_estimate_bytes": int(plan.peak_bytes),
