@@ -9,11 +9,13 @@ N, M            lattice steps and moves per step
 states          lattice nodes that some admissible plan can visit (union of the bands)
 active          sum over steps of the band sizes (state-steps the DP must touch)
 cells           state-steps actually processed (bands rounded up to strips) = back-pointers
-dp s            wall time of our DP (rate map + backward pass + back-tracking)
+dp s            wall time of our DP (rate map + backward pass + back-tracking); the fastest
+                of 3 runs (of 1 when a run takes over a second), as for ``full s``
 est MiB         our peak-memory estimate (checked against memory_limit_bytes before the run)
 peak MiB        our measured peak: tracemalloc's peak of traced (numpy) allocations during a
                 second, untimed run of the same problem
-full s, full MiB  the comparison: wall time, and peak memory as the increase of ru_maxrss
+full s, full MiB  the comparison: wall time (fastest of 3 runs, as ``dp s``), and peak
+                memory as the increase of ru_maxrss
                 (resource.getrusage) during its run, in a fresh spawned process after a
                 tiny warm-up (its int64 back-pointers dominate); a straightforward vectorised
                 numpy DP over the full bounding box of the reachable ellipse, no pruning,
@@ -46,6 +48,7 @@ ROOT = Path(__file__).resolve().parents[1]
 FULL_MEMORY_LIMIT = 4 * 2**30
 FULL_TIME_LIMIT_S = 120.0
 FULL_NS_PER_CELL_MOVE = 3.0e-9  # measured on this machine at grid_step 0.1 (for skipping)
+REPEATS = 3  # both methods: the fastest of 3 runs (1 when a run takes over a second)
 
 ROWS = [
     *[(t, 0.1, s) for t in (20.0, 24.0) for s in ("paper", "disk:1", "disk:3", "disk:10")],
@@ -122,10 +125,16 @@ def run_ours(horizon: float, grid_step: float, stencil: str) -> dict:
 
     scenario = load(horizon)
     solve(load(12.0), "dp", {"grid_step": 0.5, "stencil": stencil})  # warm-up
-    started = time.perf_counter()
-    result = solve(scenario, "dp", {"grid_step": grid_step, "stencil": stencil,
-                                    "progress": False})
-    wall = time.perf_counter() - started
+    result, wall = None, math.inf
+    for _ in range(REPEATS):
+        started = time.perf_counter()
+        run = solve(scenario, "dp", {"grid_step": grid_step, "stencil": stencil,
+                                     "progress": False})
+        if result is None or run.stats["dp_time_s"] < result.stats["dp_time_s"]:
+            result = run
+        wall = min(wall, time.perf_counter() - started)
+        if wall > 1.0:
+            break
     tracemalloc.start()
     solve(scenario, "dp", {"grid_step": grid_step, "stencil": stencil, "progress": False})
     peak = tracemalloc.get_traced_memory()[1]
@@ -154,10 +163,14 @@ def run_full(horizon: float, grid_step: float, stencil: str) -> dict:
     if est_s > FULL_TIME_LIMIT_S:
         return {"skip": f"skipped: ~{est_s:.0f} s estimated"}
     base = _maxrss_bytes()
-    started = time.perf_counter()
-    value, _ = full_box_dp(problem)
-    return {"full_s": time.perf_counter() - started, "rss": _maxrss_bytes() - base,
-            "value": value, "box": cells}
+    best = math.inf
+    for _ in range(REPEATS):
+        started = time.perf_counter()
+        value, _ = full_box_dp(problem)
+        best = min(best, time.perf_counter() - started)
+        if best > 1.0:
+            break
+    return {"full_s": best, "rss": _maxrss_bytes() - base, "value": value, "box": cells}
 
 
 def in_fresh_process(function, *args):
