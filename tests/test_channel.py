@@ -16,6 +16,7 @@ from uavap.model.channel import (
     snr,
     sum_rate,
     sum_rate_gradient,
+    sum_rate_grid,
     sum_rate_hessian,
     user_rate_profile,
 )
@@ -49,6 +50,19 @@ def test_one_user_closed_form(one_user):
         2 * math.log2(1 + 6 / 5), rel=1e-15
     )
     assert snr(one_user, np.array([3.0, 6.0]))[0] == pytest.approx(1.2, rel=1e-15)
+
+
+@settings(deadline=None, max_examples=40)
+@given(s=scenarios(max_users=5), x0=st.floats(-20, 20), y0=st.floats(-20, 20),
+       step=st.floats(0.01, 2.0), nx=st.integers(1, 9), ny=st.integers(1, 7))
+def test_sum_rate_grid_equals_sum_rate(s, x0, y0, step, nx, ny):
+    xs = x0 + step * np.arange(nx)
+    ys = y0 + step * np.arange(ny)
+    gx, gy = np.meshgrid(xs, ys)
+    grid = sum_rate_grid(s, xs, ys)
+    assert grid.shape == (ny, nx)
+    np.testing.assert_allclose(grid, sum_rate(s, np.stack([gx, gy], axis=-1)), rtol=1e-13,
+                               atol=1e-300)
 
 
 @settings(deadline=None, max_examples=40)

@@ -1,6 +1,13 @@
 """The problem model: scenario, channel, trajectory and evaluation (numpy only, no solver)."""
 
-from uavap.model.channel import rates, snr, sum_rate, sum_rate_gradient, sum_rate_hessian
+from uavap.model.channel import (
+    rates,
+    snr,
+    sum_rate,
+    sum_rate_gradient,
+    sum_rate_grid,
+    sum_rate_hessian,
+)
 from uavap.model.evaluation import (
     Evaluation,
     FeasibilityReport,
@@ -27,6 +34,7 @@ __all__ = [
     "snr",
     "sum_rate",
     "sum_rate_gradient",
+    "sum_rate_grid",
     "sum_rate_hessian",
     "throughput",
 ]

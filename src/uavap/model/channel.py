@@ -84,6 +84,36 @@ def sum_rate(scenario: Scenario, points: np.ndarray) -> np.ndarray:
     return _reduce(scenario, points, block, ())
 
 
+def sum_rate_grid(scenario: Scenario, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """C on the grid of points ``(xs[j], ys[i])``; returns shape ``(len(ys), len(xs))``.
+
+    Same values as :func:`sum_rate` on the meshgrid (to rounding: the users are summed one
+    at a time instead of by a matrix product), faster on grids: the squared distances are
+    separable, ``h^2 + (y_i - uy)^2 + (x_j - ux)^2``, so no (points, users) arrays are made.
+    """
+    xs = np.asarray(xs, dtype=float).reshape(-1)
+    ys = np.asarray(ys, dtype=float).reshape(-1)
+    half = scenario.channel.path_loss_exponent / 2.0
+    h2 = scenario.uav.altitude**2
+    out = np.zeros((ys.size, xs.size))
+    term = np.empty_like(out)
+    for (ux, uy), gain, weight in zip(
+        scenario.user_positions, scenario.snr_gains, scenario.weights, strict=True
+    ):
+        if weight == 0.0:
+            continue
+        np.add((h2 + (ys - uy) ** 2)[:, None], ((xs - ux) ** 2)[None, :], out=term)
+        if half == 1.0:
+            np.divide(gain, term, out=term)
+        else:
+            np.power(term, -half, out=term)
+            term *= gain
+        np.log1p(term, out=term)
+        term *= weight / _LN2
+        out += term
+    return out
+
+
 def _phi_derivatives(scenario: Scenario, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     half = scenario.channel.path_loss_exponent / 2.0
     gamma = scenario.snr_gains

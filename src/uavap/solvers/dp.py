@@ -68,7 +68,7 @@ import numpy as np
 from tqdm import tqdm
 
 from uavap.errors import ValidationError
-from uavap.model.channel import sum_rate
+from uavap.model.channel import sum_rate, sum_rate_grid
 from uavap.model.evaluation import GAUSS_ORDER, PIECES_PER_ALTITUDE
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
@@ -826,14 +826,10 @@ class DpSolution:
 
 def _rate_box(problem: LatticeProblem, plan: _Plan) -> np.ndarray:
     ny, nx = plan.shape
-    out = np.empty((ny, nx))
-    xs = np.arange(nx) + plan.origin[0]
-    chunk = max(1, (1 << 16) // nx)
-    for r0 in range(0, ny, chunk):
-        r1 = min(ny, r0 + chunk)
-        gy, gx = np.meshgrid(np.arange(r0, r1) + plan.origin[1], xs, indexing="ij")
-        out[r0:r1] = sum_rate(problem.scenario, problem.points(np.stack([gx, gy], axis=-1)))
-    return out
+    g = problem.grid_step
+    xs = problem.scenario.start[0] + g * (np.arange(nx) + plan.origin[0]).astype(float)
+    ys = problem.scenario.start[1] + g * (np.arange(ny) + plan.origin[1]).astype(float)
+    return sum_rate_grid(problem.scenario, xs, ys)
 
 
 def _show_progress(option: bool | None, est_seconds: float) -> bool:
