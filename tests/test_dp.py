@@ -358,6 +358,24 @@ def test_memory_estimate_is_an_upper_bound_on_back_pointers():
     assert big["backpointer_bytes"] == 2 * big["n_cells_processed"]  # uint16 beyond 256 moves
 
 
+@pytest.mark.parametrize("kernel", ["compiled", "generic", "decomposed"])
+def test_memory_estimate_bounds_the_measured_peak(kernel):
+    import tracemalloc
+
+    scenario = default_scenario(24.0)
+    options = DpOptions(grid_step=0.05, stencil="disk:1", progress=False)
+    solve_lattice(default_scenario(12.0), DpOptions(grid_step=0.5), kernel=kernel)  # warm-up
+    tracemalloc.start()
+    try:
+        solution = solve_lattice(scenario, options, kernel=kernel)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    estimate = solution.stats["peak_memory_estimate_bytes"]
+    assert solution.stats["backpointer_bytes"] > 4 * 2**20  # the back-pointers matter here
+    assert peak <= estimate, (peak, estimate)
+
+
 def test_progress_bar_and_stats(capsys):
     result = solve(default_scenario(12.0), "dp", {"grid_step": 0.2, "progress": True})
     assert "dp paper" in capsys.readouterr().err

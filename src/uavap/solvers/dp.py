@@ -616,6 +616,7 @@ class _Plan:
     extra: dict[str, Any] = field(default_factory=dict)
     compiled: bool = False  # the numba kernel over the exact bands (strips unused)
     bands: list[tuple[int, np.ndarray, np.ndarray]] = field(default_factory=list)
+    band_rows: int = 0  # band rows over all steps
 
 
 def _group_rows(
@@ -679,7 +680,8 @@ def _bands(problem: LatticeProblem) -> _Bands:
         stop = rows.size - nonempty[:, ::-1].argmax(axis=1)
         for j, (a, b) in enumerate(zip(first.tolist(), stop.tolist(), strict=True)):
             if nonempty[j, a]:
-                out.append((int(rows[a]), lo[j, a:b], hi[j, a:b]))
+                # Copies: views would keep every chunk's (steps x rows) arrays alive.
+                out.append((int(rows[a]), lo[j, a:b].copy(), hi[j, a:b].copy()))
             else:  # pragma: no cover - every step has the optimal path's node
                 out.append((0, np.zeros(0, np.int64), np.zeros(0, np.int64)))
     flat = np.concatenate(entries)
@@ -734,7 +736,7 @@ def _plan(problem: LatticeProblem, kernel: str = "auto") -> _Plan:
             origin=origin, shape=shape, strips=[], active_states=active, union_states=union,
             cells=active - int((last_hi - last_lo + 1).sum()), max_strip_cells=0,
             decomposed=False,
-            est_seconds=compiled_s, compiled=True, bands=bands,
+            est_seconds=compiled_s, compiled=True, bands=bands, band_rows=band_rows,
         )
         plan.peak_bytes = _peak_bytes(problem, plan)
         return plan
@@ -767,8 +769,8 @@ def _plan(problem: LatticeProblem, kernel: str = "auto") -> _Plan:
         max_strip_cells=biggest,
         decomposed=decomposed,
         est_seconds=work,
+        band_rows=band_rows,
     )
-    assert best_plan is not None
     best_plan.peak_bytes = _peak_bytes(problem, best_plan)
     return best_plan
 
@@ -781,12 +783,12 @@ def _peak_bytes(problem: LatticeProblem, plan: _Plan) -> int:
     back = plan.cells * st.index_dtype.itemsize
     boxes = 2 * padded * 8 + ny * nx * (8 + 1)  # two value buffers, C, union mask
     rates = min(ny * nx, 1 << 16) * (problem.scenario.n_users * 8 * 4 + 24)
+    bands = plan.band_rows * 2 * 8  # lo, hi of every band row, kept for the whole run
     if plan.compiled:  # band layout (four int64 per band row) and two scratch rows
-        rows = sum(lo.size for _, lo, _ in plan.bands)
-        return int(back + boxes + rates + rows * 4 * 8 + nx * 16 + (1 << 20))
+        return int(back + boxes + rates + bands + plan.band_rows * 4 * 8 + nx * 16 + (1 << 20))
     n_saved = len(set(int(v) for v in st.widths)) + 1
     scratch = plan.max_strip_cells * ((8 + 2) * n_saved + 8 * 4 + 2 + 1)
-    return int(back + boxes + scratch + rates + (1 << 20))
+    return int(back + boxes + scratch + rates + bands + (1 << 20))
 
 
 def _format_bytes(n: float) -> str:
