@@ -25,6 +25,8 @@ full s, full MiB  the comparison: wall time (fastest of 3 runs, as ``dp s``), an
 speedup         full s / dp s
 value           lattice optimum (both methods solve the same lattice problem and agree to 1e-12)
 thr             the evaluator's throughput of the returned plan
+kernel          the kernel our cost model picked: compiled (numba, the exact bands) or the
+                numpy ones (generic / decomposed, on rectangles around the bands)
 
 Run: ``.venv/bin/python benchmarks/dp_scaling.py`` (about four minutes on 2 cores;
 ``--quick``: grid_step 0.1 rows only).
@@ -183,7 +185,7 @@ def main() -> None:
     header = (
         f"{'T':>4} {'g':>5} {'stencil':>8} {'N':>5} {'M':>4} {'states':>9} {'active':>11} "
         f"{'cells':>11} {'dp s':>7} {'est MiB':>8} {'peak MiB':>8} {'full s':>7} "
-        f"{'full MiB':>8} {'speedup':>7} {'value':>9} {'thr':>9}"
+        f"{'full MiB':>8} {'speedup':>7} {'value':>9} {'thr':>9} {'kernel':>10}"
     )
     print(f"# uavap dp scaling, default scenario; python {sys.version.split()[0]}, "
           f"numpy {np.__version__}")
@@ -208,7 +210,8 @@ def main() -> None:
             f"{horizon:4g} {g:5g} {stencil:>8} {ours['N']:5d} {ours['M']:4d} "
             f"{ours['states']:9,d} {ours['active']:11,d} {ours['cells']:11,d} "
             f"{ours['dp_s']:7.3f} {ours['est'] / mib:8.0f} {ours['peak'] / mib:8.1f} "
-            f"{full_s:>7} {full_mb:>8} {speed:>7} {ours['value']:9.4f} {ours['thr']:9.4f}",
+            f"{full_s:>7} {full_mb:>8} {speed:>7} {ours['value']:9.4f} {ours['thr']:9.4f}"
+            f" {ours['kernel']:>10}",
             flush=True,
         )
     for note in notes:
