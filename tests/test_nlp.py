@@ -395,8 +395,11 @@ def test_failing_warm_level_is_resolved_cold(default: Scenario, monkeypatch) -> 
     assert_feasible(result)
 
 
-def test_failing_coarsest_level_falls_back_to_the_plain_solve(default: Scenario) -> None:
-    result = solve(default, "nlp", {"n_intervals": 480, "max_iter": 1, "init": "straight"})
+@pytest.mark.parametrize("init", ["straight", "flyhover"])
+def test_failing_coarsest_level_falls_back_to_the_plain_solve(default: Scenario,
+                                                              init: str) -> None:
+    # flyhover: the guesses of both grids come from one cache, which must key them by N.
+    result = solve(default, "nlp", {"n_intervals": 480, "max_iter": 1, "init": init})
     assert _levels(result) == [(120, False), (480, False)]
     assert result.status == MAX_ITERATIONS
     assert result.trajectory.n_segments == 480

@@ -272,7 +272,7 @@ def _initial_waypoints(
         return init.sample(fractions * init.horizon)
     if init == "straight":
         return straight_trajectory(scenario, n).waypoints
-    key = (*scenario.weights.tolist(), scenario.horizon, scenario.uav.max_speed)
+    key = (n, *scenario.weights.tolist(), scenario.horizon, scenario.uav.max_speed)
     if key not in hover_cache:
         if len(hover_cache) > 32:
             hover_cache.clear()
@@ -395,12 +395,12 @@ class DirectSolver:
     :func:`multilevel_sizes` and a solve runs them coarsest first: the initial guess goes to
     the coarsest (a cold IPOPT start, exactly as a single-level solve), and each finer grid
     starts from the interpolated primal-dual solution of the coarser one (IPOPT warm start,
-    barrier parameter ``WARM_MU_INIT``). Nested iteration: the finest solve needs a few
-    Newton steps whatever N, so the whole solve costs about 4/3 of them, linear in N; a
-    cold start at N = 2000 took three times the iterations of one at N = 240. A warm
-    level that does not succeed is re-solved cold (its NLP built then), and a coarsest
-    level that does not succeed falls back to a cold single-level solve at N, so the
-    multilevel path never returns a worse status than the plain one.
+    ``WARM_START_OPTIONS``: barrier parameter 1e-9). Nested iteration: the finest solve
+    needs a few Newton steps whatever N, so the whole solve costs about 4/3 of them, linear
+    in N; a cold start at N = 2000 took three times the iterations of one at N = 240.
+    Fallbacks: a warm level that does not succeed is re-solved cold from the same
+    interpolated point (its cold NLP built then), and a coarsest level that does not
+    succeed is replaced by the plain cold solve at N from the initial guess.
 
     Examples
     --------
