@@ -359,11 +359,15 @@ def test_memory_estimate_is_an_upper_bound_on_back_pointers():
 
 
 @pytest.mark.parametrize("kernel", ["compiled", "generic", "decomposed"])
-def test_memory_estimate_bounds_the_measured_peak(kernel):
+@pytest.mark.parametrize("case", ["wide", "thin"])
+def test_memory_estimate_bounds_the_measured_peak(kernel, case):
     import tracemalloc
 
-    scenario = default_scenario(24.0)
-    options = DpOptions(grid_step=0.05, stencil="disk:1", progress=False)
+    if case == "wide":  # back-pointers dominate
+        scenario, grid_step = default_scenario(24.0), 0.05
+    else:  # a thin band over 4000 steps: the planning's own temporaries dominate
+        scenario, grid_step = make([((1.0, 20.0), 1.0, 1.0)], (0, 0), (0, 40), 40.02), 0.01
+    options = DpOptions(grid_step=grid_step, stencil="disk:1", progress=False)
     solve_lattice(default_scenario(12.0), DpOptions(grid_step=0.5), kernel=kernel)  # warm-up
     tracemalloc.start()
     try:
@@ -372,8 +376,9 @@ def test_memory_estimate_bounds_the_measured_peak(kernel):
     finally:
         tracemalloc.stop()
     estimate = solution.stats["peak_memory_estimate_bytes"]
-    assert solution.stats["backpointer_bytes"] > 4 * 2**20  # the back-pointers matter here
     assert peak <= estimate, (peak, estimate)
+    if case == "wide":
+        assert solution.stats["backpointer_bytes"] > 4 * 2**20
 
 
 def test_progress_bar_and_stats(capsys):

@@ -14,8 +14,8 @@ Band layout (all int64, box coordinates, steps ``0 .. N-1``):
 ``row_start[i]``; band row ``t`` spans columns ``span_lo[t] .. span_hi[t]`` (inclusive) and
 its back-pointers are ``back[cell_ptr[t] : cell_ptr[t] + width]``.
 
-``AVAILABLE`` is False when numba is not installed; :mod:`uavap.solvers.dp` then uses its
-numpy kernels.
+:func:`available` is False when numba is not installed or does not import;
+:mod:`uavap.solvers.dp` then uses its numpy kernels.
 """
 
 from __future__ import annotations
@@ -25,9 +25,31 @@ from typing import Any
 
 import numpy as np
 
-#: numba is imported (0.2 s) and the kernel compiled (1 s, then cached on disk) on first use.
+#: Whether numba is installed (set False to force the numpy kernels). numba is imported
+#: (0.2 s) by :func:`available` and the kernel compiled (1 s, then cached on disk) on the
+#: first :func:`backward_steps` call.
 AVAILABLE = importlib.util.find_spec("numba") is not None
 _compiled: Any = None
+_imports: bool | None = None
+
+
+def available() -> bool:
+    """Whether the compiled kernel can run: numba installed and importable (tried once).
+
+    An installed numba that does not import (numba pins the numpy versions it supports)
+    makes this False, so that the DP falls back to its numpy kernels.
+    """
+    global _imports
+    if not AVAILABLE:
+        return False
+    if _imports is None:
+        try:
+            import numba  # noqa: F401
+        except Exception:  # pragma: no cover - depends on the installed versions
+            _imports = False
+        else:
+            _imports = True
+    return _imports
 
 #: Rough cost of one (state, move) pair, for the kernel choice (measured on a 2-core
 #: machine: 0.7-1.4 ns from disk:10 to disk:1) and of one band row.

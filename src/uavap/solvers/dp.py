@@ -81,6 +81,8 @@ _SLACK = 1e-9  # lattice units: geometric tests are supersets by this much
 _REACH_RTOL = 1e-12  # relative slack on "within reach of the end"
 _NS_PER_CELL_PASS = 0.35e-9  # rough numpy cost of one pass over one cell (planning)
 _CALL_OVERHEAD_S = 1.5e-6  # rough cost of one numpy call
+_BAND_CHUNK = 1 << 18  # (step, row) entries per row_spans call while planning
+_BAND_BYTES_PER_ENTRY = 96  # its temporaries (~64 B per entry measured), for the estimate
 
 
 # ----------------------------------------------------------------------------- stencils
@@ -617,6 +619,7 @@ class _Plan:
     compiled: bool = False  # the numba kernel over the exact bands (strips unused)
     bands: list[tuple[int, np.ndarray, np.ndarray]] = field(default_factory=list)
     band_rows: int = 0  # band rows over all steps
+    planning_bytes: int = 0  # transient memory of the planning itself
 
 
 def _group_rows(
@@ -655,6 +658,7 @@ class _Bands:
     steps: list[tuple[int, np.ndarray, np.ndarray]]  # per step: (first row, lo, hi)
     entries: np.ndarray  # (R, 3) int64: (row, lo, hi) of every band row of every step
     active: int  # sum of the band sizes
+    chunk_entries: int  # (step, row) entries of the largest row_spans call
 
 
 def _bands(problem: LatticeProblem) -> _Bands:
@@ -666,7 +670,7 @@ def _bands(problem: LatticeProblem) -> _Bands:
     low = max(-n * ry, math.floor(ey - n * ry - rho) - 1)
     high = min(n * ry, math.ceil(ey + n * ry + rho) + 1)
     rows = np.arange(low, high + 1)
-    chunk = max(1, (1 << 22) // rows.size)
+    chunk = max(1, _BAND_CHUNK // rows.size)
     out: list[tuple[int, np.ndarray, np.ndarray]] = []
     entries = []
     for i0 in range(0, n + 1, chunk):
@@ -685,7 +689,8 @@ def _bands(problem: LatticeProblem) -> _Bands:
             else:  # pragma: no cover - every step has the optimal path's node
                 out.append((0, np.zeros(0, np.int64), np.zeros(0, np.int64)))
     flat = np.concatenate(entries)
-    return _Bands(out, flat, int((flat[:, 2] - flat[:, 1] + 1).sum()))
+    return _Bands(out, flat, int((flat[:, 2] - flat[:, 1] + 1).sum()),
+                  min(n + 1, chunk) * rows.size)
 
 
 def _plan(problem: LatticeProblem, kernel: str = "auto") -> _Plan:
@@ -711,8 +716,9 @@ def _plan(problem: LatticeProblem, kernel: str = "auto") -> _Plan:
 
     # Pick the kernel (numpy ones costed on a sample of steps), then group every step for
     # a numpy kernel; the compiled one works on the bands themselves.
-    if kernel == "compiled" and not _dp_kernel.AVAILABLE:
-        raise ValueError("kernel 'compiled' needs numba, which could not be imported")
+    if kernel == "compiled" and not _dp_kernel.available():
+        raise ValueError("kernel 'compiled' needs numba, which is not installed or does not "
+                         "import")
     options = [False, True] if kernel == "auto" else [kernel == "decomposed"]
     sample = sorted(set(np.linspace(0, n - 1, 9).astype(int).tolist())) if n else []
     costs = []
@@ -726,17 +732,21 @@ def _plan(problem: LatticeProblem, kernel: str = "auto") -> _Plan:
         costs.append(total)
     decomposed = options[int(np.argmin(costs))] if costs else False
     band_rows = entries.shape[0]
+    # row_spans' temporaries, the (R, 3) entries and the union's difference array
+    planning = (band_info.chunk_entries * _BAND_BYTES_PER_ENTRY + entries.nbytes
+                + 2 * size * 8)
     compiled_s = (active * st.n_moves * _dp_kernel.NS_PER_STATE_MOVE
                   + band_rows * _dp_kernel.ROW_OVERHEAD_S)
     numpy_s = min(costs) * n / len(sample) if sample else 0.0
-    if kernel == "compiled" or (kernel == "auto" and _dp_kernel.AVAILABLE
-                                and compiled_s < numpy_s):
+    if kernel == "compiled" or (kernel == "auto" and compiled_s < numpy_s
+                                and _dp_kernel.available()):
         _, last_lo, last_hi = bands[n]
         plan = _Plan(  # cells: back-pointers, one per band state of steps 0 .. N-1
             origin=origin, shape=shape, strips=[], active_states=active, union_states=union,
             cells=active - int((last_hi - last_lo + 1).sum()), max_strip_cells=0,
             decomposed=False,
             est_seconds=compiled_s, compiled=True, bands=bands, band_rows=band_rows,
+            planning_bytes=planning,
         )
         plan.peak_bytes = _peak_bytes(problem, plan)
         return plan
@@ -770,6 +780,7 @@ def _plan(problem: LatticeProblem, kernel: str = "auto") -> _Plan:
         decomposed=decomposed,
         est_seconds=work,
         band_rows=band_rows,
+        planning_bytes=planning,
     )
     best_plan.peak_bytes = _peak_bytes(problem, best_plan)
     return best_plan
@@ -782,13 +793,15 @@ def _peak_bytes(problem: LatticeProblem, plan: _Plan) -> int:
     padded = (ny + 2 * st.reach_y) * (nx + 2 * st.reach_x)
     back = plan.cells * st.index_dtype.itemsize
     boxes = 2 * padded * 8 + ny * nx * (8 + 1)  # two value buffers, C, union mask
-    rates = min(ny * nx, 1 << 16) * (problem.scenario.n_users * 8 * 4 + 24)
+    rates = ny * nx * 8  # sum_rate_grid's per-user term
     bands = plan.band_rows * 2 * 8  # lo, hi of every band row, kept for the whole run
+    # The planning transient is freed before the run; counting both keeps this an upper bound.
+    fixed = back + boxes + rates + bands + plan.planning_bytes + (1 << 20)
     if plan.compiled:  # band layout (four int64 per band row) and two scratch rows
-        return int(back + boxes + rates + bands + plan.band_rows * 4 * 8 + nx * 16 + (1 << 20))
+        return int(fixed + plan.band_rows * 4 * 8 + nx * 16)
     n_saved = len(set(int(v) for v in st.widths)) + 1
     scratch = plan.max_strip_cells * ((8 + 2) * n_saved + 8 * 4 + 2 + 1)
-    return int(back + boxes + scratch + rates + bands + (1 << 20))
+    return int(fixed + scratch)
 
 
 def _format_bytes(n: float) -> str:
