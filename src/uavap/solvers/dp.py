@@ -894,15 +894,16 @@ def _backward_compiled(
     width = plan.shape[1]
     scratch = (np.empty(width), np.empty(width, dtype=st.index_dtype),
                np.arange(st.n_moves).astype(st.index_dtype))
+    moves = np.ascontiguousarray(st.moves, dtype=np.int64)
+    term_rows = (term[:, 1] - plan.origin[1]).astype(np.int64)
+    term_cols = (term[:, 0] - plan.origin[0]).astype(np.int64)
     chunk = max(1, n if bar is None else int(n * 0.2 / max(plan.est_seconds, 1e-9)))
     for stop in range(n, 0, -chunk):
         first = max(0, stop - chunk)
         _dp_kernel.backward_steps(
             buffers[0], buffers[1], rate, factors, layout["row_start"], layout["row_ptr"],
-            layout["span_lo"], layout["span_hi"], layout["cell_ptr"],
-            np.ascontiguousarray(st.moves, dtype=np.int64), st.reach_x, st.reach_y,
-            (term[:, 1] - plan.origin[1]).astype(np.int64),
-            (term[:, 0] - plan.origin[0]).astype(np.int64), first, stop, *scratch, back,
+            layout["span_lo"], layout["span_hi"], layout["cell_ptr"], moves, st.reach_x,
+            st.reach_y, term_rows, term_cols, first, stop, *scratch, back,
         )
         if bar is not None:
             bar.update(stop - first)

@@ -655,7 +655,7 @@ class DirectSolver:
         else:
             for m in self.levels[1:]:
                 coarse = run
-                pts = _resample_points(coarse.points, m)
+                pts = Trajectory.uniform(coarse.points, sc.horizon).resample(m).waypoints
                 pts, _ = project_to_feasible(pts, sc.start, sc.end, step_limit(m))
                 lam0 = interpolate_multipliers(coarse.points, coarse.multipliers, pts)
                 run = self._run(sc, m, pts, warm=True, multipliers=lam0)
@@ -692,15 +692,6 @@ class DirectSolver:
         }
         return make_result(sc, plan, method="nlp", status=status, message=message,
                            stats=stats_out)
-
-
-def _resample_points(points: np.ndarray, n: int) -> np.ndarray:
-    """Uniform waypoints (N+1, 2) of a uniform plan resampled onto ``n`` intervals."""
-    fractions = np.linspace(0.0, 1.0, points.shape[0])
-    targets = np.linspace(0.0, 1.0, n + 1)
-    out = np.column_stack([np.interp(targets, fractions, points[:, j]) for j in range(2)])
-    out[0], out[-1] = points[0], points[-1]
-    return out
 
 
 def _simpson(scenario: Scenario, waypoints: np.ndarray) -> float:
