@@ -88,7 +88,10 @@ def scenarios(draw, max_users: int = 6, min_slack: float = 1.0, max_slack: float
     """
     k = draw(st.integers(1, max_users))
     positions = draw(st.lists(point, min_size=k, max_size=k))
-    weights = draw(st.lists(st.floats(0.0, 3.0), min_size=k, max_size=k))
+    # No subnormal weights: C and its derivatives would be subnormal too, with no relative
+    # precision left for the tests' relative tolerances (seen: weight 2.2e-313).
+    weights = draw(st.lists(st.floats(0.0, 3.0, allow_subnormal=False), min_size=k,
+                            max_size=k))
     if not any(w > 0 for w in weights):
         weights[0] = 1.0
     powers = draw(st.lists(st.floats(0.1, 10.0), min_size=k, max_size=k))
