@@ -1,14 +1,25 @@
-"""Exceptions raised by uavap for bad input."""
+"""The exceptions of uavap: one root, :class:`UavapError`, with a class per kind of bad input.
+
+Everything a user can cause (a bad value, a malformed file, a method asked to solve a
+problem it cannot, a broken sweep) raises a subclass of :class:`UavapError` with a message
+that names the field, the rule and the value. The command line maps the root to exit code 2
+and one line of text. The value errors also derive from :class:`ValueError`.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 #: Placeholder value for a required field that is absent.
 MISSING: Any = type("Missing", (), {"__repr__": lambda self: "<missing>"})()
 
 
-class ValidationError(ValueError):
+class UavapError(Exception):
+    """Root of every error uavap raises for bad input or an unsupported request."""
+
+
+class ValidationError(UavapError, ValueError):
     """A value broke a rule; the message names the field, the rule and the value.
 
     Parameters
@@ -38,5 +49,31 @@ class ValidationError(ValueError):
         return ValidationError(self.field, self.rule, self.value, source)
 
 
-class FileFormatError(ValueError):
+class FileFormatError(UavapError, ValueError):
     """A file could not be parsed (syntax error, wrong structure, unknown key)."""
+
+
+class UnsupportedProblemError(UavapError, ValueError):
+    """A method was asked to solve a problem it cannot (objective or constraint it lacks).
+
+    Parameters
+    ----------
+    method : str
+        The method asked.
+    reason : str
+        Why it cannot, in words (names the objective or constraint).
+    capable : sequence of str
+        The methods that can solve the problem.
+    """
+
+    def __init__(self, method: str, reason: str, capable: Sequence[str] = ()) -> None:
+        self.method = method
+        self.reason = reason
+        self.capable = tuple(capable)
+        tail = (f"; methods that can: {', '.join(self.capable)}" if self.capable
+                else "; no registered method can")
+        super().__init__(f"method {method!r} cannot solve this problem: {reason}{tail}")
+
+
+class SweepError(UavapError):
+    """A sweep cannot run or its store cannot be used (the message says what to do)."""

@@ -39,11 +39,11 @@ from typing import Any, TextIO
 import numpy as np
 
 from uavap import __version__
-from uavap.errors import FileFormatError, ValidationError
+from uavap.errors import FileFormatError, SweepError, ValidationError
 from uavap.io.atomic import atomic_path
-from uavap.io.results import jsonable
 from uavap.io.scenarios import load_scenario, read_structured
 from uavap.model.scenario import Scenario
+from uavap.util import jsonable
 
 FORMAT = "uavap-sweep-store/1"
 
@@ -76,10 +76,6 @@ USERS_KEYS = ("count", "drops", "area", "seed", "weight", "power")
 #: Columns of the result table that hold a case's scenario parameters (plottable x axes).
 PARAM_COLUMNS = ("horizon", "max_speed", "altitude", "path_loss_exponent", "noise_power",
                  "n_users", "seed", "drop_index")
-
-
-class SweepError(Exception):
-    """A sweep cannot run or be exported (the message says why); the CLI exits with 2."""
 
 
 # --------------------------------------------------------------------------- canonical JSON

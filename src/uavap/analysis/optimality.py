@@ -351,7 +351,7 @@ class OptimalityReport:
 
     def to_dict(self, *, include_costates: bool = False) -> dict[str, Any]:
         """JSON-serialisable form (NaN becomes None); costate arrays only on request."""
-        from uavap.io.results import jsonable
+        from uavap.util import jsonable
 
         def costate(rep: CostateReport | None) -> dict[str, Any] | None:
             if rep is None:
@@ -985,7 +985,7 @@ class HorizonSweep:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable form."""
-        from uavap.io.results import jsonable
+        from uavap.util import jsonable
 
         return jsonable(dataclasses.asdict(self))
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import os
 from pathlib import Path
 from typing import Any
@@ -22,33 +21,9 @@ from uavap.io.scenarios import read_structured
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
 from uavap.solvers.base import Result, make_result
+from uavap.util import jsonable
 
 FORMAT = "uavap-result/1"
-
-
-def jsonable(value: Any) -> Any:
-    """Convert numpy scalars/arrays, tuples and dataclasses into JSON-compatible data.
-
-    Non-finite floats become None (JSON has no NaN).
-    """
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return jsonable(value.tolist())
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        value = float(value)
-        return value if math.isfinite(value) else None
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return jsonable(dataclasses.asdict(value))
-    if value is None or isinstance(value, str):
-        return value
-    return str(value)
 
 
 def result_to_dict(result: Result) -> dict[str, Any]:

@@ -1,0 +1,68 @@
+"""Small helpers every layer may use: did-you-mean hints, JSON-ready data, quadrature rules.
+
+This module imports nothing of uavap but :mod:`uavap.errors`, so any module may import it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import functools
+import math
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import numpy as np
+
+
+def suggestion(key: Any, choices: Iterable[str], *, listing: str = "valid") -> str:
+    """The tail of an unknown-key message: ``"; did you mean 'x'?"`` or the list of choices.
+
+    Parameters
+    ----------
+    key : Any
+        The unknown key as given.
+    choices : iterable of str
+        The known keys.
+    listing : str
+        The word before the list when nothing is close (``"valid"``, ``"known"``, ...).
+    """
+    choices = list(choices)
+    hint = difflib.get_close_matches(str(key), choices, n=1)
+    if hint:
+        return f"; did you mean {hint[0]!r}?"
+    return f"; {listing}: {', '.join(choices)}"
+
+
+def jsonable(value: Any) -> Any:
+    """Convert numpy scalars/arrays, tuples, mappings and dataclasses into JSON-ready data.
+
+    Non-finite floats become None (JSON has no NaN).
+    """
+    if isinstance(value, Mapping):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        value = float(value)
+        return value if math.isfinite(value) else None
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return jsonable(dataclasses.asdict(value))
+    if value is None or isinstance(value, str):
+        return value
+    return str(value)
+
+
+@functools.cache
+def gauss_legendre(order: int) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes on [-1, 1] and weights of the ``order``-point Gauss-Legendre rule (read-only)."""
+    nodes, weights = np.polynomial.legendre.leggauss(order)
+    nodes.flags.writeable = False
+    weights.flags.writeable = False
+    return nodes, weights
