@@ -32,7 +32,8 @@ from uavap.model.evaluation import throughput
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
 from uavap.solvers.baselines import flyhover_trajectory, straight_trajectory
-from uavap.solvers.nlp import DirectSolver, project_to_feasible, rate_reference
+from uavap.solvers.nlp import DirectSolver
+from uavap.solvers.transcription import project_to_feasible, rate_reference
 
 ROOT = Path(__file__).resolve().parents[1]
 IPOPT = {"linear_solver": "mumps", "bound_relax_factor": 0.0, "honor_original_bounds": "yes",

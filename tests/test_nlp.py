@@ -25,8 +25,8 @@ from uavap.solvers.nlp import (
     _status_word,
     interpolate_multipliers,
     multilevel_sizes,
-    project_to_feasible,
 )
+from uavap.solvers.transcription import project_to_feasible
 
 DEFAULT_TOML = Path(__file__).resolve().parents[1] / "examples" / "scenarios" / "default.toml"
 GLOBAL_OPTIMUM_T24 = 32.009  # known global optimum of the default scenario, T = 24, N = 240
@@ -169,7 +169,7 @@ def test_stats(default: Scenario, solver240: DirectSolver) -> None:
         assert key in stats
     assert stats["ipopt_status"] == "Solve_Succeeded"
     assert stats["iterations"] > 0
-    lam = np.array(stats["speed_multipliers"])
+    lam = result.multipliers.speed
     assert lam.shape == (240,)
     assert np.all(lam >= -1e-9)
     # Flying legs are at full speed (positive multipliers), hovering ones are not.
@@ -188,7 +188,7 @@ def test_multipliers_satisfy_kkt(default: Scenario, solver240: DirectSolver) -> 
     grad_nodes = sum_rate_gradient(default, p[1:-1])
     grad_mids = sum_rate_gradient(default, (p[1:] + p[:-1]) / 2)
     grad_j = delta / 6 * (2 * grad_nodes + 2 * grad_mids[:-1] + 2 * grad_mids[1:])
-    lam = np.array(result.stats["speed_multipliers"])
+    lam = result.multipliers.speed
     d = np.diff(p, axis=0)
     grad_g = 2 * lam[:-1, None] * d[:-1] - 2 * lam[1:, None] * d[1:]
     np.testing.assert_allclose(grad_g, grad_j, atol=1e-6 * np.abs(grad_j).max())
@@ -369,16 +369,16 @@ def test_multilevel_matches_the_single_level_solve(default: Scenario) -> None:
     # The warm start is what makes it pay: a few Newton steps on the finest grid
     # (7 measured; the cold start at N = 600 takes 20).
     assert levels[-1]["iterations"] <= 12
-    assert len(multi.stats["speed_multipliers"]) == 600
+    assert multi.multipliers.speed.size == 600
 
 
 def test_interpolated_multipliers(default: Scenario) -> None:
     coarse = DirectSolver(default, 150).solve()
     fine = DirectSolver(default, 600, options={"multilevel": False}).solve()
     points = fine.trajectory.waypoints
-    exact = np.array(fine.stats["speed_multipliers"])
+    exact = fine.multipliers.speed
     guess = interpolate_multipliers(
-        coarse.trajectory.waypoints, np.array(coarse.stats["speed_multipliers"]), points
+        coarse.trajectory.waypoints, coarse.multipliers.speed, points
     )
     # The costate 2 mu d does not depend on N: 150 -> 600 is within 0.3 % (measured).
     assert np.abs(guess - exact).max() <= 0.01 * exact.max()

@@ -118,7 +118,7 @@ def test_multipliers_match_integrated_costate(nlp_results, optimum):
     assert np.max(np.linalg.norm(a - b, axis=1)) < 1e-4 * report.costate.lambda_ref
     # The discrete costate equation with nlp.py's Simpson weights, by hand.
     p, delta = result.trajectory.waypoints, 24.0 / 240
-    mu = np.asarray(result.stats["speed_multipliers"])
+    mu = result.multipliers.speed
     lam = 2.0 * mu[:, None] * np.diff(p, axis=0)
     mids = sum_rate_gradient(result.scenario, (p[1:] + p[:-1]) / 2)
     dj = delta / 3 * (sum_rate_gradient(result.scenario, p[1:-1]) + mids[:-1] + mids[1:])

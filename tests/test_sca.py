@@ -13,7 +13,7 @@ from uavap.model.evaluation import check_feasibility
 from uavap.solvers import ERROR, MAX_ITERATIONS, OPTIMAL, SUCCESS_STATUSES, methods, solve
 from uavap.solvers import sca as sca_module
 from uavap.solvers.baselines import flyhover_trajectory
-from uavap.solvers.nlp import _simpson
+from uavap.solvers.transcription import simpson_objective
 from uavap.solvers.sca import (
     ScaOptions,
     SurrogateProblem,
@@ -72,7 +72,7 @@ def test_simpson_weights_reproduce_the_nlp_objective(two_users):
     delta = two_users.horizon / n
     ends = sum_rate(two_users, p[[0, -1]]).sum() / 6.0
     inner = simpson_weights(n) @ sum_rate(two_users, quadrature_points(p))
-    assert delta * (ends + inner) == pytest.approx(_simpson(two_users, p), rel=1e-13)
+    assert delta * (ends + inner) == pytest.approx(simpson_objective(two_users, p), rel=1e-13)
 
 
 # ----------------------------------------------------------------- DPP
@@ -156,7 +156,7 @@ def test_objective_never_decreases(two_users):
     # its expansion point, up to the conic solver's noise.
     assert np.all(candidates >= history[: candidates.size] * (1 - 1e-10))
     assert r.stats["objective"] == history[-1]
-    assert r.stats["objective"] == pytest.approx(_simpson(two_users, r.trajectory.waypoints))
+    assert r.stats["objective"] == pytest.approx(simpson_objective(two_users, r.trajectory.waypoints))
 
 
 def test_every_iterate_is_feasible(two_users):

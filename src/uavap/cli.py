@@ -14,7 +14,7 @@ from typing import Any
 
 from uavap import __version__
 from uavap.analysis.static import static_optimum
-from uavap.errors import FileFormatError, ValidationError
+from uavap.errors import UavapError
 from uavap.io.results import jsonable, load_result, result_to_json, write_result
 from uavap.io.scenarios import load_scenario
 from uavap.solvers import DEFAULT_METHOD, Result, methods, options_type, solve
@@ -73,6 +73,8 @@ def _summary(result: Result) -> str:
         f"status      {result.status}" + (f" ({result.message})" if result.message else ""),
         f"throughput  {result.throughput:.6f} bit/Hz",
     ]
+    if result.scenario.objective.kind != "weighted_sum":
+        lines.append(f"objective   {result.scenario.objective.kind} = {result.objective:.6f}")
     if result.upper_bound is not None:
         lines.append(f"upper bound {result.upper_bound:.6f}  (gap {100 * (result.gap or 0):.3f} %)")
     if result.feasibility is not None:
@@ -313,8 +315,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     handler: Callable[[argparse.Namespace], int] = args.handler
     try:
         return handler(args)
-    except (ValidationError, FileFormatError, FileNotFoundError, IsADirectoryError,
-            UsageError) as err:
+    except (UavapError, FileNotFoundError, IsADirectoryError, UsageError) as err:
         print(f"uavap {args.command}: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
 

@@ -24,7 +24,7 @@ from uavap.analysis.static import static_optimum
 from uavap.io.atomic import atomic_path
 from uavap.model.channel import sum_rate
 from uavap.model.scenario import Scenario
-from uavap.solvers.base import Result
+from uavap.result import Result
 
 
 @dataclass

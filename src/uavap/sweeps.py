@@ -578,7 +578,8 @@ _SOLVER_CACHE_SIZE = 8
 def _direct_solver(scenario: Scenario, options: Mapping[str, Any]) -> Any:
     """A cached :class:`~uavap.solvers.nlp.DirectSolver` for this structure, N and options."""
     from uavap.solvers.baselines import default_n_intervals
-    from uavap.solvers.nlp import DirectSolver, _structure_key
+    from uavap.solvers.nlp import DirectSolver
+    from uavap.solvers.nlp import structure_key as _structure_key
 
     cache: dict[Any, Any] = getattr(_LOCAL, "solvers", None) or {}
     _LOCAL.solvers = cache
@@ -595,7 +596,7 @@ def _direct_solver(scenario: Scenario, options: Mapping[str, Any]) -> Any:
 def _solve_item(item: Mapping[str, Any], init: Any) -> Any:
     """Solve one (case, method); nlp goes through a reusable DirectSolver."""
     from uavap.solvers import solve
-    from uavap.solvers.base import with_upper_bound
+    from uavap.solvers.base import finish
 
     scenario = Scenario.from_dict(item["scenario"])
     method, options = item["method"], dict(item["options"])
@@ -604,8 +605,7 @@ def _solve_item(item: Mapping[str, Any], init: Any) -> Any:
     solver = _direct_solver(scenario, options)
     started = time.perf_counter()
     result = solver.solve(scenario, init=init if init is not None else options.get("init"))
-    result.stats.setdefault("wall_time_s", time.perf_counter() - started)
-    return with_upper_bound(result)
+    return finish(result, time.perf_counter() - started)
 
 
 def _row_of(item: Mapping[str, Any], result: Any, wall: float) -> dict[str, Any]:

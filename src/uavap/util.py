@@ -66,3 +66,16 @@ def gauss_legendre(order: int) -> tuple[np.ndarray, np.ndarray]:
     nodes.flags.writeable = False
     weights.flags.writeable = False
     return nodes, weights
+
+
+class ReadOnlyDict(dict):
+    """A dict that refuses changes after construction (JSON-serialisable, unlike a proxy)."""
+
+    def _refuse(self, *args: Any, **kwargs: Any) -> Any:
+        raise TypeError("this mapping is read-only (a Result's stats do not change)")
+
+    __setitem__ = __delitem__ = __ior__ = _refuse
+    clear = pop = popitem = setdefault = update = _refuse
+
+    def __reduce__(self) -> Any:
+        return (ReadOnlyDict, (dict(self),))

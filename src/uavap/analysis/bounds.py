@@ -239,3 +239,44 @@ def upper_bound(
     value = float(np.sum((t_b - t_a) * per_interval)) * (1 + _SAFETY)
     trivial = horizon * c_star
     return UpperBound(value=min(value, trivial), trivial=trivial, n_intervals=n_intervals)
+
+
+def per_user_bits_bound(scenario: Scenario, *, n_intervals: int = DEFAULT_INTERVALS) -> np.ndarray:
+    """Rigorous upper bounds of every user's bits ``b_k`` over any feasible plan, shape (K,).
+
+    The same lens relaxation as :func:`upper_bound`, user by user: on each time interval
+    user k's rate is at most its rate at the closest point of the enclosing lens.
+    """
+    horizon, speed = scenario.horizon, scenario.uav.max_speed
+    grid = _time_grid(horizon, n_intervals)
+    t_a, t_b = grid[:-1], grid[1:]
+    users = scenario.user_positions
+    out = np.zeros(scenario.n_users)
+    step = max(1, _CHUNK_ENTRIES // (4 * scenario.n_users))
+    for lo in range(0, n_intervals, step):
+        hi = min(lo + step, n_intervals)
+        dist = _distance_to_lens(
+            users, scenario.start, speed * t_b[lo:hi], scenario.end, speed * (horizon - t_a[lo:hi])
+        )
+        dist = np.maximum(dist * (1 - _SAFETY) - _SAFETY * scenario.uav.altitude, 0.0)
+        out += (t_b[lo:hi] - t_a[lo:hi]) @ user_rate_profile(scenario, dist)
+    return out * (1 + _SAFETY) ** 2
+
+
+def objective_upper_bound(scenario: Scenario) -> float | None:
+    """A rigorous upper bound of the scenario's objective over every feasible plan, or None.
+
+    An additive objective ``sum_k c_k b_k`` with ``c >= 0`` gets the lens bound of
+    :func:`upper_bound` with weights ``c``; any other objective that is non-decreasing in
+    every user's bits gets its value at :func:`per_user_bits_bound`; otherwise None.
+    """
+    objective = scenario.objective
+    weights = objective.rate_weights(scenario) if objective.additive else None
+    if weights is not None and (weights >= 0).all():
+        if weights is not scenario.weights and not np.array_equal(weights, scenario.weights):
+            scenario = scenario.with_weights(weights)
+        return upper_bound(scenario).value
+    if not objective.monotone:
+        return None
+    value = objective.bound(scenario, per_user_bits_bound(scenario))
+    return None if value is None else float(value)

@@ -91,7 +91,7 @@ from uavap.model.channel import sum_rate, sum_rate_gradient
 from uavap.model.evaluation import throughput
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
-from uavap.solvers.base import Result
+from uavap.result import Result
 
 DISTANCE_TOL_PER_ALTITUDE = 1.0 / 20.0
 SPEED_TOL = 1e-3
@@ -717,11 +717,11 @@ def multiplier_costate(
 ) -> CostateReport | None:
     """Costate ``lambda_i = 2 mu_i (p_{i+1} - p_i)`` from the NLP multipliers, if present.
 
-    Returns None when ``result.stats`` has no ``speed_multipliers`` or their number is not
+    Returns None when ``result.multipliers`` is None or their number is not
     the number of segments of a uniform plan. ``kkt_residual`` is the relative residual of
     the discrete costate equation with nlp.py's Simpson weights (see module docstring).
     """
-    raw = result.stats.get("speed_multipliers") if result.stats else None
+    raw = None if result.multipliers is None else result.multipliers.speed
     plan = result.trajectory
     if raw is None:
         return None

@@ -19,8 +19,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize_scalar
-from scipy.spatial import cKDTree
 
 from uavap.model.channel import sum_rate
 from uavap.model.scenario import Scenario
@@ -216,6 +214,8 @@ def _climb(
         # Climbs that meet share a basin from here on: keep the higher one only.
         idx = np.flatnonzero(active)
         if idx.size > 1:
+            from scipy.spatial import cKDTree  # heavy: loaded when maxima are merged
+
             pairs = cKDTree(x[idx]).query_pairs(merge_tol, output_type="ndarray")
             if pairs.size:
                 a, b = idx[pairs[:, 0]], idx[pairs[:, 1]]
@@ -309,6 +309,8 @@ def reachable_optimum(scenario: Scenario, optimum: StaticOptimum | None = None) 
     values = sum_rate(scenario, boundary(thetas))
     k = int(np.argmax(values))
     width = thetas[1] - thetas[0]
+    from scipy.optimize import minimize_scalar  # heavy: loaded when used
+
     refined = minimize_scalar(
         lambda th: -float(sum_rate(scenario, boundary(th))),
         bounds=(thetas[k] - width, thetas[k] + width),

@@ -1,7 +1,8 @@
 """Result JSON: written atomically; readable back into a :class:`~uavap.solvers.Result`.
 
-Keys: ``format, method, status, message, success, throughput, upper_bound, gap, times,
-waypoints, per_user_bits, feasibility, stats, scenario`` (the scenario in the same
+Keys: ``format, method, status, message, success, throughput, objective ({kind, value}),
+upper_bound, gap, times, waypoints, per_user_bits, feasibility, stats, multipliers,
+scenario`` (the scenario in the same
 structure as a scenario file).
 """
 
@@ -20,7 +21,7 @@ from uavap.io.atomic import atomic_write_text
 from uavap.io.scenarios import read_structured
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
-from uavap.solvers.base import Result, make_result
+from uavap.result import Multipliers, Result, make_result
 from uavap.util import jsonable
 
 FORMAT = "uavap-result/1"
@@ -36,6 +37,7 @@ def result_to_dict(result: Result) -> dict[str, Any]:
             "message": result.message,
             "success": result.success,
             "throughput": result.throughput,
+            "objective": {"kind": result.scenario.objective.kind, "value": result.objective},
             "upper_bound": result.upper_bound,
             "gap": result.gap,
             "times": result.trajectory.times,
@@ -43,6 +45,7 @@ def result_to_dict(result: Result) -> dict[str, Any]:
             "per_user_bits": result.per_user_bits,
             "feasibility": result.feasibility,
             "stats": result.stats,
+            "multipliers": None if result.multipliers is None else result.multipliers.to_dict(),
             "scenario": result.scenario.to_dict(),
         }
     )
@@ -72,13 +75,23 @@ def load_result(path: str | os.PathLike[str]) -> Result:
         raise err.with_source(str(path)) from None
     except (TypeError, ValueError) as err:
         raise FileFormatError(f"{path}: malformed times/waypoints ({err})") from None
+    stats = dict(data.get("stats") or {})
+    raw = data.get("multipliers")
+    if raw is None and "speed_multipliers" in stats:  # files of uavap before the protocol
+        raw = {"speed": stats.pop("speed_multipliers")}
+    try:
+        multipliers = None if raw is None else Multipliers(
+            np.asarray(raw["speed"], dtype=float), raw.get("objective"))
+    except (TypeError, ValueError, KeyError, AttributeError) as err:
+        raise FileFormatError(f"{path}: malformed multipliers ({err})") from None
     result = make_result(
         scenario,
         trajectory,
         method=str(data["method"]),
         status=str(data["status"]),
         message=str(data.get("message", "")),
-        stats=data.get("stats") or {},
+        stats=stats,
+        multipliers=multipliers,
     )
     if data.get("upper_bound") is not None:
         result = dataclasses.replace(result, upper_bound=float(data["upper_bound"]))

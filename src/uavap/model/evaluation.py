@@ -17,15 +17,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavap.model.channel import _CHUNK_ENTRIES, rates
+from uavap.model.constraints import (
+    POSITION_TOLERANCE,
+    SPEED_TOLERANCE,  # noqa: F401  (re-exported: the evaluator's tolerances)
+    ConstraintCheck,
+    FixedEndpoints,
+    SpeedLimit,
+)
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
+from uavap.util import gauss_legendre
 
 GAUSS_ORDER = 10
 PIECES_PER_ALTITUDE = 4
-POSITION_TOLERANCE = 1e-9
-SPEED_TOLERANCE = 1e-9
 
-_NODES, _WEIGHTS = np.polynomial.legendre.leggauss(GAUSS_ORDER)
+_NODES, _WEIGHTS = gauss_legendre(GAUSS_ORDER)
 
 
 @dataclass(frozen=True)
@@ -43,7 +49,10 @@ class FeasibilityReport:
     violating_segments : tuple of int
         Segments whose ratio exceeds ``1 + SPEED_TOLERANCE``.
     feasible : bool
-        Endpoints and horizon within ``POSITION_TOLERANCE`` and no violating segment.
+        Every constraint of the scenario met (endpoints and horizon within
+        ``POSITION_TOLERANCE``, no segment over the speed limit, every further constraint).
+    checks : tuple of ConstraintCheck
+        One entry per constraint of the scenario (``Scenario.all_constraints``).
     """
 
     start_error: float
@@ -52,6 +61,7 @@ class FeasibilityReport:
     max_speed_ratio: float
     violating_segments: tuple[int, ...]
     feasible: bool
+    checks: tuple[ConstraintCheck, ...] = ()
 
     def summary(self) -> str:
         """One line for humans."""
@@ -69,16 +79,26 @@ class FeasibilityReport:
                 f"{len(self.violating_segments)} segment(s) over the speed limit "
                 f"(max ratio {self.max_speed_ratio:.9f})"
             )
+        implied = (FixedEndpoints.kind, SpeedLimit.kind)
+        for check in self.checks:
+            if not check.feasible and check.name not in implied:
+                parts.append(f"{check.name} violated on {len(check.violating)} item(s) "
+                             f"(worst margin {check.worst_margin:.3g})")
         return "infeasible: " + "; ".join(parts)
 
 
 @dataclass(frozen=True)
 class Evaluation:
-    """Throughput, per-user bits and feasibility of a plan."""
+    """Throughput, objective value, per-user bits and feasibility of a plan.
+
+    ``throughput`` is always the plain weighted sum ``w . bits``; ``objective`` is the value
+    of the scenario's objective (the same number for the paper's weighted sum).
+    """
 
     throughput: float
     per_user_bits: np.ndarray
     feasibility: FeasibilityReport
+    objective: float
 
 
 def quadrature_nodes(scenario: Scenario, trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
@@ -123,27 +143,25 @@ def throughput(scenario: Scenario, trajectory: Trajectory) -> float:
 
 
 def check_feasibility(scenario: Scenario, trajectory: Trajectory) -> FeasibilityReport:
-    """Check endpoints, horizon and the speed limit on every segment."""
+    """Check every constraint of the scenario on every segment (endpoints, speed, more)."""
+    checks = tuple(c.check(scenario, trajectory) for c in scenario.all_constraints)
     start_error = math.dist(trajectory.waypoints[0], scenario.uav.start)
     end_error = math.dist(trajectory.waypoints[-1], scenario.uav.end)
     horizon_error = abs(trajectory.horizon - scenario.horizon)
     ratios = trajectory.step_lengths / (scenario.uav.max_speed * trajectory.durations)
     max_ratio = float(ratios.max()) if ratios.size else 0.0
-    violating = tuple(int(i) for i in np.flatnonzero(ratios > 1.0 + SPEED_TOLERANCE))
-    feasible = (
-        start_error <= POSITION_TOLERANCE
-        and end_error <= POSITION_TOLERANCE
-        and horizon_error <= POSITION_TOLERANCE * max(1.0, scenario.horizon)
-        and not violating
-    )
-    return FeasibilityReport(start_error, end_error, horizon_error, max_ratio, violating, feasible)
+    speed = next(c for c in checks if c.name == SpeedLimit.kind)
+    feasible = all(c.feasible for c in checks)
+    return FeasibilityReport(start_error, end_error, horizon_error, max_ratio, speed.violating,
+                             feasible, checks)
 
 
 def evaluate(scenario: Scenario, trajectory: Trajectory) -> Evaluation:
-    """Throughput, per-user bits and feasibility report in one call."""
+    """Throughput, objective value, per-user bits and feasibility report in one call."""
     bits = per_user_bits(scenario, trajectory)
     return Evaluation(
         throughput=float(bits @ scenario.weights),
         per_user_bits=bits,
         feasibility=check_feasibility(scenario, trajectory),
+        objective=scenario.objective.value(scenario, bits),
     )

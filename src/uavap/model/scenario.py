@@ -6,7 +6,6 @@ All classes are frozen dataclasses validated on construction; every error is a
 
 from __future__ import annotations
 
-import difflib
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
@@ -16,6 +15,9 @@ from typing import Any
 import numpy as np
 
 from uavap.errors import MISSING, ValidationError
+from uavap.model.constraints import IMPLIED_CONSTRAINTS, Constraint, constraint_from_dict
+from uavap.model.objective import Objective, WeightedSumRate, objective_from_dict
+from uavap.util import suggestion
 
 Point = tuple[float, float]
 
@@ -46,10 +48,9 @@ def _check_keys(data: Mapping[str, Any], allowed: Iterable[str], where: str) -> 
     allowed = list(allowed)
     for key in data:
         if key not in allowed:
-            hint = difflib.get_close_matches(str(key), allowed, n=1)
-            tip = f"; did you mean {hint[0]!r}?" if hint else f"; allowed: {', '.join(allowed)}"
             raise ValidationError(
-                f"{where}.{key}" if where else str(key), f"is not a known field{tip}", data[key]
+                f"{where}.{key}" if where else str(key),
+                "is not a known field" + suggestion(key, allowed, listing="allowed"), data[key]
             )
 
 
@@ -213,6 +214,15 @@ class Scenario:
         Flight time T > 0 with ``max_speed * horizon >= |end - start|``.
     name : str
         Free-form label.
+    objective : Objective
+        What is maximised; default the paper's weighted sum (:class:`WeightedSumRate`).
+    constraints : tuple of Constraint
+        Constraints beyond the implied ones (fixed end points and the speed limit, see
+        :attr:`all_constraints`), as listed in the file's ``[[constraints]]`` tables.
+
+    Notes
+    -----
+    One UAV today; :attr:`uavs` is the tuple a fleet will fill (docs/develop.md).
     """
 
     users: tuple[User, ...]
@@ -220,6 +230,8 @@ class Scenario:
     uav: Uav = field(default_factory=lambda: Uav((0.0, 0.0), (0.0, 0.0)))
     horizon: float = 1.0
     name: str = ""
+    objective: Objective = field(default_factory=WeightedSumRate)
+    constraints: tuple[Constraint, ...] = ()
 
     def __post_init__(self) -> None:
         users = self.users
@@ -252,6 +264,20 @@ class Scenario:
         object.__setattr__(self, "users", users)
         object.__setattr__(self, "horizon", horizon)
         object.__setattr__(self, "name", str(self.name))
+        if not isinstance(self.objective, Objective):
+            raise ValidationError("objective", "must be an Objective", self.objective)
+        constraints = self.constraints
+        if isinstance(constraints, Constraint) or not isinstance(constraints, Iterable):
+            raise ValidationError("constraints", "must be a list of constraints", constraints)
+        constraints = tuple(constraints)
+        for index, item in enumerate(constraints):
+            if not isinstance(item, Constraint) or item.implied:
+                raise ValidationError(f"constraints[{index}]",
+                                      "must be a Constraint that is not implied", item)
+        object.__setattr__(self, "constraints", constraints)
+        self.objective.validate(self)
+        for item in constraints:
+            item.validate(self)
 
     # Cached numpy views used by every evaluator; the dataclass is frozen so they never go stale.
     @cached_property
@@ -274,6 +300,16 @@ class Scenario:
         out = np.array([u.power for u in self.users], dtype=float) / self.channel.noise_power
         out.flags.writeable = False
         return out
+
+    @property
+    def all_constraints(self) -> tuple[Constraint, ...]:
+        """The implied constraints (fixed end points, speed limit) and :attr:`constraints`."""
+        return (*IMPLIED_CONSTRAINTS, *self.constraints)
+
+    @property
+    def uavs(self) -> tuple[Uav, ...]:
+        """The UAVs of the scenario (one today; a fleet will hold several)."""
+        return (self.uav,)
 
     @property
     def n_users(self) -> int:
@@ -299,6 +335,12 @@ class Scenario:
         """Return a copy with another horizon (validated)."""
         return replace(self, horizon=horizon)
 
+    def with_objective(self, objective: Objective | Mapping[str, Any] | str) -> Scenario:
+        """Return a copy with another objective (an Objective, a kind or an [objective] table)."""
+        if not isinstance(objective, Objective):
+            objective = objective_from_dict(objective)
+        return replace(self, objective=objective)
+
     def with_weights(self, weights: Sequence[float]) -> Scenario:
         """Return a copy with new user weights (validated)."""
         weights = list(weights)
@@ -320,8 +362,9 @@ class Scenario:
         Parameters
         ----------
         data : mapping
-            Keys ``name`` (optional), ``horizon``, ``uav``, ``channel`` (optional) and
-            ``users`` (a list of tables), exactly as documented in
+            Keys ``name`` (optional), ``horizon``, ``uav``, ``channel`` (optional),
+            ``users`` (a list of tables), ``objective`` (optional table) and
+            ``constraints`` (optional list of tables), exactly as documented in
             ``docs/scenario-format.md``.
 
         Raises
@@ -329,7 +372,8 @@ class Scenario:
         ValidationError
             On a missing, unknown or invalid field.
         """
-        _check_keys(data, ["name", "horizon", "uav", "channel", "users"], "")
+        _check_keys(data, ["name", "horizon", "uav", "channel", "users", "objective",
+                           "constraints"], "")
         horizon = _require(data, "horizon", "")
         uav = Uav.from_dict(_require(data, "uav", ""))
         channel = Channel.from_dict(data.get("channel", {}))
@@ -340,14 +384,30 @@ class Scenario:
         name = data.get("name", "")
         if not isinstance(name, str):
             raise ValidationError("name", "must be a string", name)
-        return cls(users=users, channel=channel, uav=uav, horizon=horizon, name=name)
+        objective = objective_from_dict(data.get("objective", {}), "objective")
+        raw = data.get("constraints", [])
+        if isinstance(raw, (str, bytes, Mapping)) or not isinstance(raw, Sequence):
+            raise ValidationError("constraints", "must be a list of [[constraints]] tables", raw)
+        constraints = tuple(constraint_from_dict(c, f"constraints[{i}]")
+                            for i, c in enumerate(raw))
+        return cls(users=users, channel=channel, uav=uav, horizon=horizon, name=name,
+                   objective=objective, constraints=constraints)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-data form; ``Scenario.from_dict(s.to_dict()) == s``."""
-        return {
+        """Plain-data form; ``Scenario.from_dict(s.to_dict()) == s``.
+
+        The paper's problem has no ``objective`` or ``constraints`` key, so its form (and
+        every hash of it, such as a sweep's case ids) is the one of a file without them.
+        """
+        out: dict[str, Any] = {
             "name": self.name,
             "horizon": self.horizon,
             "uav": self.uav.to_dict(),
             "channel": self.channel.to_dict(),
             "users": [u.to_dict() for u in self.users],
         }
+        if self.objective != WeightedSumRate():
+            out["objective"] = self.objective.to_dict()
+        if self.constraints:
+            out["constraints"] = [c.to_dict() for c in self.constraints]
+        return out

@@ -1,7 +1,8 @@
 """Solvers behind one front door: ``solve(scenario, method=..., options=...)``.
 
-Every method has the signature ``function(scenario, options) -> Result`` and registers
-itself under its name; importing this package imports the built-in methods.
+Every method registers a :class:`~uavap.solvers.base.Method` (name, options, ``solve``,
+``accepts`` and, where it can reuse work, ``prepare``); the built-in ones are imported on
+first use, so importing this package loads no solver library.
 """
 
 from __future__ import annotations
@@ -10,10 +11,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from uavap.model.scenario import Scenario
-
-# Importing a method module registers it.
-from uavap.solvers import auto, baselines, dp, nlp, sca  # noqa: F401
-from uavap.solvers.base import (
+from uavap.result import (
     ERROR,
     HEURISTIC,
     INFEASIBLE,
@@ -22,10 +20,18 @@ from uavap.solvers.base import (
     OPTIMAL_INACCURATE,
     STATUSES,
     SUCCESS_STATUSES,
+    Multipliers,
     Result,
     make_result,
+)
+from uavap.solvers.base import (
+    Method,
+    PreparedSolver,
+    capable_methods,
+    get_method,
     methods,
     options_type,
+    register,
     run,
 )
 
@@ -49,6 +55,12 @@ def solve(
     -------
     Result
         Always a Result, also when the solver did not converge (see ``status``).
+
+    Raises
+    ------
+    UnsupportedProblemError
+        When the method cannot solve the scenario's objective or constraints; the message
+        names the reason and the methods that can.
     """
     return run(scenario, method, options)
 
@@ -63,9 +75,15 @@ __all__ = [
     "OPTIMAL_INACCURATE",
     "STATUSES",
     "SUCCESS_STATUSES",
+    "Method",
+    "Multipliers",
+    "PreparedSolver",
     "Result",
+    "capable_methods",
+    "get_method",
     "make_result",
     "methods",
     "options_type",
+    "register",
     "solve",
 ]

@@ -31,15 +31,15 @@ from uavap.analysis.static import StaticOptimum, static_optimum
 from uavap.errors import ValidationError
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
-from uavap.solvers.base import ERROR, Result, make_result, register, run
+from uavap.result import ERROR, Result, make_result
+from uavap.solvers.base import get_method, problem_filter, register, run
 from uavap.solvers.baselines import (
-    _check_intervals,
+    check_intervals,
     default_hover_point,
     default_n_intervals,
     straight_trajectory,
     tour_trajectory,
 )
-from uavap.solvers.nlp import DirectSolver
 
 
 @dataclass(frozen=True)
@@ -70,7 +70,7 @@ class AutoOptions:
     dp_cells : int
         Lattice cells across the reachable region for the DP seed.
     dp_radius : float
-        Disk-stencil radius of the DP seed, in lattice steps (>= 3).
+        Disk-stencil radius of the DP seed, in lattice steps (>= 1).
     n_random : int
         Extra random fly-hover-fly seeds through random reachable points.
     seed : int
@@ -94,8 +94,8 @@ class AutoOptions:
     nlp_options: dict[str, Any] = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "n_intervals", _check_intervals(self.n_intervals))
-        object.__setattr__(self, "coarse_intervals", _check_intervals(self.coarse_intervals))
+        object.__setattr__(self, "n_intervals", check_intervals(self.n_intervals))
+        object.__setattr__(self, "coarse_intervals", check_intervals(self.coarse_intervals))
         if self.n_intervals is not None and self.n_intervals < 2:
             raise ValidationError("n_intervals", "must be >= 2", self.n_intervals)
         for name, low in (("n_final", 1), ("max_hover_seeds", 1), ("max_tour_stops", 0),
@@ -144,7 +144,7 @@ def _seeds(
             if length <= scenario.uav.max_speed * scenario.horizon * (1 - 1e-9):
                 label = "tour:" + "-".join(f"max{i}" for i in order)
                 seeds.append((label, lambda p=points: tour_trajectory(scenario, p)))
-    if options.dp:
+    if options.dp and get_method("dp").accepts(scenario) is None:
         seeds.append(("dp", lambda: _dp_seed(scenario, options)))
     rng = np.random.default_rng(options.seed)
     for index in range(options.n_random):
@@ -173,7 +173,11 @@ def _dp_seed(scenario: Scenario, options: AutoOptions) -> Trajectory:
     return result.trajectory
 
 
-@register("auto", AutoOptions)
+@register(
+    "auto", AutoOptions,
+    accepts=problem_filter(smooth=True, method="auto"),
+    summary="near-global: many seeds polished by one coarse NLP, the best re-solved at full N",
+)
 def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
     """Seeds polished by a coarse NLP; the best re-solved at full N (module docstring)."""
     n_full = options.n_intervals or default_n_intervals(scenario)
@@ -184,7 +188,12 @@ def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
     n_coarse = min(n_coarse, n_full)
     optimum = static_optimum(scenario)
     nlp_options = dict(options.nlp_options)
-    coarse = DirectSolver(scenario, n_coarse, options=nlp_options)
+    nlp = get_method("nlp")
+
+    def prepared(n: int) -> Any:
+        return nlp.prepare(scenario, nlp.parse_options({**nlp_options, "n_intervals": n}))
+
+    coarse = prepared(n_coarse)
     candidates: list[dict[str, Any]] = []
     polished: list[tuple[float, Result, dict[str, Any]]] = []
     for name, factory in _seeds(scenario, options, optimum):
@@ -193,9 +202,10 @@ def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
         try:
             seed_plan = factory()
             result = coarse.solve(init=seed_plan)
-            record.update(coarse_throughput=result.throughput, coarse_status=result.status)
+            record.update(coarse_throughput=result.throughput, coarse_status=result.status,
+                          coarse_objective=result.objective)
             if result.success:
-                polished.append((result.throughput, result, record))
+                polished.append((result.objective, result, record))
         except Exception as err:  # a failing seed is skipped, never fatal
             record.update(error=f"{type(err).__name__}: {err}")
         record["time_s"] = time.perf_counter() - started
@@ -215,11 +225,12 @@ def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
         started = time.perf_counter()
         try:
             if full is None:
-                full = DirectSolver(scenario, n_full, options=nlp_options)
+                full = prepared(n_full)
             final = full.solve(init=result.trajectory) if full is not coarse else result
-            record.update(final_throughput=final.throughput, final_status=final.status)
+            record.update(final_throughput=final.throughput, final_status=final.status,
+                          final_objective=final.objective)
             if final.success:
-                finals.append((final.throughput, final, record))
+                finals.append((final.objective, final, record))
         except Exception as err:
             record.update(final_error=f"{type(err).__name__}: {err}")
         record["time_s"] += time.perf_counter() - started
@@ -241,8 +252,7 @@ def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
     stats.update(
         winner=record["seed"],
         iterations=sum(int(r.stats.get("iterations", 0)) for _, r, _ in finals),
-        final_nlp_stats={k: v for k, v in best.stats.items() if k != "speed_multipliers"},
-        speed_multipliers=best.stats.get("speed_multipliers"),
+        final_nlp_stats=dict(best.stats),
     )
     return replace(
         best, method="auto", stats=stats,

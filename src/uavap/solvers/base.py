@@ -1,127 +1,80 @@
-"""The common ground of every solver: status words, options, ``Result`` and the registry."""
+"""The method protocol: a registry of :class:`Method` entries and the run behind ``solve()``.
+
+A method is registered once with :func:`register` and then described by a :class:`Method`:
+its name, its options dataclass, ``solve(scenario, options) -> Result``, ``accepts(scenario)``
+(``None`` when it can solve the problem, else the reason in words) and, where it can reuse
+work between scenarios of one structure, ``prepare(scenario, options)`` (a prepared solver
+with ``solve(scenario) -> Result``) and ``structure_key(scenario, options)`` (equal keys mean
+one prepared solver serves both). ``auto``, the sweeps and the CLI talk only to this
+protocol. The built-in methods are imported on first use, so ``import uavap`` loads no
+solver library.
+"""
 
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import functools
+import importlib
 import time
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, fields
-from typing import Any, TypeVar
+from collections.abc import Callable, Collection, Hashable, Mapping
+from dataclasses import dataclass, fields
+from typing import Any, Protocol, TypeVar
 
-import numpy as np
-
-from uavap.analysis.bounds import upper_bound
-from uavap.errors import ValidationError
-from uavap.model.evaluation import FeasibilityReport, check_feasibility, per_user_bits
+from uavap.analysis.bounds import objective_upper_bound
+from uavap.errors import UnsupportedProblemError, ValidationError
 from uavap.model.scenario import Scenario
-from uavap.model.trajectory import Trajectory
+from uavap.result import Result
+from uavap.util import suggestion
 
-# Status words, after cvxpy's.
-OPTIMAL = "optimal"
-OPTIMAL_INACCURATE = "optimal_inaccurate"
-MAX_ITERATIONS = "max_iterations"
-INFEASIBLE = "infeasible"
-ERROR = "error"
-#: A constructed plan (baselines): feasible by construction, not the result of an optimiser.
-HEURISTIC = "heuristic"
-SUCCESS_STATUSES = frozenset({OPTIMAL, OPTIMAL_INACCURATE, HEURISTIC})
-STATUSES = frozenset({OPTIMAL, OPTIMAL_INACCURATE, MAX_ITERATIONS, INFEASIBLE, ERROR, HEURISTIC})
+OptionsT = TypeVar("OptionsT")
 
 
-@dataclass(frozen=True, eq=False)
-class Result:
-    """The answer of a solver.
+class PreparedSolver(Protocol):
+    """Work a method did once for a structure, reusable for scenarios of that structure."""
+
+    def solve(self, scenario: Scenario | None = None, *, init: Any = None) -> Result:
+        """Solve a scenario of the prepared structure (default: the prepared one).
+
+        ``init`` is an initial guess (a Trajectory or a Result) for methods that take one.
+        """
+        ...
+
+
+@dataclass(frozen=True)
+class Method:
+    """One registry entry.
 
     Attributes
     ----------
-    trajectory : Trajectory
-        The plan (always present, even when the solver did not converge).
-    throughput : float
-        The evaluator's throughput of ``trajectory`` (never the solver's own estimate).
-    per_user_bits : ndarray, shape (K,)
-        Integral of each user's rate over the flight.
-    status : str
-        One of :data:`STATUSES`.
-    message : str
-        Human-readable detail from the solver.
-    method : str
-        Registry name of the method that produced it.
-    stats : dict
-        Solver statistics (``wall_time_s``, ``iterations``, ...), JSON-serialisable.
-    scenario : Scenario
-        The scenario solved.
-    upper_bound : float or None
-        A proven upper bound on the optimal throughput, when computed.
+    name : str
+        The method's name (``solve(..., method=name)``).
+    options_type : type
+        Its options dataclass (validated in ``__post_init__``).
+    solve : callable
+        ``(scenario, options) -> Result``.
+    accepts : callable
+        ``(scenario) -> str | None``: None when the method can solve the scenario's problem,
+        else why not, in words that name the objective or constraint.
+    prepare : callable or None
+        ``(scenario, options) -> PreparedSolver`` for methods that can reuse work.
+    structure_key : callable or None
+        ``(scenario, options) -> hashable``: scenarios with equal keys share one prepared
+        solver.
+    summary : str
+        One line for listings.
     """
 
-    trajectory: Trajectory
-    throughput: float
-    per_user_bits: np.ndarray
-    status: str
-    message: str
-    method: str
-    stats: dict[str, Any]
-    scenario: Scenario
-    upper_bound: float | None = None
-    feasibility: FeasibilityReport | None = field(default=None, repr=False)
+    name: str
+    options_type: type
+    solve: Callable[[Scenario, Any], Result]
+    accepts: Callable[[Scenario], str | None]
+    prepare: Callable[[Scenario, Any], PreparedSolver] | None = None
+    structure_key: Callable[[Scenario, Any], Hashable] | None = None
+    summary: str = ""
 
-    @property
-    def success(self) -> bool:
-        """True when the status is a success word and the plan is feasible."""
-        feasible = self.feasibility.feasible if self.feasibility is not None else True
-        return self.status in SUCCESS_STATUSES and feasible
-
-    @property
-    def gap(self) -> float | None:
-        """Relative optimality gap ``(upper_bound - throughput) / upper_bound``."""
-        if self.upper_bound is None or self.upper_bound <= 0:
-            return None
-        return (self.upper_bound - self.throughput) / self.upper_bound
-
-    def plot(self, **kwargs: Any) -> Any:
-        """Plot the trajectory over the rate map (see :func:`uavap.plotting.plot_trajectory`)."""
-        from uavap.plotting import plot_trajectory
-
-        return plot_trajectory(self, **kwargs)
-
-
-def make_result(
-    scenario: Scenario,
-    trajectory: Trajectory,
-    *,
-    method: str,
-    status: str,
-    message: str = "",
-    stats: Mapping[str, Any] | None = None,
-) -> Result:
-    """Evaluate ``trajectory`` with the solver-independent evaluator and wrap it in a Result.
-
-    A plan reported as a success that fails the feasibility check is downgraded to
-    ``optimal_inaccurate`` with the reason appended to the message.
-    """
-    if status not in STATUSES:
-        raise ValueError(f"unknown status {status!r}; valid: {sorted(STATUSES)}")
-    bits = per_user_bits(scenario, trajectory)
-    report = check_feasibility(scenario, trajectory)
-    if status in SUCCESS_STATUSES and not report.feasible:
-        status = OPTIMAL_INACCURATE
-        message = f"{message}; {report.summary()}" if message else report.summary()
-    return Result(
-        trajectory=trajectory,
-        throughput=float(bits @ scenario.weights),
-        per_user_bits=bits,
-        status=status,
-        message=message,
-        method=method,
-        stats=dict(stats or {}),
-        scenario=scenario,
-        feasibility=report,
-    )
-
-
-OptionsT = TypeVar("OptionsT")
+    def parse_options(self, options: Mapping[str, Any] | None) -> Any:
+        """The options dataclass built from ``options`` (unknown keys rejected)."""
+        return parse_options(self.options_type, options, self.name)
 
 
 def parse_options(cls: type[OptionsT], options: Mapping[str, Any] | None, method: str) -> OptionsT:
@@ -135,64 +88,102 @@ def parse_options(cls: type[OptionsT], options: Mapping[str, Any] | None, method
     names = [f.name for f in fields(cls)]  # type: ignore[arg-type]
     for key in options:
         if key not in names:
-            hint = difflib.get_close_matches(str(key), names, n=1)
-            tip = f"; did you mean {hint[0]!r}?" if hint else f"; valid: {', '.join(names)}"
-            raise ValidationError(f"options.{key}", f"is not an option of {method!r}{tip}", key)
+            raise ValidationError(f"options.{key}",
+                                  f"is not an option of {method!r}" + suggestion(key, names),
+                                  key)
     return cls(**options)
 
 
-SolverFunction = Callable[[Scenario, Any], Result]
-_REGISTRY: dict[str, SolverFunction] = {}
-_OPTION_TYPES: dict[str, type] = {}
+#: Built-in methods and the module that registers each (imported on first use).
+_BUILTIN = {
+    "auto": "uavap.solvers.auto",
+    "dp": "uavap.solvers.dp",
+    "flyhover": "uavap.solvers.baselines",
+    "nlp": "uavap.solvers.nlp",
+    "sca": "uavap.solvers.sca",
+    "straight": "uavap.solvers.baselines",
+}
+_REGISTRY: dict[str, Method] = {}
+
+SolveFunction = Callable[[Scenario, Any], Result]
 
 
-def register(name: str, options_type: type) -> Callable[[SolverFunction], SolverFunction]:
-    """Register ``function(scenario, options) -> Result`` as method ``name``."""
+def register(
+    name: str,
+    options_type: type,
+    *,
+    accepts: Callable[[Scenario], str | None],
+    prepare: Callable[[Scenario, Any], PreparedSolver] | None = None,
+    structure_key: Callable[[Scenario, Any], Hashable] | None = None,
+    summary: str = "",
+) -> Callable[[SolveFunction], SolveFunction]:
+    """Register ``function(scenario, options) -> Result`` as method ``name`` (decorator)."""
 
-    def decorate(function: SolverFunction) -> SolverFunction:
-        _REGISTRY[name] = function
-        _OPTION_TYPES[name] = options_type
+    def decorate(function: SolveFunction) -> SolveFunction:
+        _REGISTRY[name] = Method(name, options_type, function, accepts, prepare,
+                                 structure_key, summary or (function.__doc__ or "").split("\n")[0])
         return function
 
     return decorate
 
 
 def methods() -> list[str]:
-    """Names of the registered methods."""
-    return sorted(_REGISTRY)
+    """Names of the registered methods (the built-in ones without importing them)."""
+    return sorted(set(_BUILTIN) | set(_REGISTRY))
+
+
+def get_method(name: str) -> Method:
+    """The registry entry of ``name`` (imports a built-in method's module on first use)."""
+    if name not in _REGISTRY and name in _BUILTIN:
+        importlib.import_module(_BUILTIN[name])
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown method {name!r}; valid methods: {', '.join(methods())}"
+        ) from None
 
 
 def options_type(method: str) -> type:
     """The options dataclass of ``method``."""
-    _lookup(method)
-    return _OPTION_TYPES[method]
+    return get_method(method).options_type
 
 
-def _lookup(method: str) -> SolverFunction:
-    try:
-        return _REGISTRY[method]
-    except KeyError:
-        raise ValueError(
-            f"unknown method {method!r}; valid methods: {', '.join(methods())}"
-        ) from None
+def capable_methods(scenario: Scenario) -> list[str]:
+    """The methods whose ``accepts`` takes ``scenario``'s problem."""
+    return [name for name in methods() if get_method(name).accepts(scenario) is None]
+
+
+def check_accepts(method: Method, scenario: Scenario) -> None:
+    """Raise :class:`UnsupportedProblemError` when ``method`` cannot solve ``scenario``."""
+    reason = method.accepts(scenario)
+    if reason is not None:
+        raise UnsupportedProblemError(method.name, reason, capable_methods(scenario))
 
 
 def run(scenario: Scenario, method: str, options: Mapping[str, Any] | None) -> Result:
-    """Validate the options, run the method and record its wall time in ``stats``."""
-    function = _lookup(method)
+    """Validate, check that the method accepts the problem, run it, time it, bound it."""
+    entry = get_method(method)
     if not isinstance(scenario, Scenario):
         raise ValidationError("scenario", "must be a Scenario", type(scenario).__name__)
-    parsed = parse_options(_OPTION_TYPES[method], options, method)
+    parsed = entry.parse_options(options)
+    check_accepts(entry, scenario)
     started = time.perf_counter()
-    result = function(scenario, parsed)
-    result.stats.setdefault("wall_time_s", time.perf_counter() - started)
+    result = entry.solve(scenario, parsed)
+    return finish(result, time.perf_counter() - started)
+
+
+def finish(result: Result, wall_time_s: float) -> Result:
+    """``result`` with its wall time (unless the method recorded one) and the upper bound."""
+    if "wall_time_s" not in result.stats:
+        result = dataclasses.replace(result, stats={**result.stats, "wall_time_s": wall_time_s})
     return with_upper_bound(result)
 
 
 @functools.lru_cache(maxsize=128)
-def scenario_upper_bound(scenario: Scenario) -> float:
-    """The rigorous upper bound of ``scenario`` (cached: scenarios are immutable)."""
-    return upper_bound(scenario).value
+def scenario_upper_bound(scenario: Scenario) -> float | None:
+    """The rigorous upper bound of ``scenario``'s objective (cached: scenarios are immutable)."""
+    return objective_upper_bound(scenario)
 
 
 def with_upper_bound(result: Result) -> Result:
@@ -200,3 +191,73 @@ def with_upper_bound(result: Result) -> Result:
     if result.upper_bound is not None:
         return result
     return dataclasses.replace(result, upper_bound=scenario_upper_bound(result.scenario))
+
+
+# ------------------------------------------------------------------ what methods accept
+
+
+def _has_smooth_form(scenario: Scenario) -> bool:
+    try:
+        scenario.objective.smooth_form(scenario)
+    except NotImplementedError:
+        return False
+    return True
+
+
+def problem_filter(
+    *,
+    additive: bool = False,
+    smooth: bool = False,
+    constraints: Collection[str] = (),
+    method: str = "this method",
+) -> Callable[[Scenario], str | None]:
+    """An ``accepts`` function from what a method needs.
+
+    Parameters
+    ----------
+    additive : bool
+        The objective must be additive over time (a weighted sum of the users' bits with
+        non-negative rate weights), as the DP's rewards and constructed plans need.
+    smooth : bool
+        The objective must have a smooth transcription (:meth:`Objective.smooth_form`).
+    constraints : collection of str
+        The constraint kinds (beyond the implied end points and speed limit) it honours.
+    method : str
+        The method's name, for the message.
+    """
+    allowed = frozenset(constraints)
+
+    def accepts(scenario: Scenario) -> str | None:
+        objective = scenario.objective
+        if additive:
+            weights = objective.rate_weights(scenario) if objective.additive else None
+            if weights is None or (weights < 0).any():
+                return (f"{method} needs an objective that is additive over time (a "
+                        f"non-negative weighted sum of the users' bits); objective "
+                        f"{objective.kind!r} is not")
+        if smooth and not _has_smooth_form(scenario):
+            return f"objective {objective.kind!r} has no smooth form for {method}"
+        for item in scenario.constraints:
+            if item.kind not in allowed:
+                return f"{method} does not honour constraint {item.name!r} ({item.kind})"
+        return None
+
+    return accepts
+
+
+__all__ = [
+    "Method",
+    "PreparedSolver",
+    "capable_methods",
+    "check_accepts",
+    "finish",
+    "get_method",
+    "methods",
+    "options_type",
+    "parse_options",
+    "problem_filter",
+    "register",
+    "run",
+    "scenario_upper_bound",
+    "with_upper_bound",
+]

@@ -13,7 +13,8 @@ from uavap.analysis.static import StaticOptimum, reachable_optimum, static_optim
 from uavap.errors import ValidationError
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
-from uavap.solvers.base import HEURISTIC, Result, make_result, register
+from uavap.result import HEURISTIC, Result, make_result
+from uavap.solvers.base import problem_filter, register
 
 MIN_INTERVALS = 20
 MAX_INTERVALS = 5000
@@ -29,7 +30,8 @@ def default_n_intervals(scenario: Scenario) -> int:
     return int(min(MAX_INTERVALS, max(MIN_INTERVALS, needed)))
 
 
-def _check_intervals(n_intervals: int | None) -> int | None:
+def check_intervals(n_intervals: int | None) -> int | None:
+    """None, or an integer >= 1 (a number of intervals), else a ValidationError."""
     if n_intervals is None:
         return None
     if isinstance(n_intervals, bool) or not isinstance(n_intervals, (int, np.integer)):
@@ -182,10 +184,14 @@ class BaselineOptions:
     n_intervals: int | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "n_intervals", _check_intervals(self.n_intervals))
+        object.__setattr__(self, "n_intervals", check_intervals(self.n_intervals))
 
 
-@register("straight", BaselineOptions)
+@register(
+    "straight", BaselineOptions,
+    accepts=problem_filter(method="straight"),
+    summary="constant speed along the segment start -> end",
+)
 def solve_straight(scenario: Scenario, options: BaselineOptions) -> Result:
     """Constant speed along the straight segment from start to end."""
     trajectory = straight_trajectory(scenario, options.n_intervals or 1)
@@ -196,7 +202,11 @@ def solve_straight(scenario: Scenario, options: BaselineOptions) -> Result:
     )
 
 
-@register("flyhover", BaselineOptions)
+@register(
+    "flyhover", BaselineOptions,
+    accepts=problem_filter(additive=True, method="flyhover"),
+    summary="the large-T construction: fly at V to x*, hover, fly at V to the end",
+)
 def solve_flyhover(scenario: Scenario, options: BaselineOptions) -> Result:
     """The large-T plan: to x* at max speed, hover, to the end at max speed."""
     optimum = static_optimum(scenario)

@@ -72,8 +72,9 @@ from uavap.model.channel import sum_rate, sum_rate_grid
 from uavap.model.evaluation import GAUSS_ORDER, PIECES_PER_ALTITUDE
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
+from uavap.result import OPTIMAL, Result, make_result
 from uavap.solvers import _dp_kernel
-from uavap.solvers.base import OPTIMAL, Result, make_result, register
+from uavap.solvers.base import problem_filter, register
 
 QUADRATURES = ("trapezoid", "left")
 MAX_DISK_RADIUS = 100
@@ -1104,7 +1105,11 @@ def lattice_trajectory(
     return Trajectory(np.array(out_t), np.array(out_p))
 
 
-@register("dp", DpOptions)
+@register(
+    "dp", DpOptions,
+    accepts=problem_filter(additive=True, method="dp"),
+    summary="dynamic programming on a lattice: the exact optimum of the lattice problem",
+)
 def solve_dp(scenario: Scenario, options: DpOptions) -> Result:
     """Exact DP on the lattice (see the module docstring); the plan is the lattice path."""
     solution = solve_lattice(scenario, options)

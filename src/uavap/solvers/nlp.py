@@ -77,9 +77,20 @@ iterate, the (projected) initial guess is returned with status ``error``.
 
 Multipliers
 -----------
-``stats["speed_multipliers"]`` holds the N multipliers ``lambda_i >= 0`` of the constraints
+``Result.multipliers.speed`` holds the N multipliers ``lambda_i >= 0`` of the constraints
 ``|p_{i+1} - p_i|^2 <= (V delta)^2`` for *maximising J itself* (unscaled, in bits per
 squared length): ``grad J = sum_i lambda_i grad |p_{i+1} - p_i|^2`` at a KKT point.
+
+Other objectives
+----------------
+An objective that is not additive over time is transcribed through its smooth form
+(:class:`~uavap.model.objective.SmoothForm`): every user's Simpson bits (a K-vector of
+expressions in the waypoints), the objective's auxiliary (epigraph) variables appended to
+the decision vector, its constraints appended to ``g`` (``>= 0``). The objective is divided
+by its magnitude at the initial guess, and ``Result.multipliers.objective`` holds the
+multipliers of its constraints (for max-min, the weights at which the plan is a
+weighted-sum KKT point). The multilevel machinery carries the auxiliary variables and
+their multipliers from grid to grid.
 """
 
 from __future__ import annotations
@@ -94,23 +105,33 @@ import casadi as ca
 import numpy as np
 
 from uavap.errors import ValidationError
+from uavap.model.objective import NUMPY_OPS as _NUMPY
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
-from uavap.solvers._checks import check_bool, check_int, check_passthrough, check_positive
-from uavap.solvers.base import (
+from uavap.result import (
     ERROR,
     INFEASIBLE,
     MAX_ITERATIONS,
     OPTIMAL,
     OPTIMAL_INACCURATE,
+    Multipliers,
     Result,
     make_result,
-    parse_options,
-    register,
 )
-from uavap.solvers.baselines import default_n_intervals, flyhover_trajectory, straight_trajectory
-
-INIT_NAMES = ("straight", "flyhover")
+from uavap.solvers._checks import check_bool, check_int, check_passthrough, check_positive
+from uavap.solvers.base import parse_options, problem_filter, register
+from uavap.solvers.baselines import default_n_intervals, straight_trajectory
+from uavap.solvers.transcription import (
+    SHORTEST_HORIZON_MESSAGE,
+    check_init,
+    init_label,
+    initial_waypoints,
+    is_shortest_horizon,
+    objective_scale,
+    project_to_feasible,
+    simpson_bits,
+    simpson_objective,
+)
 
 #: IPOPT return_status -> uavap status word.
 IPOPT_STATUS = {
@@ -194,7 +215,7 @@ class NlpOptions:
     def __post_init__(self) -> None:
         n = check_int(self.n_intervals, "n_intervals", 2, allow_none=True)
         object.__setattr__(self, "n_intervals", n)
-        _check_init(self.init, "init")
+        check_init(self.init, "init")
         object.__setattr__(self, "max_iter", check_int(self.max_iter, "max_iter", 0))
         object.__setattr__(self, "tol", check_positive(self.tol, "tol"))
         object.__setattr__(self, "verbose", check_bool(self.verbose, "verbose"))
@@ -203,89 +224,16 @@ class NlpOptions:
         object.__setattr__(self, "multilevel", check_bool(self.multilevel, "multilevel"))
 
 
-def _check_init(init: Any, name: str) -> None:
-    if isinstance(init, str):
-        if init not in INIT_NAMES:
-            raise ValidationError(name, f"must be one of {INIT_NAMES}, a Trajectory or a Result",
-                                  init)
-    elif not isinstance(init, (Trajectory, Result)):
-        raise ValidationError(name, f"must be one of {INIT_NAMES}, a Trajectory or a Result",
-                              type(init).__name__)
-
-
-# --------------------------------------------------------------------------- projections
-
-
-def project_to_feasible(
-    waypoints: np.ndarray, start: np.ndarray, end: np.ndarray, step_limit: float
-) -> tuple[np.ndarray, float]:
-    """Pin the end points and bring every step within ``step_limit``.
-
-    The plan is blended with the straight line at constant speed,
-    ``p(lam) = (1 - lam) p + lam q``, by the smallest ``lam`` in [0, 1] that makes every
-    step no longer than ``step_limit`` (steps are convex in ``lam`` and the straight line's
-    steps ``|end - start| / N`` are within the limit whenever the scenario is feasible).
-
-    Parameters
-    ----------
-    waypoints : ndarray, shape (N+1, 2)
-    start, end : ndarray, shape (2,)
-    step_limit : float
-        ``V * delta``.
-
-    Returns
-    -------
-    waypoints : ndarray, shape (N+1, 2)
-        A copy, pinned and projected.
-    lam : float
-        The blend factor used (0 when nothing had to change but the end points).
-    """
-    p = np.array(waypoints, dtype=float, copy=True)
-    p[0], p[-1] = start, end
-    n = p.shape[0] - 1
-    line = start + np.linspace(0.0, 1.0, n + 1)[:, None] * (end - start)
-    line[-1] = end
-    line_step = float(np.linalg.norm(end - start)) / n
-    lengths = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    over = lengths > step_limit
-    if not np.any(over):
-        return p, 0.0
-    if line_step >= step_limit:
-        return line, 1.0
-    # |(1 - lam) d + lam s| <= (1 - lam)|d| + lam |s| <= limit  <=  lam >= (|d|-limit)/(|d|-|s|)
-    need = (lengths[over] - step_limit) / (lengths[over] - line_step)
-    lam = float(min(1.0, need.max() * (1.0 + 1e-6) + 1e-15))
-    out = (1.0 - lam) * p + lam * line
-    out[0], out[-1] = start, end
-    return out, lam
-
-
-def _initial_waypoints(
-    scenario: Scenario, init: str | Trajectory | Result, n: int, hover_cache: dict
-) -> np.ndarray:
-    """The initial guess on the N-grid, before projection."""
-    if isinstance(init, Result):
-        init = init.trajectory
-    if isinstance(init, Trajectory):
-        # Rescale time to the horizon (a plan for another T warm-starts this one).
-        fractions = np.linspace(0.0, 1.0, n + 1)
-        return init.sample(fractions * init.horizon)
-    if init == "straight":
-        return straight_trajectory(scenario, n).waypoints
-    key = (n, *scenario.weights.tolist(), scenario.horizon, scenario.uav.max_speed)
-    if key not in hover_cache:
-        if len(hover_cache) > 32:
-            hover_cache.clear()
-        hover_cache[key] = flyhover_trajectory(scenario, n).waypoints
-    return hover_cache[key]
-
-
 # --------------------------------------------------------------------------- the solver
 
 
-def _structure_key(scenario: Scenario) -> tuple:
-    """What fixes the compiled NLP (everything but horizon, speed and weights)."""
-    return (
+def structure_key(scenario: Scenario) -> tuple:
+    """What fixes the compiled NLP: everything but horizon, speed and (weighted-sum) weights.
+
+    An additive objective enters only through its rate weights, an NLP parameter; any other
+    objective's smooth form is compiled in, with the users it reads (weights, demands).
+    """
+    key: tuple = (
         tuple(u.position for u in scenario.users),
         tuple(u.power for u in scenario.users),
         scenario.channel.noise_power,
@@ -294,31 +242,15 @@ def _structure_key(scenario: Scenario) -> tuple:
         scenario.uav.start,
         scenario.uav.end,
     )
+    if not scenario.objective.additive:
+        key += (repr(scenario.objective), scenario.users)
+    return key
 
 
-def rate_reference(scenario: Scenario, weights: np.ndarray | None = None) -> float:
-    """``C_ref = sum_k w_k log2(1 + g_k h^-alpha)``, an upper bound of C (objective scale)."""
-    w = scenario.weights if weights is None else np.asarray(weights, dtype=float)
-    h = scenario.uav.altitude
-    peak = np.log1p(scenario.snr_gains * h ** (-scenario.channel.path_loss_exponent)) / math.log(2)
-    return float(w @ peak)
-
-
-def objective_scale(scenario: Scenario, waypoints: np.ndarray) -> float:
-    """The objective scale of one solve.
-
-    ``C_ref`` (the bound ``sum_k w_k log2(1 + g_k h^-alpha)``), unless the rates along the
-    initial waypoints are below 1 % of it (wide maps, low SNR): then their mean, floored at
-    ``1e-9 C_ref``. With ``C_ref`` there, IPOPT's tolerances were 10^4 times too loose in
-    relative terms: it stopped 3e-6 short of the optimum and took twice the iterations.
-    (Scaling by the mean everywhere was tried and made IPOPT slower on the default
-    scenario, so the switch is one-sided.)
-    """
-    from uavap.model.channel import sum_rate
-
-    bound = rate_reference(scenario)
-    mean = float(np.mean(sum_rate(scenario, waypoints)))
-    return bound if mean >= 0.01 * bound else max(mean, 1e-9 * bound)
+def _casadi_ops() -> Any:
+    """The ``ops`` namespace of :class:`~uavap.model.objective.SmoothForm` for CasADi."""
+    return type("CasadiOps", (), {"log": staticmethod(ca.log), "sqrt": staticmethod(ca.sqrt),
+                                  "exp": staticmethod(ca.exp)})()
 
 
 @dataclass
@@ -327,6 +259,8 @@ class _Run:
 
     points: np.ndarray  # (N+1, 2), start and end pinned
     multipliers: np.ndarray  # (N,), unscaled (see module docstring)
+    aux: np.ndarray  # the objective's auxiliary variables (empty for the weighted sum)
+    aux_multipliers: np.ndarray  # multipliers of the objective's own constraints
     objective: float  # J, or nan if IPOPT raised
     ipopt_status: str
     iterations: int
@@ -427,7 +361,11 @@ class DirectSolver:
         self.n_intervals = int(opts.n_intervals)  # type: ignore[arg-type]
         self.levels = (multilevel_sizes(self.n_intervals) if opts.multilevel
                        else [self.n_intervals])
-        self._key = _structure_key(scenario)
+        self._key = structure_key(scenario)
+        # The weighted-sum graph (weights as a parameter) unless the objective needs its form.
+        self.form = None if scenario.objective.additive else scenario.objective.smooth_form(
+            scenario)
+        self.n_aux = 0 if self.form is None else self.form.n_aux
         self._hover_cache: dict = {}
         self.n_solves = 0
         self.expanded = False
@@ -457,28 +395,46 @@ class DirectSolver:
         h2 = sc.uav.altitude**2
         half = sc.channel.path_loss_exponent / 2.0
 
-        # C(s) / C_ref for one point s; the weights (already divided by C_ref) are a parameter.
         s = ca.SX.sym("s", 2)
-        w = ca.SX.sym("w", k)
         z = h2 + (s[0] - ca.DM(users[:, 0])) ** 2 + (s[1] - ca.DM(users[:, 1])) ** 2
         snr = ca.DM(gains) / z if half == 1.0 else ca.DM(gains) * z ** (-half)
-        rate = ca.Function("rate", [s, w], [ca.dot(w, ca.log1p(snr)) / math.log(2.0)])
+        user_rates = ca.log1p(snr) / math.log(2.0)  # R_k(s), shape (K, 1)
 
-        x = ca.MX.sym("x", 2 * (n - 1))
-        wp = ca.MX.sym("w", k)
-        inner = ca.reshape(x, 2, n - 1)
+        x = ca.MX.sym("x", 2 * (n - 1) + self.n_aux)
+        inner = ca.reshape(x[: 2 * (n - 1)], 2, n - 1)
         start = ca.DM(sc.start)
         end = ca.DM(sc.end)
         path = ca.horzcat(start, inner, end)
         steps = path[:, 1:] - path[:, :-1]
         mids = (path[:, 1:] + path[:, :-1]) / 2
-        # Map over points, broadcast the weights, sum the outputs.
-        sum_inner = rate.map("rate_inner", "serial", n - 1, [1], [0])(inner, wp)
-        sum_mids = rate.map("rate_mids", "serial", n, [1], [0])(mids, wp)
-        ends = rate(start, wp) + rate(end, wp)
-        # f = -J / (delta C_ref): Simpson's 1-4-1 per segment, interior nodes counted twice.
-        objective = -(ends + 2.0 * sum_inner + 4.0 * sum_mids) / 6.0
-        constraints = ca.transpose(ca.sum1(steps**2))  # |p_{i+1} - p_i|^2, shape (N, 1)
+        speed_rows = ca.transpose(ca.sum1(steps**2))  # |p_{i+1} - p_i|^2, shape (N, 1)
+        if self.form is None:
+            # C(s) / C_ref for one point s; the rate weights (divided by C_ref) are a parameter.
+            w = ca.SX.sym("w", k)
+            rate = ca.Function("rate", [s, w], [ca.dot(w, user_rates)])
+            wp = ca.MX.sym("w", k)
+            # Map over points, broadcast the weights, sum the outputs.
+            sum_inner = rate.map("rate_inner", "serial", n - 1, [1], [0])(inner, wp)
+            sum_mids = rate.map("rate_mids", "serial", n, [1], [0])(mids, wp)
+            ends = rate(start, wp) + rate(end, wp)
+            # f = -J / (delta C_ref): Simpson's 1-4-1 per segment, interior nodes counted twice.
+            objective = -(ends + 2.0 * sum_inner + 4.0 * sum_mids) / 6.0
+            constraints = speed_rows
+            parameters = wp
+        else:
+            # Every user's Simpson bits, then the objective's smooth form of them.
+            rate = ca.Function("rates", [s], [user_rates])
+            params = ca.MX.sym("p", 2)  # delta, objective scale
+            sum_inner = ca.sum2(rate.map("rates_inner", "serial", n - 1)(inner))
+            sum_mids = ca.sum2(rate.map("rates_mids", "serial", n)(mids))
+            bits = params[0] * (rate(start) + rate(end) + 2.0 * sum_inner + 4.0 * sum_mids) / 6.0
+            bit_list = [bits[i] for i in range(k)]
+            aux = [x[2 * (n - 1) + i] for i in range(self.n_aux)]
+            ops = _casadi_ops()
+            objective = -self.form.objective(bit_list, aux, ops) / params[1]
+            rows = self.form.constraints(bit_list, aux, ops)
+            constraints = ca.vertcat(speed_rows, *[row / params[1] for row in rows])
+            parameters = params
 
         expand = k * (2 * n + 1) <= EXPAND_LIMIT
         ipopt: dict[str, Any] = {
@@ -497,7 +453,7 @@ class DirectSolver:
         return ca.nlpsol(
             f"uavap_nlp_{n}{'_warm' if warm else ''}",
             "ipopt",
-            {"x": x, "p": wp, "f": objective, "g": constraints},
+            {"x": x, "p": parameters, "f": objective, "g": constraints},
             {
                 "ipopt": ipopt,
                 "expand": expand,
@@ -521,7 +477,7 @@ class DirectSolver:
         sc = self.scenario if scenario is None else scenario
         if not isinstance(sc, Scenario):
             raise ValidationError("scenario", "must be a Scenario", type(sc).__name__)
-        if _structure_key(sc) != self._key:
+        if structure_key(sc) != self._key:
             raise ValidationError(
                 "scenario",
                 "differs from the built one in structure (user positions/powers, channel, "
@@ -538,18 +494,44 @@ class DirectSolver:
 
     def _run(
         self, sc: Scenario, n: int, points: np.ndarray, *, warm: bool,
-        multipliers: np.ndarray | None = None,
+        multipliers: np.ndarray | None = None, aux: np.ndarray | None = None,
+        aux_multipliers: np.ndarray | None = None,
     ) -> _Run:
         """One IPOPT run on ``n`` intervals from feasible ``points`` (N+1, 2)."""
         solver = self._nlp(n, warm=warm)
         delta = sc.horizon / n
         limit = sc.uav.max_speed * delta
-        c_ref = objective_scale(sc, points)
         x0 = points[1:-1].reshape(-1)
-        inputs: dict[str, Any] = {"x0": x0, "p": sc.weights / c_ref, "lbg": -np.inf,
-                                  "ubg": limit**2}
+        n_rows = n
+        if self.form is None:
+            weights = sc.objective.rate_weights(sc)
+            rated = sc if weights is sc.weights else sc.with_weights(weights)
+            c_ref = objective_scale(rated, points)
+            scale = delta * c_ref  # the objective is -J / (delta C_ref)
+            parameters = weights / c_ref
+            lbg: Any = -np.inf
+            ubg: Any = limit**2
+        else:
+            bits = simpson_bits(sc, points)
+            if aux is None:
+                aux = self.form.aux_start(bits)
+            value = float(self.form.objective(list(bits), list(aux), _NUMPY))
+            # A floor keeps the scale positive where the objective is ~0 at the start.
+            scale = max(abs(value), 1e-9 * sc.horizon * float(sc.snr_gains.max() > 0))
+            scale = scale if math.isfinite(scale) and scale > 0 else 1.0
+            parameters = np.array([delta, scale])
+            x0 = np.concatenate([x0, np.asarray(aux, dtype=float)])
+            n_extra = len(self.form.constraints(list(bits), list(aux), _NUMPY))
+            lbg = np.concatenate([np.full(n, -np.inf), np.zeros(n_extra)])
+            ubg = np.concatenate([np.full(n, limit**2), np.full(n_extra, np.inf)])
+            n_rows = n + n_extra
+        inputs: dict[str, Any] = {"x0": x0, "p": parameters, "lbg": lbg, "ubg": ubg}
         if multipliers is not None:
-            inputs["lam_g0"] = multipliers / (delta * c_ref)  # to the scaled NLP's units
+            lam0 = np.zeros(n_rows)
+            lam0[:n] = multipliers / scale  # to the scaled NLP's units
+            if aux_multipliers is not None and aux_multipliers.size == n_rows - n:
+                lam0[n:] = -aux_multipliers  # CasADi's sign for active lower bounds
+            inputs["lam_g0"] = lam0
         started = time.perf_counter()
         try:
             sol = solver(**inputs)
@@ -557,23 +539,26 @@ class DirectSolver:
             ipopt_status = str(stats.get("return_status", "unknown"))
             iterations = int(stats.get("iter_count", 0))
             x_opt = np.asarray(sol["x"], dtype=float).reshape(-1)
-            lam = np.asarray(sol["lam_g"], dtype=float).reshape(-1) * delta * c_ref
+            lam_all = np.asarray(sol["lam_g"], dtype=float).reshape(-1)
             f_opt = float(sol["f"])
             message = f"IPOPT: {ipopt_status}"
         except Exception as err:  # nlpsol rarely raises; never let a failed solve escape
             ipopt_status = f"exception: {type(err).__name__}"
             iterations = 0
             x_opt = x0
-            lam = np.zeros(n)
+            lam_all = np.zeros(n_rows)
             f_opt = float("nan")
             message = f"IPOPT raised {type(err).__name__}: {err}; returning the initial guess"
         solve_time = time.perf_counter() - started
         if not np.all(np.isfinite(x_opt)):
             ipopt_status, x_opt = "non-finite iterate", x0
             message += "; non-finite iterate, returning the initial guess"
-        out = np.vstack([sc.start, x_opt.reshape(n - 1, 2), sc.end])
-        objective = -f_opt * delta * c_ref if math.isfinite(f_opt) else float("nan")
-        return _Run(out, lam, objective, ipopt_status, iterations, solve_time, message)
+        m = 2 * (n - 1)
+        out = np.vstack([sc.start, x_opt[:m].reshape(n - 1, 2), sc.end])
+        lam = lam_all[:n] * scale
+        objective = -f_opt * scale if math.isfinite(f_opt) else float("nan")
+        return _Run(out, lam, x_opt[m:], -lam_all[n:], objective, ipopt_status, iterations,
+                    solve_time, message)
 
     def solve(
         self,
@@ -606,28 +591,26 @@ class DirectSolver:
         """
         sc = self.scenario_for(scenario, horizon=horizon, weights=weights, max_speed=max_speed)
         init = self.options.init if init is None else init
-        _check_init(init, "init")
+        check_init(init, "init")
         n = self.n_intervals
         limit = sc.uav.max_speed * sc.horizon / n
-        init_name = init if isinstance(init, str) else type(init).__name__
         base_stats: dict[str, Any] = {
             "n_intervals": n,
-            "init": init_name,
+            "init": init_label(init),
             "build_time_s": self.build_time_s,
             "reused_build": self.n_solves > 0,
             "expanded": self.expanded,
         }
         self.n_solves += 1
-        if sc.uav.max_speed * sc.horizon <= sc.uav.travel_distance * (1.0 + 1e-12):
-            # T is the shortest horizon: the straight line at full speed is the only plan.
+        if is_shortest_horizon(sc):
             plan = straight_trajectory(sc, n)
             return make_result(
-                sc, plan, method="nlp", status=OPTIMAL,
-                message="horizon = |end - start| / V: the straight line is the only feasible plan",
+                sc, plan, method="nlp", status=OPTIMAL, message=SHORTEST_HORIZON_MESSAGE,
                 stats={**base_stats, "iterations": 0, "ipopt_status": "not_run",
                        "solve_time_s": 0.0, "max_constraint_violation": 0.0,
-                       "objective": _simpson(sc, plan.waypoints), "levels": [],
-                       "speed_multipliers": [0.0] * n, "projection_blend": 0.0},
+                       "objective": simpson_objective(sc, plan.waypoints), "levels": [],
+                       "projection_blend": 0.0},
+                multipliers=Multipliers(np.zeros(n)),
             )
 
         started = time.perf_counter()
@@ -639,7 +622,7 @@ class DirectSolver:
 
         def start_points(m: int, guess: str | Trajectory | Result) -> np.ndarray:
             nonlocal init_blend
-            raw = _initial_waypoints(sc, guess, m, self._hover_cache)
+            raw = initial_waypoints(sc, guess, m, self._hover_cache)
             pts, blend = project_to_feasible(raw, sc.start, sc.end, step_limit(m))
             if m == self.levels[0] or m == n:
                 init_blend = blend
@@ -658,10 +641,11 @@ class DirectSolver:
                 pts = Trajectory.uniform(coarse.points, sc.horizon).resample(m).waypoints
                 pts, _ = project_to_feasible(pts, sc.start, sc.end, step_limit(m))
                 lam0 = interpolate_multipliers(coarse.points, coarse.multipliers, pts)
-                run = self._run(sc, m, pts, warm=True, multipliers=lam0)
+                run = self._run(sc, m, pts, warm=True, multipliers=lam0, aux=coarse.aux,
+                                aux_multipliers=coarse.aux_multipliers)
                 runs.append((m, True, run))
                 if _status_word(run.ipopt_status) not in (OPTIMAL, OPTIMAL_INACCURATE):
-                    run = self._run(sc, m, pts, warm=False)
+                    run = self._run(sc, m, pts, warm=False, aux=coarse.aux)
                     runs.append((m, False, run))
         solve_time = time.perf_counter() - started
 
@@ -673,7 +657,8 @@ class DirectSolver:
         violation = float(max(0.0, (sq - limit**2).max()))
         plan_points, blend = project_to_feasible(run.points, sc.start, sc.end, limit)
         plan = Trajectory.uniform(plan_points, sc.horizon)
-        objective = run.objective if math.isfinite(run.objective) else _simpson(sc, plan_points)
+        objective = (run.objective if math.isfinite(run.objective)
+                     else simpson_objective(sc, plan_points))
         stats_out = {
             **base_stats,
             "iterations": sum(r.iterations for _, _, r in runs),
@@ -681,7 +666,6 @@ class DirectSolver:
             "solve_time_s": solve_time,
             "max_constraint_violation": violation,
             "objective": float(objective),
-            "speed_multipliers": [float(v) for v in run.multipliers],
             "projection_blend": blend,
             "init_projection_blend": init_blend,
             "levels": [
@@ -690,22 +674,27 @@ class DirectSolver:
                 for m, warm, r in runs
             ],
         }
+        extra = None if self.form is None else run.aux_multipliers
         return make_result(sc, plan, method="nlp", status=status, message=message,
-                           stats=stats_out)
+                           stats=stats_out, multipliers=Multipliers(run.multipliers, extra))
 
 
-def _simpson(scenario: Scenario, waypoints: np.ndarray) -> float:
-    """The NLP's objective J (Simpson along each segment) for uniform waypoints (N+1, 2)."""
-    from uavap.model.channel import sum_rate
-
-    n = waypoints.shape[0] - 1
-    delta = scenario.horizon / n
-    nodes = sum_rate(scenario, waypoints)
-    mids = sum_rate(scenario, (waypoints[1:] + waypoints[:-1]) / 2.0)
-    return float(delta / 6.0 * (nodes[:-1].sum() + nodes[1:].sum() + 4.0 * mids.sum()))
+def _prepare(scenario: Scenario, options: NlpOptions) -> DirectSolver:
+    return DirectSolver(scenario, options=options)
 
 
-@register("nlp", NlpOptions)
+def _key(scenario: Scenario, options: NlpOptions) -> tuple:
+    n = options.n_intervals or default_n_intervals(scenario)
+    return (structure_key(scenario), n)
+
+
+@register(
+    "nlp", NlpOptions,
+    accepts=problem_filter(smooth=True, method="nlp"),
+    prepare=_prepare,
+    structure_key=_key,
+    summary="the direct method: N waypoints, Simpson quadrature, CasADi + IPOPT",
+)
 def solve_nlp(scenario: Scenario, options: NlpOptions) -> Result:
     """The direct method: the discretised problem (11) solved by IPOPT (see module docstring)."""
     return DirectSolver(scenario, options=options).solve()
@@ -715,8 +704,8 @@ __all__ = [
     "IPOPT_STATUS",
     "DirectSolver",
     "NlpOptions",
-    "objective_scale",
-    "project_to_feasible",
-    "rate_reference",
+    "interpolate_multipliers",
+    "multilevel_sizes",
     "solve_nlp",
+    "structure_key",
 ]

@@ -82,30 +82,27 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-import cvxpy as cp
 import numpy as np
 
 from uavap.errors import ValidationError
-from uavap.model.channel import _CHUNK_ENTRIES
+from uavap.model.channel import _CHUNK_ENTRIES, sum_rate
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
+from uavap.result import ERROR, MAX_ITERATIONS, OPTIMAL, OPTIMAL_INACCURATE, Result, make_result
 from uavap.solvers._checks import check_bool, check_int, check_passthrough, check_positive
-from uavap.solvers.base import (
-    ERROR,
-    MAX_ITERATIONS,
-    OPTIMAL,
-    OPTIMAL_INACCURATE,
-    Result,
-    make_result,
-    register,
-)
+from uavap.solvers.base import problem_filter, register
 from uavap.solvers.baselines import default_n_intervals, straight_trajectory
-from uavap.solvers.nlp import (
-    _check_init,
-    _initial_waypoints,
-    _simpson,
+from uavap.solvers.transcription import (
+    SHORTEST_HORIZON_MESSAGE,
+    check_init,
+    init_label,
+    initial_waypoints,
+    is_shortest_horizon,
     project_to_feasible,
+    quadrature_points,
     rate_reference,
+    simpson_objective,
+    simpson_weights,
 )
 
 _LN2 = math.log(2.0)
@@ -116,6 +113,7 @@ _RESERVED_SOLVE = frozenset({"solver", "verbose", "ignore_dpp", "enforce_dpp", "
 
 def conic_solvers() -> list[str]:
     """Installed CVXPY solvers that handle second-order cones (valid ``solver`` values)."""
+    import cvxpy as cp  # heavy: loaded only when sca is used
     from cvxpy.constraints import SOC
     from cvxpy.reductions.solvers.defines import SOLVER_MAP_CONIC
 
@@ -165,7 +163,7 @@ class ScaOptions:
     def __post_init__(self) -> None:
         n = check_int(self.n_intervals, "n_intervals", 2, allow_none=True)
         object.__setattr__(self, "n_intervals", n)
-        _check_init(self.init, "init")
+        check_init(self.init, "init")
         object.__setattr__(self, "max_iter", check_int(self.max_iter, "max_iter", 0))
         object.__setattr__(self, "tol", check_positive(self.tol, "tol"))
         if not isinstance(self.solver, str):
@@ -184,17 +182,6 @@ class ScaOptions:
 
 
 # --------------------------------------------------------------------------- the surrogate
-
-
-def quadrature_points(waypoints: np.ndarray) -> np.ndarray:
-    """The points of J that move: interior nodes, then midpoints; shape (2N - 1, 2)."""
-    p = np.asarray(waypoints, dtype=float)
-    return np.vstack([p[1:-1], (p[1:] + p[:-1]) / 2.0])
-
-
-def simpson_weights(n_intervals: int) -> np.ndarray:
-    """Simpson weights of :func:`quadrature_points` in units of delta: 1/3 and 2/3."""
-    return np.concatenate([np.full(n_intervals - 1, 2.0 / 6.0), np.full(n_intervals, 4.0 / 6.0)])
 
 
 def linearise(scenario: Scenario, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -242,8 +229,6 @@ def surrogate_rate(
 
     ``surrogate_rate(s, q0, q) <= sum_rate(s, q)`` everywhere, with equality at ``q = q0``.
     """
-    from uavap.model.channel import sum_rate
-
     q0 = np.asarray(expansion, dtype=float).reshape(-1, 2)
     d = np.asarray(points, dtype=float).reshape(-1, 2) - q0
     curvature, gradient = linearise(scenario, q0)
@@ -268,6 +253,8 @@ class SurrogateProblem:
     """
 
     def __init__(self, n_intervals: int) -> None:
+        import cvxpy as cp  # heavy: loaded only when sca is used
+
         n = int(n_intervals)
         m = 2 * n - 1
         self.n_intervals = n
@@ -311,34 +298,41 @@ class SurrogateProblem:
 # --------------------------------------------------------------------------- the solver
 
 
-@register("sca", ScaOptions)
+@register(
+    "sca", ScaOptions,
+    accepts=problem_filter(additive=True, method="sca"),
+    summary="successive convex approximation (CVXPY + Clarabel) of the Simpson objective",
+)
 def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
     """Successive convex approximation with a tangent minoriser (see module docstring)."""
-    sc = scenario
+    import cvxpy as cp  # heavy: loaded only when sca is used
+
+    weights = scenario.objective.rate_weights(scenario)
+    # The surrogate is built for C with the objective's rate weights.
+    sc = scenario if weights is scenario.weights else scenario.with_weights(weights)
     n = options.n_intervals or default_n_intervals(sc)
     delta = sc.horizon / n
     limit = sc.uav.max_speed * delta
     init = options.init
     base_stats: dict[str, Any] = {
         "n_intervals": n,
-        "init": init if isinstance(init, str) else type(init).__name__,
+        "init": init_label(init),
         "solver": options.solver,
     }
-    if sc.uav.max_speed * sc.horizon <= sc.uav.travel_distance * (1.0 + 1e-12):
+    if is_shortest_horizon(sc):
         plan = straight_trajectory(sc, n)
-        value = _simpson(sc, plan.waypoints)
+        value = simpson_objective(sc, plan.waypoints)
         return make_result(
-            sc, plan, method="sca", status=OPTIMAL,
-            message="horizon = |end - start| / V: the straight line is the only feasible plan",
+            scenario, plan, method="sca", status=OPTIMAL, message=SHORTEST_HORIZON_MESSAGE,
             stats={**base_stats, "iterations": 0, "objective": value,
                    "objective_history": [value], "solve_times_s": [], "solve_time_s": 0.0,
                    "build_time_s": 0.0, "dpp": True, "subproblem_statuses": []},
         )
 
     current, init_blend = project_to_feasible(
-        _initial_waypoints(sc, init, n, {}), sc.start, sc.end, limit
+        initial_waypoints(sc, init, n), sc.start, sc.end, limit
     )
-    value = _simpson(sc, current)
+    value = simpson_objective(sc, current)
     started = time.perf_counter()
     sub = SurrogateProblem(n)
     build_time = time.perf_counter() - started
@@ -378,7 +372,7 @@ def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
         raw[1:-1] += move
         candidate, blend = project_to_feasible(raw, sc.start, sc.end, limit)
         blends.append(blend)
-        new_value = _simpson(sc, candidate)
+        new_value = simpson_objective(sc, candidate)
         candidates.append(new_value)
         inaccurate = sub_status == cp.OPTIMAL_INACCURATE
         if not new_value > value:
@@ -411,7 +405,8 @@ def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
         "projection_blend": max(blends, default=0.0),
         "init_projection_blend": init_blend,
     }
-    return make_result(sc, plan, method="sca", status=status, message=message, stats=stats_out)
+    return make_result(scenario, plan, method="sca", status=status, message=message,
+                       stats=stats_out)
 
 
 __all__ = [

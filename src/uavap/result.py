@@ -1,0 +1,212 @@
+"""The answer of every method: :class:`Result`, its status words and :func:`make_result`.
+
+This module sits below the solvers (they build Results) and above the model and the
+functions of a scenario alone; the checks, files, figures and sweeps read Results.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from uavap.model.evaluation import FeasibilityReport, check_feasibility, per_user_bits
+from uavap.model.scenario import Scenario
+from uavap.model.trajectory import Trajectory
+from uavap.util import ReadOnlyDict
+
+# Status words, after cvxpy's.
+OPTIMAL = "optimal"
+OPTIMAL_INACCURATE = "optimal_inaccurate"
+MAX_ITERATIONS = "max_iterations"
+INFEASIBLE = "infeasible"
+ERROR = "error"
+#: A constructed plan (baselines): feasible by construction, not the result of an optimiser.
+HEURISTIC = "heuristic"
+SUCCESS_STATUSES = frozenset({OPTIMAL, OPTIMAL_INACCURATE, HEURISTIC})
+STATUSES = frozenset({OPTIMAL, OPTIMAL_INACCURATE, MAX_ITERATIONS, INFEASIBLE, ERROR, HEURISTIC})
+
+
+@dataclass(frozen=True, eq=False)
+class Multipliers:
+    """KKT multipliers of a gradient method's answer, for the unscaled problem.
+
+    Attributes
+    ----------
+    speed : ndarray, shape (N,)
+        ``mu_i >= 0`` of ``|p_{i+1} - p_i|^2 <= (V delta)^2`` for maximising the objective
+        itself: ``grad J = sum_i mu_i grad |p_{i+1} - p_i|^2`` at a KKT point.
+    objective : ndarray or None
+        Multipliers of the objective's own smooth constraints (epigraph rows of
+        :class:`~uavap.model.objective.SmoothForm`), when it has any.
+    """
+
+    speed: np.ndarray
+    objective: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        speed = np.array(self.speed, dtype=float).reshape(-1)
+        speed.flags.writeable = False
+        object.__setattr__(self, "speed", speed)
+        if self.objective is not None:
+            extra = np.array(self.objective, dtype=float).reshape(-1)
+            extra.flags.writeable = False
+            object.__setattr__(self, "objective", extra)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form."""
+        out: dict[str, Any] = {"speed": self.speed.tolist()}
+        if self.objective is not None:
+            out["objective"] = self.objective.tolist()
+        return out
+
+    def __repr__(self) -> str:
+        extra = "" if self.objective is None else f", objective=<{self.objective.size}>"
+        return f"Multipliers(speed=<{self.speed.size}>{extra})"
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class Result:
+    """The answer of a solver.
+
+    Attributes
+    ----------
+    trajectory : Trajectory
+        The plan (always present, even when the solver did not converge).
+    throughput : float
+        The evaluator's weighted sum of bits ``w . per_user_bits`` of ``trajectory`` (never
+        the solver's own estimate).
+    per_user_bits : ndarray, shape (K,)
+        Integral of each user's rate over the flight.
+    status : str
+        One of :data:`STATUSES`.
+    message : str
+        Human-readable detail from the solver.
+    method : str
+        Registry name of the method that produced it.
+    stats : mapping
+        Solver statistics (``wall_time_s``, ``iterations``, ...), JSON-serialisable and
+        read-only.
+    scenario : Scenario
+        The scenario solved.
+    upper_bound : float or None
+        A proven upper bound on the optimal objective value, when computed.
+    feasibility : FeasibilityReport or None
+        The evaluator's check of every constraint.
+    objective : float
+        The value of the scenario's objective for this plan (``throughput`` for the
+        paper's weighted sum).
+    multipliers : Multipliers or None
+        KKT multipliers, for methods that have them (the NLP).
+    """
+
+    trajectory: Trajectory
+    throughput: float
+    per_user_bits: np.ndarray
+    status: str
+    message: str
+    method: str
+    stats: Mapping[str, Any]
+    scenario: Scenario
+    upper_bound: float | None = None
+    feasibility: FeasibilityReport | None = field(default=None)
+    objective: float = math.nan
+    multipliers: Multipliers | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.stats, ReadOnlyDict):
+            object.__setattr__(self, "stats", ReadOnlyDict(self.stats))
+        if math.isnan(self.objective):
+            value = self.scenario.objective.value(self.scenario, self.per_user_bits)
+            object.__setattr__(self, "objective", float(value))
+
+    @property
+    def success(self) -> bool:
+        """True when the status is a success word, the plan is feasible and values finite."""
+        feasible = self.feasibility.feasible if self.feasibility is not None else True
+        return (self.status in SUCCESS_STATUSES and feasible
+                and math.isfinite(self.objective) and math.isfinite(self.throughput))
+
+    @property
+    def gap(self) -> float | None:
+        """Relative optimality gap ``(upper_bound - objective) / |upper_bound|``."""
+        if self.upper_bound is None or not math.isfinite(self.upper_bound):
+            return None
+        if self.upper_bound == 0:
+            return None
+        return (self.upper_bound - self.objective) / abs(self.upper_bound)
+
+    @property
+    def n_intervals(self) -> int:
+        """Number of segments of the plan."""
+        return self.trajectory.n_segments
+
+    def __repr__(self) -> str:
+        gap = "None" if self.gap is None else f"{self.gap:.4g}"
+        objective = ("" if self.scenario.objective.kind == "weighted_sum"
+                     else f", objective={self.objective:.10g}")
+        return (f"Result(method={self.method!r}, status={self.status!r}, "
+                f"success={self.success}, throughput={self.throughput:.10g}{objective}, "
+                f"gap={gap}, n_intervals={self.n_intervals})")
+
+    def plot(self, **kwargs: Any) -> Any:
+        """Plot the trajectory over the rate map (see :func:`uavap.plotting.plot_trajectory`)."""
+        # The one upward import: figures load matplotlib, so only when asked for.
+        from uavap.plotting import plot_trajectory
+
+        return plot_trajectory(self, **kwargs)
+
+
+def make_result(
+    scenario: Scenario,
+    trajectory: Trajectory,
+    *,
+    method: str,
+    status: str,
+    message: str = "",
+    stats: Mapping[str, Any] | None = None,
+    multipliers: Multipliers | None = None,
+) -> Result:
+    """Evaluate ``trajectory`` with the solver-independent evaluator and wrap it in a Result.
+
+    A plan reported as a success that fails the feasibility check is downgraded to
+    ``optimal_inaccurate`` with the reason appended to the message.
+    """
+    if status not in STATUSES:
+        raise ValueError(f"unknown status {status!r}; valid: {sorted(STATUSES)}")
+    bits = per_user_bits(scenario, trajectory)
+    report = check_feasibility(scenario, trajectory)
+    if status in SUCCESS_STATUSES and not report.feasible:
+        status = OPTIMAL_INACCURATE
+        message = f"{message}; {report.summary()}" if message else report.summary()
+    return Result(
+        trajectory=trajectory,
+        throughput=float(bits @ scenario.weights),
+        per_user_bits=bits,
+        status=status,
+        message=message,
+        method=method,
+        stats=dict(stats or {}),
+        scenario=scenario,
+        feasibility=report,
+        objective=float(scenario.objective.value(scenario, bits)),
+        multipliers=multipliers,
+    )
+
+
+__all__ = [
+    "ERROR",
+    "HEURISTIC",
+    "INFEASIBLE",
+    "MAX_ITERATIONS",
+    "OPTIMAL",
+    "OPTIMAL_INACCURATE",
+    "STATUSES",
+    "SUCCESS_STATUSES",
+    "Multipliers",
+    "Result",
+    "make_result",
+]
