@@ -15,7 +15,7 @@ import tempfile
 from pathlib import Path
 
 from uavap import plotting, solve
-from uavap.analysis.optimality import check_result
+from uavap.checks import check_result
 from uavap.io import load_scenario
 
 HERE = Path(__file__).resolve().parent

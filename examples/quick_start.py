@@ -8,7 +8,7 @@ import tempfile
 from pathlib import Path
 
 from uavap import plotting, solve
-from uavap.analysis.optimality import check_result, format_report
+from uavap.checks import check_result, format_report
 from uavap.io import load_scenario, write_result
 
 HERE = Path(__file__).resolve().parent

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from uavap import solvers
-from uavap.analysis.optimality import (
+from uavap.analysis.static import static_optimum
+from uavap.checks import (
     bounded_verdict,
     check_result,
     distance_to_point,
@@ -18,7 +19,6 @@ from uavap.analysis.optimality import (
     time_away_vs_horizon,
     time_within,
 )
-from uavap.analysis.static import static_optimum
 from uavap.cli import main
 from uavap.io import write_result
 from uavap.model import Trajectory, sum_rate, sum_rate_gradient

@@ -14,6 +14,7 @@ from typing import Any
 
 from uavap import __version__
 from uavap.analysis.static import static_optimum
+from uavap.checks import check_result, format_report
 from uavap.errors import FileFormatError, ValidationError
 from uavap.io.results import jsonable, load_result, result_to_json, write_result
 from uavap.io.scenarios import load_scenario
@@ -140,8 +141,6 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def cmd_check(args: argparse.Namespace) -> int:
     """Check a result file against Props. 1-3 and Pontryagin's conditions (exit 1 on a FAIL)."""
-    from uavap.analysis.optimality import check_result, format_report
-
     report = check_result(load_result(args.result))
     if args.json:
         print(json.dumps(report.to_dict(), indent=2))

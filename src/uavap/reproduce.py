@@ -49,7 +49,8 @@ from typing import Any
 
 import numpy as np
 
-from uavap.analysis.optimality import (
+from uavap.analysis.static import StaticOptimum, static_optimum
+from uavap.checks import (
     OptimalityReport,
     bounded_verdict,
     check_result,
@@ -57,7 +58,6 @@ from uavap.analysis.optimality import (
     prop1_report,
     speed_classes,
 )
-from uavap.analysis.static import StaticOptimum, static_optimum
 from uavap.io.atomic import atomic_write_text
 from uavap.io.results import jsonable, write_result
 from uavap.io.scenarios import load_scenario
@@ -221,7 +221,7 @@ def _fraction_away_at_max_speed(report: OptimalityReport) -> float:
 
     The moving time away is the non-hover time minus the time at an intermediate speed
     within the distance tolerance of x* (a discrete optimum slows down geometrically over
-    its last steps into x*; :mod:`uavap.analysis.optimality` counts that as "at x*").
+    its last steps into x*; :mod:`uavap.checks` counts that as "at x*").
     """
     p2 = report.prop2
     moving_away = report.horizon - p2.hover_time - (p2.slow_time - p2.slow_time_away)
@@ -591,7 +591,7 @@ def summary_markdown(summary: dict[str, Any]) -> str:
         "h/20 of it) as not at V; the next column leaves them out (Prop. 2). The time away "
         "from x* (farther than h/20) stays at the travel time via x* as T grows (Prop. 3).",
         "",
-        "## Checks of the auto plans (`uavap.analysis.optimality.check_result`)",
+        "## Checks of the auto plans (`uavap.checks.check_result`)",
         "",
         "| check | " + " | ".join(f"T = {row['horizon']:g}" for row in rows) + " |",
         "|---|" + ":---:|" * len(rows),

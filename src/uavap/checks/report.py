@@ -1,0 +1,353 @@
+"""The verdict on one plan: every check in one :class:`OptimalityReport`.
+
+:func:`check_result` runs Props. 1-3 (:mod:`uavap.checks.props`) and Pontryagin's
+conditions (:mod:`uavap.checks.costate`, on the integrated costate and, for NLP results, on
+the multipliers) and turns each measured number into a :class:`Check` against its
+threshold; :func:`format_report` prints the table. Props. 1-3 are statements about large T:
+they are "n/a" unless x* is unique and reachable within the horizon.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from uavap.analysis.static import StaticOptimum, static_optimum
+from uavap.checks.costate import (
+    COSTATE_FLOOR,
+    HAMILTONIAN_RTOL,
+    HOVER_COSTATE_RTOL,
+    KKT_RTOL,
+    MAX_ANGLE_DEG,
+    RMS_ANGLE_DEG,
+    CostateReport,
+    integrated_costate,
+    multiplier_costate,
+)
+from uavap.checks.props import (
+    LOSS_RTOL,
+    SPEED_TOL,
+    Prop1Report,
+    Prop2Report,
+    Prop3Report,
+    _travel_time,
+    prop1_report,
+    prop2_report,
+    prop3_report,
+)
+from uavap.solvers.base import Result
+from uavap.util import jsonable
+
+# --------------------------------------------------------------------------- report types
+
+
+@dataclass(frozen=True)
+class Check:
+    """One pass/fail condition.
+
+    Attributes
+    ----------
+    name : str
+        Short identifier, e.g. ``"prop1_distance"``.
+    description : str
+        What is compared, in words.
+    value : float or None
+        The measured number (None when not applicable).
+    threshold : float or None
+        The limit it is compared with.
+    comparison : str
+        ``"<="`` or ``">="``: ``value comparison threshold`` must hold.
+    applicable : bool
+        False when the condition does not apply to this plan (it then counts as passed).
+    passed : bool
+        The verdict.
+    detail : str
+        Extra context (why not applicable, units, ...).
+    """
+
+    name: str
+    description: str
+    value: float | None
+    threshold: float | None
+    comparison: str
+    applicable: bool
+    passed: bool
+    detail: str = ""
+
+    @property
+    def verdict(self) -> str:
+        """``"PASS"``, ``"FAIL"`` or ``"n/a"``."""
+        if not self.applicable:
+            return "n/a"
+        return "PASS" if self.passed else "FAIL"
+
+
+def _check(
+    name: str, description: str, value: float | None, threshold: float, comparison: str,
+    *, applicable: bool = True, detail: str = "",
+) -> Check:
+    if not applicable or value is None or not math.isfinite(value):
+        ok = not applicable
+        return Check(name, description, value, threshold, comparison, applicable, ok, detail)
+    ok = value <= threshold if comparison == "<=" else value >= threshold
+    return Check(name, description, float(value), float(threshold), comparison, True, bool(ok),
+                 detail)
+
+
+@dataclass(frozen=True, eq=False)
+class OptimalityReport:
+    """Everything :func:`check_result` found.
+
+    Attributes
+    ----------
+    method, status : str
+        Of the checked result.
+    horizon : float
+    n_segments : int
+    static_point : tuple of float
+        x*.
+    static_value : float
+        C*.
+    asymptotic : bool
+        True when Props. 1-3 apply: x* is unique and reachable within T.
+    prop1, prop2, prop3 : Prop1Report, Prop2Report, Prop3Report
+    costate : CostateReport
+        From backward integration along the plan.
+    multipliers : CostateReport or None
+        From the NLP multipliers, when the result carries them.
+    checks : tuple of Check
+    passed : bool
+        All applicable checks passed.
+    """
+
+    method: str
+    status: str
+    horizon: float
+    n_segments: int
+    static_point: tuple[float, float]
+    static_value: float
+    asymptotic: bool
+    prop1: Prop1Report
+    prop2: Prop2Report
+    prop3: Prop3Report
+    costate: CostateReport
+    multipliers: CostateReport | None
+    checks: tuple[Check, ...]
+    passed: bool
+
+    @property
+    def failed(self) -> tuple[Check, ...]:
+        """The applicable checks that failed."""
+        return tuple(c for c in self.checks if c.applicable and not c.passed)
+
+    def to_dict(self, *, include_costates: bool = False) -> dict[str, Any]:
+        """JSON-serialisable form (NaN becomes None); costate arrays only on request."""
+
+        def costate(rep: CostateReport | None) -> dict[str, Any] | None:
+            if rep is None:
+                return None
+            out = {f.name: getattr(rep, f.name) for f in dataclasses.fields(rep)}
+            if not include_costates:
+                del out["times"], out["costates"]
+            return out
+
+        data: dict[str, Any] = {
+            "method": self.method,
+            "status": self.status,
+            "horizon": self.horizon,
+            "n_segments": self.n_segments,
+            "static_point": list(self.static_point),
+            "static_value": self.static_value,
+            "asymptotic": self.asymptotic,
+            "passed": self.passed,
+            "prop1": dataclasses.asdict(self.prop1),
+            "prop2": dataclasses.asdict(self.prop2),
+            "prop3": dataclasses.asdict(self.prop3),
+            "costate": costate(self.costate),
+            "multipliers": costate(self.multipliers),
+            "checks": [{**dataclasses.asdict(c), "verdict": c.verdict} for c in self.checks],
+        }
+        return jsonable(data)
+
+
+def _costate_checks(
+    rep: CostateReport, prefix: str, thresholds: Mapping[str, float], *, abnormal: bool = False
+) -> list[Check]:
+    moving = not math.isnan(rep.max_angle_deg)
+    hovering = not math.isnan(rep.hover_costate_ratio)
+    speed_known = not math.isnan(rep.max_speed_deficit)
+    why = "T is the shortest horizon: only the straight line is feasible (abnormal case)"
+
+    def detail(ok: bool, text: str) -> str:
+        return why if abnormal else ("" if ok else text)
+
+    out = [
+        _check(f"{prefix}_max_angle", "max angle(lambda, heading) on moving pieces [deg]",
+               rep.max_angle_deg, thresholds["max_angle_deg"], "<=",
+               applicable=moving and not abnormal,
+               detail=detail(moving, "no moving piece with |lambda| > 0")),
+        _check(f"{prefix}_rms_angle", "RMS angle(lambda, heading) on moving pieces [deg]",
+               rep.rms_angle_deg, thresholds["rms_angle_deg"], "<=",
+               applicable=moving and not abnormal,
+               detail=detail(moving, "no moving piece with |lambda| > 0")),
+        _check(f"{prefix}_speed", "max 1 - speed/V where |lambda| > 0",
+               rep.max_speed_deficit, thresholds["speed_tol"], "<=",
+               applicable=speed_known and not abnormal,
+               detail=detail(speed_known, "no piece with |lambda| > 0")),
+        _check(f"{prefix}_hover_costate", "max |lambda| / lambda_ref on hover arcs",
+               rep.hover_costate_ratio, thresholds["hover_costate_rtol"], "<=",
+               applicable=hovering and not abnormal,
+               detail=detail(hovering, "the plan never hovers")),
+        _check(f"{prefix}_hamiltonian", "spread of H = C + V|lambda| / range of C",
+               rep.hamiltonian_spread, thresholds["hamiltonian_rtol"], "<=",
+               applicable=not abnormal, detail=detail(True, "")),
+    ]
+    if rep.kkt_residual is not None:
+        out.append(_check(f"{prefix}_kkt_costate",
+                          "max |lam_i - lam_{i-1} + dJ_S/dp_i| / max |lam|",
+                          rep.kkt_residual, thresholds["kkt_rtol"], "<="))
+    return out
+
+
+# --------------------------------------------------------------------------- top level
+
+
+def check_result(
+    result: Result,
+    *,
+    optimum: StaticOptimum | None = None,
+    distance_tol: float | None = None,
+    speed_tol: float = SPEED_TOL,
+    loss_rtol: float = LOSS_RTOL,
+    costate_floor: float = COSTATE_FLOOR,
+    max_angle_deg: float = MAX_ANGLE_DEG,
+    rms_angle_deg: float = RMS_ANGLE_DEG,
+    hover_costate_rtol: float = HOVER_COSTATE_RTOL,
+    hamiltonian_rtol: float = HAMILTONIAN_RTOL,
+    kkt_rtol: float = KKT_RTOL,
+) -> OptimalityReport:
+    """Check a result against Props. 1-3 and Pontryagin's necessary conditions.
+
+    Parameters
+    ----------
+    result : Result
+        Any plan (constructed, NLP, DP, loaded from JSON).
+    optimum : StaticOptimum, optional
+        Precomputed ``static_optimum(result.scenario)``.
+    distance_tol : float, optional
+        Radius of "at x*"; default ``altitude * DISTANCE_TOL_PER_ALTITUDE``.
+    speed_tol, loss_rtol, costate_floor, max_angle_deg, rms_angle_deg, hover_costate_rtol,
+    hamiltonian_rtol, kkt_rtol : float
+        Thresholds, see :mod:`uavap.checks.props` (distance, speed, loss) and
+        :mod:`uavap.checks.costate` (Pontryagin).
+
+    Returns
+    -------
+    OptimalityReport
+        Props. 1-3 are "n/a" unless x* is unique and reachable within the horizon
+        (they are statements about large T). An infeasible plan fails the ``feasible``
+        check.
+    """
+    scenario = result.scenario
+    plan = result.trajectory
+    optimum = static_optimum(scenario) if optimum is None else optimum
+    x = optimum.array
+    travel = _travel_time(scenario, x)
+    reachable = travel <= scenario.horizon * (1 + 1e-12)
+    asymptotic = reachable and not optimum.tie
+    abnormal = scenario.uav.max_speed * scenario.horizon <= scenario.uav.travel_distance * (
+        1.0 + 1e-9)
+    why = "" if asymptotic else (
+        "x* is not unique (tie)" if optimum.tie else
+        f"x* is out of reach (needs T >= {travel:.4g})")
+    p1 = prop1_report(scenario, plan, x, distance_tol)
+    p2 = prop2_report(scenario, plan, x, speed_tol, distance_tol)
+    p3 = prop3_report(scenario, plan, optimum)
+    thresholds = {
+        "max_angle_deg": max_angle_deg, "rms_angle_deg": rms_angle_deg, "speed_tol": speed_tol,
+        "hover_costate_rtol": hover_costate_rtol, "hamiltonian_rtol": hamiltonian_rtol,
+        "kkt_rtol": kkt_rtol,
+    }
+    costate = integrated_costate(scenario, plan, speed_tol=speed_tol, floor=costate_floor)
+    mult = multiplier_costate(result, speed_tol=speed_tol, floor=costate_floor)
+    feasible = result.feasibility.feasible if result.feasibility is not None else True
+    checks = [
+        Check("feasible", "plan meets endpoints, horizon and speed limit",
+              None, None, "", True, feasible,
+              "" if result.feasibility is None else result.feasibility.summary()),
+        _check("prop1_distance", "min distance of the path to x*", p1.distance, p1.tolerance,
+               "<=", applicable=asymptotic, detail=why),
+        _check("prop2_slow_time", "time at intermediate speed away from x*",
+               p2.slow_time_away, p2.allowance, "<=", applicable=asymptotic, detail=why or (
+                   f"{100 * p2.fraction_at_max_speed:.3f} % of non-hover time at V")),
+        _check("prop3_loss", "J_flyhover - J (loss beyond the bounded fly-hover loss)",
+               p3.deficit, loss_rtol * optimum.value * scenario.horizon, "<=",
+               applicable=asymptotic, detail=why),
+        *_costate_checks(costate, "pontryagin", thresholds, abnormal=abnormal),
+    ]
+    if mult is not None:
+        checks.extend(_costate_checks(mult, "multipliers", thresholds, abnormal=abnormal))
+    passed = all(c.passed for c in checks)
+    return OptimalityReport(
+        method=result.method, status=result.status, horizon=scenario.horizon,
+        n_segments=plan.n_segments, static_point=optimum.point, static_value=optimum.value,
+        asymptotic=asymptotic, prop1=p1, prop2=p2, prop3=p3, costate=costate,
+        multipliers=mult, checks=tuple(checks), passed=passed,
+    )
+
+
+def _fmt(value: float | None) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float) and math.isnan(value):
+        return "nan"
+    return f"{value:.4g}"
+
+
+def format_report(report: OptimalityReport) -> str:
+    """A human-readable table of the report."""
+    p1, p2, p3 = report.prop1, report.prop2, report.prop3
+    head = [
+        f"method {report.method} ({report.status}), T = {report.horizon:g}, "
+        f"{report.n_segments} segments",
+        f"x* = ({report.static_point[0]:.6f}, {report.static_point[1]:.6f}), "
+        f"C* = {report.static_value:.6f}",
+        f"Prop. 1: distance to x* {p1.distance:.3g}; {p1.time_within:.4g} s within "
+        f"{p1.tolerance:.3g} of x*, {p1.time_away:.4g} s away (travel time {p1.travel_time:.4g})",
+        f"Prop. 2: {100 * p2.fraction_at_max_speed:.3f} % of non-hover time at V; hover "
+        f"{p2.hover_time:.4g} s in {p2.n_hover_arcs} arc(s), intermediate speed "
+        f"{p2.slow_time:.4g} s ({p2.slow_time_away:.4g} s of it away from x*)",
+        f"Prop. 3: J = {p3.throughput:.6f}, fly-hover {p3.reference_throughput:.6f}, "
+        f"loss C*T - J = {p3.loss:.6f} (fly-hover {p3.reference_loss:.6f})",
+    ]
+    for rep in (report.costate, report.multipliers):
+        if rep is None:
+            continue
+        head.append(
+            f"costate ({rep.source}, anchor {rep.anchor}): lambda_ref {rep.lambda_ref:.4g}, "
+            f"H mean {rep.hamiltonian_mean:.6f}"
+        )
+    rows = [("check", "verdict", "value", "threshold", "description")]
+    for c in report.checks:
+        limit = f"{c.comparison} {_fmt(c.threshold)}" if c.threshold is not None else ""
+        desc = c.description + (f" ({c.detail})" if c.detail else "")
+        rows.append((c.name, c.verdict, _fmt(c.value), limit, desc))
+    widths = [max(len(r[i]) for r in rows) for i in range(4)]
+    lines = [
+        "  ".join(r[i].ljust(widths[i]) for i in range(4)) + "  " + r[4] for r in rows
+    ]
+    lines.insert(1, "  ".join("-" * w for w in widths) + "  " + "-" * 11)
+    verdict = "PASS" if report.passed else (
+        f"FAIL ({', '.join(c.name for c in report.failed)})")
+    return "\n".join([*head, "", *lines, "", f"overall: {verdict}"])
+
+
+__all__ = [
+    "Check",
+    "OptimalityReport",
+    "check_result",
+    "format_report",
+]
