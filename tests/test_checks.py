@@ -1,4 +1,4 @@
-"""Optimality checks (Props. 1-3, Pontryagin) on real plans, and ``uavap check``."""
+"""uavap.checks (Props. 1-3, Pontryagin) on real plans, and ``uavap check``."""
 
 from __future__ import annotations
 
