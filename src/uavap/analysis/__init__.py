@@ -1,1 +1,4 @@
-"""Analysis of scenarios and plans: static optimum, bounds, optimality checks."""
+"""Analysis of a scenario alone: static optimum x* and upper bounds.
+
+The checks of a plan (Props. 1-3, Pontryagin) are :mod:`uavap.checks`, above the solvers.
+"""
