@@ -13,7 +13,6 @@ from uavap.model.evaluation import check_feasibility
 from uavap.solvers import ERROR, MAX_ITERATIONS, OPTIMAL, SUCCESS_STATUSES, methods, solve
 from uavap.solvers import sca as sca_module
 from uavap.solvers.baselines import flyhover_trajectory
-from uavap.solvers.transcription import simpson_objective
 from uavap.solvers.sca import (
     ScaOptions,
     SurrogateProblem,
@@ -23,6 +22,7 @@ from uavap.solvers.sca import (
     simpson_weights,
     surrogate_rate,
 )
+from uavap.solvers.transcription import simpson_objective
 
 REL = 1e-7  # SCA vs NLP optimum, relative
 
@@ -156,7 +156,8 @@ def test_objective_never_decreases(two_users):
     # its expansion point, up to the conic solver's noise.
     assert np.all(candidates >= history[: candidates.size] * (1 - 1e-10))
     assert r.stats["objective"] == history[-1]
-    assert r.stats["objective"] == pytest.approx(simpson_objective(two_users, r.trajectory.waypoints))
+    expected = simpson_objective(two_users, r.trajectory.waypoints)
+    assert r.stats["objective"] == pytest.approx(expected)
 
 
 def test_every_iterate_is_feasible(two_users):
