@@ -425,8 +425,8 @@ class DirectSolver:
             # Every user's Simpson bits, then the objective's smooth form of them.
             rate = ca.Function("rates", [s], [user_rates])
             params = ca.MX.sym("p", 2)  # delta, objective scale
-            sum_inner = ca.sum2(rate.map("rates_inner", "serial", n - 1)(inner))
-            sum_mids = ca.sum2(rate.map("rates_mids", "serial", n)(mids))
+            sum_inner = ca.sum2(rate.map(n - 1, "serial")(inner))
+            sum_mids = ca.sum2(rate.map(n, "serial")(mids))
             bits = params[0] * (rate(start) + rate(end) + 2.0 * sum_inner + 4.0 * sum_mids) / 6.0
             bit_list = [bits[i] for i in range(k)]
             aux = [x[2 * (n - 1) + i] for i in range(self.n_aux)]
