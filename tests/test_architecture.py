@@ -21,7 +21,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 
 #: Bottom to top. A module belongs to the first layer whose prefix it starts with.
 LAYERS: list[tuple[str, ...]] = [
-    ("uavap.errors", "uavap.util", "uavap.__init__"),
+    ("uavap.errors", "uavap.util", "uavap._version"),
     ("uavap.model",),
     ("uavap.analysis",),  # functions of a scenario alone: static optimum, bounds
     ("uavap.result",),

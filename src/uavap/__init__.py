@@ -8,8 +8,9 @@ imported until a method, a figure or a sweep needs it.
 from __future__ import annotations
 
 import importlib
-from importlib.metadata import PackageNotFoundError, version
 from typing import Any
+
+from uavap._version import __version__
 
 from uavap.errors import (
     FileFormatError,
@@ -18,11 +19,6 @@ from uavap.errors import (
     UnsupportedProblemError,
     ValidationError,
 )
-
-try:
-    __version__ = version("uavap")
-except PackageNotFoundError:  # running from a source tree without installing
-    __version__ = "0+unknown"
 
 #: Public name -> the module that defines it (imported when the name is first used).
 _LAZY = {
