@@ -10,6 +10,7 @@ import dataclasses
 import json
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 from uavap import __version__
@@ -18,6 +19,7 @@ from uavap.checks import check_result, format_report
 from uavap.errors import UavapError
 from uavap.io.results import load_result, result_to_json, write_result
 from uavap.io.scenarios import load_scenario
+from uavap.reproduce import reproduce
 from uavap.solvers import DEFAULT_METHOD, Result, methods, options_type, solve
 from uavap.util import jsonable
 
@@ -154,8 +156,6 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Reproduce the paper's Figs. 3-6, the large-T properties and a summary (exit 1: a FAIL)."""
-    from uavap.reproduce import reproduce
-
     report = reproduce(args.out, quick=args.quick, scenario=args.scenario,
                        log=None if args.quiet else _print_flush)
     return EXIT_OK if report.passed else EXIT_FAILURE
@@ -170,8 +170,6 @@ _PLOT_KINDS = ("trajectory", "speed", "rates")
 
 def cmd_plot(args: argparse.Namespace) -> int:
     """Draw a figure of a result file: trajectory on the rate map, speed, or per-user rates."""
-    from pathlib import Path
-
     from uavap import plotting
 
     result = load_result(args.result)

@@ -22,7 +22,7 @@ from matplotlib.axes import Axes
 
 from uavap.analysis.static import static_optimum
 from uavap.io.atomic import atomic_path
-from uavap.model.channel import sum_rate
+from uavap.model.channel import rates, sum_rate
 from uavap.model.scenario import Scenario
 from uavap.result import Result
 
@@ -321,8 +321,6 @@ def plot_user_rates(
     The cumulative bits use the trapezoidal rule on the dense time grid (a drawing, not the
     evaluator); their end values agree with ``result.per_user_bits`` to plotting accuracy.
     """
-    from uavap.model.channel import rates
-
     if kind not in _RATE_KINDS:
         raise ValueError(f"kind must be one of {_RATE_KINDS}, got {kind!r}")
     if ax is not None and kind == "both":
