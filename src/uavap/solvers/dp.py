@@ -367,16 +367,6 @@ class LatticeProblem:
         hi = np.where(ok, hi, 0.0)
         return lo.astype(np.int64), hi.astype(np.int64)
 
-    def row_range(self, i: int) -> tuple[int, int]:
-        """A range of rows (inclusive) that contains the band of step ``i``."""
-        ry = self.stencil.reach_y
-        rho = self.scenario.uav.max_speed * self.leg_duration / self.grid_step
-        left = self.n_steps - i
-        ey = self.end_index[1]
-        low = max(-i * ry, math.floor(ey - left * ry - rho) - 1)
-        high = min(i * ry, math.ceil(ey + left * ry + rho) + 1)
-        return low, high
-
 
 def default_grid_step(scenario: Scenario) -> float:
     """Altitude / 10: the paper's 0.1 for altitude 1."""
