@@ -74,6 +74,7 @@ from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
 from uavap.solvers import _dp_kernel
 from uavap.solvers.base import OPTIMAL, Result, make_result, register
+from uavap.util import gauss_legendre
 
 QUADRATURES = ("trapezoid", "left")
 MAX_DISK_RADIUS = 100
@@ -393,7 +394,7 @@ def _leg_values(
     value = spare * np.maximum(c_here, c_end)
     if dist.size and dist.max() > 0:
         pieces = max(1, math.ceil(dist.max() / (scenario.uav.altitude / PIECES_PER_ALTITUDE)))
-        nodes, weights = np.polynomial.legendre.leggauss(GAUSS_ORDER)
+        nodes, weights = gauss_legendre(GAUSS_ORDER)
         frac = ((np.arange(pieces)[:, None] + (nodes[None, :] + 1) / 2) / pieces).ravel()
         wts = np.tile(weights / 2 / pieces, pieces)
         along = points[:, None, :] + frac[None, :, None] * (end - points)[:, None, :]
