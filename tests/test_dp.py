@@ -25,10 +25,9 @@ from uavap.model import (
     sum_rate_hessian,
     throughput,
 )
-from uavap.solvers import _dp_kernel, solve
+from uavap.solvers import solve
 from uavap.solvers.dp import (
     DpOptions,
-    _Stencil,
     build_problem,
     decomposed_max,
     path_value,
@@ -36,6 +35,8 @@ from uavap.solvers.dp import (
     solve_lattice,
     stencil_moves,
 )
+from uavap.solvers.dp import compiled as compiled_kernel
+from uavap.solvers.dp.stencil import _Stencil
 
 DEFAULT_TOML = Path(__file__).resolve().parents[1] / "examples" / "scenarios" / "default.toml"
 
@@ -131,11 +132,11 @@ def test_compiled_kernel_in_chunks_and_without_numba(monkeypatch):
     options = DpOptions(grid_step=0.2, stencil="disk:2", progress=False)
     whole = solve_lattice(scenario, options, kernel="compiled")
     # A large cost estimate makes the progress bar split the pass into one-step chunks.
-    monkeypatch.setattr(_dp_kernel, "NS_PER_STATE_MOVE", 1.0)
+    monkeypatch.setattr(compiled_kernel, "NS_PER_STATE_MOVE", 1.0)
     chunked = solve_lattice(scenario, DpOptions(grid_step=0.2, stencil="disk:2",
                                                 progress=True), kernel="compiled")
     assert chunked.value == whole.value and np.array_equal(chunked.nodes, whole.nodes)
-    monkeypatch.setattr(_dp_kernel, "AVAILABLE", False)
+    monkeypatch.setattr(compiled_kernel, "AVAILABLE", False)
     fallback = solve_lattice(scenario, options)
     assert fallback.stats["kernel"] in ("generic", "decomposed")
     assert fallback.value == pytest.approx(whole.value, rel=1e-13)

@@ -1,21 +1,24 @@
 """Compiled backward pass of the lattice DP (numba), over the exact bands.
 
-The numpy kernels of :mod:`uavap.solvers.dp` pay ~1.5 us per array operation, so on small
-lattices (thousands of states per step, few moves) the operation count dominates, and they
-work on rectangles that cover the bands (up to 3x the states on diagonal flights). This
-kernel visits exactly the band cells of every step, one row at a time: for each move a
+The numpy kernels of :mod:`uavap.solvers.dp.kernels` pay ~1.5 us per array operation, so
+on small lattices (thousands of states per step, few moves) the operation count dominates,
+and they work on rectangles that cover the bands (up to 3x the states on diagonal flights).
+This kernel visits exactly the band cells of every step, one row at a time: for each move a
 contiguous run of the source row is compared with the running best (the loop the compiler
 vectorises), strict ``>`` in move order, so ties go to the lower move index exactly as in
-:func:`uavap.solvers.dp.shifted_max`, and the values are bit-for-bit those of the numpy
-kernels (the same max, the same single addition per state).
+:func:`uavap.solvers.dp.kernels.shifted_max`, and the values are bit-for-bit those of the
+numpy kernels (the same max, the same single addition per state).
 
 Band layout (all int64, box coordinates, steps ``0 .. N-1``):
 ``row_ptr[i] .. row_ptr[i+1]`` are the band rows of step i, the first at box row
 ``row_start[i]``; band row ``t`` spans columns ``span_lo[t] .. span_hi[t]`` (inclusive) and
 its back-pointers are ``back[cell_ptr[t] : cell_ptr[t] + width]``.
 
-:func:`available` is False when numba is not installed or does not import;
-:mod:`uavap.solvers.dp` then uses its numpy kernels.
+:func:`available` is False when numba is not installed or does not import; the planner
+(:mod:`uavap.solvers.dp.bands`) then uses the numpy kernels. The rest of the DP imports this
+module but not numba: numba is imported by :func:`available` and the kernel compiled (and
+cached on disk, in the ``__pycache__`` next to this file) on the first
+:func:`backward_steps` call.
 """
 
 from __future__ import annotations
