@@ -11,7 +11,6 @@ import importlib
 from typing import Any
 
 from uavap._version import __version__
-
 from uavap.errors import (
     FileFormatError,
     SweepError,

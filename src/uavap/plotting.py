@@ -25,6 +25,7 @@ from uavap.io.atomic import atomic_path
 from uavap.model.channel import rates, sum_rate
 from uavap.model.scenario import Scenario
 from uavap.result import Result
+from uavap.solvers.dp import stencil_moves
 
 
 @dataclass
@@ -229,8 +230,6 @@ def plot_stencil(
     list
         The arrow artists, then the lattice and hover markers.
     """
-    from uavap.solvers.dp import stencil_moves
-
     moves = stencil_moves(stencil).astype(float) * grid_step
     if ax is None:
         _, ax = plt.subplots(figsize=(4.2, 4.2), layout="constrained")
