@@ -262,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("reproduce", help="reproduce the paper: Figs. 3-6, large-T checks, summary")
     p.add_argument("--out", default="uavap-out", help="output folder (default uavap-out)")
     p.add_argument("--quick", action="store_true", help="coarse grids, small figures (tests)")
-    p.add_argument("--scenario", help="scenario file (default examples/scenarios/default.toml)")
+    p.add_argument("--scenario", help="scenario file (default: the packaged default scenario)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(handler=cmd_reproduce)
 

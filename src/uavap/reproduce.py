@@ -1,8 +1,9 @@
 """Reproduce the paper's results with one call: Figs. 3-6, the large-T properties, a summary.
 
 :func:`reproduce` (``uavap reproduce [--out DIR] [--quick]``) works on the default scenario
-(``examples/scenarios/default.toml``: the paper's Section VI setting with uavap's own user
-coordinates, which the paper does not give) and writes into ``out_dir``:
+(:func:`uavap.io.default_scenario`, shipped as ``uavap/data/default.toml``: the paper's
+Section VI setting with uavap's own user coordinates, which the paper does not give) and
+writes into ``out_dir``:
 
 ``fig3_trajectories.png``
     Optimal trajectories (method ``auto``) for T in :data:`HORIZONS` on the rate map.
@@ -31,8 +32,8 @@ Every file is written atomically. ``quick=True`` uses coarser grids (N = 2.5 T t
 lattice step 0.2, fewer animation frames, lower resolution) for tests (about 10 s); the full
 run takes about 20 s on two idle cores (``auto`` for seven horizons is most of it).
 
-The default scenario is found relative to the source tree (an editable install, as
-``make demo`` makes); elsewhere pass ``scenario=`` (``--scenario``).
+The default scenario is package data, so this works from any installation and any working
+directory; another scenario is passed as ``scenario=`` (``--scenario``).
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ from uavap.analysis.optimality import (
 from uavap.analysis.static import StaticOptimum, static_optimum
 from uavap.io.atomic import atomic_write_text
 from uavap.io.results import jsonable, write_result
-from uavap.io.scenarios import load_scenario
+from uavap.io.scenarios import default_scenario, load_scenario
 from uavap.model.scenario import Scenario
 from uavap.solvers import Result, methods, options_type, solve
 
@@ -74,8 +75,6 @@ EXTRA_HORIZON = 80.0
 SHOWCASE_HORIZON = 24.0
 #: The baseline and solver methods compared in the summary, in table order.
 BASE_METHODS: tuple[str, ...] = ("straight", "flyhover", "nlp", "dp", "auto")
-
-DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "examples" / "scenarios" / "default.toml"
 
 
 @dataclass(frozen=True)
@@ -311,8 +310,8 @@ def reproduce(
     quick : bool
         Coarse grids and small figures (for tests): a few seconds instead of ~30 s.
     scenario : Scenario or path, optional
-        Default: ``examples/scenarios/default.toml``. Its horizon is replaced by each of
-        :data:`HORIZONS`.
+        Default: :func:`uavap.io.default_scenario` (the packaged
+        ``uavap/data/default.toml``). Its horizon is replaced by each of :data:`HORIZONS`.
     log : callable, optional
         Receives one line per stage (name, what it did, wall time); None: silent.
 
@@ -343,8 +342,9 @@ def reproduce(
     # 1. scenario and static optimum
     with progress.stage("scenario", "load, x*, C*") as detail:
         if scenario is None:
-            scenario = DEFAULT_SCENARIO
-        base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+            base = default_scenario()
+        else:
+            base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         optimum = static_optimum(base)
         detail.append(f"x* = ({optimum.point[0]:.4f}, {optimum.point[1]:.4f}), "
                       f"C* = {optimum.value:.4f}")

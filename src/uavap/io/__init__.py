@@ -2,11 +2,18 @@
 
 from uavap.io.atomic import atomic_path, atomic_write_text
 from uavap.io.results import load_result, result_to_dict, write_result
-from uavap.io.scenarios import load_scenario, scenario_to_json
+from uavap.io.scenarios import (
+    default_scenario,
+    default_scenario_file,
+    load_scenario,
+    scenario_to_json,
+)
 
 __all__ = [
     "atomic_path",
     "atomic_write_text",
+    "default_scenario",
+    "default_scenario_file",
     "load_result",
     "load_scenario",
     "result_to_dict",

@@ -1,7 +1,8 @@
 """Scenario files: TOML (``.toml``) or the same structure in JSON (``.json``).
 
 The structure is documented in ``docs/scenario-format.md``; parsing and validation errors
-name the file, the field, the rule and the value.
+name the file, the field, the rule and the value. The default scenario (the paper's setting)
+ships with the package as ``uavap/data/default.toml``: :func:`default_scenario`.
 """
 
 from __future__ import annotations
@@ -9,15 +10,20 @@ from __future__ import annotations
 import json
 import os
 import tomllib
-from pathlib import Path
+from importlib.resources import files
+from importlib.resources.abc import Traversable
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 from uavap.errors import FileFormatError, ValidationError
 from uavap.model.scenario import Scenario
 
+#: A scenario file: a path, or a resource of an installed package (importlib.resources).
+ScenarioSource = str | os.PathLike[str] | Traversable
 
-def read_structured(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Parse a TOML or JSON file into plain data, by its suffix.
+
+def read_structured(path: ScenarioSource) -> dict[str, Any]:
+    """Parse a TOML or JSON file (a path or a package resource) into plain data, by its suffix.
 
     Raises
     ------
@@ -26,8 +32,8 @@ def read_structured(path: str | os.PathLike[str]) -> dict[str, Any]:
     FileFormatError
         On a syntax error or an unsupported suffix; the message names the file.
     """
-    file = Path(path)
-    suffix = file.suffix.lower()
+    file = Path(path) if isinstance(path, str | os.PathLike) else path
+    suffix = PurePosixPath(file.name).suffix.lower()
     if suffix not in {".toml", ".json"}:
         raise FileFormatError(f"{file}: unsupported file type {suffix!r}; use .toml or .json")
     try:
@@ -49,8 +55,8 @@ def read_structured(path: str | os.PathLike[str]) -> dict[str, Any]:
     return data
 
 
-def load_scenario(path: str | os.PathLike[str]) -> Scenario:
-    """Load and validate a scenario file (TOML or JSON).
+def load_scenario(path: ScenarioSource) -> Scenario:
+    """Load and validate a scenario file (TOML or JSON; a path or a package resource).
 
     Raises
     ------
@@ -64,6 +70,24 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
         return Scenario.from_dict(data)
     except ValidationError as err:
         raise err.with_source(str(path)) from None
+
+
+def default_scenario_file() -> Traversable:
+    """The packaged default scenario file, ``uavap/data/default.toml``, as a resource.
+
+    A file of the installed package (found with :mod:`importlib.resources`, so it does not
+    need a source tree); ``examples/scenarios/default.toml`` is a byte-identical copy.
+    """
+    return files("uavap") / "data" / "default.toml"
+
+
+def default_scenario() -> Scenario:
+    """The default scenario: the paper's Section VI setting with uavap's own user coordinates.
+
+    Start (0, 0), end (8, 8), V = h = 1, P = sigma^2 = 1, alpha = 2, five users of weight 1,
+    T = 24 (``docs/scenario-format.md``). Loaded from :func:`default_scenario_file`.
+    """
+    return load_scenario(default_scenario_file())
 
 
 def scenario_to_json(scenario: Scenario) -> str:
