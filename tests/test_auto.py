@@ -4,25 +4,33 @@ from __future__ import annotations
 
 import pytest
 
+from catalogue import case, solve_case
 from uavap import solve
 from uavap.errors import ValidationError
 from uavap.model.evaluation import check_feasibility
 from uavap.solvers import DEFAULT_METHOD, auto
 
-# Best known values on the default scenario with N = 10 T (issue 5).
-TARGETS = {12: 8.620, 14: 13.038, 16: 16.833, 20: 24.421, 24: 32.009}
+# Best known values on the default scenario with N = 10 T (issue 5): tests/catalogue.py.
+HORIZONS = (12, 14, 16, 20, 24)
+
+
+def _reference(horizon: int) -> str:
+    return f"default-T{horizon}-auto-N{10 * horizon}"
 
 
 def test_auto_is_the_default_method():
     assert DEFAULT_METHOD == "auto"
 
 
-@pytest.mark.parametrize("horizon", sorted(TARGETS))
+@pytest.mark.parametrize("horizon", HORIZONS)
 def test_auto_reaches_the_best_known_values(default_scenario, horizon):
+    reference = case(_reference(horizon))
     scenario = default_scenario.with_horizon(float(horizon))
-    result = solve(scenario, "auto", {"n_intervals": 10 * horizon})
+    assert reference.scenario() == scenario
+    assert dict(reference.options) == {"n_intervals": 10 * horizon}
+    result = solve_case(reference.name)  # solve(scenario, "auto", options), shared
     assert result.success and check_feasibility(scenario, result.trajectory).feasible
-    assert result.throughput >= TARGETS[horizon]
+    assert result.throughput >= reference.lower
     assert result.throughput <= result.upper_bound
     straight = solve(scenario, "nlp", {"n_intervals": 10 * horizon, "init": "straight"})
     assert result.throughput >= straight.throughput * (1 - 1e-9)

@@ -7,6 +7,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from catalogue import BEST_KNOWN_T24, case
 from uavap import Channel, Scenario, Trajectory, Uav, User, solve, static_optimum, throughput
 from uavap.analysis.bounds import _distance_to_lens, upper_bound
 from uavap.model.channel import sum_rate
@@ -65,9 +66,10 @@ def test_bound_dominates_brute_force_and_baselines(scenario):
 
 
 def test_bound_is_tight_on_the_default_scenario(default_scenario):
-    # The exact lens integral is about 32.01 at T = 24 and our best plan 32.009.
+    # The lens bound is 32.29 at T = 24, within 1.2 % of our best plan (tests/catalogue.py).
     bound = upper_bound(default_scenario)
-    assert 32.009 < bound.value < 32.009 * 1.012
+    best = case(BEST_KNOWN_T24).value
+    assert best < bound.value < best * 1.012
     assert bound.trivial == pytest.approx(24 * static_optimum(default_scenario).value, rel=1e-9)
 
 

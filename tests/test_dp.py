@@ -13,6 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as hs
 
+from catalogue import BEST_KNOWN_T24, case, solve_case
 from uavap.errors import ValidationError
 from uavap.model import (
     Channel,
@@ -411,14 +412,23 @@ def test_band_is_the_reachable_region():
 
 
 def test_default_scenario_t24():
+    # solve(default_scenario(24.0), "dp", {"grid_step": 0.1, "stencil": ...}), shared with
+    # tests/test_catalogue.py; the catalogue pins both to their exact lattice optima.
     scenario = default_scenario(24.0)
-    paper = solve(scenario, "dp", {"grid_step": 0.1, "stencil": "paper"})
+    paper_case, disk_case = case("default-T24-dp-paper-0.1"), case("default-T24-dp-disk10-0.1")
+    assert paper_case.scenario() == scenario == disk_case.scenario()
+    best = case(BEST_KNOWN_T24).value  # the continuous optimum to ~1e-6
+    paper = solve_case(paper_case.name)
     assert paper.feasibility.feasible and paper.status == "optimal"
     # The paper stencil flies axis moves at V / sqrt(2) (every step lasts the diagonal's
     # time), so it loses hover time on the way to x*: about 11.5 % below the continuous
-    # optimum ~32.009 (exact lattice optimum 28.33).
-    assert 28.0 < paper.throughput < 32.0
+    # optimum.
+    assert paper.throughput == paper_case.approx()
+    assert paper.stats["lattice_value"] == pytest.approx(paper_case.stats["lattice_value"],
+                                                         rel=paper_case.rel_tol)
+    assert 0.88 * best < paper.throughput < 0.89 * best
     # A rounder stencil gets within a few % of it.
-    disk = solve(scenario, "dp", {"grid_step": 0.1, "stencil": "disk:10"})
+    disk = solve_case(disk_case.name)
     assert disk.feasibility.feasible
-    assert 0.97 * 32.0 < disk.throughput < 32.01
+    assert disk.throughput == disk_case.approx()
+    assert 0.97 * best < disk.throughput < best

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from catalogue import BEST_KNOWN_T24, case, solve_case
 from uavap.errors import ValidationError
 from uavap.model.channel import sum_rate_gradient
 from uavap.model.evaluation import check_feasibility, throughput
@@ -29,7 +30,7 @@ from uavap.solvers.nlp import (
 )
 
 DEFAULT_TOML = Path(__file__).resolve().parents[1] / "examples" / "scenarios" / "default.toml"
-GLOBAL_OPTIMUM_T24 = 32.009  # known global optimum of the default scenario, T = 24, N = 240
+REFERENCE_N240 = "default-T24-nlp-N240"  # tests/catalogue.py
 
 
 @pytest.fixture(scope="module")
@@ -107,7 +108,7 @@ def test_beats_flyhover_and_matches_reference(default: Scenario, solver240: Dire
     assert result.status == OPTIMAL
     assert_feasible(result)
     assert result.throughput > baseline.throughput + 0.1
-    assert result.throughput == pytest.approx(GLOBAL_OPTIMUM_T24, abs=2e-3)
+    assert result.throughput == case(REFERENCE_N240).approx()
     # The NLP's own Simpson objective agrees with the evaluator to O(delta^4).
     assert result.stats["objective"] == pytest.approx(result.throughput, abs=1e-5)
 
@@ -121,7 +122,8 @@ def test_convergence_in_n(default: Scenario) -> None:
     # ... toward a limit, at second order in delta (observed order fitted over 4 differences).
     order = -np.polyfit(np.log2(ns[1:]), np.log2(diffs), 1)[0]
     assert 1.5 <= order <= 3.5, (values, order)
-    assert values[-1] == pytest.approx(GLOBAL_OPTIMUM_T24, abs=1e-3)
+    assert values[ns.index(240)] == case(REFERENCE_N240).approx()
+    assert values[-1] == pytest.approx(case(BEST_KNOWN_T24).value, abs=1e-3)
 
 
 @pytest.mark.parametrize("init", ["straight", "flyhover"])
@@ -153,10 +155,12 @@ def test_initial_guess_from_trajectory_and_result(default: Scenario, solver240) 
 
 
 def test_large_n_is_exactly_feasible(default: Scenario) -> None:
-    result = solve(default, "nlp", {"n_intervals": 2000})
+    reference = case(BEST_KNOWN_T24)
+    assert reference.scenario() == default and dict(reference.options) == {"n_intervals": 2000}
+    result = solve_case(reference.name)  # solve(default, "nlp", {"n_intervals": 2000}), shared
     assert result.status == OPTIMAL
     assert_feasible(result)
-    assert result.throughput == pytest.approx(32.0094828, abs=1e-6)
+    assert result.throughput == reference.approx()
     assert result.stats["n_intervals"] == 2000
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from catalogue import case
 from uavap.errors import FileFormatError
 from uavap.io import default_scenario, default_scenario_file, load_scenario
 
@@ -140,5 +141,6 @@ def test_installed_wheel_solves_the_packaged_scenario_from_anywhere(tmp_path):
                   cwd=elsewhere, env=env)
     found = re.search(r"^throughput\s+(\S+) bit/Hz$", solved.stdout, re.MULTILINE)
     assert found, solved.stdout
-    assert float(found.group(1)) == pytest.approx(31.748956, abs=5e-7)
+    # The CLI prints 6 decimals of the catalogue's value (the exact plan through x*).
+    assert float(found.group(1)) == pytest.approx(case("default-T24-flyhover").value, abs=5e-7)
     assert "status      heuristic" in solved.stdout
