@@ -21,6 +21,8 @@ that can solve it say so through their ``accepts`` (see docs/develop.md).
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -50,12 +52,16 @@ class SmoothForm:
         ``(bits, aux, ops) -> list of scalars``, each ``>= 0`` at a feasible point.
     aux_start : callable
         ``(bits: ndarray) -> ndarray (n_aux,)``: feasible auxiliary values for given bits.
+    aux_lower : float
+        A lower bound of every auxiliary variable (``0.0`` keeps a logarithm's argument
+        positive in every trial step of an interior point method); default none.
     """
 
     n_aux: int
     objective: Callable[[Sequence[Any], Sequence[Any], Any], Any]
     constraints: Callable[[Sequence[Any], Sequence[Any], Any], list[Any]]
     aux_start: Callable[[np.ndarray], np.ndarray]
+    aux_lower: float = -math.inf
 
 
 #: The numpy backend of :class:`SmoothForm` (the NLP passes CasADi's functions instead).
@@ -81,6 +87,17 @@ class Objective:
     kind: ClassVar[str] = ""
     additive: ClassVar[bool] = False
     monotone: ClassVar[bool] = True
+    #: ``"max"``: the value is maximised (every objective but ``min_time``, minimised).
+    sense: ClassVar[str] = "max"
+    #: The horizon is the answer (``min_time``): solved through :meth:`surrogate` by a
+    #: bisection on T (:mod:`uavap.solvers.mission`).
+    horizon_free: ClassVar[bool] = False
+    #: Unit of the value, for reports ("bit/Hz" for sums of bits, "" for logs, "s" for time).
+    unit: ClassVar[str] = "bit/Hz"
+
+    def surrogate(self, scenario: Any) -> Objective:
+        """The fixed-horizon objective a horizon-free objective is solved through."""
+        return self
 
     def validate(self, scenario: Any) -> None:
         """Check the objective against a scenario (e.g. that users carry what it needs).
@@ -121,13 +138,31 @@ class Objective:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], where: str = "objective") -> Objective:
-        """Build from the ``[objective]`` table; the base class takes no parameters."""
-        extra = [key for key in data if key != "kind"]
-        if extra:
-            raise ValidationError(f"{where}.{extra[0]}",
-                                  f"is not a parameter of objective {cls.kind!r}",
-                                  data[extra[0]])
-        return cls()
+        """Build from the ``[objective]`` table: ``kind`` and the dataclass's fields."""
+        names = [f.name for f in dataclasses.fields(cls)] if dataclasses.is_dataclass(cls) else []
+        for key in data:
+            if key != "kind" and key not in names:
+                tail = suggestion(key, names) if names else "; it takes none"
+                raise ValidationError(f"{where}.{key}",
+                                      f"is not a parameter of objective {cls.kind!r}{tail}",
+                                      data[key])
+        try:
+            return cls(**{k: v for k, v in data.items() if k != "kind"})
+        except ValidationError as err:
+            raise ValidationError(f"{where}.{err.field}", err.rule, err.value) from None
+
+
+def _served(scenario: Any) -> np.ndarray:
+    """Indices of the users with a positive weight (share)."""
+    return np.flatnonzero(scenario.weights > 0)
+
+
+def _require_demands(scenario: Any, kind: str, users: Sequence[int] | None = None) -> None:
+    for index in range(scenario.n_users) if users is None else users:
+        if scenario.users[index].demand is None:
+            raise ValidationError(f"users[{index}].demand",
+                                  f"is required by objective {kind!r} (a number > 0)",
+                                  None)
 
 
 @dataclass(frozen=True)
@@ -193,9 +228,204 @@ def objective_from_dict(data: Any, where: str = "objective") -> Objective:
 register_objective(WeightedSumRate)
 
 
+@dataclass(frozen=True)
+class MaxMin(Objective):
+    """Max-min fairness: ``min over users with w_k > 0 of b_k / w_k`` (w_k is k's share).
+
+    Parameters
+    ----------
+    shares : {"weight", "demand"}
+        What divides each user's bits: the weights (default; equal weights give plain
+        max-min) or the demands ``D_k`` (then a value >= 1 means every demand is met).
+    """
+
+    shares: str = "weight"
+    kind: ClassVar[str] = "max_min"
+
+    def __post_init__(self) -> None:
+        if self.shares not in ("weight", "demand"):
+            raise ValidationError("shares", "must be 'weight' or 'demand'", self.shares)
+
+    def share_vector(self, scenario: Any) -> np.ndarray:
+        """The shares of the served users (K,), NaN for users not counted."""
+        base = scenario.weights if self.shares == "weight" else scenario.demands
+        out = np.where(scenario.weights > 0, base, np.nan)
+        return out
+
+    def validate(self, scenario: Any) -> None:
+        """Demands are required when they are the shares."""
+        if self.shares == "demand":
+            _require_demands(scenario, self.kind, _served(scenario))
+
+    def value(self, scenario: Any, bits: np.ndarray) -> float:
+        """``min_k b_k / s_k`` over the served users."""
+        served = _served(scenario)
+        shares = self.share_vector(scenario)[served]
+        return float(np.min(np.asarray(bits, dtype=float)[served] / shares))
+
+    def smooth_form(self, scenario: Any) -> SmoothForm:
+        """Epigraph: maximise z subject to ``b_k / s_k - z >= 0`` for every served user."""
+        served = [int(k) for k in _served(scenario)]
+        shares = self.share_vector(scenario)
+        inverse = {k: 1.0 / float(shares[k]) for k in served}
+
+        def objective(bits: Sequence[Any], aux: Sequence[Any], ops: Any) -> Any:
+            return aux[0]
+
+        def constraints(bits: Sequence[Any], aux: Sequence[Any], ops: Any) -> list[Any]:
+            return [bits[k] * inverse[k] - aux[0] for k in served]
+
+        def aux_start(bits: np.ndarray) -> np.ndarray:
+            low = min(float(bits[k]) * inverse[k] for k in served)
+            return np.array([low - 1e-6 * abs(low)])
+
+        return SmoothForm(1, objective, constraints, aux_start)
+
+    def describe(self) -> str:
+        """One line for humans."""
+        share = "w_k" if self.shares == "weight" else "D_k"
+        return f"max-min fairness: the smallest b_k / {share} over the users with w_k > 0"
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form."""
+        out: dict[str, Any] = {"kind": self.kind}
+        if self.shares != "weight":
+            out["shares"] = self.shares
+        return out
+
+
+@dataclass(frozen=True)
+class ProportionalFair(Objective):
+    """Proportional fairness: ``sum over users with w_k > 0 of w_k log(b_k)``."""
+
+    kind: ClassVar[str] = "proportional_fair"
+    unit: ClassVar[str] = "log(bit/Hz)"
+
+    def value(self, scenario: Any, bits: np.ndarray) -> float:
+        """``sum_k w_k log(b_k)`` (minus infinity when a served user gets no bits)."""
+        served = _served(scenario)
+        b = np.asarray(bits, dtype=float)[served]
+        if np.any(b <= 0):
+            return -math.inf
+        return float(scenario.weights[served] @ np.log(b))
+
+    def smooth_form(self, scenario: Any) -> SmoothForm:
+        """``sum_k w_k log(z_k)`` with ``z_k <= b_k``: the bits lifted into variables.
+
+        ``log`` of the bits themselves would couple every waypoint with every other in the
+        Hessian (a dense rank-one term per user: 23 s to build at N = 240); lifted, the
+        logs act on the auxiliary variables alone and the Hessian stays banded.
+        """
+        served = [int(k) for k in _served(scenario)]
+        weights = [float(scenario.weights[k]) for k in served]
+
+        def objective(bits: Sequence[Any], aux: Sequence[Any], ops: Any) -> Any:
+            return sum(w * ops.log(z) for w, z in zip(weights, aux, strict=True))
+
+        def constraints(bits: Sequence[Any], aux: Sequence[Any], ops: Any) -> list[Any]:
+            return [bits[k] - z for k, z in zip(served, aux, strict=True)]
+
+        def aux_start(bits: np.ndarray) -> np.ndarray:
+            return np.asarray(bits, dtype=float)[served] * (1 - 1e-6)
+
+        return SmoothForm(len(served), objective, constraints, aux_start, aux_lower=0.0)
+
+    def describe(self) -> str:
+        """One line for humans."""
+        return "proportional fairness: sum of w_k log(b_k)"
+
+
+@dataclass(frozen=True)
+class CappedSum(Objective):
+    """Data collection: ``sum_k w_k min(b_k, D_k)``, bits beyond a user's demand not counted."""
+
+    kind: ClassVar[str] = "capped_sum"
+
+    def validate(self, scenario: Any) -> None:
+        """Every served user needs a demand."""
+        _require_demands(scenario, self.kind, _served(scenario))
+
+    def value(self, scenario: Any, bits: np.ndarray) -> float:
+        """``sum_k w_k min(b_k, D_k)`` over the served users."""
+        served = _served(scenario)
+        b = np.asarray(bits, dtype=float)[served]
+        return float(scenario.weights[served] @ np.minimum(b, scenario.demands[served]))
+
+    def smooth_form(self, scenario: Any) -> SmoothForm:
+        """Epigraph per served user: ``z_k <= b_k``, ``z_k <= D_k``, maximise ``sum w_k z_k``."""
+        served = [int(k) for k in _served(scenario)]
+        weights = [float(scenario.weights[k]) for k in served]
+        demands = [float(scenario.demands[k]) for k in served]
+
+        def objective(bits: Sequence[Any], aux: Sequence[Any], ops: Any) -> Any:
+            return sum(w * z for w, z in zip(weights, aux, strict=True))
+
+        def constraints(bits: Sequence[Any], aux: Sequence[Any], ops: Any) -> list[Any]:
+            return ([bits[k] - z for k, z in zip(served, aux, strict=True)]
+                    + [d - z for d, z in zip(demands, aux, strict=True)])
+
+        def aux_start(bits: np.ndarray) -> np.ndarray:
+            low = np.minimum(np.asarray(bits, dtype=float)[served], demands)
+            return low - 1e-6 * np.abs(low)
+
+        return SmoothForm(len(served), objective, constraints, aux_start)
+
+    def describe(self) -> str:
+        """One line for humans."""
+        return "data collection: sum of w_k min(b_k, D_k)"
+
+
+@dataclass(frozen=True)
+class MinTime(Objective):
+    """Minimum mission time: the smallest T with ``b_k >= D_k`` for every user with w_k > 0.
+
+    The scenario's horizon is the upper limit of the search; the value of a plan is its
+    horizon when it meets every demand, else infinity. Solved as a bisection on T over the
+    max-min problem with the demands as shares (:mod:`uavap.solvers.mission`): a plan for T
+    extends to any longer horizon by hovering, so "every demand met" is monotone in T.
+    """
+
+    kind: ClassVar[str] = "min_time"
+    sense: ClassVar[str] = "min"
+    horizon_free: ClassVar[bool] = True
+    monotone: ClassVar[bool] = False
+    unit: ClassVar[str] = "s"
+
+    def surrogate(self, scenario: Any) -> Objective:
+        """Max-min with the demands as shares: a value >= 1 meets every demand."""
+        return MaxMin(shares="demand")
+
+    def validate(self, scenario: Any) -> None:
+        """Every served user needs a demand."""
+        _require_demands(scenario, self.kind, _served(scenario))
+
+    def value(self, scenario: Any, bits: np.ndarray) -> float:
+        """The horizon when every demand is met (to a relative 1e-9), else infinity."""
+        served = _served(scenario)
+        met = np.all(np.asarray(bits, dtype=float)[served]
+                     >= scenario.demands[served] * (1 - 1e-9))
+        return float(scenario.horizon) if met else math.inf
+
+    def bound(self, scenario: Any, bits_bound: np.ndarray) -> float | None:
+        """Not derived from bits bounds (see :mod:`uavap.solvers.mission`)."""
+        return None
+
+    def describe(self) -> str:
+        """One line for humans."""
+        return "minimum mission time that collects every user's demand"
+
+
+for _cls in (MaxMin, ProportionalFair, CappedSum, MinTime):
+    register_objective(_cls)
+
+
 __all__ = [
     "NUMPY_OPS",
+    "CappedSum",
+    "MaxMin",
+    "MinTime",
     "Objective",
+    "ProportionalFair",
     "SmoothForm",
     "WeightedSumRate",
     "objective_from_dict",

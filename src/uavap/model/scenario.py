@@ -73,11 +73,15 @@ class User:
         Weight w_k >= 0 in the weighted sum-rate.
     power : float
         Transmit power P_k > 0.
+    demand : float or None
+        Data D_k > 0 to collect from this user (bits in the scenario's units), for the
+        objectives that need it (``capped_sum``, ``min_time``).
     """
 
     position: Point
     weight: float = 1.0
     power: float = 1.0
+    demand: float | None = None
 
     def __post_init__(self) -> None:
         self._validate("user")
@@ -92,10 +96,15 @@ class User:
             raise ValidationError(f"{name}.power", "must be > 0", power)
         object.__setattr__(self, "weight", weight)
         object.__setattr__(self, "power", power)
+        if self.demand is not None:
+            demand = _number(self.demand, f"{name}.demand")
+            if demand <= 0:
+                raise ValidationError(f"{name}.demand", "must be > 0", demand)
+            object.__setattr__(self, "demand", demand)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], name: str = "user") -> User:
-        """Build from ``{"position": [x, y], "weight": w, "power": p}``."""
+        """Build from ``{"position": [x, y], "weight": w, "power": p, "demand": d}``."""
         _check_keys(data, [f.name for f in fields(cls)], name)
         _require(data, "position", name)
         try:
@@ -105,7 +114,11 @@ class User:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form, the same structure as in a scenario file."""
-        return {"position": list(self.position), "weight": self.weight, "power": self.power}
+        out: dict[str, Any] = {"position": list(self.position), "weight": self.weight,
+                               "power": self.power}
+        if self.demand is not None:
+            out["demand"] = self.demand
+        return out
 
 
 @dataclass(frozen=True)
@@ -291,6 +304,13 @@ class Scenario:
     def weights(self) -> np.ndarray:
         """User weights, shape (K,)."""
         out = np.array([u.weight for u in self.users], dtype=float)
+        out.flags.writeable = False
+        return out
+
+    @cached_property
+    def demands(self) -> np.ndarray:
+        """User demands D_k, shape (K,); NaN where a user has none."""
+        out = np.array([np.nan if u.demand is None else u.demand for u in self.users])
         out.flags.writeable = False
         return out
 

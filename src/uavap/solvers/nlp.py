@@ -520,12 +520,18 @@ class DirectSolver:
             scale = max(abs(value), 1e-9 * sc.horizon * float(sc.snr_gains.max() > 0))
             scale = scale if math.isfinite(scale) and scale > 0 else 1.0
             parameters = np.array([delta, scale])
-            x0 = np.concatenate([x0, np.asarray(aux, dtype=float)])
+            aux = np.asarray(aux, dtype=float)
+            if math.isfinite(self.form.aux_lower):
+                aux = np.maximum(aux, self.form.aux_lower + 1e-12 * np.maximum(1.0, abs(aux)))
+            x0 = np.concatenate([x0, aux])
             n_extra = len(self.form.constraints(list(bits), list(aux), _NUMPY))
             lbg = np.concatenate([np.full(n, -np.inf), np.zeros(n_extra)])
             ubg = np.concatenate([np.full(n, limit**2), np.full(n_extra, np.inf)])
             n_rows = n + n_extra
         inputs: dict[str, Any] = {"x0": x0, "p": parameters, "lbg": lbg, "ubg": ubg}
+        if self.form is not None and math.isfinite(self.form.aux_lower):
+            inputs["lbx"] = np.concatenate([np.full(x0.size - self.n_aux, -np.inf),
+                                            np.full(self.n_aux, self.form.aux_lower)])
         if multipliers is not None:
             lam0 = np.zeros(n_rows)
             lam0[:n] = multipliers / scale  # to the scaled NLP's units
