@@ -19,6 +19,7 @@ from uavap.checks import check_result, format_report
 from uavap.errors import UavapError
 from uavap.io.results import load_result, result_to_json, write_result
 from uavap.io.scenarios import load_scenario
+from uavap.model.objective import objective_kinds
 from uavap.reproduce import reproduce
 from uavap.solvers import DEFAULT_METHOD, Result, methods, options_type, solve
 from uavap.util import jsonable
@@ -98,6 +99,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     if args.horizon is not None:
         scenario = scenario.with_horizon(args.horizon)
+    if args.objective is not None:
+        scenario = scenario.with_objective(args.objective)
     result = solve(scenario, method=args.method, options=_method_options(args))
     if args.out:
         write_result(args.out, result)
@@ -236,6 +239,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", default=DEFAULT_METHOD, choices=methods(),
                    help=f"solution method (default {DEFAULT_METHOD})")
     p.add_argument("--horizon", type=float, help="override the scenario's horizon T")
+    p.add_argument("--objective", choices=objective_kinds(),
+                   help="override the scenario's [objective] kind (default: the file's, "
+                        "else weighted_sum)")
     p.add_argument("--intervals", type=int, help="number of time intervals N")
     p.add_argument("--init", help="NLP initial guess: straight, flyhover or a result JSON")
     p.add_argument("--grid-step", dest="grid_step", type=float, help="DP lattice step")

@@ -93,7 +93,8 @@ class Result:
     scenario : Scenario
         The scenario solved.
     upper_bound : float or None
-        A proven upper bound on the optimal objective value, when computed.
+        A proven bound on the optimal objective value, when computed: an upper bound for a
+        maximised objective, a lower bound for a minimised one (``min_time``).
     feasibility : FeasibilityReport or None
         The evaluator's check of every constraint.
     objective : float
@@ -132,12 +133,20 @@ class Result:
 
     @property
     def gap(self) -> float | None:
-        """Relative optimality gap ``(upper_bound - objective) / |upper_bound|``."""
-        if self.upper_bound is None or not math.isfinite(self.upper_bound):
+        """Relative optimality gap to the bound.
+
+        ``(upper_bound - objective) / |upper_bound|`` for a maximised objective; for a
+        minimised one (``min_time``) ``upper_bound`` holds the proven lower bound and the
+        gap is ``(objective - bound) / |objective|``.
+        """
+        bound = self.upper_bound
+        if bound is None or not math.isfinite(bound) or not math.isfinite(self.objective):
             return None
-        if self.upper_bound == 0:
+        if self.scenario.objective.sense == "min":
+            return None if self.objective == 0 else (self.objective - bound) / abs(self.objective)
+        if bound == 0:
             return None
-        return (self.upper_bound - self.objective) / abs(self.upper_bound)
+        return (bound - self.objective) / abs(bound)
 
     @property
     def n_intervals(self) -> int:

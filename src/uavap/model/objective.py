@@ -29,7 +29,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from uavap.errors import ValidationError
+from uavap.errors import MISSING, ValidationError
 from uavap.util import suggestion
 
 
@@ -162,7 +162,7 @@ def _require_demands(scenario: Any, kind: str, users: Sequence[int] | None = Non
         if scenario.users[index].demand is None:
             raise ValidationError(f"users[{index}].demand",
                                   f"is required by objective {kind!r} (a number > 0)",
-                                  None)
+                                  MISSING)
 
 
 @dataclass(frozen=True)

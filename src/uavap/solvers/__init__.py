@@ -34,6 +34,7 @@ from uavap.solvers.base import (
     register,
     run,
 )
+from uavap.solvers.mission import solve_min_time
 
 DEFAULT_METHOD = "auto"
 
@@ -61,7 +62,14 @@ def solve(
     UnsupportedProblemError
         When the method cannot solve the scenario's objective or constraints; the message
         names the reason and the methods that can.
+
+    Notes
+    -----
+    A horizon-free objective (``min_time``) is solved by a bisection on the horizon over
+    its fixed-horizon surrogate with ``method`` (:mod:`uavap.solvers.mission`).
     """
+    if isinstance(scenario, Scenario) and scenario.objective.horizon_free:
+        return solve_min_time(scenario, method, options)
     return run(scenario, method, options)
 
 

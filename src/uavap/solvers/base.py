@@ -229,6 +229,9 @@ def problem_filter(
 
     def accepts(scenario: Scenario) -> str | None:
         objective = scenario.objective
+        if objective.horizon_free:
+            return (f"objective {objective.kind!r} makes the horizon the answer: it is solved "
+                    "by uavap.solve (a bisection on the horizon), not by one method call")
         if additive:
             weights = objective.rate_weights(scenario) if objective.additive else None
             if weights is None or (weights < 0).any():

@@ -1,0 +1,182 @@
+"""Minimum mission time (``[objective] kind = "min_time"``): a bisection on the horizon.
+
+The smallest T such that every served user's bits reach its demand, ``b_k >= D_k``. A plan
+for T extends to any T' > T by hovering, so "every demand met" is monotone in T, and for a
+fixed T it is decided by the max-min problem with the demands as shares
+(``MaxMin(shares="demand")``): its optimum is >= 1 exactly when some plan meets every
+demand. :func:`solve_min_time` therefore
+
+1. solves that max-min problem at the file's horizon (the upper limit of the search): below
+   1 the demands cannot be met within it, and the answer says so (status ``infeasible``);
+2. bisects on T between a lower end and the upper limit, solving max-min with the chosen
+   method at each trial horizon (warm-started from the best plan so far when the method
+   takes an ``init``), until the bracket is within ``rtol`` relative;
+3. returns the plan of the smallest T that met every demand (checked by the evaluator: the
+   ``min_time`` objective of a plan is its horizon when every demand is met, else inf).
+
+The lower end of the bracket is the largest T where the *method* found no plan; it is not
+a proof. The certified lower bound (``Result.upper_bound`` for this minimised objective,
+the bound in the objective's direction) comes from the lens relaxation: no plan collects
+more than :func:`uavap.analysis.bounds.per_user_bits_bound` from any user.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from uavap.analysis.bounds import per_user_bits_bound
+from uavap.errors import ValidationError
+from uavap.model.scenario import Scenario
+from uavap.result import INFEASIBLE, Result, make_result
+from uavap.solvers.base import check_accepts, finish, get_method
+from uavap.solvers.baselines import default_n_intervals
+
+#: Relative width of the final bracket.
+DEFAULT_RTOL = 1e-3
+#: A trial horizon meets the demands when the max-min value reaches 1 - this.
+MEET_TOL = 1e-9
+
+
+def certified_lower_bound(scenario: Scenario, *, rtol: float = 1e-4) -> float:
+    """A horizon below which no plan meets every demand (lens bound of every user's bits).
+
+    Bisection on T for the smallest horizon at which each served user's rigorous bits bound
+    reaches its demand; never below the shortest feasible horizon |end - start| / V.
+    """
+    served = np.flatnonzero(scenario.weights > 0)
+    demands = scenario.demands[served]
+
+    def possible(horizon: float) -> bool:
+        bound = per_user_bits_bound(scenario.with_horizon(horizon), n_intervals=400)
+        return bool(np.all(bound[served] >= demands))
+
+    lo = scenario.min_horizon
+    if possible(lo):
+        return lo
+    hi = max(lo, 1e-12) * 2.0
+    while not possible(hi):
+        lo, hi = hi, hi * 2.0
+        if hi > 1e15:
+            return lo
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if possible(mid) else (mid, hi)
+    return lo
+
+
+class _Trials:
+    """Solves of the surrogate at trial horizons, reusing one prepared solver when possible.
+
+    A method with ``prepare`` (the NLP) is built once at a fixed N (the default for the
+    horizon limit unless the options give one) and re-solved for every trial horizon,
+    warm-started from the best plan so far.
+    """
+
+    def __init__(self, scenario: Scenario, method: str, options: Mapping[str, Any]) -> None:
+        self.entry = get_method(method)
+        self.scenario = scenario
+        self.options = dict(options)
+        names = {f.name for f in dataclasses.fields(self.entry.options_type)}
+        self.takes_init = "init" in names and "init" not in options
+        self.prepared = None
+        if self.entry.prepare is not None:
+            if "n_intervals" in names and self.options.get("n_intervals") is None:
+                self.options["n_intervals"] = default_n_intervals(scenario)
+            self.prepared = self.entry.prepare(scenario, self.entry.parse_options(self.options))
+
+    def solve(self, horizon: float, init: Result | None) -> Result:
+        trial = self.scenario.with_horizon(horizon)
+        started = time.perf_counter()
+        if self.prepared is not None:
+            result = self.prepared.solve(trial, init=init if self.takes_init else None)
+        else:
+            opts = dict(self.options)
+            if init is not None and self.takes_init:
+                opts["init"] = init
+            result = self.entry.solve(trial, self.entry.parse_options(opts))
+        return finish(result, time.perf_counter() - started)
+
+
+def solve_min_time(
+    scenario: Scenario, method: str, options: Mapping[str, Any] | None = None,
+    *, rtol: float = DEFAULT_RTOL,
+) -> Result:
+    """The shortest mission that meets every demand, by bisection (see module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        With a ``min_time`` objective; its horizon is the upper limit of the search.
+    method : str
+        Any method that solves max-min with demand shares (``nlp``, ``auto``, ...).
+    options : mapping, optional
+        That method's options, used at every trial horizon.
+    rtol : float
+        Relative width of the final bracket.
+
+    Returns
+    -------
+    Result
+        Its scenario's horizon is the answer; ``stats["bracket"]`` is ``[lo, hi]``,
+        ``stats["certified_lower_bound"]`` the proven lower bound (also ``upper_bound``,
+        the bound in the direction of this minimised objective).
+    """
+    if not (isinstance(rtol, float | int) and math.isfinite(rtol) and 0 < rtol < 1):
+        raise ValidationError("rtol", "must be a number in (0, 1)", rtol)
+    objective = scenario.objective
+    inner = scenario.with_objective(objective.surrogate(scenario))
+    entry = get_method(method)
+    check_accepts(entry, inner)
+    options = dict(options or {})
+    entry.parse_options(options)  # bad options fail before any solve
+    started = time.perf_counter()
+    limit = scenario.horizon
+    lower = certified_lower_bound(scenario)
+    solves: list[dict[str, Any]] = []
+    trials = _Trials(inner, method, options)
+
+    def attempt(horizon: float, init: Result | None) -> Result:
+        result = trials.solve(horizon, init)
+        solves.append({"horizon": horizon, "max_min": result.objective,
+                       "status": result.status, "success": result.success})
+        return result
+
+    best = attempt(limit, None)
+    meets = best.success and best.objective >= 1 - MEET_TOL
+    base = {"horizon_limit": limit, "certified_lower_bound": lower, "inner_method": method}
+    if not meets:
+        plan_scenario = scenario
+        result = make_result(
+            plan_scenario, best.trajectory, method=method, status=INFEASIBLE,
+            message=(f"min_time: the demands cannot be met within the horizon limit "
+                     f"T = {limit:.6g} by {method} (the scarcest user gets "
+                     f"{100 * best.objective:.3g} % of its demand)"),
+            stats={**base, "bracket": [limit, math.inf], "solves": solves,
+                   "wall_time_s": time.perf_counter() - started})
+        return dataclasses.replace(result, upper_bound=lower)
+    lo, hi = max(lower, scenario.min_horizon), limit
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi)
+        trial = attempt(mid, best)
+        if trial.success and trial.objective >= 1 - MEET_TOL:
+            hi, best = mid, trial
+        else:
+            lo = mid
+    answer = scenario.with_horizon(hi)
+    stats = {**base, "bracket": [lo, hi], "solves": solves, "n_solves": len(solves),
+             "wall_time_s": time.perf_counter() - started}
+    result = make_result(
+        answer, best.trajectory, method=method, status=best.status,
+        message=(f"min_time: T = {hi:.6g} meets every demand ({len(solves)} {method} solves, "
+                 f"bracket [{lo:.6g}, {hi:.6g}]; no plan is shorter than {lower:.6g})"),
+        stats=stats, multipliers=best.multipliers)
+    return dataclasses.replace(result, upper_bound=lower)
+
+
+__all__ = ["DEFAULT_RTOL", "certified_lower_bound", "solve_min_time"]

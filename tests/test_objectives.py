@@ -1,0 +1,170 @@
+"""The field's objectives: values, smooth forms, NLP answers, the minimum mission time."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from uavap.cli import main
+from uavap.errors import UnsupportedProblemError, ValidationError
+from uavap.io import load_result, load_scenario, write_result
+from uavap.model import Scenario, evaluate
+from uavap.model.objective import (
+    NUMPY_OPS,
+    CappedSum,
+    MaxMin,
+    MinTime,
+    ProportionalFair,
+    objective_kinds,
+)
+from uavap.solvers import solve
+from uavap.solvers.baselines import flyhover_trajectory, straight_trajectory
+from uavap.solvers.mission import certified_lower_bound
+
+DEFAULT = "examples/scenarios/default.toml"
+
+
+def with_demands(scenario: Scenario, demand: float | list[float]) -> Scenario:
+    values = demand if isinstance(demand, list) else [demand] * scenario.n_users
+    users = tuple(dataclasses.replace(u, demand=d) for u, d in zip(scenario.users, values,
+                                                                     strict=True))
+    return dataclasses.replace(scenario, users=users)
+
+
+@pytest.fixture(scope="module")
+def default() -> Scenario:
+    return load_scenario(DEFAULT)
+
+
+def test_registered_kinds() -> None:
+    assert set(objective_kinds()) >= {"weighted_sum", "max_min", "proportional_fair",
+                                      "capped_sum", "min_time"}
+
+
+def test_values_from_bits(default: Scenario) -> None:
+    sc = with_demands(default.with_weights([1, 2, 0, 1, 1]), [3.0, 3.0, 3.0, 1.0, 9.0])
+    bits = np.array([4.0, 2.0, 0.5, 2.0, 10.0])
+    assert MaxMin().value(sc, bits) == 1.0  # user 1: 2 / 2; user 2 (w = 0) not counted
+    assert MaxMin(shares="demand").value(sc, bits) == pytest.approx(2.0 / 3.0)
+    assert ProportionalFair().value(sc, bits) == pytest.approx(
+        math.log(4) + 2 * math.log(2) + math.log(2) + math.log(10))
+    assert CappedSum().value(sc, bits) == pytest.approx(3 + 2 * 2 + 1 + 9)
+    assert MinTime().value(sc, bits) == math.inf  # user 0 short of its demand of 3
+    assert MinTime().value(sc, np.array([3.0, 3.0, 0.0, 1.0, 9.0])) == sc.horizon
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.floats(0.01, 50.0), min_size=5, max_size=5))
+def test_smooth_forms_agree_with_values_at_their_start(bits: list[float]) -> None:
+    sc = with_demands(load_scenario(DEFAULT), [2.0, 4.0, 6.0, 8.0, 10.0])
+    b = np.array(bits)
+    for objective in (MaxMin(), MaxMin(shares="demand"), ProportionalFair(), CappedSum()):
+        form = objective.smooth_form(sc)
+        aux = form.aux_start(b)
+        assert all(c >= 0 for c in form.constraints(list(b), list(aux), NUMPY_OPS))
+        smooth = float(form.objective(list(b), list(aux), NUMPY_OPS))
+        assert smooth == pytest.approx(objective.value(sc, b), rel=1e-5, abs=1e-5)
+        assert smooth <= objective.value(sc, b) + 1e-12  # a feasible start, never above
+
+
+def test_demands_are_validated(default: Scenario) -> None:
+    with pytest.raises(ValidationError, match=r"users\[0\]\.demand is required by objective "
+                                              r"'capped_sum' \(a number > 0\)$"):
+        default.with_objective("capped_sum")
+    with pytest.raises(ValidationError, match=r"users\[1\]\.demand must be > 0"):
+        Scenario.from_dict({**default.to_dict(), "users": [
+            {"position": [0, 0], "demand": 1.0}, {"position": [1, 1], "demand": -2.0}]})
+    with pytest.raises(ValidationError, match="shares must be 'weight' or 'demand'"):
+        default.with_objective({"kind": "max_min", "shares": "equal"})
+
+
+def test_max_min_plan_is_fairer_than_the_sum_rate_plan(default: Scenario) -> None:
+    fair = default.with_objective("max_min")
+    answer = solve(fair, "nlp")
+    sum_rate = solve(default, "nlp")
+    assert answer.success
+    assert answer.per_user_bits.min() > 5 * sum_rate.per_user_bits.min()
+    for plan in (straight_trajectory(fair, 240), flyhover_trajectory(fair, 240),
+                 sum_rate.trajectory):
+        assert answer.objective > evaluate(fair, plan).objective
+    # Epigraph multipliers: one per served user, summing to 1 (stationarity in z).
+    weights = answer.multipliers.objective
+    assert weights.shape == (5,) and np.all(weights >= -1e-9)
+    assert weights.sum() == pytest.approx(1.0, rel=1e-6)
+    assert answer.upper_bound >= answer.objective
+
+
+def test_proportional_fair_answer_lies_between(default: Scenario) -> None:
+    pf = default.with_objective("proportional_fair")
+    answer = solve(pf, "nlp")
+    assert answer.success and math.isfinite(answer.objective)
+    assert answer.objective > evaluate(pf, solve(default, "nlp").trajectory).objective
+    assert answer.objective <= answer.upper_bound
+
+
+def test_capped_sum_meets_small_demands_and_stops_counting(default: Scenario) -> None:
+    capped = with_demands(default, 4.0).with_objective("capped_sum")
+    answer = solve(capped, "nlp")
+    assert answer.success
+    assert answer.objective == pytest.approx(20.0, rel=1e-6)  # every demand of 4 is met
+    assert np.all(answer.per_user_bits >= 4.0 * (1 - 1e-6))
+
+
+def test_min_time_brackets_the_shortest_mission(default: Scenario) -> None:
+    mission = with_demands(default.with_horizon(40.0), 5.0).with_objective("min_time")
+    result = solve(mission, "nlp", {"n_intervals": 160})
+    lo, hi = result.stats["bracket"]
+    assert result.success and result.status == "optimal"
+    assert result.scenario.horizon == hi == result.objective
+    assert (hi - lo) <= 1e-3 * hi
+    assert np.all(result.per_user_bits >= 5.0 * (1 - 1e-9))  # the evaluator's bits
+    assert result.feasibility.feasible
+    # Certified: no plan is shorter than the lens bound, which is below the answer.
+    assert result.upper_bound == result.stats["certified_lower_bound"] <= lo
+    assert 0 < result.gap < 1
+    # The trial just below the bracket did not meet the demands.
+    misses = [s for s in result.stats["solves"] if s["horizon"] <= lo * (1 + 1e-12)]
+    assert misses and all(s["max_min"] < 1 for s in misses)
+
+
+def test_min_time_reports_demands_out_of_reach(default: Scenario) -> None:
+    mission = with_demands(default, 50.0).with_objective("min_time")  # T = 24 is too short
+    result = solve(mission, "nlp", {"n_intervals": 80})
+    assert result.status == "infeasible" and not result.success
+    assert "cannot be met within the horizon limit" in result.message
+    assert certified_lower_bound(mission) > 24.0  # the lens bound proves it, too
+
+
+def test_min_time_is_refused_by_methods_that_cannot_solve_its_surrogate(default) -> None:
+    mission = with_demands(default, 2.0).with_objective("min_time")
+    with pytest.raises(UnsupportedProblemError, match="'dp' cannot"):
+        solve(mission, "dp")
+
+
+def test_result_json_carries_the_objective(default: Scenario, tmp_path) -> None:
+    answer = solve(default.with_objective("max_min"), "nlp", {"n_intervals": 60})
+    path = write_result(tmp_path / "r.json", answer)
+    data = json.loads(path.read_text())
+    assert data["objective"] == {"kind": "max_min", "value": answer.objective}
+    assert data["throughput"] == answer.throughput
+    assert data["scenario"]["objective"] == {"kind": "max_min"}
+    back = load_result(path)
+    assert back.objective == pytest.approx(answer.objective, rel=1e-14)
+    np.testing.assert_array_equal(back.multipliers.objective, answer.multipliers.objective)
+
+
+def test_cli_objective_flag(tmp_path, capsys) -> None:
+    out = tmp_path / "r.json"
+    code = main(["solve", DEFAULT, "--method", "nlp", "--objective", "max_min",
+                 "--intervals", "60", "--out", str(out)])
+    assert code == 0
+    assert "objective   max_min = 5.1" in capsys.readouterr().out
+    assert json.loads(out.read_text())["objective"]["kind"] == "max_min"
+    assert main(["solve", DEFAULT, "--objective", "capped_sum"]) == 2
+    assert "users[0].demand is required" in capsys.readouterr().err
