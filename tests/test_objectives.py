@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from uavap.checks import check_result, equivalent_weights
 from uavap.cli import main
 from uavap.errors import UnsupportedProblemError, ValidationError
 from uavap.io import load_result, load_scenario, write_result
@@ -168,3 +169,23 @@ def test_cli_objective_flag(tmp_path, capsys) -> None:
     assert json.loads(out.read_text())["objective"]["kind"] == "max_min"
     assert main(["solve", DEFAULT, "--objective", "capped_sum"]) == 2
     assert "users[0].demand is required" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["max_min", "proportional_fair"])
+def test_fair_plans_pass_pontryagin_with_their_equivalent_weights(default, kind) -> None:
+    answer = solve(default.with_objective(kind), "nlp")
+    weights = equivalent_weights(answer)
+    assert weights is not None and np.all(weights > 0)
+    if kind == "proportional_fair":
+        np.testing.assert_allclose(weights, default.weights / answer.per_user_bits)
+    report = check_result(answer)
+    assert report.objective == kind and report.weights == tuple(weights)
+    assert report.passed, [c.name for c in report.failed]
+    by_name = {c.name: c for c in report.checks}
+    assert by_name["multipliers_kkt_costate"].value < 1e-8
+    assert not by_name["prop1_distance"].applicable
+    # A max-min plan without multipliers has no weighted-sum view: only feasibility.
+    if kind == "max_min":
+        bare = solve(default.with_objective(kind), "straight")
+        assert equivalent_weights(bare) is None
+        assert [c.name for c in check_result(bare).checks if c.applicable] == ["feasible"]

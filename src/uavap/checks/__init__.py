@@ -75,7 +75,13 @@ from uavap.checks.props import (
     speed_classes,
     time_within,
 )
-from uavap.checks.report import Check, OptimalityReport, check_result, format_report
+from uavap.checks.report import (
+    Check,
+    OptimalityReport,
+    check_result,
+    equivalent_weights,
+    format_report,
+)
 
 __all__ = [
     "BOUNDED_RTOL",
@@ -101,6 +107,7 @@ __all__ = [
     "bounded_verdict",
     "check_result",
     "distance_to_point",
+    "equivalent_weights",
     "format_report",
     "grid_step",
     "integrated_costate",

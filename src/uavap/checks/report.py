@@ -15,6 +15,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from uavap.analysis.static import StaticOptimum, static_optimum
 from uavap.checks.costate import (
     COSTATE_FLOOR,
@@ -38,7 +40,8 @@ from uavap.checks.props import (
     prop2_report,
     prop3_report,
 )
-from uavap.result import Result
+from uavap.model.objective import MaxMin, WeightedSumRate
+from uavap.result import Result, make_result
 from uavap.util import jsonable
 
 # --------------------------------------------------------------------------- report types
@@ -121,6 +124,11 @@ class OptimalityReport:
     checks : tuple of Check
     passed : bool
         All applicable checks passed.
+    objective : str
+        The kind of the scenario's objective.
+    weights : tuple of float or None
+        For an objective other than the weighted sum: the weights with which the plan was
+        checked as a weighted-sum plan (:func:`equivalent_weights`); None otherwise.
     """
 
     method: str
@@ -137,6 +145,8 @@ class OptimalityReport:
     multipliers: CostateReport | None
     checks: tuple[Check, ...]
     passed: bool
+    objective: str = "weighted_sum"
+    weights: tuple[float, ...] | None = None
 
     @property
     def failed(self) -> tuple[Check, ...]:
@@ -163,6 +173,8 @@ class OptimalityReport:
             "static_value": self.static_value,
             "asymptotic": self.asymptotic,
             "passed": self.passed,
+            "objective": self.objective,
+            "weights": None if self.weights is None else list(self.weights),
             "prop1": dataclasses.asdict(self.prop1),
             "prop2": dataclasses.asdict(self.prop2),
             "prop3": dataclasses.asdict(self.prop3),
@@ -215,6 +227,38 @@ def _costate_checks(
 # --------------------------------------------------------------------------- top level
 
 
+def equivalent_weights(result: Result) -> np.ndarray | None:
+    """Weights c with which ``result``'s plan is checked as a weighted-sum plan, or None.
+
+    At an optimum of an objective f of the bits, the plan is a KKT point of the weighted
+    sum with weights ``df/db`` (:meth:`Objective.bits_gradient`: ``w_k / b_k`` for
+    proportional fairness). Max-min has a kink: there the weights are the NLP's epigraph
+    multipliers ``lambda_k`` divided by the shares (they sum to 1 at a KKT point), so a
+    max-min plan without multipliers has none. ``min_time`` plans are checked through
+    their surrogate (max-min with the demands as shares).
+    """
+    scenario = result.scenario
+    objective = scenario.objective.surrogate(scenario)
+    if isinstance(objective, MaxMin):
+        extra = None if result.multipliers is None else result.multipliers.objective
+        served = np.flatnonzero(scenario.weights > 0)
+        if extra is None or extra.size != served.size:
+            return None
+        out = np.zeros(scenario.n_users)
+        out[served] = np.maximum(extra, 0.0) / objective.share_vector(scenario)[served]
+        return out
+    gradient = objective.bits_gradient(scenario, result.per_user_bits)
+    return None if gradient is None else np.asarray(gradient, dtype=float)
+
+
+def _weighted_sum_view(result: Result, weights: np.ndarray) -> Result:
+    """``result`` re-scored as a plan of the weighted sum with ``weights``."""
+    scenario = result.scenario.with_objective(WeightedSumRate()).with_weights(weights)
+    return make_result(scenario, result.trajectory, method=result.method,
+                       status=result.status, message=result.message, stats=result.stats,
+                       multipliers=result.multipliers)
+
+
 def check_result(
     result: Result,
     *,
@@ -249,8 +293,28 @@ def check_result(
     OptimalityReport
         Props. 1-3 are "n/a" unless x* is unique and reachable within the horizon
         (they are statements about large T). An infeasible plan fails the ``feasible``
-        check.
+        check. A plan of another objective than the weighted sum is checked as the
+        weighted-sum plan with :func:`equivalent_weights` (Props. 1-3, the weighted sum's
+        large-T theory, are then "n/a"); without such weights only feasibility is checked.
     """
+    if not result.scenario.objective.additive:
+        kind = result.scenario.objective.kind
+        weights = equivalent_weights(result)
+        feasible_check = _feasible_check(result)
+        if weights is None or not np.any(weights > 0):
+            return _unchecked_report(result, feasible_check)
+        view = check_result(_weighted_sum_view(result, weights), optimum=None,
+                            distance_tol=distance_tol, speed_tol=speed_tol, loss_rtol=loss_rtol,
+                            costate_floor=costate_floor, max_angle_deg=max_angle_deg,
+                            rms_angle_deg=rms_angle_deg, hover_costate_rtol=hover_costate_rtol,
+                            hamiltonian_rtol=hamiltonian_rtol, kkt_rtol=kkt_rtol)
+        reason = f"Props. 1-3 are the weighted sum's large-T theory; objective {kind!r}"
+        checks = [feasible_check, *(
+            dataclasses.replace(c, applicable=False, passed=True, detail=reason)
+            if c.name.startswith("prop") else c for c in view.checks[1:])]
+        return dataclasses.replace(
+            view, checks=tuple(checks), passed=all(c.passed for c in checks),
+            asymptotic=False, objective=kind, weights=tuple(float(w) for w in weights))
     scenario = result.scenario
     plan = result.trajectory
     optimum = static_optimum(scenario) if optimum is None else optimum
@@ -273,11 +337,8 @@ def check_result(
     }
     costate = integrated_costate(scenario, plan, speed_tol=speed_tol, floor=costate_floor)
     mult = multiplier_costate(result, speed_tol=speed_tol, floor=costate_floor)
-    feasible = result.feasibility.feasible if result.feasibility is not None else True
     checks = [
-        Check("feasible", "plan meets endpoints, horizon and speed limit",
-              None, None, "", True, feasible,
-              "" if result.feasibility is None else result.feasibility.summary()),
+        _feasible_check(result),
         _check("prop1_distance", "min distance of the path to x*", p1.distance, p1.tolerance,
                "<=", applicable=asymptotic, detail=why),
         _check("prop2_slow_time", "time at intermediate speed away from x*",
@@ -299,6 +360,33 @@ def check_result(
     )
 
 
+def _feasible_check(result: Result) -> Check:
+    feasible = result.feasibility.feasible if result.feasibility is not None else True
+    return Check("feasible", "plan meets every constraint (endpoints, horizon, speed, ...)",
+                 None, None, "", True, feasible,
+                 "" if result.feasibility is None else result.feasibility.summary())
+
+
+def _unchecked_report(result: Result, feasible: Check) -> OptimalityReport:
+    """Only feasibility: an objective whose plans have no weighted-sum view (no weights)."""
+    scenario = result.scenario
+    optimum = static_optimum(scenario)
+    plan = result.trajectory
+    x = optimum.array
+    costate = integrated_costate(scenario, plan)
+    reason = (f"objective {scenario.objective.kind!r} without equivalent weights (a max-min "
+              "plan needs the NLP's epigraph multipliers)")
+    checks = (feasible, Check("pontryagin", "Pontryagin's conditions", None, None, "", False,
+                              True, reason))
+    return OptimalityReport(
+        method=result.method, status=result.status, horizon=scenario.horizon,
+        n_segments=plan.n_segments, static_point=optimum.point, static_value=optimum.value,
+        asymptotic=False, prop1=prop1_report(scenario, plan, x, None),
+        prop2=prop2_report(scenario, plan, x, SPEED_TOL, None),
+        prop3=prop3_report(scenario, plan, optimum), costate=costate, multipliers=None,
+        checks=checks, passed=feasible.passed, objective=scenario.objective.kind)
+
+
 def _fmt(value: float | None) -> str:
     if value is None:
         return "-"
@@ -313,6 +401,9 @@ def format_report(report: OptimalityReport) -> str:
     head = [
         f"method {report.method} ({report.status}), T = {report.horizon:g}, "
         f"{report.n_segments} segments",
+        *([] if report.weights is None else [
+            f"objective {report.objective}: checked as the weighted sum with the equivalent "
+            f"weights ({', '.join(f'{w:.4g}' for w in report.weights)})"]),
         f"x* = ({report.static_point[0]:.6f}, {report.static_point[1]:.6f}), "
         f"C* = {report.static_value:.6f}",
         f"Prop. 1: distance to x* {p1.distance:.3g}; {p1.time_within:.4g} s within "

@@ -118,6 +118,15 @@ class Objective:
         """``c`` with value ``= c . bits`` for an additive objective, else None."""
         return None
 
+    def bits_gradient(self, scenario: Any, bits: np.ndarray) -> np.ndarray | None:
+        """The gradient of the value in the bits at ``bits`` (K,), or None where it has none.
+
+        A plan that is optimal for the objective is a KKT point of the weighted sum with
+        these weights (the checks use them); objectives with kinks (max-min) have none and
+        take the weights from the NLP's epigraph multipliers instead.
+        """
+        return self.rate_weights(scenario)
+
     def smooth_form(self, scenario: Any) -> SmoothForm:
         """The smooth transcription (see :class:`SmoothForm`)."""
         raise NotImplementedError(f"objective {self.kind!r} has no smooth form")
@@ -330,6 +339,12 @@ class ProportionalFair(Objective):
 
         return SmoothForm(len(served), objective, constraints, aux_start, aux_lower=0.0)
 
+    def bits_gradient(self, scenario: Any, bits: np.ndarray) -> np.ndarray:
+        """``w_k / b_k`` for the served users, 0 for the others."""
+        b = np.asarray(bits, dtype=float)
+        return np.where(scenario.weights > 0, scenario.weights / np.where(b > 0, b, np.inf),
+                        0.0)
+
     def describe(self) -> str:
         """One line for humans."""
         return "proportional fairness: sum of w_k log(b_k)"
@@ -369,6 +384,13 @@ class CappedSum(Objective):
             return low - 1e-6 * np.abs(low)
 
         return SmoothForm(len(served), objective, constraints, aux_start)
+
+    def bits_gradient(self, scenario: Any, bits: np.ndarray) -> np.ndarray:
+        """``w_k`` where user k is short of its demand, 0 where it has more (ties: w_k / 2)."""
+        b = np.asarray(bits, dtype=float)
+        d = scenario.demands
+        share = np.where(b < d * (1 - 1e-9), 1.0, np.where(b > d * (1 + 1e-9), 0.0, 0.5))
+        return np.where(scenario.weights > 0, scenario.weights * share, 0.0)
 
     def describe(self) -> str:
         """One line for humans."""
