@@ -132,3 +132,20 @@ def test_result_plot_delegates(flyhover):
     handles = flyhover.plot(rate_map=False, colorbar=False)
     assert handles.rate_map is None and len(handles.paths) == 1
     plotting.close(handles.ax.figure)
+
+
+def test_user_rates_draw_the_demands() -> None:
+    import dataclasses
+
+    from uavap.io import load_scenario
+    from uavap.plotting import close, plot_user_rates
+    from uavap.solvers import solve
+
+    scenario = load_scenario("examples/scenarios/default.toml")
+    users = tuple(dataclasses.replace(u, demand=3.0 + k) for k, u in enumerate(scenario.users))
+    scenario = dataclasses.replace(scenario, users=users).with_objective("capped_sum")
+    result = solve(scenario, "straight", {"n_intervals": 60})
+    plot = plot_user_rates(result)
+    assert [line.get_ydata()[0] for line in plot.demand_lines] == [3.0, 4.0, 5.0, 6.0, 7.0]
+    assert all(line.axes is plot.axes[-1] for line in plot.demand_lines)
+    close(plot.axes[0].figure)

@@ -267,11 +267,14 @@ class UserRatesPlot:
         One line per user (rate against time), then the weighted sum C(t) when drawn.
     bits_lines : list
         One line per user (cumulative bits against time).
+    demand_lines : list
+        One dotted horizontal line per user with a demand ``D_k``, in the user's colour.
     """
 
     axes: list[Axes]
     rate_lines: list[Any] = field(default_factory=list)
     bits_lines: list[Any] = field(default_factory=list)
+    demand_lines: list[Any] = field(default_factory=list)
 
 
 _RATE_KINDS = ("both", "rate", "bits")
@@ -319,6 +322,7 @@ def plot_user_rates(
     -----
     The cumulative bits use the trapezoidal rule on the dense time grid (a drawing, not the
     evaluator); their end values agree with ``result.per_user_bits`` to plotting accuracy.
+    Users with a demand (``users[k].demand``) get a dotted line at ``D_k`` on the bits axes.
     """
     if kind not in _RATE_KINDS:
         raise ValueError(f"kind must be one of {_RATE_KINDS}, got {kind!r}")
@@ -362,6 +366,11 @@ def plot_user_rates(
             (line,) = bits_ax.plot(t, bits[:, k], color=colors[k % len(colors)], lw=1.4,
                                    label=names[k])
             out.bits_lines.append(line)
+        for k, demand in enumerate(scenario.demands):
+            if np.isfinite(demand):
+                out.demand_lines.append(bits_ax.axhline(
+                    demand, color=colors[k % len(colors)], ls=":", lw=1.1,
+                    label=f"demand D_{k + 1} = {demand:g}"))
         bits_ax.set_ylabel("cumulative bits  [bit/Hz]")
         if rate_ax is None:
             bits_ax.legend(loc="upper left", fontsize="x-small", framealpha=0.8)
