@@ -48,14 +48,15 @@ def main(out_dir: Path) -> None:
         print(status_table(spec, store))
         export(spec, store, out_dir / "sweep-small.csv")
         records = summary_records(store, "horizon")
-    for method, s in sorted(summarise(records, "horizon").items()):
+    throughput = summarise(records, "horizon")
+    for method, s in sorted(throughput.items()):
         cells = "  ".join(f"T={x:g}: {m:6.2f} [{lo:6.2f}, {hi:6.2f}]"
                           for x, m, lo, hi in zip(s["x"], s["mean"], s["low"], s["high"],
                                                   strict=True))
         print(f"{method:<9} {cells}")
     fig, axes = plotting.new_figure(1, 2, figsize=(10.0, 4.0))
-    plotting.plot_sweep(records, "horizon", ax=axes[0])
-    plotting.plot_sweep(records, "horizon", y="gap", ax=axes[1])
+    plotting.plot_sweep(throughput, "horizon", ax=axes[0])
+    plotting.plot_sweep(summarise(records, "horizon", "gap"), "horizon", y="gap", ax=axes[1])
     plotting.save_figure(fig, out_dir / "sweep-small.png")
     plotting.close(fig)
     print(f"store, CSV and figure in {out_dir}")

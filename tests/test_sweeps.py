@@ -327,11 +327,11 @@ def test_plot_sweep_returns_handles():
 
     records = [{"method": m, "horizon": h, "throughput": h + d, "gap": 0.1}
                for m in ("a", "b") for h in (1.0, 2.0) for d in (0.0, 1.0)]
-    handles = plot_sweep(records, "horizon")
+    summary = sweeps.summarise(records, "horizon")
+    handles = plot_sweep(summary, "horizon")
     assert set(handles["lines"]) == {"a", "b"}
     np.testing.assert_allclose(handles["lines"]["a"].get_ydata(), [1.5, 2.5])
     close(handles["ax"].figure)
-    summary = sweeps.summarise(records, "horizon")
     assert summary["a"]["low"][0] < 1.5 < summary["a"]["high"][0]
 
 

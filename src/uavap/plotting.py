@@ -7,7 +7,7 @@ keywords (they are explicit parameters) and returns its artists.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -547,7 +547,7 @@ def plot_time_away(
 
 
 def plot_sweep(
-    records: Sequence[Any],
+    summary: Mapping[str, Mapping[str, Any]],
     x: str,
     *,
     y: str = "throughput",
@@ -557,33 +557,30 @@ def plot_sweep(
     """A sweep summary: ``y`` against the swept ``x``, one line per method.
 
     Each point is the mean over the rows sharing the method and the value of ``x`` (the
-    user drops and any other axis); the band is the ``level`` Student-t interval of that
-    mean (see :func:`uavap.sweeps.summarise`).
+    user drops and any other axis); the band is the Student-t interval of that mean. The
+    statistics are computed by the caller (:func:`uavap.sweeps.summarise`).
 
     Parameters
     ----------
-    records : sequence of mapping
-        Rows with keys ``"method"``, ``x`` and ``y`` (e.g. from
-        :func:`uavap.sweeps.summary_records`); rows whose ``y`` is None are skipped.
+    summary : mapping
+        ``method -> {"x", "mean", "low", "high", "n"}`` (arrays sorted by x), as returned by
+        ``uavap.sweeps.summarise(records, x, y, level)``.
     x : str
-        The swept parameter (``"horizon"``, ``"n_users"``, ...).
+        The swept parameter (``"horizon"``, ``"n_users"``, ...), for the axis label.
     y : str
-        ``"throughput"`` or ``"gap"`` (drawn in per cent).
+        ``"throughput"`` or ``"gap"`` (drawn in per cent): what ``summary`` summarises.
     ax : Axes, optional
         Where to draw; a new figure by default.
     level : float
-        Confidence level of the band, in (0, 1).
+        Confidence level the summary was computed at, in (0, 1), for the title.
 
     Returns
     -------
     dict
         ``{"ax": Axes, "lines": {method: Line2D}, "bands": {method: PolyCollection}}``.
     """
-    from uavap.sweeps import summarise
-
     if not 0 < level < 1:
         raise ValueError(f"level must be in (0, 1), got {level!r}")
-    summary = summarise(records, x, y, level)
     if not summary:
         raise ValueError(f"plot_sweep: no rows with a value of {y!r}")
     if ax is None:

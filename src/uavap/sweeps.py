@@ -1595,9 +1595,9 @@ def cli_sweep_plot(store_path: str | os.PathLike[str], x: str = "horizon",
     fig, axes = plotting.new_figure(1, 2 if has_gap else 1,
                                     figsize=(10.0 if has_gap else 5.5, 4.0))
     axes = np.atleast_1d(axes)
-    plotting.plot_sweep(records, x, y="throughput", ax=axes[0])
+    plotting.plot_sweep(summarise(records, x, "throughput"), x, y="throughput", ax=axes[0])
     if has_gap:
-        plotting.plot_sweep(records, x, y="gap", ax=axes[1])
+        plotting.plot_sweep(summarise(records, x, "gap"), x, y="gap", ax=axes[1])
     target = Path(out_path) if out_path is not None else Path(store_path).with_name(
         f"{Path(store_path).stem}-{x}.png")
     plotting.save_figure(fig, target)
