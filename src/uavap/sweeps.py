@@ -1335,12 +1335,26 @@ def status_table(spec: SweepSpec, store: SweepStore) -> str:
         lines.append(f"  {method.name:<12}{done:>8}{failed:>8}{remaining:>11}")
     total_done = len(plan.done) - len(plan.failed)
     lines.append(f"  {'total':<12}{total_done:>8}{len(plan.failed):>8}{len(plan.todo):>11}")
-    lines.extend(_stale_lines(plan.stale, plan.outdated))
+    lines.extend(stale_lines(plan.stale, plan.outdated))
     return "\n".join(lines)
 
 
-def _stale_lines(stale: Iterable[tuple[str, str]], outdated: Iterable[tuple[str, str]],
-                 show: int = 5) -> list[str]:
+def stale_lines(stale: Iterable[tuple[str, str]], outdated: Iterable[tuple[str, str]],
+                show: int = 5) -> list[str]:
+    """Lines on outdated pairs (re-solved by a run) and stale ones (listed, up to ``show``).
+
+    Parameters
+    ----------
+    stale, outdated : iterable of (case_id, method)
+        See :class:`SweepPlan`.
+    show : int
+        How many stale pairs to list.
+
+    Returns
+    -------
+    list of str
+        No lines when there is nothing outdated or stale.
+    """
     lines = []
     stale, outdated = sorted(stale), sorted(outdated)
     if outdated:
@@ -1494,116 +1508,35 @@ def summarise(records: Sequence[Mapping[str, Any]], x: str, y: str = "throughput
     return out
 
 
-# --------------------------------------------------------------------------- command line
+# --------------------------------------------------------------------------- the store lock
 
 
 @contextlib.contextmanager
-def _store_lock(store_path: Path) -> Iterator[None]:
-    """One runner per store: an exclusive ``flock`` on ``STORE.lock`` (POSIX)."""
+def store_lock(store_path: str | os.PathLike[str]) -> Iterator[None]:
+    """One runner per store: hold an exclusive ``flock`` on ``STORE.lock`` (POSIX only).
+
+    Raises
+    ------
+    SweepError
+        When another process holds the lock (another ``uavap sweep`` on this store).
+    """
+    path = Path(store_path)
     try:
         import fcntl
     except ImportError:  # pragma: no cover - not POSIX
         yield
         return
-    store_path.parent.mkdir(parents=True, exist_ok=True)
-    with open(store_path.with_name(store_path.name + ".lock"), "a") as handle:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_name(path.name + ".lock"), "a") as handle:
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
-            raise SweepError(f"{store_path}: another uavap sweep is running on this store") \
+            raise SweepError(f"{path}: another uavap sweep is running on this store") \
                 from None
         try:
             yield
         finally:
             fcntl.flock(handle, fcntl.LOCK_UN)
-
-
-def cli_sweep(
-    sweep_path: str | os.PathLike[str],
-    *,
-    store_path: str | os.PathLike[str] | None = None,
-    workers: int | None = None,
-    scheduler: str | None = None,
-    status: bool = False,
-    export_path: str | None = None,
-    retry_failed: bool = False,
-    prune: bool = False,
-    progress: bool = True,
-    out: TextIO | None = None,
-    err: TextIO | None = None,
-) -> int:
-    """``uavap sweep``: run or resume a sweep, or report on it (``status``, ``export_path``).
-
-    Returns
-    -------
-    int
-        0 when every pair of the sweep is stored as a success, 1 when some failed or the run
-        was interrupted. Bad input raises (:class:`SweepError`, ``ValidationError``).
-    """
-    out = out if out is not None else sys.stdout
-    err = err if err is not None else sys.stderr
-    spec = load_sweep(sweep_path)
-    path = Path(store_path) if store_path is not None else default_store_path(sweep_path)
-    if workers is not None and workers < 1:
-        raise SweepError(f"--workers must be >= 1, got {workers}")
-    if status or export_path:
-        if not path.exists():
-            if export_path:
-                raise SweepError(f"{path}: no such sweep store (run the sweep first)")
-            with SweepStore(":memory:") as empty:
-                empty.path = path
-                print(status_table(spec, empty), file=out)
-            return 0
-        with SweepStore(path, readonly=True) as store:
-            if status:
-                print(status_table(spec, store), file=out)
-            if export_path:
-                n = export(spec, store, export_path)
-                print(f"exported {n} results to {export_path}", file=out)
-        return 0
-    with _store_lock(path), SweepStore(path) as store:
-        if prune:
-            stale = plan_sweep(spec, store).stale
-            print(f"pruned {store.delete(stale)} stale results", file=out)
-        report = run_sweep(spec, store, workers=workers, scheduler=scheduler,
-                           retry_failed=retry_failed, progress=progress, stream=err)
-    rate = report.solved / report.wall_time_s if report.wall_time_s > 0 else 0.0
-    print(f"sweep {spec.name}: {report.total} results: {report.solved} solved now, "
-          f"{report.skipped} already stored, {report.failed} failed (store {path})", file=out)
-    if report.solved:
-        print(f"wall time {report.wall_time_s:.1f} s ({rate:.1f} results/s)", file=out)
-    for line in _stale_lines(report.stale_keys, ()):
-        print(line, file=out)
-    if report.lost:
-        print(f"{report.lost} results were lost with failed tasks; re-run to retry them",
-              file=out)
-    if report.interrupted:
-        print("interrupted: committed results are kept; re-run to resume", file=err)
-        return 1
-    return 1 if report.failed or report.lost else 0
-
-
-def cli_sweep_plot(store_path: str | os.PathLike[str], x: str = "horizon",
-                   out_path: str | os.PathLike[str] | None = None,
-                   out: TextIO | None = None) -> Path:
-    """``uavap sweep-plot``: throughput and gap against ``x``, mean and 95 % interval."""
-    from uavap import plotting
-
-    with SweepStore(store_path, readonly=True) as store:
-        records = summary_records(store, x)
-    has_gap = any(r["gap"] is not None for r in records)
-    fig, axes = plotting.new_figure(1, 2 if has_gap else 1,
-                                    figsize=(10.0 if has_gap else 5.5, 4.0))
-    axes = np.atleast_1d(axes)
-    plotting.plot_sweep(summarise(records, x, "throughput"), x, y="throughput", ax=axes[0])
-    if has_gap:
-        plotting.plot_sweep(summarise(records, x, "gap"), x, y="gap", ax=axes[1])
-    target = Path(out_path) if out_path is not None else Path(store_path).with_name(
-        f"{Path(store_path).stem}-{x}.png")
-    plotting.save_figure(fig, target)
-    plotting.close(fig)
-    print(f"figure {target}", file=out if out is not None else sys.stdout)
-    return target
 
 
 __all__ = [
@@ -1618,8 +1551,6 @@ __all__ = [
     "SweepStore",
     "UsersAxis",
     "case_id_of",
-    "cli_sweep",
-    "cli_sweep_plot",
     "configure_dask",
     "decode_trajectory",
     "default_store_path",
@@ -1632,7 +1563,9 @@ __all__ = [
     "plan_sweep",
     "run_batch",
     "run_sweep",
+    "stale_lines",
     "status_table",
+    "store_lock",
     "summarise",
     "summary_records",
 ]
