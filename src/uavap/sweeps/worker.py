@@ -1,0 +1,119 @@
+"""What a worker does: solve a batch of (case, method) items, plain data in, plain data out.
+
+:func:`run_batch` runs in a pool worker process or on a Dask worker. It receives the
+scenario of each item in the scenario-file structure and returns one row dict per item (the
+store's columns that only a solve can fill); it never touches the store and never raises
+for a bad case. ``nlp`` items go through one compiled ``DirectSolver`` per structure, N
+and options, kept in a small per-thread cache (a chain of horizons builds the NLP once).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import traceback
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from uavap.model.scenario import Scenario
+from uavap.model.trajectory import Trajectory
+from uavap.solvers import Result, solve
+from uavap.solvers.base import with_upper_bound
+from uavap.solvers.baselines import default_n_intervals
+from uavap.solvers.nlp import DirectSolver, _structure_key
+from uavap.sweeps.cases import canonical_json
+from uavap.sweeps.store import encode_trajectory
+from uavap.util import jsonable
+
+_LOCAL = threading.local()
+_SOLVER_CACHE_SIZE = 8
+
+
+def _direct_solver(scenario: Scenario, options: Mapping[str, Any]) -> DirectSolver:
+    """A cached :class:`~uavap.solvers.nlp.DirectSolver` for this structure, N and options."""
+    cache: dict[Any, Any] = getattr(_LOCAL, "solvers", None) or {}
+    _LOCAL.solvers = cache
+    n = options.get("n_intervals") or default_n_intervals(scenario)
+    opts = {k: v for k, v in options.items() if k != "init"}
+    key = (_structure_key(scenario), n, canonical_json(opts))
+    if key not in cache:
+        if len(cache) >= _SOLVER_CACHE_SIZE:
+            cache.pop(next(iter(cache)))
+        cache[key] = DirectSolver(scenario, n, options=opts)
+    return cache[key]
+
+
+def _solve_item(item: Mapping[str, Any], init: Trajectory | None) -> Result:
+    """Solve one (case, method); nlp goes through a reusable DirectSolver."""
+    scenario = Scenario.from_dict(item["scenario"])
+    method, options = item["method"], dict(item["options"])
+    if method != "nlp":
+        return solve(scenario, method, options)
+    solver = _direct_solver(scenario, options)
+    started = time.perf_counter()
+    result = solver.solve(scenario, init=init if init is not None else options.get("init"))
+    result.stats.setdefault("wall_time_s", time.perf_counter() - started)
+    return with_upper_bound(result)
+
+
+def _row_of(item: Mapping[str, Any], result: Result, wall: float) -> dict[str, Any]:
+    traj = result.trajectory
+    gap = result.gap
+    stats = jsonable(result.stats)
+    return {
+        "case_id": item["case_id"], "method": item["method"],
+        "config_hash": item["config_hash"], "status": result.status,
+        "success": bool(result.success), "message": result.message,
+        "throughput": float(result.throughput),
+        "upper_bound": None if result.upper_bound is None else float(result.upper_bound),
+        "gap": None if gap is None else float(gap),
+        "wall_time_s": float(wall),
+        "stats": canonical_json(stats), "n_points": int(traj.times.size),
+        "trajectory": encode_trajectory(traj.times, traj.waypoints), "error": None,
+    }
+
+
+def _error_row(item: Mapping[str, Any], err: BaseException, wall: float) -> dict[str, Any]:
+    text = "".join(traceback.format_exception(err))[-4000:]
+    return {
+        "case_id": item["case_id"], "method": item["method"],
+        "config_hash": item["config_hash"], "status": "error", "success": False,
+        "message": f"{type(err).__name__}: {err}"[:500], "throughput": None,
+        "upper_bound": None, "gap": None, "wall_time_s": wall, "stats": "{}",
+        "n_points": None, "trajectory": None, "error": text,
+    }
+
+
+def run_batch(units: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Solve a batch of units in this (worker) process; return one row dict per item.
+
+    A unit is ``{"items": [...]}``, solved in order. A continuation item (``nlp`` on a
+    horizon chain) is warm-started from its predecessor ``prev``: the plan solved earlier
+    in this unit, or the stored plan ``init``; from the method's own initial guess when the
+    predecessor failed or there is none. A case that raises gives a row with status
+    ``error`` and the traceback; the batch itself never raises.
+    """
+    rows = []
+    for unit in units:
+        solved: dict[tuple[str, str], Any] = {}
+        for item in unit["items"]:
+            init: Any = None
+            if item.get("continuation") and item.get("prev") is not None:
+                key = (item["prev"], item["method"])
+                if key in solved:
+                    init = solved[key]
+                elif item.get("init") is not None:
+                    init = Trajectory(np.asarray(item["init"]["times"]),
+                                      np.asarray(item["init"]["waypoints"]))
+            started = time.perf_counter()
+            try:
+                result = _solve_item(item, init)
+                rows.append(_row_of(item, result, time.perf_counter() - started))
+                ok = result.success
+                solved[(item["case_id"], item["method"])] = result.trajectory if ok else None
+            except Exception as err:  # a bad case must not take the batch down
+                rows.append(_error_row(item, err, time.perf_counter() - started))
+                solved[(item["case_id"], item["method"])] = None
+    return rows
