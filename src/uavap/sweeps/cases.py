@@ -234,13 +234,8 @@ def build_cases(base: Scenario, axes: Mapping[str, tuple[Any, ...]], users: User
 def expand_cases(spec: SweepSpec) -> list[Case]:
     """Every case of the sweep, in a fixed order (duplicates merged).
 
-    Raises
-    ------
-    ValidationError
-        When a combination is not a valid scenario; the message names the axis values.
+    The cases are built once, when the spec is parsed (:func:`~uavap.sweeps.parse_sweep`,
+    which reports a combination that is not a valid scenario); this returns a new list of
+    them.
     """
-    if "cases" in spec._cache:
-        return list(spec._cache["cases"])
-    cases = build_cases(spec.base, spec.axes, spec.users, spec.combine, spec.source)
-    spec._cache["cases"] = cases
-    return list(cases)
+    return list(spec.cases)

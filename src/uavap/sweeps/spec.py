@@ -3,8 +3,8 @@
 A *sweep file* (TOML or JSON, documented in ``docs/sweeps.md``) names a base scenario, the
 axes to vary, how to combine them (``product`` or ``zip``), the methods to run and their
 options. :func:`load_sweep` reads one, :func:`parse_sweep` validates the plain data (errors
-name the field) and expands the cases, so every combination is checked as a scenario before
-anything runs.
+name the field) and expands the cases once (:func:`~uavap.sweeps.cases.build_cases`), so
+every combination is checked as a scenario before anything runs.
 """
 
 from __future__ import annotations
@@ -30,8 +30,9 @@ from uavap.sweeps.cases import (
     AXES,
     POINT_AXES,
     SCALAR_AXES,
+    Case,
     UsersAxis,
-    expand_cases,
+    build_cases,
     stable_hash,
 )
 
@@ -54,6 +55,8 @@ class MethodSpec:
 class SweepSpec:
     """A parsed and validated sweep file.
 
+    Build it with :func:`parse_sweep` or :func:`load_sweep`, which expand the cases once.
+
     Attributes
     ----------
     name : str
@@ -72,6 +75,9 @@ class SweepSpec:
         Where the spec came from (a file name), for messages.
     raw : dict
         The sweep file's plain data (recorded in the store).
+    cases : tuple of Case
+        Every case of the sweep (keyword only): :func:`~uavap.sweeps.cases.build_cases` of
+        ``base``, ``axes``, ``users`` and ``combine``.
     """
 
     name: str
@@ -84,7 +90,7 @@ class SweepSpec:
     batch_seconds: float = 1.0
     source: str = ""
     raw: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
-    _cache: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+    cases: tuple[Case, ...] = field(kw_only=True, compare=False, repr=False)
 
     def method(self, name: str) -> MethodSpec:
         """The :class:`MethodSpec` called ``name``."""
@@ -330,11 +336,12 @@ def parse_sweep(data: Mapping[str, Any], source: str = "", root: Path | None = N
     if not is_number(batch_seconds) or batch_seconds < 0:
         raise field_error("run.batch_seconds", "must be a number >= 0", batch_seconds, source)
     methods = _parse_methods(data, continuation, chain_length, source)
-    spec = SweepSpec(name=name, base=base, axes=axes, users=users, combine=combine,
+    # Expanding validates every combination (e.g. a horizon too short for a speed).
+    cases = build_cases(base, axes, users, combine, source)
+    return SweepSpec(name=name, base=base, axes=axes, users=users, combine=combine,
                      methods=methods, chain_length=chain_length,
-                     batch_seconds=float(batch_seconds), source=source, raw=dict(data))
-    expand_cases(spec)  # validates every combination (e.g. a horizon too short for a speed)
-    return spec
+                     batch_seconds=float(batch_seconds), source=source, raw=dict(data),
+                     cases=cases)
 
 
 def load_sweep(path: str | os.PathLike[str]) -> SweepSpec:
