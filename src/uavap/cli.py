@@ -225,8 +225,7 @@ def _sweep_status_export(spec: sweeps.SweepSpec, path: Path, status: bool,
     if not path.exists():
         if export_path:
             raise SweepError(f"{path}: no such sweep store (run the sweep first)")
-        with sweeps.SweepStore(":memory:") as empty:
-            empty.path = path
+        with sweeps.SweepStore(path, memory=True) as empty:
             print(sweeps.status_table(spec, empty))
         return EXIT_OK
     with sweeps.SweepStore(path, readonly=True) as store:

@@ -98,6 +98,10 @@ class SweepStore:
         The database file (created with its schema when missing).
     readonly : bool
         Open an existing store for reading only.
+    memory : bool
+        Hold a new, empty store in memory instead: nothing is read from or written to
+        ``path``, which is only the name the store reports (e.g. for the status of a sweep
+        whose store does not exist yet).
 
     Notes
     -----
@@ -105,9 +109,14 @@ class SweepStore:
     committed; ``UNIQUE(case_id, method)`` keeps every pair at most once.
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, readonly: bool = False) -> None:
+    def __init__(self, path: str | os.PathLike[str], *, readonly: bool = False,
+                 memory: bool = False) -> None:
+        if readonly and memory:
+            raise ValueError("a store in memory cannot be read-only (it starts empty)")
         self.path = Path(path)
-        if readonly:
+        if memory:
+            self.conn = sqlite3.connect(":memory:")
+        elif readonly:
             if not self.path.exists():
                 raise SweepError(f"{self.path}: no such sweep store")
             self.conn = sqlite3.connect(f"file:{self.path}?mode=ro", uri=True, timeout=30)
