@@ -91,13 +91,35 @@ def _worker_trim_threshold() -> str | None:
 # --------------------------------------------------------------------------- the local pool
 
 
-def _terminate(pool: cf.ProcessPoolExecutor) -> None:
-    """Shut ``pool`` down now: cancel what is queued, terminate the workers."""
-    processes = list(getattr(pool, "_processes", {}).values())
+class _RecordingContext:
+    """A multiprocessing context that records the processes it creates.
+
+    :class:`~concurrent.futures.ProcessPoolExecutor` launches its workers through its
+    ``mp_context``; through this wrapper the pool's owner knows its workers and can
+    terminate them without reaching into the executor.
+    """
+
+    def __init__(self, context: Any) -> None:
+        self._context = context
+        self.processes: list[Any] = []
+
+    def Process(self, *args: Any, **kwargs: Any) -> Any:
+        """A process of the wrapped context (named as in the context API), recorded."""
+        process = self._context.Process(*args, **kwargs)
+        self.processes.append(process)
+        return process
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._context, name)
+
+
+def _terminate(pool: cf.ProcessPoolExecutor, processes: list[Any]) -> None:
+    """Shut ``pool`` down now: cancel what is queued, terminate its worker ``processes``."""
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         with contextlib.suppress(Exception):
-            process.terminate()
+            if process.is_alive():
+                process.terminate()
     for process in processes:
         with contextlib.suppress(Exception):
             process.join(5)
@@ -112,15 +134,16 @@ def _process_pool(workers: int | None) -> Iterator[tuple[cf.ProcessPoolExecutor,
     context = multiprocessing.get_context(method)
     if method == "forkserver":
         context.set_forkserver_preload(["uavap.sweeps", "uavap.solvers"])
-    pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=context, initializer=_worker_init,
-                                  initargs=(os.getpid(),))
+    recorder = _RecordingContext(context)
+    pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=recorder,  # type: ignore[arg-type]
+                                  initializer=_worker_init, initargs=(os.getpid(),))
     try:
         # Start the workers now (forkserver start-up and imports), not inside the first
         # batches: start-up is a one-time cost, reported apart from the per-case cost.
         list(pool.map(_ready, range(n)))
         yield pool, n
     except BaseException:
-        _terminate(pool)  # Ctrl-C or an error: do not wait for the batches in flight
+        _terminate(pool, recorder.processes)  # Ctrl-C or an error: do not wait for batches
         raise
     else:
         pool.shutdown(wait=True)
