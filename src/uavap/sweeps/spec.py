@@ -9,7 +9,6 @@ every combination is checked as a scenario before anything runs.
 
 from __future__ import annotations
 
-import difflib
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -35,6 +34,7 @@ from uavap.sweeps.cases import (
     build_cases,
     stable_hash,
 )
+from uavap.util import suggestion
 
 TOP_KEYS = ("name", "description", "base", "axes", "combine", "methods", "options", "run")
 RUN_KEYS = ("continuation", "chain_length", "batch_seconds")
@@ -101,8 +101,7 @@ class SweepSpec:
 
 
 def _unknown(key: str, allowed: Sequence[str], where: str, source: str) -> ValidationError:
-    hint = difflib.get_close_matches(str(key), list(allowed), n=1)
-    tip = f"; did you mean {hint[0]!r}?" if hint else f"; known: {', '.join(allowed)}"
+    tip = suggestion(key, allowed, listing="known")
     kind = "axis" if where == "axes" else "field"
     return field_error(f"{where}.{key}" if where else str(key), f"is not a known {kind}{tip}", key,
                        source)
@@ -208,8 +207,7 @@ def _parse_methods(data: Mapping[str, Any], continuation: bool, chain_length: in
     out = []
     for i, name in enumerate(names):
         if not isinstance(name, str) or name not in known:
-            hint = difflib.get_close_matches(str(name), known, n=1)
-            tip = f"; did you mean {hint[0]!r}?" if hint else f"; known: {', '.join(known)}"
+            tip = suggestion(name, known, listing="known")
             raise field_error(f"methods[{i}]", f"is not a known method{tip}", name, source)
         if name in names[:i]:
             raise field_error(f"methods[{i}]", "appears twice", name, source)
