@@ -3,8 +3,9 @@
 :func:`run_batch` runs in a pool worker process or on a Dask worker. It receives the
 scenario of each item in the scenario-file structure and returns one row dict per item (the
 store's columns that only a solve can fill); it never touches the store and never raises
-for a bad case. ``nlp`` items go through one compiled ``DirectSolver`` per structure, N
-and options, kept in a small per-thread cache (a chain of horizons builds the NLP once).
+for a bad case. Methods that can be prepared once per structure (the NLP: one compiled
+``DirectSolver`` for a chain of horizons) are kept in a small per-thread cache by
+:func:`_prepared_solver`, the only function here that knows how a method is prepared.
 """
 
 from __future__ import annotations
@@ -31,13 +32,30 @@ _LOCAL = threading.local()
 _SOLVER_CACHE_SIZE = 8
 
 
-def _direct_solver(scenario: Scenario, options: Mapping[str, Any]) -> DirectSolver:
-    """A cached :class:`~uavap.solvers.nlp.DirectSolver` for this structure, N and options."""
-    cache: dict[Any, Any] = getattr(_LOCAL, "solvers", None) or {}
-    _LOCAL.solvers = cache
-    n = options.get("n_intervals") or default_n_intervals(scenario)
+def _prepared_solver(method: str, scenario: Scenario, options: Mapping[str, Any]) -> Any:
+    """A prepared solver of ``method`` for the structure of ``scenario``, or None.
+
+    The solver (with a ``solve(scenario, init=...) -> Result`` method) is built once per
+    (method, structure, options) and thread, and reused for every scenario of that structure
+    (other horizons, speeds or weights); the ``init`` option is not part of the key, it is
+    passed to each solve. None when the method has nothing to prepare: it is then solved
+    through :func:`uavap.solvers.solve`.
+
+    Notes
+    -----
+    Only ``nlp`` is prepared (a :class:`~uavap.solvers.nlp.DirectSolver` per structure and
+    N). This function is the one place that knows how: with a method registry offering
+    ``structure_key(scenario, options)`` (None: nothing to prepare) and
+    ``prepare(scenario, options)``, its body becomes those two calls around the cache.
+    """
+    if method != "nlp":
+        return None
     opts = {k: v for k, v in options.items() if k != "init"}
-    key = (_structure_key(scenario), n, canonical_json(opts))
+    n = options.get("n_intervals") or default_n_intervals(scenario)
+    key = (method, _structure_key(scenario), n, canonical_json(opts))
+    cache: dict[Any, Any] | None = getattr(_LOCAL, "solvers", None)
+    if cache is None:
+        cache = _LOCAL.solvers = {}
     if key not in cache:
         if len(cache) >= _SOLVER_CACHE_SIZE:
             cache.pop(next(iter(cache)))
@@ -46,12 +64,12 @@ def _direct_solver(scenario: Scenario, options: Mapping[str, Any]) -> DirectSolv
 
 
 def _solve_item(item: Mapping[str, Any], init: Trajectory | None) -> Result:
-    """Solve one (case, method); nlp goes through a reusable DirectSolver."""
+    """Solve one (case, method), through a prepared solver when the method has one."""
     scenario = Scenario.from_dict(item["scenario"])
     method, options = item["method"], dict(item["options"])
-    if method != "nlp":
+    solver = _prepared_solver(method, scenario, options)
+    if solver is None:
         return solve(scenario, method, options)
-    solver = _direct_solver(scenario, options)
     started = time.perf_counter()
     result = solver.solve(scenario, init=init if init is not None else options.get("init"))
     result.stats.setdefault("wall_time_s", time.perf_counter() - started)
