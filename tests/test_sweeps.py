@@ -171,6 +171,19 @@ def test_bad_sweep_file_exits_2_naming_the_field(tmp_path, capsys, change, needl
     assert not (tmp_path / "s.sqlite").exists()
 
 
+def test_status_before_the_first_run_creates_no_store(tmp_path, capsys):
+    path = write(tmp_path, SMALL)
+    store = tmp_path / "later.sqlite"
+    assert cli.main(["sweep", str(path), "--store", str(store), "--status"]) == 0
+    out = capsys.readouterr().out
+    assert f"9 cases x 3 methods = 27 results ({store})" in out
+    assert "  total              0       0         27" in out
+    assert not store.exists()
+    with SweepStore(store, memory=True) as empty:
+        assert empty.path == store and empty.keys() == {}
+    assert not store.exists()
+
+
 def test_weights_must_match_the_users(tmp_path):
     text = SMALL.replace("[options.nlp]", "weights = [[1, 1]]\n[options.nlp]")
     with pytest.raises(sweeps.ValidationError, match=r"axes\.weights\[0\]"):
