@@ -171,6 +171,19 @@ def test_bad_sweep_file_exits_2_naming_the_field(tmp_path, capsys, change, needl
     assert not (tmp_path / "s.sqlite").exists()
 
 
+def test_status_before_the_first_run_creates_no_store(tmp_path, capsys):
+    path = write(tmp_path, SMALL)
+    store = tmp_path / "later.sqlite"
+    assert cli.main(["sweep", str(path), "--store", str(store), "--status"]) == 0
+    out = capsys.readouterr().out
+    assert f"9 cases x 3 methods = 27 results ({store})" in out
+    assert "  total              0       0         27" in out
+    assert not store.exists()
+    with SweepStore(store, memory=True) as empty:
+        assert empty.path == store and empty.keys() == {}
+    assert not store.exists()
+
+
 def test_weights_must_match_the_users(tmp_path):
     text = SMALL.replace("[options.nlp]", "weights = [[1, 1]]\n[options.nlp]")
     with pytest.raises(sweeps.ValidationError, match=r"axes\.weights\[0\]"):
@@ -327,11 +340,11 @@ def test_plot_sweep_returns_handles():
 
     records = [{"method": m, "horizon": h, "throughput": h + d, "gap": 0.1}
                for m in ("a", "b") for h in (1.0, 2.0) for d in (0.0, 1.0)]
-    handles = plot_sweep(records, "horizon")
+    summary = sweeps.summarise(records, "horizon")
+    handles = plot_sweep(summary, "horizon")
     assert set(handles["lines"]) == {"a", "b"}
     np.testing.assert_allclose(handles["lines"]["a"].get_ydata(), [1.5, 2.5])
     close(handles["ax"].figure)
-    summary = sweeps.summarise(records, "horizon")
     assert summary["a"]["low"][0] < 1.5 < summary["a"]["high"][0]
 
 
