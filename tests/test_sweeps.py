@@ -400,3 +400,42 @@ def test_a_failed_task_is_reported_and_retried(tmp_path):
     assert "worker lost" in stream.getvalue()
     again = run(path, store, workers=1)
     assert again.solved == report.lost and len(table(store)) == 9
+
+
+def test_objective_is_a_sweep_axis(tmp_path):
+    text = f"""
+base = "{DEFAULT.as_posix()}"
+methods = ["nlp"]
+[axes]
+objective = ["weighted_sum", "max_min", {{ kind = "proportional_fair" }}]
+[options.nlp]
+n_intervals = 40
+"""
+    path = write(tmp_path, text)
+    cases = expand_cases(load_sweep(path))
+    assert [c.scenario.objective.kind for c in cases] == [
+        "weighted_sum", "max_min", "proportional_fair"]
+    assert [c.params["objective"] for c in cases] == [
+        "weighted_sum", "max_min", "proportional_fair"]
+    # The paper's objective keeps the case id of the same sweep without the axis.
+    plain = expand_cases(load_sweep(write(tmp_path, text.replace(
+        'objective = ["weighted_sum", "max_min", { kind = "proportional_fair" }]',
+        "horizon = [24.0]"), "plain.toml")))
+    assert plain[0].case_id == cases[0].case_id
+    report = run(path, tmp_path / "o.sqlite", workers=1)
+    assert report.solved == 3 and report.failed == 0
+    out = tmp_path / "o.csv"
+    assert cli.main(["sweep", str(path), "--store", str(tmp_path / "o.sqlite"),
+                     "--export", str(out)]) == 0
+    import csv
+
+    rows = {r["objective"]: r for r in csv.DictReader(out.open())}
+    assert set(rows) == {"weighted_sum", "max_min", "proportional_fair"}
+    assert float(rows["weighted_sum"]["objective_value"]) == pytest.approx(
+        float(rows["weighted_sum"]["throughput"]))
+    assert float(rows["max_min"]["objective_value"]) > 4.0  # every user gets > 4 bit/Hz
+    bad = write(tmp_path, text.replace('"max_min"', '"max_minn"'), "bad.toml")
+    with pytest.raises(sweeps.ValidationError, match=r"axes\.objective\[1\]\.kind is not a "
+                                                      r"known objective; did you mean "
+                                                      r"'max_min'\?"):
+        load_sweep(bad)

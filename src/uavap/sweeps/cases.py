@@ -36,8 +36,8 @@ SCALAR_AXES: dict[str, tuple[tuple[str, ...], str]] = {
 }
 #: Point axes: a list of [x, y].
 POINT_AXES = {"start": ("uav", "start"), "end": ("uav", "end")}
-#: Every axis name a sweep file may use.
-AXES = (*SCALAR_AXES, *POINT_AXES, "weights", "users")
+#: Every axis name a sweep file may use (``objective``: kinds or ``[objective]`` tables).
+AXES = (*SCALAR_AXES, *POINT_AXES, "weights", "objective", "users")
 #: Scenario validation field -> axis name (to name the axis in an error).
 _FIELD_TO_AXIS = {
     "horizon": "horizon",
@@ -170,6 +170,13 @@ def _apply(data: dict[str, Any], combo: Mapping[str, Any]) -> dict[str, Any]:
         elif axis == "weights":
             for user, weight in zip(data["users"], value, strict=True):
                 user["weight"] = weight
+        elif axis == "objective":
+            table = dict(value)
+            params[axis] = table["kind"] if len(table) == 1 else table
+            if table == {"kind": "weighted_sum"}:
+                data.pop("objective", None)  # the paper's problem keeps its case ids
+            else:
+                data["objective"] = table
     return params
 
 

@@ -30,7 +30,8 @@ from uavap.sweeps.store import PARAM_COLUMNS, SweepStore
 EXPORT_COLUMNS = (
     "case_id", "method", "horizon", "max_speed", "altitude", "path_loss_exponent",
     "noise_power", "n_users", "seed", "drop_index", "status", "success", "throughput",
-    "upper_bound", "gap", "wall_time_s", "iterations", "message", "params",
+    "upper_bound", "gap", "wall_time_s", "iterations", "objective", "objective_value",
+    "message", "params",
 )
 
 
@@ -100,6 +101,10 @@ def export_rows(spec: SweepSpec | None, store: SweepStore) -> list[dict[str, Any
         row = {c: record.get(c) for c in EXPORT_COLUMNS if c in record}
         row["success"] = bool(record["success"])
         row["iterations"] = stats.get("iterations")
+        objective = stats.get("objective") or {"kind": "weighted_sum",
+                                               "value": record.get("throughput")}
+        row["objective"] = objective["kind"]
+        row["objective_value"] = objective["value"]
         row["params"] = record["params"]
         for key, value in params.items():
             if key not in row:

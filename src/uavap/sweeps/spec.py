@@ -20,6 +20,7 @@ import numpy as np
 from uavap import __version__
 from uavap.errors import FileFormatError, ValidationError
 from uavap.io.scenarios import load_scenario, read_structured
+from uavap.model.objective import objective_from_dict
 from uavap.model.scenario import Scenario
 from uavap.solvers import methods as known_methods
 from uavap.solvers import options_type
@@ -140,6 +141,12 @@ def _parse_axis(name: str, raw: Any, base: Scenario, source: str) -> tuple[Any, 
                     or len(value) != 2 or not all(is_number(v) for v in value)):
                 raise field_error(label, "must be a point [x, y] of finite numbers", value, source)
             out.append((float(value[0]), float(value[1])))
+        elif name == "objective":
+            try:
+                objective = objective_from_dict(value, label)
+            except ValidationError as err:
+                raise err.with_source(source) if source else err from None
+            out.append(tuple(sorted(objective.to_dict().items())))
         else:  # weights
             if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or not value:
                 raise field_error(label, "must be a non-empty list of per-user weights", value,

@@ -71,7 +71,8 @@ def _solve_item(item: Mapping[str, Any], init: Trajectory | None) -> Result:
 def _row_of(item: Mapping[str, Any], result: Result, wall: float) -> dict[str, Any]:
     traj = result.trajectory
     gap = result.gap
-    stats = jsonable(result.stats)
+    stats = jsonable({**result.stats, "objective": {
+        "kind": result.scenario.objective.kind, "value": result.objective}})
     return {
         "case_id": item["case_id"], "method": item["method"],
         "config_hash": item["config_hash"], "status": result.status,
