@@ -56,7 +56,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from uavap.checks.props import SPEED_TOL, _is_uniform, grid_step, speed_classes
+from uavap.checks.props import SPEED_TOL, grid_step, is_uniform_grid, speed_classes
 from uavap.model.channel import sum_rate, sum_rate_gradient
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
@@ -293,7 +293,7 @@ def multiplier_costate(
     n = plan.n_segments
     if mu.size != n or n < 2 or not np.all(np.isfinite(mu)):
         return None
-    if not _is_uniform(plan):
+    if not is_uniform_grid(plan):
         return None
     scenario = result.scenario
     steps = plan.steps

@@ -196,7 +196,7 @@ def time_within(trajectory: Trajectory, point: np.ndarray, radius: float) -> flo
     return float(_shares_within(trajectory, point, radius) @ trajectory.durations)
 
 
-def _is_uniform(trajectory: Trajectory) -> bool:
+def is_uniform_grid(trajectory: Trajectory) -> bool:
     dt = trajectory.durations
     return bool(np.allclose(dt, dt.mean(), rtol=1e-9, atol=0.0))
 
@@ -208,7 +208,7 @@ def grid_step(trajectory: Trajectory) -> float:
     and departure from x*), so the checks allow it one partial step there; a plan with
     few or non-uniform segments (an exact construction) gets no such allowance.
     """
-    if trajectory.n_segments > 3 and _is_uniform(trajectory):
+    if trajectory.n_segments > 3 and is_uniform_grid(trajectory):
         return float(trajectory.horizon / trajectory.n_segments)
     return 0.0
 
@@ -232,7 +232,7 @@ def speed_classes(
 # --------------------------------------------------------------------------- Props. 1-3
 
 
-def _travel_time(scenario: Scenario, x: np.ndarray) -> float:
+def travel_time(scenario: Scenario, x: np.ndarray) -> float:
     return float(
         (np.linalg.norm(x - scenario.start) + np.linalg.norm(scenario.end - x))
         / scenario.uav.max_speed
@@ -258,7 +258,7 @@ def prop1_report(
     dist, when = distance_to_point(trajectory, x)
     inside = time_within(trajectory, x, tol)
     return Prop1Report(dist, when, float(tol), inside, trajectory.horizon - inside,
-                       _travel_time(scenario, x))
+                       travel_time(scenario, x))
 
 
 def prop2_report(

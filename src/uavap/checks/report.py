@@ -35,10 +35,10 @@ from uavap.checks.props import (
     Prop1Report,
     Prop2Report,
     Prop3Report,
-    _travel_time,
     prop1_report,
     prop2_report,
     prop3_report,
+    travel_time,
 )
 from uavap.model.objective import MaxMin, WeightedSumRate
 from uavap.result import Result, make_result
@@ -319,7 +319,7 @@ def check_result(
     plan = result.trajectory
     optimum = static_optimum(scenario) if optimum is None else optimum
     x = optimum.array
-    travel = _travel_time(scenario, x)
+    travel = travel_time(scenario, x)
     reachable = travel <= scenario.horizon * (1 + 1e-12)
     asymptotic = reachable and not optimum.tie
     abnormal = scenario.uav.max_speed * scenario.horizon <= scenario.uav.travel_distance * (

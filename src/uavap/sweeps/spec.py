@@ -9,6 +9,7 @@ every combination is checked as a scenario before anything runs.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -22,8 +23,8 @@ from uavap.errors import FileFormatError, ValidationError
 from uavap.io.scenarios import load_scenario, read_structured
 from uavap.model.objective import objective_from_dict
 from uavap.model.scenario import Scenario
+from uavap.solvers import get_method, options_type
 from uavap.solvers import methods as known_methods
-from uavap.solvers import options_type
 from uavap.solvers.base import parse_options
 from uavap.sweeps._checks import field_error, is_number
 from uavap.sweeps.cases import (
@@ -236,7 +237,10 @@ def _parse_methods(data: Mapping[str, Any], continuation: bool, chain_length: in
             raise field_error(field_name, err.rule, err.value, source) from None
         except TypeError as err:
             raise field_error(f"options.{name}", f"is invalid ({err})", opts, source) from None
-        cont = continuation and name == "nlp"
+        # Warm starts along the horizon need a prepared solver that takes an initial guess.
+        entry = get_method(name)
+        cont = continuation and entry.prepare is not None and "init" in {
+            f.name for f in dataclasses.fields(entry.options_type)}
         # The version is part of the configuration: results of an older uavap are stale.
         config = {"method": name, "options": opts, "uavap": __version__}
         if cont:
