@@ -51,6 +51,19 @@ best.
 Run: ``.venv/bin/python benchmarks/quality.py`` (about 10-15 minutes on 2 cores with
 ``--jobs 2``; ``--quick`` is a smoke run of 4 small cases). ``--json PATH`` also writes every
 case (scenario included) for later inspection.
+
+Other objectives
+----------------
+``--objectives max_min proportional_fair capped_sum min_time`` runs, for each case and
+objective, the methods that accept it and compares their *objective* values (for
+``min_time``: the mission time, smaller is better): ``nlp`` from ``straight``, ``nlp`` from
+``flyhover`` (the default start), ``nlp`` from the objective's own ``flyhover`` plan (the
+time-sharing tour for max-min, column ``ts``), ``sca`` and ``auto``. Demands: ``capped_sum``
+uses ``D_k`` = the median of the per-user bits of the straight line at constant speed (some
+users above, some below), ``min_time`` uses ``D_k = 0.8 min_j b_j`` of that line (so the
+straight line meets them: the answer is at most T). Every answer is checked: feasible,
+demands met where the kind says so, objective on the right side of its bound; the summary
+counts the cases where ``auto`` is worse than the best other column.
 """
 
 from __future__ import annotations
@@ -75,8 +88,9 @@ import uavap.solvers.auto  # noqa: E402  (registers nlp, dp, auto)
 import uavap.solvers.dp  # noqa: E402
 import uavap.solvers.nlp  # noqa: E402, F401
 from uavap.analysis.static import static_optimum  # noqa: E402
+from uavap.model.evaluation import per_user_bits  # noqa: E402
 from uavap.model.scenario import Channel, Scenario, Uav, User  # noqa: E402
-from uavap.solvers import solve  # noqa: E402
+from uavap.solvers import get_method, solve  # noqa: E402
 from uavap.solvers.baselines import default_n_intervals, tour_trajectory  # noqa: E402
 from uavap.solvers.nlp import DirectSolver  # noqa: E402
 
@@ -274,6 +288,111 @@ def print_sca_summary(rows: list[dict[str, Any]]) -> None:
               f"median per-case t_sca / t_flyhover = {statistics.median(t_ratio):.2f}")
 
 
+OBJECTIVE_COLUMNS = ("straight", "flyhover", "ts", "sca", "auto")
+
+
+def objective_scenario(sc: Scenario, kind: str) -> Scenario:
+    """``sc`` with objective ``kind`` (and demands for the kinds that need them)."""
+    from dataclasses import replace
+
+    if kind in ("capped_sum", "min_time"):
+        from uavap.solvers.baselines import straight_trajectory
+
+        bits = per_user_bits(sc, straight_trajectory(sc, 1))
+        level = float(np.median(bits)) if kind == "capped_sum" else 0.8 * float(bits.min())
+        sc = replace(sc, users=tuple(replace(u, demand=level) for u in sc.users))
+    return sc.with_objective(kind)
+
+
+def run_objective_case(args: tuple[int, int, int, int, str]) -> dict[str, Any]:
+    """Every method that accepts objective ``kind`` on one case (runs in a worker)."""
+    seed, index, n_cases, max_n, kind = args
+    base, width = make_scenario(seed, index, n_cases)
+    sc = objective_scenario(base, kind)
+    n = min(default_n_intervals(base), max_n)
+    sense = sc.objective.sense
+    row: dict[str, Any] = {"case": index, "kind": kind, "K": sc.n_users, "W": width, "N": n,
+                           "rho": sc.horizon / sc.min_horizon, "sense": sense}
+    runs: dict[str, tuple[str, dict[str, Any]]] = {
+        "straight": ("nlp", {"n_intervals": n, "init": "straight"}),
+        "flyhover": ("nlp", {"n_intervals": n, "init": "flyhover"}),
+        "sca": ("sca", {"n_intervals": n, "init": "flyhover"}),
+        "auto": ("auto", {"n_intervals": n}),
+    }
+    inner = sc.with_objective(sc.objective.surrogate(sc))
+    if get_method("flyhover").accepts(inner) is None:
+        plan = solve(inner, "flyhover", {"n_intervals": n})
+        runs["ts"] = ("nlp", {"n_intervals": n, "init": plan})
+    for col in OBJECTIVE_COLUMNS:
+        if col not in runs or get_method(runs[col][0]).accepts(inner) is not None:
+            row[col], row[f"{col}_ok"] = math.nan, False
+            continue
+        method, options = runs[col]
+        started = time.perf_counter()
+        try:
+            r = solve(sc, method, options)
+        except Exception as err:  # a benchmark row, not a test: record and go on
+            row[col], row[f"{col}_ok"], row[f"{col}_error"] = math.nan, False, repr(err)
+            continue
+        row[f"t_{col}"] = time.perf_counter() - started
+        row[col], row[f"{col}_ok"] = r.objective, bool(r.success)
+        bound_ok = r.upper_bound is None or (
+            r.objective <= r.upper_bound * (1 + 1e-9) + 1e-12 if sense == "max"
+            else r.objective >= r.upper_bound * (1 - 1e-9) - 1e-12)
+        demands_ok = True
+        if kind in ("min_time",) and r.success:
+            demands_ok = bool(np.all(r.per_user_bits >= r.scenario.demands * (1 - 1e-9)))
+        row[f"{col}_checks"] = bool(r.feasibility.feasible and bound_ok and demands_ok)
+        if col == "auto":
+            row.update(UB=r.upper_bound, gap=r.gap, winner=r.stats.get("winner"))
+    sign = 1.0 if sense == "max" else -1.0
+    others = [row[c] for c in OBJECTIVE_COLUMNS if c != "auto" and row.get(f"{c}_ok")]
+    row["best_other"] = (max(others, key=lambda v: sign * v) if others else math.nan)
+    row["d_auto"] = (sign * (row["auto"] - row["best_other"]) / abs(row["best_other"])
+                     if row.get("auto_ok") and others and row["best_other"] != 0 else math.nan)
+    return row
+
+
+def print_objective_table(rows: list[dict[str, Any]]) -> None:
+    """One line per (case, objective), then the per-objective summary."""
+    head = (f"{'kind':>17} {'case':>4} {'K':>3} {'W':>6} {'rho':>5} {'N':>4} "
+            + " ".join(f"{c:>12}" for c in OBJECTIVE_COLUMNS)
+            + f" {'d_auto':>10} {'bound':>12} {'gap':>7} {'t_auto':>6} {'checks':>6}  winner")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        vals = " ".join(f"{(f'{r[c]:.7g}' + ('' if r.get(f'{c}_ok') else '!')):>12}"
+                        for c in OBJECTIVE_COLUMNS)
+        checks = all(r.get(f"{c}_checks", True) for c in OBJECTIVE_COLUMNS
+                     if r.get(f"{c}_ok"))
+        miss = "*" if r["d_auto"] < -MISS_TOL else " "
+        gap = f"{r['gap']:.4f}" if r.get("gap") is not None else "-"
+        ub = f"{r['UB']:.7g}" if r.get("UB") is not None else "-"
+        print(f"{r['kind']:>17} {r['case']:>4} {r['K']:>3} {r['W']:>6.1f} {r['rho']:>5.2f} "
+              f"{r['N']:>4} {vals} {r['d_auto']:>9.2e}{miss} {ub:>12} {gap:>7} "
+              f"{r.get('t_auto', math.nan):>6.2f} {'ok' if checks else 'FAIL':>6}  "
+              f"{r.get('winner')}")
+    print()
+    for kind in dict.fromkeys(r["kind"] for r in rows):
+        mine = [r for r in rows if r["kind"] == kind]
+        misses = [r for r in mine if r["d_auto"] < -MISS_TOL]
+        failed = [r for r in mine if not all(r.get(f"{c}_checks", True)
+                                             for c in OBJECTIVE_COLUMNS if r.get(f"{c}_ok"))]
+        gaps = [r["gap"] for r in mine if r.get("gap") is not None]
+        t_auto = [r["t_auto"] for r in mine if "t_auto" in r]
+        t_fh = [r["t_flyhover"] for r in mine if "t_flyhover" in r]
+        print(f"{kind}: {len(mine)} cases; auto worse than the best other column (beyond "
+              f"{MISS_TOL:g}): {len(misses)}; answers failing a check: {len(failed)}; auto "
+              f"success {sum(bool(r.get('auto_ok')) for r in mine)}/{len(mine)}"
+              + (f"; gap median {statistics.median(gaps):.4f}, max {max(gaps):.4f}"
+                 if gaps else "")
+              + (f"; median t_auto {statistics.median(t_auto):.2f} s, t_nlp "
+                 f"{statistics.median(t_fh):.2f} s" if t_auto and t_fh else ""))
+        for r in misses:
+            print(f"  case {r['case']}: auto {r['auto']:.7g} vs best other "
+                  f"{r['best_other']:.7g} ({r['d_auto']:.2e})")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", type=int, default=30, help="number of cases (default 30)")
@@ -284,13 +403,33 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--only", type=int, nargs="*", help="run only these case indices")
     parser.add_argument("--json", help="also write every case to this JSON file")
+    parser.add_argument("--objectives", nargs="*",
+                        help="compare the methods on these objectives instead (module docstring)")
     args = parser.parse_args(argv)
     n_cases, max_n, n_multi = args.cases, args.max_n, args.multistart
     if args.quick:
         n_cases, max_n, n_multi = 4, min(max_n, 40), min(n_multi, 4)
     indices = args.only if args.only else list(range(n_cases))
-    jobs = [(args.seed, i, n_cases, max_n, n_multi) for i in indices]
     started = time.perf_counter()
+    if args.objectives:
+        tasks = [(args.seed, i, n_cases, max_n, kind) for kind in args.objectives
+                 for i in indices]
+        with ProcessPoolExecutor(max(1, args.jobs)) as pool:
+            rows = []
+            for row in pool.map(run_objective_case, tasks):
+                rows.append(row)
+                print(f"[{time.perf_counter() - started:7.1f} s] {row['kind']} case "
+                      f"{row['case']} done ({len(rows)}/{len(tasks)})", file=sys.stderr,
+                      flush=True)
+        print(f"seed {args.seed}, {len(indices)} cases, N <= {max_n}, objectives "
+              f"{', '.join(args.objectives)}, {args.jobs} jobs")
+        print_objective_table(rows)
+        print(f"total wall time {time.perf_counter() - started:.1f} s")
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(rows, f, indent=1, default=float)
+        return 0
+    jobs = [(args.seed, i, n_cases, max_n, n_multi) for i in indices]
     rows = []
     with ProcessPoolExecutor(max(1, args.jobs)) as pool:
         for row in pool.map(run_case, jobs):
