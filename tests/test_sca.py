@@ -11,7 +11,6 @@ from uavap.errors import ValidationError
 from uavap.model.channel import sum_rate
 from uavap.model.evaluation import check_feasibility
 from uavap.solvers import ERROR, MAX_ITERATIONS, OPTIMAL, SUCCESS_STATUSES, methods, solve
-from uavap.solvers import sca as sca_module
 from uavap.solvers.baselines import flyhover_trajectory
 from uavap.solvers.sca import (
     ScaOptions,
@@ -22,6 +21,7 @@ from uavap.solvers.sca import (
     simpson_weights,
     surrogate_rate,
 )
+from uavap.solvers.sca import solver as sca_solver
 from uavap.solvers.transcription import simpson_objective
 
 REL = 1e-7  # SCA vs NLP optimum, relative
@@ -104,7 +104,7 @@ def test_one_build_per_solve(two_users, monkeypatch):
             built.append(n_intervals)
             super().__init__(n_intervals)
 
-    monkeypatch.setattr(sca_module, "SurrogateProblem", Counting)
+    monkeypatch.setattr(sca_solver, "SurrogateProblem", Counting)
     r = solve(two_users, "sca", {"n_intervals": 40})
     assert built == [40]
     assert r.stats["iterations"] > 2

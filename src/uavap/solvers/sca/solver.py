@@ -1,0 +1,158 @@
+"""The SCA iteration of ``method="sca"``: expand, solve, project, accept.
+
+Feasibility and monotonicity
+----------------------------
+The conic solver's answer may exceed the cones by ~1e-10 relative. Every candidate is
+therefore projected with :func:`uavap.solvers.nlp.project_to_feasible` (a blend with the
+straight line of ~1e-10) and its true J evaluated; the candidate is accepted only if J
+increased. In exact arithmetic the minoriser guarantees ``J(new) >= S(new) >= S(old) =
+J(old)``; the test only guards against solver noise, and a rejected candidate means the
+iteration has converged to noise level. So every iterate is feasible (it passes
+:func:`~uavap.model.evaluation.check_feasibility`) and ``stats["objective_history"]``
+never decreases.
+
+Termination and status
+----------------------
+Stop when the relative improvement of J is below ``tol`` or a candidate brings none
+(``optimal``; ``optimal_inaccurate`` when that last sub-problem was solved inaccurately),
+after ``max_iter`` sub-problems (``max_iterations``), or when the conic solver fails
+(``error``). A failed solve never raises: the best iterate so far is returned.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from uavap.model.scenario import Scenario
+from uavap.model.trajectory import Trajectory
+from uavap.result import ERROR, MAX_ITERATIONS, OPTIMAL, OPTIMAL_INACCURATE, Result, make_result
+from uavap.solvers.base import problem_filter, register
+from uavap.solvers.baselines import default_n_intervals, straight_trajectory
+from uavap.solvers.sca.options import ScaOptions
+from uavap.solvers.sca.surrogate import SurrogateProblem
+from uavap.solvers.transcription import (
+    SHORTEST_HORIZON_MESSAGE,
+    init_label,
+    initial_waypoints,
+    is_shortest_horizon,
+    project_to_feasible,
+    rate_reference,
+    simpson_objective,
+)
+
+
+@register(
+    "sca", ScaOptions,
+    accepts=problem_filter(additive=True, method="sca"),
+    summary="successive convex approximation (CVXPY + Clarabel) of the Simpson objective",
+)
+def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
+    """Successive convex approximation with a tangent minoriser (see module docstring)."""
+    import cvxpy as cp  # heavy: loaded only when sca is used
+
+    weights = scenario.objective.rate_weights(scenario)
+    # The surrogate is built for C with the objective's rate weights.
+    sc = scenario if weights is scenario.weights else scenario.with_weights(weights)
+    n = options.n_intervals or default_n_intervals(sc)
+    delta = sc.horizon / n
+    limit = sc.uav.max_speed * delta
+    init = options.init
+    base_stats: dict[str, Any] = {
+        "n_intervals": n,
+        "init": init_label(init),
+        "solver": options.solver,
+    }
+    if is_shortest_horizon(sc):
+        plan = straight_trajectory(sc, n)
+        value = simpson_objective(sc, plan.waypoints)
+        return make_result(
+            scenario, plan, method="sca", status=OPTIMAL, message=SHORTEST_HORIZON_MESSAGE,
+            stats={**base_stats, "iterations": 0, "objective": value,
+                   "objective_history": [value], "solve_times_s": [], "solve_time_s": 0.0,
+                   "build_time_s": 0.0, "dpp": True, "subproblem_statuses": []},
+        )
+
+    current, init_blend = project_to_feasible(
+        initial_waypoints(sc, init, n), sc.start, sc.end, limit
+    )
+    value = simpson_objective(sc, current)
+    started = time.perf_counter()
+    sub = SurrogateProblem(n)
+    build_time = time.perf_counter() - started
+    scale = 1.0 / rate_reference(sc)
+    extra = dict(options.solver_options or {})
+
+    history = [value]
+    candidates: list[float] = []
+    solve_times: list[float] = []
+    solver_times: list[float | None] = []
+    statuses: list[str] = []
+    blends: list[float] = []
+    status, message = MAX_ITERATIONS, f"no convergence within max_iter = {options.max_iter}"
+    for _ in range(options.max_iter):
+        sub.set_expansion(sc, current, scale, limit)
+        tick = time.perf_counter()
+        try:
+            sub_status = sub.solve(options.solver, options.verbose, extra)
+        except Exception as err:  # a solver failure must never escape: keep the best iterate
+            solve_times.append(time.perf_counter() - tick)
+            statuses.append(f"exception: {type(err).__name__}")
+            status = ERROR
+            message = f"{options.solver} raised {type(err).__name__}: {err}"
+            break
+        solve_times.append(time.perf_counter() - tick)
+        stats = sub.problem.solver_stats
+        solver_times.append(float(stats.solve_time) if stats and stats.solve_time else None)
+        statuses.append(sub_status)
+        move = sub.displacement.value
+        if sub_status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or move is None or not np.all(
+            np.isfinite(move)
+        ):
+            status = ERROR
+            message = f"{options.solver}: sub-problem {sub_status}"
+            break
+        raw = current.copy()
+        raw[1:-1] += move
+        candidate, blend = project_to_feasible(raw, sc.start, sc.end, limit)
+        blends.append(blend)
+        new_value = simpson_objective(sc, candidate)
+        candidates.append(new_value)
+        inaccurate = sub_status == cp.OPTIMAL_INACCURATE
+        if not new_value > value:
+            status = OPTIMAL_INACCURATE if inaccurate else OPTIMAL
+            message = "converged: the last sub-problem brought no improvement"
+            break
+        gain = (new_value - value) / max(abs(value), 1e-300)
+        current, value = candidate, new_value
+        history.append(value)
+        if gain < options.tol:
+            status = OPTIMAL_INACCURATE if inaccurate else OPTIMAL
+            message = f"converged: relative improvement {gain:.2e} < tol = {options.tol:g}"
+            break
+    if statuses:
+        message += f" ({len(statuses)} sub-problems)"
+    plan = Trajectory.uniform(current, sc.horizon)
+    stats_out = {
+        **base_stats,
+        "iterations": len(statuses),
+        "accepted": len(history) - 1,
+        "objective": value,
+        "objective_history": history,
+        "candidate_history": candidates,
+        "subproblem_statuses": statuses,
+        "solve_times_s": solve_times,
+        "solver_times_s": solver_times,
+        "solve_time_s": float(sum(solve_times)),
+        "build_time_s": build_time,
+        "dpp": bool(sub.problem.is_dpp()),
+        "projection_blend": max(blends, default=0.0),
+        "init_projection_blend": init_blend,
+    }
+    return make_result(scenario, plan, method="sca", status=status, message=message,
+                       stats=stats_out)
+
+
+__all__ = ["solve_sca"]
