@@ -14,27 +14,49 @@ composite Simpson rule,
 
 so that SCA and NLP optima are directly comparable.
 
+Objectives
+----------
+The paper's weighted sum (any objective additive over time with non-negative rate
+weights) is the time integral of one rate function C and gets the sum-rate minoriser;
+``max_min``, ``proportional_fair`` and ``capped_sum``, concave non-decreasing functions of
+the per-user bits, get that function of every user's own minoriser
+(:mod:`~uavap.solvers.sca.fair`; an objective outside uavap can declare one through an
+``sca_form`` method). ``min_time`` (horizon-free) and objectives without a form are
+refused through ``accepts``.
+
 Modules
 -------
 :mod:`~uavap.solvers.sca.options` (the options, the usable conic solvers),
-:mod:`~uavap.solvers.sca.surrogate` (the minoriser and its DPP sub-problem) and
+:mod:`~uavap.solvers.sca.surrogate` (the sum-rate minoriser and its DPP sub-problem),
+:mod:`~uavap.solvers.sca.fair` (the per-user minorisers and the concave forms) and
 :mod:`~uavap.solvers.sca.solver` (the iteration, registered as ``"sca"``).
 """
 
 from __future__ import annotations
 
+from uavap.solvers.sca.fair import (
+    ConcaveForm,
+    FairSurrogateProblem,
+    concave_form,
+    minorised_bits,
+)
 from uavap.solvers.sca.options import ScaOptions, conic_solvers
 from uavap.solvers.sca.solver import solve_sca
-from uavap.solvers.sca.surrogate import SurrogateProblem, linearise, surrogate_rate
+from uavap.solvers.sca.surrogate import SurrogateProblem, linearise, surrogate_rate, user_slopes
 from uavap.solvers.transcription import quadrature_points, simpson_weights
 
 __all__ = [
+    "ConcaveForm",
+    "FairSurrogateProblem",
     "ScaOptions",
     "SurrogateProblem",
+    "concave_form",
     "conic_solvers",
     "linearise",
+    "minorised_bits",
     "quadrature_points",
     "simpson_weights",
     "solve_sca",
     "surrogate_rate",
+    "user_slopes",
 ]

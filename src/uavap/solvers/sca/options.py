@@ -44,8 +44,8 @@ class ScaOptions:
         Maximum number of convex sub-problems (>= 0; 0 returns the projected guess). Most
         cases converge in 3-30; crossing a flat stretch of C can take a few hundred.
     tol : float
-        Stop when the relative improvement of the discretised throughput J is below this
-        (> 0).
+        Stop when the relative improvement of the discretised objective J is below this
+        (> 0; for proportional fairness the improvement divided by ``sum_k w_k``).
     solver : str
         A CVXPY solver that handles second-order cones (:func:`conic_solvers`); default
         ``"CLARABEL"``.

@@ -1,5 +1,14 @@
 """The SCA iteration of ``method="sca"``: expand, solve, project, accept.
 
+Surrogates
+----------
+An objective additive over time (the paper's weighted sum) gets the sum-rate minoriser of
+:mod:`~uavap.solvers.sca.surrogate`; ``max_min``, ``proportional_fair``, ``capped_sum`` and
+objectives with an ``sca_form`` get a concave form of the per-user minorisers
+(:mod:`~uavap.solvers.sca.fair`). ``stats["surrogate"]`` says which. Everything below is
+the same for both; J is the true discretised objective (:func:`simpson_objective`: the
+objective of the Simpson bits).
+
 Feasibility and monotonicity
 ----------------------------
 The conic solver's answer may exceed the cones by ~1e-10 relative. Every candidate is
@@ -13,10 +22,12 @@ never decreases.
 
 Termination and status
 ----------------------
-Stop when the relative improvement of J is below ``tol`` or a candidate brings none
-(``optimal``; ``optimal_inaccurate`` when that last sub-problem was solved inaccurately),
-after ``max_iter`` sub-problems (``max_iterations``), or when the conic solver fails
-(``error``). A failed solve never raises: the best iterate so far is returned.
+Stop when the relative improvement of J is below ``tol`` (for proportional fairness the
+improvement over ``sum_k w_k``: the relative growth of the weighted geometric mean of the
+bits, since the value itself may be near zero) or a candidate brings none (``optimal``;
+``optimal_inaccurate`` when that last sub-problem was solved inaccurately), after
+``max_iter`` sub-problems (``max_iterations``), or when the conic solver fails (``error``).
+A failed solve never raises: the best iterate so far is returned.
 """
 
 from __future__ import annotations
@@ -31,6 +42,7 @@ from uavap.model.trajectory import Trajectory
 from uavap.result import ERROR, MAX_ITERATIONS, OPTIMAL, OPTIMAL_INACCURATE, Result, make_result
 from uavap.solvers.base import problem_filter, register
 from uavap.solvers.baselines import default_n_intervals, straight_trajectory
+from uavap.solvers.sca.fair import FairSurrogateProblem, concave_form
 from uavap.solvers.sca.options import ScaOptions
 from uavap.solvers.sca.surrogate import SurrogateProblem
 from uavap.solvers.transcription import (
@@ -43,19 +55,50 @@ from uavap.solvers.transcription import (
     simpson_objective,
 )
 
+_ADDITIVE_OR_CONSTRAINTS = problem_filter(additive=True, method="sca")
+_CONSTRAINTS = problem_filter(method="sca")
+
+
+def is_additive(scenario: Scenario) -> bool:
+    """The objective is a non-negative weighted sum of the bits (the sum-rate surrogate)."""
+    objective = scenario.objective
+    weights = objective.rate_weights(scenario) if objective.additive else None
+    return weights is not None and bool((weights >= 0).all())
+
+
+def accepts(scenario: Scenario) -> str | None:
+    """None when sca can solve the problem (additive, or a concave form), else why not."""
+    objective = scenario.objective
+    if objective.horizon_free:
+        return (f"sca maximises over a fixed horizon; objective {objective.kind!r} is "
+                "horizon-free (the horizon is the answer: a bisection on T over max_min with "
+                "the demands as shares solves it)")
+    if is_additive(scenario):
+        return _ADDITIVE_OR_CONSTRAINTS(scenario)
+    if concave_form(scenario) is None:
+        return (f"sca needs an objective that is additive over time (a non-negative weighted "
+                f"sum of the users' bits) or a concave non-decreasing function of the bits "
+                f"with a CVXPY form (max_min, proportional_fair, capped_sum, or an objective "
+                f"with an sca_form method); objective {objective.kind!r} is neither")
+    return _CONSTRAINTS(scenario)
+
 
 @register(
     "sca", ScaOptions,
-    accepts=problem_filter(additive=True, method="sca"),
+    accepts=accepts,
     summary="successive convex approximation (CVXPY + Clarabel) of the Simpson objective",
 )
 def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
     """Successive convex approximation with a tangent minoriser (see module docstring)."""
     import cvxpy as cp  # heavy: loaded only when sca is used
 
-    weights = scenario.objective.rate_weights(scenario)
-    # The surrogate is built for C with the objective's rate weights.
-    sc = scenario if weights is scenario.weights else scenario.with_weights(weights)
+    form = None if is_additive(scenario) else concave_form(scenario)
+    if form is None:
+        weights = scenario.objective.rate_weights(scenario)
+        # The surrogate is built for C with the objective's rate weights.
+        sc = scenario if weights is scenario.weights else scenario.with_weights(weights)
+    else:
+        sc = scenario
     n = options.n_intervals or default_n_intervals(sc)
     delta = sc.horizon / n
     limit = sc.uav.max_speed * delta
@@ -64,6 +107,7 @@ def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
         "n_intervals": n,
         "init": init_label(init),
         "solver": options.solver,
+        "surrogate": "weighted_sum" if form is None else scenario.objective.kind,
     }
     if is_shortest_horizon(sc):
         plan = straight_trajectory(sc, n)
@@ -80,9 +124,24 @@ def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
     )
     value = simpson_objective(sc, current)
     started = time.perf_counter()
-    sub = SurrogateProblem(n)
+    sub: SurrogateProblem | FairSurrogateProblem
+    if form is None:
+        sub = SurrogateProblem(n)
+        scale = 1.0 / rate_reference(sc)
+
+        def expand(points: np.ndarray) -> None:
+            sub.set_expansion(sc, points, scale, limit)
+
+        def gain_scale(old: float) -> float:
+            return max(abs(old), 1e-300)
+    else:
+        sub = FairSurrogateProblem(n, sc, form)
+
+        def expand(points: np.ndarray) -> None:
+            sub.set_expansion(sc, points, limit)
+
+        gain_scale = form.gain_scale
     build_time = time.perf_counter() - started
-    scale = 1.0 / rate_reference(sc)
     extra = dict(options.solver_options or {})
 
     history = [value]
@@ -91,9 +150,10 @@ def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
     solver_times: list[float | None] = []
     statuses: list[str] = []
     blends: list[float] = []
+    compile_time: float | None = None
     status, message = MAX_ITERATIONS, f"no convergence within max_iter = {options.max_iter}"
     for _ in range(options.max_iter):
-        sub.set_expansion(sc, current, scale, limit)
+        expand(current)
         tick = time.perf_counter()
         try:
             sub_status = sub.solve(options.solver, options.verbose, extra)
@@ -104,6 +164,8 @@ def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
             message = f"{options.solver} raised {type(err).__name__}: {err}"
             break
         solve_times.append(time.perf_counter() - tick)
+        if compile_time is None:
+            compile_time = float(getattr(sub.problem, "compilation_time", None) or 0.0)
         stats = sub.problem.solver_stats
         solver_times.append(float(stats.solve_time) if stats and stats.solve_time else None)
         statuses.append(sub_status)
@@ -125,7 +187,7 @@ def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
             status = OPTIMAL_INACCURATE if inaccurate else OPTIMAL
             message = "converged: the last sub-problem brought no improvement"
             break
-        gain = (new_value - value) / max(abs(value), 1e-300)
+        gain = (new_value - value) / gain_scale(value)
         current, value = candidate, new_value
         history.append(value)
         if gain < options.tol:
@@ -147,7 +209,9 @@ def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
         "solver_times_s": solver_times,
         "solve_time_s": float(sum(solve_times)),
         "build_time_s": build_time,
+        "compile_time_s": compile_time,
         "dpp": bool(sub.problem.is_dpp()),
+        "subproblem_retries": getattr(sub, "retries", 0),
         "projection_blend": max(blends, default=0.0),
         "init_projection_blend": init_blend,
     }
@@ -155,4 +219,4 @@ def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
                        stats=stats_out)
 
 
-__all__ = ["solve_sca"]
+__all__ = ["accepts", "is_additive", "solve_sca"]

@@ -95,6 +95,38 @@ def linearise(scenario: Scenario, points: np.ndarray) -> tuple[np.ndarray, np.nd
     return curvature, gradient
 
 
+def user_slopes(scenario: Scenario, points: np.ndarray, users: np.ndarray) -> np.ndarray:
+    """Every user's tangent slope ``beta_qk = -dR_k / dz_k >= 0`` at ``points``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    points : ndarray, shape (M, 2)
+        Expansion points ``q^0``.
+    users : ndarray of int, shape (k,)
+        The users.
+
+    Returns
+    -------
+    ndarray, shape (k, M)
+        Unweighted: ``R_k(q^0 + d) >= R_k(q^0) + beta_qk (2 (u_k - q^0) . d - |d|^2)``.
+    """
+    q = np.asarray(points, dtype=float).reshape(-1, 2)
+    idx = np.asarray(users, dtype=int)
+    positions = scenario.user_positions[idx]
+    gains = scenario.snr_gains[idx]
+    h2 = scenario.uav.altitude**2
+    half = scenario.channel.path_loss_exponent / 2.0
+    out = np.empty((idx.size, q.shape[0]))
+    step = max(1, _CHUNK_ENTRIES // max(1, idx.size))
+    for lo in range(0, q.shape[0], step):
+        offsets = positions[:, None, :] - q[None, lo : lo + step, :]  # (k, m, 2)
+        z = h2 + np.einsum("kmj,kmj->km", offsets, offsets)
+        out[:, lo : lo + step] = (half / _LN2) * gains[:, None] / (
+            z ** (half + 1.0) + gains[:, None] * z)
+    return out
+
+
 def surrogate_rate(
     scenario: Scenario, expansion: np.ndarray, points: np.ndarray
 ) -> np.ndarray:
@@ -168,4 +200,4 @@ class SurrogateProblem:
         return str(self.problem.status)
 
 
-__all__ = ["SurrogateProblem", "linearise", "surrogate_rate"]
+__all__ = ["SurrogateProblem", "linearise", "surrogate_rate", "user_slopes"]
