@@ -43,10 +43,11 @@ every ``y_k`` of order one; they are values of the expansion point, so they ente
 * proportional fairness takes the logarithms of lifted variables ``z_k <= y_k`` (as the
   NLP does), which also halved the compilation's memory.
 
-Measured at N = 240 (CVXPY 1.9, Clarabel 0.11, on a shared 2-core machine): the
-compilation (first solve) takes ~0.05-0.3 s at K = 5, ~0.6 s at K = 20 and ~2 s at K = 50
-(peak memory ~0.5 GB for max-min, ~0.8 GB for proportional fairness); every later
-sub-problem ~20-45 ms at K = 5, ~65 ms at K = 20 and ~150-230 ms at K = 50.
+Measured at N = 240 (CVXPY 1.9, Clarabel 0.11; wall times on a shared, loaded 2-core
+machine, CPU times about half): the compilation (first solve) takes 0.1-0.4 s at K = 5,
+0.6-1.9 s at K = 20 and 2-4 s at K = 50 (peak memory ~0.5 GB for max-min, ~0.75 GB for
+proportional fairness at K = 50), every later sub-problem 40-60 ms at K = 5, ~110 ms at
+K = 20 and 180-250 ms at K = 50 (the weighted sum: 0.1-0.4 s and 25-30 ms at any K).
 
 Robust sub-problem solves
 -------------------------
