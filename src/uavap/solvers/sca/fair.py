@@ -265,7 +265,7 @@ class FairSurrogateProblem:
     normalisers : ndarray
         ``n`` at the current expansion point.
     retries : int
-        Sub-problems solved a second time without equilibration (see module docstring).
+        Extra solves of sub-problems that failed (see "Robust sub-problem solves" above).
     """
 
     def __init__(self, n_intervals: int, scenario: Scenario, form: ConcaveForm) -> None:
