@@ -234,6 +234,7 @@ def _method_entry(result: Result, report: OptimalityReport) -> dict[str, Any]:
     return {
         "throughput": result.throughput,
         "status": result.status,
+        "verdict": result.verdict,
         "success": result.success,
         "n_segments": result.trajectory.n_segments,
         "wall_time_s": result.stats.get("wall_time_s"),
@@ -358,8 +359,8 @@ def reproduce(
             started = time.perf_counter()
             results[horizon] = _solve_all(base, horizon, settings, compare)
             best = results[horizon]["auto"]
-            progress.say(f"      T = {horizon:4g}: auto J = {best.throughput:.4f} "
-                         f"({best.status}), {time.perf_counter() - started:.1f} s")
+            progress.say(f"      T = {horizon:4g}: auto {best.objective_text(4)} "
+                         f"({best.verdict}), {time.perf_counter() - started:.1f} s")
 
     # 3. checks and large-T properties
     checks: dict[float, dict[str, OptimalityReport]] = {}

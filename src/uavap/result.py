@@ -29,6 +29,34 @@ HEURISTIC = "heuristic"
 SUCCESS_STATUSES = frozenset({OPTIMAL, OPTIMAL_INACCURATE, HEURISTIC})
 STATUSES = frozenset({OPTIMAL, OPTIMAL_INACCURATE, MAX_ITERATIONS, INFEASIBLE, ERROR, HEURISTIC})
 
+# What is known about a plan, in words (Result.guarantee, Result.verdict). The status word
+# says how the method ended; what "optimal" means depends on the method: a gradient method
+# (nlp, sca, auto) stops at a local optimum, the DP at the optimum of its lattice problem.
+#: Guarantees: a converged local method, the DP's lattice, a constructed plan, nothing.
+LOCAL, LATTICE, CONSTRUCTED, NO_GUARANTEE = "local", "lattice", "heuristic", "none"
+#: Methods whose ``optimal`` is the exact optimum of a discretised (lattice) problem.
+LATTICE_METHODS = frozenset({"dp"})
+#: A gap to the upper bound at most this certifies the plan ("certified within 0.87 %").
+CERTIFIED_GAP = 0.01
+_STATUS_WORDS = {
+    (OPTIMAL, LOCAL): "locally optimal",
+    (OPTIMAL, LATTICE): "lattice-optimal",
+    (OPTIMAL_INACCURATE, LOCAL): "locally optimal, inaccurate",
+    (OPTIMAL_INACCURATE, LATTICE): "lattice-optimal, inaccurate",
+    (HEURISTIC, CONSTRUCTED): "heuristic",
+    (MAX_ITERATIONS, NO_GUARANTEE): "not converged (iteration limit)",
+    (INFEASIBLE, NO_GUARANTEE): "no feasible plan found",
+    (ERROR, NO_GUARANTEE): "failed",
+}
+
+
+def _percent_up(fraction: float) -> str:
+    """``fraction`` in per cent, rounded up to two significant digits ("0.87 %", "12 %")."""
+    pct = max(100.0 * fraction, 1e-3)
+    digits = max(0, 1 - math.floor(math.log10(pct)))
+    step = 10.0 ** -digits
+    return f"{math.ceil(pct / step - 1e-9) * step:.{digits}f} %"
+
 
 @dataclass(frozen=True, eq=False)
 class Multipliers:
@@ -140,6 +168,56 @@ class Result:
         return (self.upper_bound - self.objective) / abs(self.upper_bound)
 
     @property
+    def guarantee(self) -> str:
+        """What the status promises, machine-readable.
+
+        ``"local"`` (a converged gradient method: a local optimum), ``"lattice"`` (the DP:
+        the optimum of its lattice problem), ``"heuristic"`` (a constructed plan) or
+        ``"none"`` (the method did not succeed).
+        """
+        if self.status == HEURISTIC:
+            return CONSTRUCTED
+        if self.status not in (OPTIMAL, OPTIMAL_INACCURATE):
+            return NO_GUARANTEE
+        return LATTICE if self.method in LATTICE_METHODS else LOCAL
+
+    @property
+    def verdict(self) -> str:
+        """What is known about this plan, in words that do not overclaim.
+
+        The status in words (``locally optimal``, ``lattice-optimal``, ``heuristic``, ``not
+        converged (iteration limit)``, ...), then what the upper bound proves: ``certified
+        within 0.87 % of the optimum`` when the gap is at most :data:`CERTIFIED_GAP`, else
+        ``within 12 % of the upper bound`` (percentages rounded up). At the shortest
+        horizon the straight line is the only feasible plan, hence ``optimal (the only
+        feasible plan)``.
+        """
+        feasible = self.feasibility.feasible if self.feasibility is not None else True
+        sc = self.scenario
+        only_plan = sc.uav.max_speed * sc.horizon <= sc.uav.travel_distance * (1 + 1e-9)
+        if feasible and only_plan and self.status in SUCCESS_STATUSES:
+            return "optimal (the only feasible plan)"
+        words = [_STATUS_WORDS.get((self.status, self.guarantee), self.status)]
+        if not feasible:
+            words.append("infeasible plan")
+        gap = self.gap
+        if (feasible and gap is not None and math.isfinite(self.objective)
+                and sc.objective.sense == "max"):
+            if gap <= CERTIFIED_GAP:
+                words.append(f"certified within {_percent_up(gap)} of the optimum")
+            else:
+                words.append(f"within {_percent_up(gap)} of the upper bound")
+        return ", ".join(words)
+
+    def objective_text(self, digits: int = 2) -> str:
+        """The objective with its name and unit, for legends and summaries.
+
+        ``"J = 32.01 bit/Hz"`` for the paper's weighted sum, ``"max-min = 5.23 bit/Hz"``,
+        ``"min-time = 30.10 s"`` otherwise (:func:`objective_text`).
+        """
+        return objective_text(self.scenario.objective, self.objective, digits)
+
+    @property
     def n_intervals(self) -> int:
         """Number of segments of the plan."""
         return self.trajectory.n_segments
@@ -158,6 +236,13 @@ class Result:
         from uavap.plotting import plot_trajectory
 
         return plot_trajectory(self, **kwargs)
+
+
+def objective_text(objective: Any, value: float, digits: int = 2) -> str:
+    """``"J = 32.01 bit/Hz"`` (weighted sum) or ``"<kind> = <value> <unit>"`` for an objective."""
+    name = "J" if objective.kind == "weighted_sum" else objective.kind.replace("_", "-")
+    unit = f" {objective.unit}" if objective.unit else ""
+    return f"{name} = {value:.{digits}f}{unit}"
 
 
 def make_result(
@@ -198,9 +283,11 @@ def make_result(
 
 
 __all__ = [
+    "CERTIFIED_GAP",
     "ERROR",
     "HEURISTIC",
     "INFEASIBLE",
+    "LATTICE_METHODS",
     "MAX_ITERATIONS",
     "OPTIMAL",
     "OPTIMAL_INACCURATE",
@@ -209,4 +296,5 @@ __all__ = [
     "Multipliers",
     "Result",
     "make_result",
+    "objective_text",
 ]

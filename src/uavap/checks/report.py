@@ -121,6 +121,9 @@ class OptimalityReport:
     checks : tuple of Check
     passed : bool
         All applicable checks passed.
+    verdict : str
+        The result's :attr:`~uavap.result.Result.verdict` (what its method and the bound
+        establish, in words), shown in the report's first line.
     """
 
     method: str
@@ -137,6 +140,7 @@ class OptimalityReport:
     multipliers: CostateReport | None
     checks: tuple[Check, ...]
     passed: bool
+    verdict: str = ""
 
     @property
     def failed(self) -> tuple[Check, ...]:
@@ -157,6 +161,7 @@ class OptimalityReport:
         data: dict[str, Any] = {
             "method": self.method,
             "status": self.status,
+            "verdict": self.verdict,
             "horizon": self.horizon,
             "n_segments": self.n_segments,
             "static_point": list(self.static_point),
@@ -295,7 +300,7 @@ def check_result(
         method=result.method, status=result.status, horizon=scenario.horizon,
         n_segments=plan.n_segments, static_point=optimum.point, static_value=optimum.value,
         asymptotic=asymptotic, prop1=p1, prop2=p2, prop3=p3, costate=costate,
-        multipliers=mult, checks=tuple(checks), passed=passed,
+        multipliers=mult, checks=tuple(checks), passed=passed, verdict=result.verdict,
     )
 
 
@@ -311,8 +316,8 @@ def format_report(report: OptimalityReport) -> str:
     """A human-readable table of the report."""
     p1, p2, p3 = report.prop1, report.prop2, report.prop3
     head = [
-        f"method {report.method} ({report.status}), T = {report.horizon:g}, "
-        f"{report.n_segments} segments",
+        f"method {report.method} ({report.verdict or report.status}), T = "
+        f"{report.horizon:g}, {report.n_segments} segment{'' if report.n_segments == 1 else 's'}",
         f"x* = ({report.static_point[0]:.6f}, {report.static_point[1]:.6f}), "
         f"C* = {report.static_value:.6f}",
         f"Prop. 1: distance to x* {p1.distance:.3g}; {p1.time_within:.4g} s within "

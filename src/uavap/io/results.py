@@ -1,9 +1,8 @@
 """Result JSON: written atomically; readable back into a :class:`~uavap.solvers.Result`.
 
-Keys: ``format, method, status, message, success, throughput, objective ({kind, value}),
-upper_bound, gap, times, waypoints, per_user_bits, feasibility, stats, multipliers,
-scenario`` (the scenario in the same
-structure as a scenario file).
+Keys: ``format, method, status, message, success, guarantee, verdict, throughput,
+objective ({kind, value}), upper_bound, gap, times, waypoints, per_user_bits, feasibility,
+stats, multipliers, scenario`` (the scenario in the same structure as a scenario file).
 """
 
 from __future__ import annotations
@@ -36,6 +35,8 @@ def result_to_dict(result: Result) -> dict[str, Any]:
             "status": result.status,
             "message": result.message,
             "success": result.success,
+            "guarantee": result.guarantee,
+            "verdict": result.verdict,
             "throughput": result.throughput,
             "objective": {"kind": result.scenario.objective.kind, "value": result.objective},
             "upper_bound": result.upper_bound,
