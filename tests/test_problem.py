@@ -76,8 +76,8 @@ def test_objective_table_round_trips(default: Scenario) -> None:
 
 
 def test_unknown_objective_kind_gets_did_you_mean(default: Scenario) -> None:
-    with pytest.raises(ValidationError, match=r"objective\.kind is not a known objective; "
-                                              r"did you mean 'weighted_sum'\?"):
+    with pytest.raises(ValidationError, match=r"objective\.kind is not a known objective, got "
+                                              r"'weighted_summ'; did you mean 'weighted_sum'\?"):
         Scenario.from_dict({**default.to_dict(), "objective": {"kind": "weighted_summ"}})
     with pytest.raises(ValidationError, match=r"objective\.weight is not a parameter"):
         objective_from_dict({"kind": "weighted_sum", "weight": 2})

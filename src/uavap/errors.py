@@ -39,7 +39,10 @@ class ValidationError(UavapError, ValueError):
         self.rule = rule
         self.value = value
         self.source = source
-        text = f"{field} {rule}" if value is MISSING else f"{field} {rule}, got {value!r}"
+        # The value follows the rule, before a hint ("...; did you mean 'weight'?").
+        head, sep, hint = rule.partition("; ")
+        text = (f"{field} {rule}" if value is MISSING
+                else f"{field} {head}, got {value!r}{sep}{hint}")
         if source:
             text = f"{source}: {text}"
         super().__init__(text)

@@ -238,9 +238,11 @@ def solve_dp(scenario: Scenario, options: DpOptions) -> Result:
     stats["iterations"] = int(solution.problem.n_steps)
     return make_result(
         scenario, trajectory, method="dp", status=OPTIMAL,
-        message=(
+        message=(  # lattice steps count moves and hovers; the plan merges the hovers
             f"optimal on the lattice (grid_step {solution.problem.grid_step:g}, "
-            f"stencil {solution.problem.stencil.label}, {solution.problem.n_steps} steps)"
+            f"stencil {solution.problem.stencil.label}): {solution.problem.n_steps} lattice "
+            f"steps of {solution.problem.step_duration:.4g} and a final leg, consecutive "
+            f"hovers merged into {trajectory.n_segments} segments"
         ),
         stats=stats,
     )
