@@ -1419,8 +1419,11 @@ def export(spec: SweepSpec | None, store: SweepStore, path: str | os.PathLike[st
 
 
 def default_store_path(sweep_path: str | os.PathLike[str]) -> Path:
-    """``SWEEP.toml`` -> ``SWEEP.sqlite`` next to it."""
-    return Path(sweep_path).with_suffix(".sqlite")
+    """``dir/SWEEP.toml`` -> ``SWEEP.sqlite`` in the current directory.
+
+    Not next to the sweep file, which may be inside a source tree (the examples).
+    """
+    return Path(Path(sweep_path).stem + ".sqlite")
 
 
 # --------------------------------------------------------------------------- summaries
