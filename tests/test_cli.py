@@ -87,3 +87,112 @@ def test_malformed_scenario_file_exits_2(tmp_path, capsys):
     assert main(["validate", str(bad)]) == 2
     err = capsys.readouterr().err
     assert str(bad) in err and "users[0].position" in err
+
+
+# --------------------------------------------------------------------------- issue 19
+
+
+def test_solve_summary_says_what_is_known(capsys):
+    assert main(["solve", DEFAULT, "--method", "straight"]) == 0
+    out = capsys.readouterr().out
+    assert "verdict     heuristic, within " in out
+    assert "1 straight segment," in out  # not "1 segments"
+
+
+def test_solve_help_gives_defaults_methods_and_exit_codes(capsys):
+    import dataclasses
+
+    from uavap.cli import _FLAG_HELP, _OPTION_FLAGS
+    from uavap.solvers import methods, options_type
+
+    assert main(["solve", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "exit codes: 0 success" in text and "2 bad input" in text
+    for flag in ("--method", "--horizon", "--out", "--plot"):
+        assert f"{flag} " in text
+    assert "(default auto)" in text
+    for flag, (_, per_method) in _FLAG_HELP.items():
+        named = {m.strip() for group in per_method for m in group.split(",")}
+        field = _OPTION_FLAGS[flag]
+        taking = {m for m in methods()
+                  if field in {f.name for f in dataclasses.fields(options_type(m))}}
+        assert named == taking, f"--{flag}: help names {named}, options have it: {taking}"
+    # the stated defaults are the dataclasses'
+    assert options_type("nlp")().init == options_type("sca")().init == "flyhover"
+    assert options_type("dp")().stencil == "paper"
+
+
+def test_docs_cli_covers_every_subcommand():
+    from uavap.cli import build_parser
+
+    doc = (ROOT / "docs" / "cli.md").read_text()
+    synopsis = doc.split("```")[1]
+    parser = build_parser()
+    commands = next(a for a in parser._actions if a.dest == "command").choices
+    for name in commands:
+        assert f"uavap {name} " in synopsis, f"docs/cli.md synopsis lacks 'uavap {name}'"
+
+
+def test_unknown_field_error_puts_the_value_before_the_hint(tmp_path, capsys):
+    bad = tmp_path / "typo.toml"
+    bad.write_text("horizon = 24\n[uav]\nstart = [0, 0]\nend = [8, 8]\n[[users]]\n"
+                   "position = [1, 2]\nwieght = 2.0\n")
+    assert main(["validate", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "users[0].wieght is not a known field, got 2.0; did you mean 'weight'?" in err
+
+
+@pytest.mark.parametrize(("users", "method"), [(5, "auto"), (1, "auto"), (12, "flyhover")])
+def test_new_template_validates_and_solves(tmp_path, capsys, users, method):
+    path = tmp_path / "my-scenario.toml"
+    assert main(["new", str(path), "--users", str(users)]) == 0
+    assert main(["validate", str(path)]) == 0
+    assert f"valid: {users} user" in capsys.readouterr().out
+    assert main(["solve", str(path), "--method", method]) == 0
+    scenario = load_scenario(path)
+    assert scenario.name == "my-scenario" and scenario.n_users == users
+    if users == 5:  # the paper's setting: the default scenario itself
+        default = load_scenario(DEFAULT).to_dict()
+        assert {**scenario.to_dict(), "name": "default"} == default
+
+
+def test_new_template_documents_every_field_with_its_default(tmp_path):
+    import dataclasses
+    import re
+
+    from uavap.model.scenario import Channel, Uav, User
+
+    path = tmp_path / "s.toml"
+    assert main(["new", str(path), "--users", "2"]) == 0
+    text = path.read_text()
+    documented = {}
+    for line in text.splitlines():
+        m = re.match(r"^#? ?(\w+) = .*# (.*)$", line)
+        if m:
+            documented.setdefault(m.group(1), m.group(2))
+    for cls in (User, Uav, Channel):
+        for f in dataclasses.fields(cls):
+            assert f.name in documented, f"template lacks {cls.__name__}.{f.name}"
+            comment = documented[f.name]
+            if f.default is dataclasses.MISSING:
+                assert "(required)" in comment, f.name
+            else:
+                stated = re.search(r"\(default ([^)]*)\)", comment).group(1)
+                expected = "none" if f.default is None else repr(f.default)
+                assert stated == expected, f"{f.name}: comment says {stated}, code {expected}"
+    for key in ("name", "horizon", "[objective]", "[[constraints]]", "[channel]"):
+        assert key in text
+
+
+def test_new_refuses_to_overwrite_and_si_units(tmp_path, capsys):
+    path = tmp_path / "s.toml"
+    path.write_text("keep me")
+    assert main(["new", str(path)]) == 2
+    assert "exists; pass --force" in capsys.readouterr().err
+    assert path.read_text() == "keep me"
+    assert main(["new", str(path), "--force"]) == 0 and "[[users]]" in path.read_text()
+    assert main(["new", str(tmp_path / "si.toml"), "--units", "si"]) == 2
+    assert "--units si is not supported yet" in capsys.readouterr().err
+    assert not (tmp_path / "si.toml").exists()
+    assert main(["new", str(tmp_path / "z.toml"), "--users", "0"]) == 2
+    assert main(["new", str(tmp_path / "z.json")]) == 2

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -19,6 +20,7 @@ from uavap.checks import check_result, format_report
 from uavap.errors import UavapError
 from uavap.io.results import load_result, result_to_json, write_result
 from uavap.io.scenarios import load_scenario
+from uavap.io.template import UNITS, write_template
 from uavap.reproduce import reproduce
 from uavap.solvers import DEFAULT_METHOD, Result, methods, options_type, solve
 from uavap.util import jsonable
@@ -57,6 +59,33 @@ _OPTION_FLAGS = {
     "stencil": "stencil",
 }
 
+# What each method flag does, for which methods, and its default there (written out so that
+# --help loads no solver; tests/test_cli.py checks it against the options dataclasses).
+_FLAG_HELP = {
+    "intervals": ("number of time intervals N of the plan", {
+        "auto, nlp, sca": "default: the smallest N with V T / N <= h / 10, at least 20",
+        "straight, flyhover": "default: the exact plan (1 or 3 segments)",
+    }),
+    "init": ("initial guess: straight, flyhover or a result JSON", {
+        "nlp, sca": "default: flyhover",
+    }),
+    "grid_step": ("lattice step", {"dp": "default: h / 10"}),
+    "stencil": ("moves: paper (hover + 8 neighbours) or disk:R (R in steps)", {
+        "dp": "default: paper",
+    }),
+}
+
+
+def _flag_help(flag: str) -> str:
+    what, per_method = _FLAG_HELP[flag]
+    return f"{what} [" + "; ".join(f"{m}: {d}" for m, d in per_method.items()) + "]"
+
+
+_EXIT_CODES = """exit codes:
+  0  success (the method succeeded and the plan is feasible)
+  1  the method did not succeed (the result is still printed and written)
+  2  bad input: a missing or invalid file, field or flag (one line on stderr)"""
+
 
 def _method_options(args: argparse.Namespace) -> dict[str, Any]:
     known = {f.name for f in dataclasses.fields(options_type(args.method))}
@@ -71,21 +100,29 @@ def _method_options(args: argparse.Namespace) -> dict[str, Any]:
     return options
 
 
+def _plural(count: int, word: str) -> str:
+    return f"{count} {word}" + ("" if count == 1 else "s")
+
+
 def _summary(result: Result) -> str:
+    objective = result.scenario.objective
+    unit = f" {objective.unit}" if objective.unit else ""
     lines = [
         f"method      {result.method}",
+        f"verdict     {result.verdict}",
         f"status      {result.status}" + (f" ({result.message})" if result.message else ""),
         f"throughput  {result.throughput:.6f} bit/Hz",
     ]
-    if result.scenario.objective.kind != "weighted_sum":
-        lines.append(f"objective   {result.scenario.objective.kind} = {result.objective:.6f}")
+    if objective.kind != "weighted_sum":
+        lines.append(f"objective   {result.objective_text(6)}")
     if result.upper_bound is not None:
-        lines.append(f"upper bound {result.upper_bound:.6f}  (gap {100 * (result.gap or 0):.3f} %)")
+        lines.append(f"upper bound {result.upper_bound:.6f}{unit}  "
+                     f"(gap {100 * (result.gap or 0):.3f} %)")
     if result.feasibility is not None:
         traj = result.trajectory
         lines.append(
-            f"plan        {result.feasibility.summary()}, {traj.n_segments} segments, "
-            f"length {traj.length:.4f}"
+            f"plan        {result.feasibility.summary()}, "
+            f"{_plural(traj.n_segments, 'straight segment')}, length {traj.length:.4f}"
         )
     wall = result.stats.get("wall_time_s")
     if wall is not None:
@@ -141,6 +178,14 @@ def cmd_validate(args: argparse.Namespace) -> int:
         f"{args.scenario}: valid: {scenario.n_users} users, horizon {scenario.horizon:g} "
         f"(shortest feasible {scenario.min_horizon:.6g})"
     )
+    return EXIT_OK
+
+
+def cmd_new(args: argparse.Namespace) -> int:
+    """Write a commented scenario template (every field with its rule and default)."""
+    path = write_template(args.file, args.users, units=args.units, overwrite=args.force)
+    print(f"{path}: a scenario with {_plural(args.users, 'user')} (the paper's setting); "
+          f"next: uavap validate {path}")
     return EXIT_OK
 
 
@@ -231,19 +276,40 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"uavap {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("solve", help="solve a scenario file")
-    p.add_argument("scenario", help="scenario file (.toml or .json)")
+    p = sub.add_parser(
+        "solve", help="solve a scenario file", epilog=_EXIT_CODES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Solve a scenario file and print a summary: the verdict (what is known\n"
+                    "about the plan), the status, the throughput, the upper bound and the gap.\n"
+                    "A method flag given to a method that does not take it exits with 2.")
+    p.add_argument("scenario", help="scenario file (.toml or .json; 'uavap new' writes one)")
     p.add_argument("--method", default=DEFAULT_METHOD, choices=methods(),
                    help=f"solution method (default {DEFAULT_METHOD})")
-    p.add_argument("--horizon", type=float, help="override the scenario's horizon T")
-    p.add_argument("--intervals", type=int, help="number of time intervals N")
-    p.add_argument("--init", help="NLP initial guess: straight, flyhover or a result JSON")
-    p.add_argument("--grid-step", dest="grid_step", type=float, help="DP lattice step")
-    p.add_argument("--stencil", type=_stencil, help="DP moves: paper or disk:R")
-    p.add_argument("--out", help="write the result JSON here (atomically)")
-    p.add_argument("--plot", help="write a trajectory figure here (PNG, SVG, PDF)")
-    p.add_argument("--json", action="store_true", help="print the result JSON on stdout")
+    p.add_argument("--horizon", type=float, metavar="T",
+                   help="override the scenario's horizon T [every method; default: the file's]")
+    p.add_argument("--intervals", type=int, metavar="N", help=_flag_help("intervals"))
+    p.add_argument("--init", metavar="INIT", help=_flag_help("init"))
+    p.add_argument("--grid-step", dest="grid_step", type=float, metavar="G",
+                   help=_flag_help("grid_step"))
+    p.add_argument("--stencil", type=_stencil, metavar="S", help=_flag_help("stencil"))
+    p.add_argument("--out", metavar="JSON",
+                   help="write the result JSON here, atomically (default: not written)")
+    p.add_argument("--plot", metavar="FIG",
+                   help="write a trajectory figure here, PNG, SVG or PDF by the suffix "
+                        "(default: not drawn)")
+    p.add_argument("--json", action="store_true",
+                   help="print the result JSON instead of the summary")
     p.set_defaults(handler=cmd_solve)
+
+    p = sub.add_parser("new", help="write a commented scenario file to start from")
+    p.add_argument("file", help="the TOML file to write (e.g. my-scenario.toml)")
+    p.add_argument("--users", type=int, default=5,
+                   help="number of users K >= 1 (default 5: the paper's setting)")
+    p.add_argument("--units", choices=UNITS, default="normalised",
+                   help="normalised (default; lengths in h, times in h/V); si is not "
+                        "supported yet and exits with 2")
+    p.add_argument("--force", action="store_true", help="replace an existing file")
+    p.set_defaults(handler=cmd_new)
 
     p = sub.add_parser("optimum", help="static optimum x*, C* and all local maxima of C")
     p.add_argument("scenario")
@@ -283,7 +349,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="run or resume a parameter sweep / Monte Carlo study")
     p.add_argument("sweep", help="sweep file (.toml or .json, see docs/sweeps.md)")
-    p.add_argument("--store", help="SQLite result store (default: SWEEP.sqlite next to it)")
+    p.add_argument("--store", help="SQLite result store (default: SWEEP.sqlite in the current "
+                        "directory)")
     p.add_argument("--workers", type=int, help="local worker processes (default: every core)")
     p.add_argument("--scheduler", help="run on a Dask cluster, e.g. tcp://host:8786")
     p.add_argument("--status", action="store_true", help="print done / failed / remaining")
@@ -313,7 +380,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     handler: Callable[[argparse.Namespace], int] = args.handler
     try:
         return handler(args)
-    except (UavapError, FileNotFoundError, IsADirectoryError, UsageError) as err:
+    except BrokenPipeError:  # e.g. `uavap check r.json | head`: the reader left early
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_FAILURE
+    except (UavapError, FileNotFoundError, FileExistsError, IsADirectoryError,
+            UsageError) as err:
         print(f"uavap {args.command}: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
 

@@ -8,6 +8,7 @@ from uavap.io.scenarios import (
     load_scenario,
     scenario_to_json,
 )
+from uavap.io.template import scenario_template, write_template
 
 __all__ = [
     "atomic_path",
@@ -17,6 +18,8 @@ __all__ = [
     "load_result",
     "load_scenario",
     "result_to_dict",
+    "scenario_template",
     "scenario_to_json",
     "write_result",
+    "write_template",
 ]
