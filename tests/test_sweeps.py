@@ -387,3 +387,19 @@ def test_a_failed_task_is_reported_and_retried(tmp_path):
     assert "worker lost" in stream.getvalue()
     again = run(path, store, workers=1)
     assert again.solved == report.lost and len(table(store)) == 9
+
+
+def test_default_store_goes_to_the_current_directory_not_next_to_the_spec(
+        tmp_path, monkeypatch, capsys):
+    spec_dir, work = tmp_path / "examples", tmp_path / "work"
+    spec_dir.mkdir()
+    work.mkdir()
+    text = SMALL.replace('methods = ["straight", "flyhover", "nlp"]', 'methods = ["straight"]')
+    path = write(spec_dir, text.replace("[options.nlp]\nn_intervals = 24\n", ""), "tiny.toml")
+    monkeypatch.chdir(work)
+    assert cli.main(["sweep", str(path), "--quiet", "--workers", "1"]) == 0
+    assert sorted(p.name for p in spec_dir.iterdir()) == ["tiny.toml"]
+    assert (work / "tiny.sqlite").exists()
+    assert cli.main(["sweep-plot", "tiny.sqlite"]) == 0
+    assert (work / "tiny-horizon.png").exists()
+    assert sorted(p.name for p in spec_dir.iterdir()) == ["tiny.toml"]
