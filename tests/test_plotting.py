@@ -18,8 +18,9 @@ def test_plot_trajectory_overlays_results(default_scenario, tmp_path):
     fig, ax = plt.subplots()
     handles = plotting.plot_trajectory(results, ax=ax)
     assert handles.ax is ax and len(handles.paths) == 2
-    assert [t.get_text() for t in ax.get_legend().get_texts()][-2:] == [
-        f"{r.method} ({r.throughput:.3f})" for r in results
+    # the legend (below or beside the map when the axes is alone) names each objective
+    assert [t.get_text() for t in handles.legend.get_texts()][-2:] == [
+        f"{r.method}: J = {r.throughput:.2f} bit/Hz" for r in results
     ]
     out = tmp_path / "t.png"
     plotting.save_figure(fig, out)

@@ -397,41 +397,62 @@ def reproduce(
 
     # 5. Fig. 3 and Fig. 4
     auto_results = [results[t]["auto"] for t in HORIZONS]
-    labels = [
-        f"T = {t:g}: J = {r.throughput:.2f}, at x* {checks[t]['auto'].prop1.time_within:.1f} s"
-        for t, r in zip(HORIZONS, auto_results, strict=True)
-    ]
+    labels = [f"T = {plotting.time_text(t, base, 'g')}: {r.objective_text()}"
+              + ("" if checks[t]["auto"].asymptotic else " (x* out of reach)")
+              for t, r in zip(HORIZONS, auto_results, strict=True)]
     with progress.stage("fig3-4", "trajectories and speeds"):
+        # Once x* is reachable the path no longer changes with T, only the time at x* does:
+        # plot_trajectory draws the shared path once and lists each T with that time.
         handles = plotting.plot_trajectory(
             auto_results, labels=labels, resolution=settings.resolution, time_tick_every=2.0,
-            title=f"Fig. 3: optimal trajectories ({base.name or 'scenario'}; dots every 2 s)",
+            time_ticks="flight",
+            title=f"Fig. 3: optimal (auto) trajectories, {base.name or 'scenario'}; dots "
+                  f"every {plotting.time_text(2.0, base, 'g')} of flight",
         )
-        # Once x* is reachable the path no longer changes with T (only the hover time does):
-        # nested widths keep every overlapping path visible.
-        for index, line in enumerate(handles.paths):
-            line.set_linewidth(1.5 + 1.2 * (len(handles.paths) - 1 - index))
         save(handles.ax.figure, "fig3_trajectories.png")
-        figure, (top, bottom) = _two_axes(plotting, vertical=True)
-        plotting.plot_speed(auto_results, ax=top, labels=[f"T = {t:g}" for t in HORIZONS])
-        top.set_title("Fig. 4: speed along the optimal trajectories")
-        plotting.plot_speed(auto_results, ax=bottom, labels=[f"T = {t:g}" for t in HORIZONS],
-                            normalised_time=True)
+        # Against t the plans share their full-speed parts: one row per horizon there
+        # (small multiples); against t / T they differ, so they share one axes.
+        figure, _ = plotting.new_figure(0, 0, figsize=(11.0, 6.0))
+        left, right = figure.subfigures(1, 2, width_ratios=(1.0, 1.15))
+        rows = left.subplots(len(HORIZONS), 1, sharex=True)
+        colors = [f"C{i}" for i in range(len(HORIZONS))]
+        speed_labels = [f"T = {plotting.time_text(t, base, 'g')}" for t in HORIZONS]
+        for row, result, label, color in zip(rows, auto_results, speed_labels, colors,
+                                             strict=True):
+            plotting.plot_speed(result, ax=row, labels=[label], legend=False, colors=[color])
+            row.set_ylabel("")
+            row.set_yticks([0.0, 1.0])
+            row.text(1.02, 0.5, label, transform=row.transAxes, va="center", ha="left",
+                     fontsize="small", color=color)
+            if row is not rows[-1]:
+                row.set_xlabel("")
+        left.supylabel("speed / V", fontsize="medium")
+        left.suptitle("Fig. 4: speed along the optimal trajectories, against t",
+                      fontsize="medium")
+        ax = right.subplots()
+        plotting.plot_speed(auto_results, ax=ax, labels=speed_labels, normalised_time=True,
+                            colors=colors)
+        ax.set_title("against t / T (the hover grows with T)", fontsize="medium")
         save(figure, "fig4_speed.png")
 
     # 6. Fig. 5
     with progress.stage("fig5", "DP action stencil"):
-        figure, ax = _one_axes(plotting, (4.2, 4.2))
-        plotting.plot_stencil(settings.dp_stencil, ax=ax, grid_step=settings.dp_grid_step)
+        figure, ax = _one_axes(plotting, (4.2, 4.8))
+        plotting.plot_stencil(settings.dp_stencil, ax=ax, grid_step=settings.dp_grid_step,
+                              scenario=base)
         ax.set_title(f"Fig. 5: DP actions ({settings.dp_stencil}, step "
-                     f"{settings.dp_grid_step:g})")
+                     f"{settings.dp_grid_step:g})", fontsize="medium")
         save(figure, "fig5_stencil.png")
 
     # 7. Fig. 6: DP and its NLP polish
     fig6: list[dict[str, Any]] = []
     with progress.stage("fig6", "DP and NLP polish for T = "
                         f"{', '.join(f'{t:g}' for t in DP_HORIZONS)}") as detail:
-        figure, axes = _two_axes(plotting, vertical=False)
-        for ax, horizon in zip(axes, DP_HORIZONS, strict=True):
+        width, height = plotting.trajectory_figsize(
+            [results[t]["dp"] for t in DP_HORIZONS], legend_rows=4)
+        figure, _ = plotting.new_figure(0, 0, figsize=(len(DP_HORIZONS) * width, height))
+        panels = figure.subfigures(1, len(DP_HORIZONS))
+        for panel, horizon in zip(panels, DP_HORIZONS, strict=True):
             dp = results[horizon]["dp"]
             n = settings.n_intervals(horizon)
             polish = solve(dp.scenario, "nlp", {"init": dp, **({} if n is None else
@@ -448,11 +469,12 @@ def reproduce(
             })
             which = "the paper's text" if horizon == 20 else "the paper's caption"
             plotting.plot_trajectory(
-                [dp, polish], ax=ax, resolution=settings.resolution,
-                time_tick_every=2.0, colorbar=horizon == DP_HORIZONS[-1],
-                labels=[f"DP, step {settings.dp_grid_step:g} (J = {dp.throughput:.2f})",
-                        f"NLP from DP (J = {polish.throughput:.2f})"],
-                title=f"Fig. 6: T = {horizon:g} ({which})",
+                [dp, polish], ax=panel.subplots(), resolution=settings.resolution,
+                time_tick_every=2.0, legend="outside",
+                labels=[f"DP, lattice step {settings.dp_grid_step:g}: {dp.objective_text()}",
+                        f"NLP started from the DP plan: {polish.objective_text()}"],
+                title=f"Fig. 6: T = {plotting.time_text(horizon, base, 'g')} ({which}); dots "
+                      f"every {plotting.time_text(2.0, base, 'g')}",
             )
             detail.append(f"T = {horizon:g}: DP {dp.throughput:.3f} -> {polish.throughput:.3f}")
         save(figure, "fig6_dp.png")
@@ -465,14 +487,15 @@ def reproduce(
         figure, (left, right) = plotting.new_figure(1, 2, figsize=(11.0, 3.8))
         plotting.plot_time_away(
             sweep_t, {m: prop3[m]["time_away"] for m in ("straight", "flyhover", "auto")},
-            ax=left, travel_time=travel,
-        )
-        plotting.plot_time_away(
-            sweep_t, {m: prop3[m]["time_away"] for m in ("straight", "flyhover", "auto")},
-            ax=right, travel_time=travel, title="zoom (within h/20 of x* counts as at x*)",
+            ax=left, travel_time=travel, scenario=base,
         )
         bounded = [*prop3["flyhover"]["time_away"], *prop3["auto"]["time_away"], travel]
-        right.set_ylim(min(bounded) - 0.1, max(bounded) + 0.1)
+        plotting.plot_time_away(
+            sweep_t, {m: prop3[m]["time_away"] for m in ("straight", "flyhover", "auto")},
+            ax=right, travel_time=travel, scenario=base,
+            title="zoom (within h/20 of x* counts as at x*)",
+            ylim=(min(bounded) - 0.1, max(bounded) + 0.1),
+        )
         save(figure, "large_T.png")
         rates = plotting.plot_user_rates(showcase)
         save(rates.axes[0].figure, f"rates_{_label(SHOWCASE_HORIZON)}.png")
