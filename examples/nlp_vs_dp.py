@@ -33,15 +33,15 @@ print(f"T = {scenario.horizon:g}, upper bound {dp.upper_bound:.4f}")
 for name, result in runs.items():
     verdict = "PASS" if check_result(result).passed else "FAIL"
     print(f"  {name:<30} J = {result.throughput:8.4f}  gap {100 * result.gap:5.2f} %  "
-          f"checks {verdict}  {result.stats['wall_time_s']:.2f} s")
+          f"checks {verdict}  {result.stats['wall_time_s']:.2f} s  ({result.verdict})")
 
-figure, ax = plotting.new_figure(figsize=(6.4, 5.6))
+# Plans with the same path (the three NLP optima) are drawn once and listed together.
 drawn = plotting.plot_trajectory(
-    list(runs.values()), ax=ax, time_tick_every=2.0, title=f"NLP vs DP, T = {scenario.horizon:g}",
-    labels=[f"{name} (J = {r.throughput:.2f})" for name, r in runs.items()],
+    list(runs.values()), time_tick_every=2.0,
+    title=f"NLP vs DP, T = {plotting.time_text(scenario.horizon, scenario)}",
+    labels=[f"{name}: {r.objective_text()}" for name, r in runs.items()],
 )
-for index, line in enumerate(drawn.paths):  # equal paths overlap: nested widths show them all
-    line.set_linewidth(1.5 + 1.5 * (len(drawn.paths) - 1 - index))
+figure = drawn.ax.figure
 plotting.save_figure(figure, out / "nlp_vs_dp.png")
 plotting.close(figure)
 print(f"wrote {out / 'nlp_vs_dp.png'}")

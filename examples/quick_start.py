@@ -16,7 +16,7 @@ out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="
 
 scenario = load_scenario(HERE / "scenarios" / "default.toml")  # the paper's setting, T = 24
 result = solve(scenario)  # method="auto": seeds polished by the NLP
-print(f"{result.method}: {result.status}, J = {result.throughput:.4f} bit/Hz, "
+print(f"{result.method}: {result.verdict}; J = {result.throughput:.4f} bit/Hz, "
       f"upper bound {result.upper_bound:.4f} (gap {100 * result.gap:.2f} %)")
 print(format_report(check_result(result)))  # Props. 1-3 and Pontryagin, PASS/FAIL
 

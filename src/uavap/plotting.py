@@ -362,9 +362,10 @@ def plot_trajectory(
         texts = [labels[i] if labels else f"{items[i].method}: {items[i].objective_text()}"
                  for i in members]
         if len(members) > 1:
-            texts = ["same path (only the time spent differs):"] + [
-                text + _stay_text(items[i], optimum.array)
-                for i, text in zip(members, texts, strict=True)]
+            stays = [_stay_text(items[i], optimum.array) for i in members]
+            head = ("same path:" if len(set(stays)) == 1 else
+                    "same path (only the time spent differs):")
+            texts = [head] + [text + stay for text, stay in zip(texts, stays, strict=True)]
         path_names.append(texts)
         names += texts
     side = (y1 - y0) >= 0.6 * (x1 - x0)  # legend right of a squarish map, below a wide one
