@@ -201,12 +201,12 @@ class Result:
         if not feasible:
             words.append("infeasible plan")
         gap = self.gap
-        if (feasible and gap is not None and math.isfinite(self.objective)
-                and sc.objective.sense == "max"):
+        if feasible and gap is not None and math.isfinite(self.objective):
             if gap <= CERTIFIED_GAP:
                 words.append(f"certified within {_percent_up(gap)} of the optimum")
-            else:
-                words.append(f"within {_percent_up(gap)} of the upper bound")
+            else:  # the bound of a minimised objective (min_time) is a lower bound
+                side = "lower" if sc.objective.sense == "min" else "upper"
+                words.append(f"within {_percent_up(gap)} of the {side} bound")
         return ", ".join(words)
 
     def objective_text(self, digits: int = 2) -> str:
