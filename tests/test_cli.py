@@ -196,3 +196,18 @@ def test_new_refuses_to_overwrite_and_si_units(tmp_path, capsys):
     assert not (tmp_path / "si.toml").exists()
     assert main(["new", str(tmp_path / "z.toml"), "--users", "0"]) == 2
     assert main(["new", str(tmp_path / "z.json")]) == 2
+
+
+def test_check_says_what_a_dp_plan_is_next_to_its_failed_checks(tmp_path, capsys):
+    out = tmp_path / "dp.json"
+    assert main(["solve", DEFAULT, "--method", "dp", "--grid-step", "0.2", "--out",
+                 str(out)]) == 0
+    summary = capsys.readouterr().out
+    assert "verdict     lattice-optimal, within " in summary
+    assert "lattice steps of" in summary and "merged into" in summary
+    assert json.loads(out.read_text())["verdict"].startswith("lattice-optimal")
+    assert main(["check", str(out)]) == 1  # the lattice plan fails the continuous checks
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first.startswith("method dp (lattice-optimal, within ") and "(optimal)" not in first
+    assert main(["check", str(out), "--json"]) == 1
+    assert json.loads(capsys.readouterr().out)["verdict"].startswith("lattice-optimal")
