@@ -592,7 +592,7 @@ def plot_stencil(
         ax.set_ylabel(f"dy{unit}")
     arrow = Line2D([], [], color="tab:blue", lw=1.4, marker=">", ms=5, markevery=[-1])
     every = ["hover (stay)", f"lattice (step {grid_step:g})",
-             f"a move: one step of {longest:.3g} / V (the longest at V)"]
+             f"a move; each takes {longest:.3g} / V (the longest flown at V)"]
     _place_legend(ax, [handles[-1], handles[-2], arrow], every, "auto", side=False)
     return handles
 
