@@ -165,7 +165,7 @@ def test_cli_objective_flag(tmp_path, capsys) -> None:
     code = main(["solve", DEFAULT, "--method", "nlp", "--objective", "max_min",
                  "--intervals", "60", "--out", str(out)])
     assert code == 0
-    assert "objective   max_min = 5.1" in capsys.readouterr().out
+    assert "objective   max-min = 5.1" in capsys.readouterr().out
     assert json.loads(out.read_text())["objective"]["kind"] == "max_min"
     assert main(["solve", DEFAULT, "--objective", "capped_sum"]) == 2
     assert "users[0].demand is required" in capsys.readouterr().err

@@ -436,6 +436,23 @@ n_intervals = 40
     assert float(rows["max_min"]["objective_value"]) > 4.0  # every user gets > 4 bit/Hz
     bad = write(tmp_path, text.replace('"max_min"', '"max_minn"'), "bad.toml")
     with pytest.raises(sweeps.ValidationError, match=r"axes\.objective\[1\]\.kind is not a "
-                                                      r"known objective; did you mean "
+                                                      r"known objective, got 'max_minn'; "
+                                                      r"did you mean "
                                                       r"'max_min'\?"):
         load_sweep(bad)
+
+
+def test_default_store_goes_to_the_current_directory_not_next_to_the_spec(
+        tmp_path, monkeypatch, capsys):
+    spec_dir, work = tmp_path / "examples", tmp_path / "work"
+    spec_dir.mkdir()
+    work.mkdir()
+    text = SMALL.replace('methods = ["straight", "flyhover", "nlp"]', 'methods = ["straight"]')
+    path = write(spec_dir, text.replace("[options.nlp]\nn_intervals = 24\n", ""), "tiny.toml")
+    monkeypatch.chdir(work)
+    assert cli.main(["sweep", str(path), "--quiet", "--workers", "1"]) == 0
+    assert sorted(p.name for p in spec_dir.iterdir()) == ["tiny.toml"]
+    assert (work / "tiny.sqlite").exists()
+    assert cli.main(["sweep-plot", "tiny.sqlite"]) == 0
+    assert (work / "tiny-horizon.png").exists()
+    assert sorted(p.name for p in spec_dir.iterdir()) == ["tiny.toml"]

@@ -129,6 +129,9 @@ class OptimalityReport:
     weights : tuple of float or None
         For an objective other than the weighted sum: the weights with which the plan was
         checked as a weighted-sum plan (:func:`equivalent_weights`); None otherwise.
+    verdict : str
+        The result's :attr:`~uavap.result.Result.verdict` (what its method and the bound
+        establish, in words), shown in the report's first line.
     """
 
     method: str
@@ -147,6 +150,7 @@ class OptimalityReport:
     passed: bool
     objective: str = "weighted_sum"
     weights: tuple[float, ...] | None = None
+    verdict: str = ""
 
     @property
     def failed(self) -> tuple[Check, ...]:
@@ -167,6 +171,7 @@ class OptimalityReport:
         data: dict[str, Any] = {
             "method": self.method,
             "status": self.status,
+            "verdict": self.verdict,
             "horizon": self.horizon,
             "n_segments": self.n_segments,
             "static_point": list(self.static_point),
@@ -356,7 +361,7 @@ def check_result(
         method=result.method, status=result.status, horizon=scenario.horizon,
         n_segments=plan.n_segments, static_point=optimum.point, static_value=optimum.value,
         asymptotic=asymptotic, prop1=p1, prop2=p2, prop3=p3, costate=costate,
-        multipliers=mult, checks=tuple(checks), passed=passed,
+        multipliers=mult, checks=tuple(checks), passed=passed, verdict=result.verdict,
     )
 
 
@@ -399,8 +404,8 @@ def format_report(report: OptimalityReport) -> str:
     """A human-readable table of the report."""
     p1, p2, p3 = report.prop1, report.prop2, report.prop3
     head = [
-        f"method {report.method} ({report.status}), T = {report.horizon:g}, "
-        f"{report.n_segments} segments",
+        f"method {report.method} ({report.verdict or report.status}), T = "
+        f"{report.horizon:g}, {report.n_segments} segment{'' if report.n_segments == 1 else 's'}",
         *([] if report.weights is None else [
             f"objective {report.objective}: checked as the weighted sum with the equivalent "
             f"weights ({', '.join(f'{w:.4g}' for w in report.weights)})"]),
