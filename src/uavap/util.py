@@ -1,5 +1,7 @@
 """Small helpers every layer may use: did-you-mean hints, JSON-ready data, quadrature rules.
 
+Also readable amounts of bits (:func:`format_bits`, :func:`format_bit_rate`).
+
 This module imports nothing of uavap but :mod:`uavap.errors`, so any module may import it.
 """
 
@@ -79,3 +81,33 @@ class ReadOnlyDict(dict):
 
     def __reduce__(self) -> Any:
         return (ReadOnlyDict, (dict(self),))
+
+
+_SI_PREFIXES = ((1e15, "P"), (1e12, "T"), (1e9, "G"), (1e6, "M"), (1e3, "k"), (1.0, ""))
+
+
+def format_si(value: float, unit: str, digits: int = 4) -> str:
+    """``value`` with a decimal prefix (k, M, G, T) and ``unit``: ``format_si(1.23e7, "bit")``.
+
+    ``digits`` significant digits; values below 1 keep the bare unit. Non-finite values print
+    as ``"nan bit"`` / ``"inf bit"``.
+    """
+    value = float(value)
+    if not math.isfinite(value):
+        return f"{value} {unit}"
+    size = abs(value)
+    for factor, prefix in _SI_PREFIXES:
+        # Compare the rounded mantissa, so that 999,999.9 prints as "1 Mbit", not "1e+03 kbit".
+        if float(f"{size / factor:.{digits}g}") >= 1.0 or factor == 1.0:
+            return f"{value / factor:.{digits}g} {prefix}{unit}"
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def format_bits(value: float, digits: int = 4) -> str:
+    """An amount of data with a readable prefix: ``format_bits(1.234e7) == "12.34 Mbit"``."""
+    return format_si(value, "bit", digits)
+
+
+def format_bit_rate(value: float, digits: int = 4) -> str:
+    """A data rate with a readable prefix: ``format_bit_rate(4.5e7) == "45 Mbit/s"``."""
+    return format_si(value, "bit/s", digits)

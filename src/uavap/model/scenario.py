@@ -17,6 +17,18 @@ import numpy as np
 from uavap.errors import MISSING, ValidationError
 from uavap.model.constraints import IMPLIED_CONSTRAINTS, Constraint, constraint_from_dict
 from uavap.model.objective import Objective, WeightedSumRate, objective_from_dict
+from uavap.model.physical import (
+    NORMALISED,
+    PHYSICAL_CHANNEL_KEYS,
+    PHYSICAL_USER_KEYS,
+    SI,
+    check_channel_table,
+    db_to_linear,
+    dbm_to_watts,
+    noise_watts,
+    physical_scenario_dict,
+    prepare_scenario_data,
+)
 from uavap.util import suggestion
 
 Point = tuple[float, float]
@@ -41,16 +53,19 @@ def _point(value: Any, name: str) -> Point:
     return (_number(value[0], f"{name}[0]"), _number(value[1], f"{name}[1]"))
 
 
-def _check_keys(data: Mapping[str, Any], allowed: Iterable[str], where: str) -> None:
-    """Reject unknown keys with a did-you-mean hint."""
+def _check_keys(data: Mapping[str, Any], allowed: Iterable[str], where: str,
+                prefer: Sequence[str] = ()) -> None:
+    """Reject unknown keys with a did-you-mean hint (from ``prefer`` first when one is close)."""
     if not isinstance(data, Mapping):
         raise ValidationError(where or "scenario", "must be a table/object", data)
     allowed = list(allowed)
     for key in data:
         if key not in allowed:
+            hint = suggestion(key, prefer) if prefer else ""
+            if not hint.startswith("; did you mean"):
+                hint = suggestion(key, allowed, listing="allowed")
             raise ValidationError(
-                f"{where}.{key}" if where else str(key),
-                "is not a known field" + suggestion(key, allowed, listing="allowed"), data[key]
+                f"{where}.{key}" if where else str(key), "is not a known field" + hint, data[key]
             )
 
 
@@ -72,16 +87,21 @@ class User:
     weight : float
         Weight w_k >= 0 in the weighted sum-rate.
     power : float
-        Transmit power P_k > 0.
+        Transmit power P_k > 0 (in watts in physical units; derived from ``power_dbm`` when
+        that is given).
     demand : float or None
-        Data D_k > 0 to collect from this user (bits in the scenario's units), for the
-        objectives that need it (``capped_sum``, ``min_time``).
+        Data D_k > 0 to collect from this user (bits in the scenario's units: bit/Hz, i.e.
+        bits per Hz of bandwidth, in physical units), for the objectives that need it
+        (``capped_sum``, ``min_time``).
+    power_dbm : float or None
+        Transmit power in dBm (physical units only); sets ``power``.
     """
 
     position: Point
     weight: float = 1.0
     power: float = 1.0
     demand: float | None = None
+    power_dbm: float | None = None
 
     def __post_init__(self) -> None:
         self._validate("user")
@@ -91,6 +111,10 @@ class User:
         weight = _number(self.weight, f"{name}.weight")
         if weight < 0:
             raise ValidationError(f"{name}.weight", "must be >= 0", weight)
+        if self.power_dbm is not None:
+            dbm = _number(self.power_dbm, f"{name}.power_dbm")
+            object.__setattr__(self, "power_dbm", dbm)
+            object.__setattr__(self, "power", dbm_to_watts(dbm))
         power = _number(self.power, f"{name}.power")
         if power <= 0:
             raise ValidationError(f"{name}.power", "must be > 0", power)
@@ -105,8 +129,15 @@ class User:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], name: str = "user") -> User:
         """Build from ``{"position": [x, y], "weight": w, "power": p, "demand": d}``."""
-        _check_keys(data, [f.name for f in fields(cls)], name)
+        physical = isinstance(data, Mapping) and any(k in data for k in PHYSICAL_USER_KEYS)
+        _check_keys(data, [*(f.name for f in fields(cls)), "power_w"], name,
+                    prefer=() if physical else ("position", "weight", "power", "demand"))
         _require(data, "position", name)
+        if "power_w" in data:  # physical units: the power in watts is the model's power
+            if "power" in data or "power_dbm" in data:
+                raise ValidationError(f"{name}.power_w", "mixes two ways of giving the power: "
+                                      "give one of power, power_dbm, power_w", data["power_w"])
+            data = {("power" if k == "power_w" else k): v for k, v in data.items()}
         try:
             return cls(**data)
         except ValidationError as err:
@@ -114,8 +145,11 @@ class User:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form, the same structure as in a scenario file."""
-        out: dict[str, Any] = {"position": list(self.position), "weight": self.weight,
-                               "power": self.power}
+        out: dict[str, Any] = {"position": list(self.position), "weight": self.weight}
+        if self.power_dbm is None:
+            out["power"] = self.power
+        else:
+            out["power_dbm"] = self.power_dbm
         if self.demand is not None:
             out["demand"] = self.demand
         return out
@@ -125,18 +159,41 @@ class User:
 class Channel:
     """Path-loss channel shared by all users.
 
+    Normalised (the paper's dimensionless numbers) unless any of the physical fields is
+    given; then it is in physical units (:attr:`units` ``"si"``), ``noise_power`` is derived
+    in watts and the SNR gain of user k is ``P_k beta0 / sigma^2`` (``uavap.model.physical``).
+
     Parameters
     ----------
     noise_power : float
-        Noise power sigma^2 > 0.
+        Noise power sigma^2 > 0 (watts in physical units, derived from the dBm fields).
     path_loss_exponent : float
         alpha >= 2 (the paper's model).
+    bandwidth_hz : float or None
+        Bandwidth B > 0 in Hz (physical units); with it, throughput is reported in bits.
+    noise_dbm : float or None
+        Noise power in dBm over the band (physical units).
+    noise_dbm_per_hz : float or None
+        Noise power spectral density in dBm/Hz (physical units, with ``bandwidth_hz``).
+    reference_gain_db : float or None
+        beta0: the channel power gain at the reference distance 1 m, in dB (physical units).
     """
 
     noise_power: float = 1.0
     path_loss_exponent: float = 2.0
+    bandwidth_hz: float | None = None
+    noise_dbm: float | None = None
+    noise_dbm_per_hz: float | None = None
+    reference_gain_db: float | None = None
 
     def __post_init__(self) -> None:
+        for key in ("bandwidth_hz", "noise_dbm", "noise_dbm_per_hz", "reference_gain_db"):
+            if getattr(self, key) is not None:
+                object.__setattr__(self, key, _number(getattr(self, key), f"channel.{key}"))
+        if self.bandwidth_hz is not None and self.bandwidth_hz <= 0:
+            raise ValidationError("channel.bandwidth_hz", "must be > 0", self.bandwidth_hz)
+        if self.units == SI:
+            self._derive_noise()
         noise = _number(self.noise_power, "channel.noise_power")
         if noise <= 0:
             raise ValidationError("channel.noise_power", "must be > 0", noise)
@@ -146,15 +203,55 @@ class Channel:
         object.__setattr__(self, "noise_power", noise)
         object.__setattr__(self, "path_loss_exponent", alpha)
 
+    def _derive_noise(self) -> None:
+        if self.noise_dbm is not None and self.noise_dbm_per_hz is not None:
+            raise ValidationError("channel.noise_dbm_per_hz",
+                                  "mixes two ways of giving the noise (channel.noise_dbm is "
+                                  "given too): give one", self.noise_dbm_per_hz)
+        if self.noise_dbm is None and self.noise_dbm_per_hz is None:
+            raise ValidationError("channel.noise_dbm", "(or noise_dbm_per_hz with bandwidth_hz)"
+                                  " is required in physical units", MISSING)
+        if self.noise_dbm_per_hz is not None and self.bandwidth_hz is None:
+            raise ValidationError("channel.bandwidth_hz", "is required with noise_dbm_per_hz",
+                                  MISSING)
+        if self.reference_gain_db is None:
+            raise ValidationError("channel.reference_gain_db",
+                                  "(beta0, the channel power gain at 1 m in dB, e.g. -60) is "
+                                  "required in physical units", MISSING)
+        object.__setattr__(self, "noise_power", noise_watts(
+            self.noise_dbm, self.noise_dbm_per_hz, self.bandwidth_hz))
+
+    @property
+    def units(self) -> str:
+        """``"si"`` when any physical field is given, else ``"normalised"``."""
+        physical = (self.bandwidth_hz, self.noise_dbm, self.noise_dbm_per_hz,
+                    self.reference_gain_db)
+        return SI if any(v is not None for v in physical) else NORMALISED
+
+    @property
+    def reference_gain(self) -> float:
+        """beta0 as a linear power ratio (1 in normalised units)."""
+        return 1.0 if self.reference_gain_db is None else db_to_linear(self.reference_gain_db)
+
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Channel:
         """Build from the ``[channel]`` table of a scenario file."""
-        _check_keys(data, [f.name for f in fields(cls)], "channel")
+        physical = isinstance(data, Mapping) and any(k in data for k in PHYSICAL_CHANNEL_KEYS)
+        _check_keys(data, [f.name for f in fields(cls)], "channel",
+                    prefer=() if physical else ("noise_power", "path_loss_exponent"))
+        check_channel_table(data)
         return cls(**data)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-data form."""
-        return {"noise_power": self.noise_power, "path_loss_exponent": self.path_loss_exponent}
+        """Plain-data form: the fields of the file's convention only."""
+        if self.units == NORMALISED:
+            return {"noise_power": self.noise_power,
+                    "path_loss_exponent": self.path_loss_exponent}
+        out: dict[str, Any] = {"path_loss_exponent": self.path_loss_exponent}
+        for key in ("bandwidth_hz", "noise_dbm", "noise_dbm_per_hz", "reference_gain_db"):
+            if getattr(self, key) is not None:
+                out[key] = getattr(self, key)
+        return out
 
 
 @dataclass(frozen=True)
@@ -260,6 +357,12 @@ class Scenario:
             raise ValidationError("users[*].weight", "must not all be zero", 0.0)
         if not isinstance(self.channel, Channel):
             raise ValidationError("channel", "must be a Channel", self.channel)
+        if self.channel.units == NORMALISED:
+            for index, user in enumerate(users):
+                if user.power_dbm is not None:
+                    raise ValidationError(
+                        f"users[{index}].power_dbm", "needs a channel in physical units "
+                        "(channel.noise_dbm and channel.reference_gain_db)", user.power_dbm)
         if not isinstance(self.uav, Uav):
             raise ValidationError("uav", "must be a Uav", self.uav)
         horizon = _number(self.horizon, "horizon")
@@ -316,10 +419,18 @@ class Scenario:
 
     @cached_property
     def snr_gains(self) -> np.ndarray:
-        """P_k / sigma^2, shape (K,)."""
-        out = np.array([u.power for u in self.users], dtype=float) / self.channel.noise_power
+        """P_k beta0 / sigma^2 (beta0 = 1 in normalised units: P_k / sigma^2), shape (K,)."""
+        powers = np.array([u.power for u in self.users], dtype=float)
+        if self.channel.units == SI:
+            powers = powers * self.channel.reference_gain
+        out = powers / self.channel.noise_power
         out.flags.writeable = False
         return out
+
+    @property
+    def units(self) -> str:
+        """``"si"`` (metres, seconds, dBm, see :mod:`uavap.model.physical`) or ``"normalised"``."""
+        return self.channel.units
 
     @property
     def all_constraints(self) -> tuple[Constraint, ...]:
@@ -382,7 +493,8 @@ class Scenario:
         Parameters
         ----------
         data : mapping
-            Keys ``name`` (optional), ``horizon``, ``uav``, ``channel`` (optional),
+            Keys ``units`` (optional: ``"si"`` or ``"normalised"``), ``name`` (optional),
+            ``horizon``, ``uav``, ``channel`` (optional),
             ``users`` (a list of tables), ``objective`` (optional table) and
             ``constraints`` (optional list of tables), exactly as documented in
             ``docs/scenario-format.md``.
@@ -392,8 +504,9 @@ class Scenario:
         ValidationError
             On a missing, unknown or invalid field.
         """
-        _check_keys(data, ["name", "horizon", "uav", "channel", "users", "objective",
+        _check_keys(data, ["units", "name", "horizon", "uav", "channel", "users", "objective",
                            "constraints"], "")
+        data = prepare_scenario_data(data)
         horizon = _require(data, "horizon", "")
         uav = Uav.from_dict(_require(data, "uav", ""))
         channel = Channel.from_dict(data.get("channel", {}))
@@ -430,4 +543,4 @@ class Scenario:
             out["objective"] = self.objective.to_dict()
         if self.constraints:
             out["constraints"] = [c.to_dict() for c in self.constraints]
-        return out
+        return physical_scenario_dict(out) if self.units == SI else out
