@@ -362,6 +362,10 @@ class DirectSolver:
         self.levels = (multilevel_sizes(self.n_intervals) if opts.multilevel
                        else [self.n_intervals])
         self._key = structure_key(scenario)
+        # Waypoints are solved for in units of the altitude (C's length scale) and the speed
+        # rows divided by its square, so that a scenario in metres is the same NLP as its
+        # normalised twin (exactly the same numbers for altitude 1).
+        self._length = float(scenario.uav.altitude)
         # The weighted-sum graph (weights as a parameter) unless the objective needs its form.
         self.form = None if scenario.objective.additive else scenario.objective.smooth_form(
             scenario)
@@ -401,13 +405,14 @@ class DirectSolver:
         user_rates = ca.log1p(snr) / math.log(2.0)  # R_k(s), shape (K, 1)
 
         x = ca.MX.sym("x", 2 * (n - 1) + self.n_aux)
-        inner = ca.reshape(x[: 2 * (n - 1)], 2, n - 1)
+        inner = ca.reshape(x[: 2 * (n - 1)], 2, n - 1) * self._length
         start = ca.DM(sc.start)
         end = ca.DM(sc.end)
         path = ca.horzcat(start, inner, end)
         steps = path[:, 1:] - path[:, :-1]
         mids = (path[:, 1:] + path[:, :-1]) / 2
-        speed_rows = ca.transpose(ca.sum1(steps**2))  # |p_{i+1} - p_i|^2, shape (N, 1)
+        # |p_{i+1} - p_i|^2 / h^2, shape (N, 1)
+        speed_rows = ca.transpose(ca.sum1(steps**2)) / self._length**2
         if self.form is None:
             # C(s) / C_ref for one point s; the rate weights (divided by C_ref) are a parameter.
             w = ca.SX.sym("w", k)
@@ -501,7 +506,8 @@ class DirectSolver:
         solver = self._nlp(n, warm=warm)
         delta = sc.horizon / n
         limit = sc.uav.max_speed * delta
-        x0 = points[1:-1].reshape(-1)
+        length2 = self._length**2
+        x0 = points[1:-1].reshape(-1) / self._length
         n_rows = n
         if self.form is None:
             weights = sc.objective.rate_weights(sc)
@@ -510,7 +516,7 @@ class DirectSolver:
             scale = delta * c_ref  # the objective is -J / (delta C_ref)
             parameters = weights / c_ref
             lbg: Any = -np.inf
-            ubg: Any = limit**2
+            ubg: Any = limit**2 / length2
         else:
             bits = simpson_bits(sc, points)
             if aux is None:
@@ -526,7 +532,7 @@ class DirectSolver:
             x0 = np.concatenate([x0, aux])
             n_extra = len(self.form.constraints(list(bits), list(aux), _NUMPY))
             lbg = np.concatenate([np.full(n, -np.inf), np.zeros(n_extra)])
-            ubg = np.concatenate([np.full(n, limit**2), np.full(n_extra, np.inf)])
+            ubg = np.concatenate([np.full(n, limit**2 / length2), np.full(n_extra, np.inf)])
             n_rows = n + n_extra
         inputs: dict[str, Any] = {"x0": x0, "p": parameters, "lbg": lbg, "ubg": ubg}
         if self.form is not None and math.isfinite(self.form.aux_lower):
@@ -534,7 +540,7 @@ class DirectSolver:
                                             np.full(self.n_aux, self.form.aux_lower)])
         if multipliers is not None:
             lam0 = np.zeros(n_rows)
-            lam0[:n] = multipliers / scale  # to the scaled NLP's units
+            lam0[:n] = multipliers * length2 / scale  # to the scaled NLP's units
             if aux_multipliers is not None and aux_multipliers.size == n_rows - n:
                 lam0[n:] = -aux_multipliers  # CasADi's sign for active lower bounds
             inputs["lam_g0"] = lam0
@@ -560,8 +566,8 @@ class DirectSolver:
             ipopt_status, x_opt = "non-finite iterate", x0
             message += "; non-finite iterate, returning the initial guess"
         m = 2 * (n - 1)
-        out = np.vstack([sc.start, x_opt[:m].reshape(n - 1, 2), sc.end])
-        lam = lam_all[:n] * scale
+        out = np.vstack([sc.start, x_opt[:m].reshape(n - 1, 2) * self._length, sc.end])
+        lam = lam_all[:n] * scale / length2
         objective = -f_opt * scale if math.isfinite(f_opt) else float("nan")
         return _Run(out, lam, x_opt[m:], -lam_all[n:], objective, ipopt_status, iterations,
                     solve_time, message)
