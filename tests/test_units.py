@@ -215,3 +215,52 @@ def test_urban_every_method_equals_its_normalised_twin(urban: Scenario, method: 
     # About 10 Gbit over the flight with 1 MHz.
     assert 8.5e9 < physical.throughput * 1e6 < 1.01e10
     assert math.isfinite(physical.gap) and physical.gap < 0.12
+
+
+# --------------------------------------------------------------------------- reports in bits
+
+
+def test_result_json_gains_bits_with_a_bandwidth(urban: Scenario, default_scenario) -> None:
+    from uavap.io.results import result_to_dict
+
+    result = solve(urban, "flyhover")
+    data = result_to_dict(result)
+    assert data["throughput_bits"] == pytest.approx(result.throughput * 1e6, rel=1e-15)
+    assert data["throughput_bits"] == result.throughput_bits
+    np.testing.assert_allclose(data["per_user_throughput_bits"],
+                               np.asarray(result.per_user_bits) * 1e6, rtol=1e-15)
+    assert data["average_rate_bit_s"] == pytest.approx(result.throughput_bits / 200.0)
+    assert result.average_rate == pytest.approx(result.throughput / 200.0)
+    plain = result_to_dict(solve(default_scenario, "flyhover"))
+    assert not any(key.endswith("_bits") and key != "per_user_bits" for key in plain)
+
+
+def test_cli_prints_units(tmp_path, capsys) -> None:
+    from uavap.cli import main
+
+    out = tmp_path / "r.json"
+    assert main(["solve", str(URBAN_TOML), "--method", "flyhover", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "throughput  9.994 Gbit  (9993.73 bit/Hz x 1 MHz; average 49.97 Mbit/s" in text
+    assert "upper bound 10.02 Gbit" in text
+    assert "length 1414.554 m, horizon 200 s" in text
+    assert main(["check", str(out)]) == 1  # fly-hover is not Pontryagin-optimal
+    text = capsys.readouterr().out
+    assert "T = 200 s" in text and ") m, C* = 51.734356 bit/s/Hz" in text
+    assert "(9.994 Gbit)" in text
+    assert main(["optimum", str(URBAN_TOML)]) == 0
+    text = capsys.readouterr().out
+    assert "x*  = (520.900053, 542.785645) m" in text and "C*  = 51.73 Mbit/s" in text
+    assert main(["validate", str(URBAN_TOML)]) == 0
+    text = capsys.readouterr().out
+    assert "horizon 200 s (shortest feasible 47.1405 s), si units, bandwidth 1 MHz" in text
+
+
+def test_cli_normalised_units(capsys) -> None:
+    from uavap.cli import main
+
+    default = str(ROOT / "examples" / "scenarios" / "default.toml")
+    assert main(["solve", default, "--method", "flyhover"]) == 0
+    text = capsys.readouterr().out
+    assert "bit/Hz  (average " in text and "bit/s/Hz)" in text
+    assert " h, horizon 24 h/V" in text

@@ -21,10 +21,11 @@ from uavap.checks import check_result, format_report
 from uavap.errors import SweepError, UavapError
 from uavap.io.results import load_result, result_to_json, write_result
 from uavap.io.scenarios import load_scenario
+from uavap.model import units
 from uavap.model.objective import objective_kinds
 from uavap.reproduce import reproduce
 from uavap.solvers import DEFAULT_METHOD, Result, methods, options_type, solve
-from uavap.util import jsonable
+from uavap.util import format_si, jsonable
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -74,21 +75,35 @@ def _method_options(args: argparse.Namespace) -> dict[str, Any]:
     return options
 
 
+def _throughput_line(result: Result) -> str:
+    """``9.997 Gbit  (9996.72 bit/Hz x 1 MHz; average 49.98 Mbit/s (...))`` or bit/Hz only."""
+    sc = result.scenario
+    average = units.format_rate(sc, result.average_rate)
+    if result.throughput_bits is None:
+        return f"{result.throughput:.6f} {units.BIT_PER_HZ}  (average {average})"
+    return (f"{units.format_throughput(sc, result.throughput)}  ({result.throughput:.6g} "
+            f"{units.BIT_PER_HZ} x {format_si(sc.channel.bandwidth_hz, 'Hz')}; average {average})")
+
+
 def _summary(result: Result) -> str:
+    sc = result.scenario
     lines = [
         f"method      {result.method}",
         f"status      {result.status}" + (f" ({result.message})" if result.message else ""),
-        f"throughput  {result.throughput:.6f} bit/Hz",
+        f"throughput  {_throughput_line(result)}",
     ]
-    if result.scenario.objective.kind != "weighted_sum":
-        lines.append(f"objective   {result.scenario.objective.kind} = {result.objective:.6f}")
+    if sc.objective.kind != "weighted_sum":
+        lines.append(f"objective   {sc.objective.kind} = "
+                     f"{units.format_objective(sc, result.objective)}")
     if result.upper_bound is not None:
-        lines.append(f"upper bound {result.upper_bound:.6f}  (gap {100 * (result.gap or 0):.3f} %)")
+        lines.append(f"upper bound {units.format_objective(sc, result.upper_bound)}  "
+                     f"(gap {100 * (result.gap or 0):.3f} %)")
     if result.feasibility is not None:
         traj = result.trajectory
         lines.append(
             f"plan        {result.feasibility.summary()}, {traj.n_segments} segments, "
-            f"length {traj.length:.4f}"
+            f"length {units.format_length(sc, traj.length, 7)}, "
+            f"horizon {units.format_time(sc, traj.horizon)}"
         )
     wall = result.stats.get("wall_time_s")
     if wall is not None:
@@ -129,33 +144,39 @@ def cmd_optimum(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(jsonable(dataclasses.asdict(optimum)), indent=2))
         return EXIT_OK
-    print(f"x*  = ({optimum.point[0]:.6f}, {optimum.point[1]:.6f})")
-    print(f"C*  = {optimum.value:.6f} bit/s/Hz")
+    unit = units.length_unit(scenario)
+    print(f"x*  = ({optimum.point[0]:.6f}, {optimum.point[1]:.6f}) {unit}")
+    print(f"C*  = {units.format_rate(scenario, optimum.value, 7)}")
     if optimum.tie:
         print("warning: the best two local maxima tie; the static optimum is not unique")
     print(f"{len(optimum.local_maxima)} local maxima:")
     for m in optimum.local_maxima:
-        print(f"  ({m.point[0]:10.6f}, {m.point[1]:10.6f})  C = {m.value:.6f}")
+        print(f"  ({m.point[0]:10.6f}, {m.point[1]:10.6f}) {unit}  C = {m.value:.6f} "
+              f"{units.BPS_PER_HZ}")
     return EXIT_OK
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
     """Check a scenario file."""
     scenario = load_scenario(args.scenario)
+    bandwidth = scenario.channel.bandwidth_hz
     print(
-        f"{args.scenario}: valid: {scenario.n_users} users, horizon {scenario.horizon:g} "
-        f"(shortest feasible {scenario.min_horizon:.6g})"
+        f"{args.scenario}: valid: {scenario.n_users} users, horizon "
+        f"{units.format_time(scenario, scenario.horizon)} (shortest feasible "
+        f"{units.format_time(scenario, scenario.min_horizon)}), {scenario.units} units"
+        + ("" if bandwidth is None else f", bandwidth {format_si(bandwidth, 'Hz')}")
     )
     return EXIT_OK
 
 
 def cmd_check(args: argparse.Namespace) -> int:
     """Check a result file against Props. 1-3 and Pontryagin's conditions (exit 1 on a FAIL)."""
-    report = check_result(load_result(args.result))
+    result = load_result(args.result)
+    report = check_result(result)
     if args.json:
         print(json.dumps(report.to_dict(), indent=2))
     else:
-        print(format_report(report))
+        print(format_report(report, result.scenario))
     return EXIT_OK if report.passed else EXIT_FAILURE
 
 

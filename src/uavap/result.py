@@ -16,6 +16,7 @@ import numpy as np
 from uavap.model.evaluation import FeasibilityReport, check_feasibility, per_user_bits
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
+from uavap.model.units import to_bits
 from uavap.util import ReadOnlyDict
 
 # Status words, after cvxpy's.
@@ -152,6 +153,22 @@ class Result:
     def n_intervals(self) -> int:
         """Number of segments of the plan."""
         return self.trajectory.n_segments
+
+    # Physical units (uavap.model.units): bits where the scenario's channel has a bandwidth.
+    @property
+    def throughput_bits(self) -> float | None:
+        """``throughput`` in bits (``bandwidth_hz`` times the bit/Hz), or None without one."""
+        return to_bits(self.scenario, self.throughput)
+
+    @property
+    def per_user_throughput_bits(self) -> np.ndarray | None:
+        """``per_user_bits`` in bits, or None without a bandwidth."""
+        return to_bits(self.scenario, np.asarray(self.per_user_bits, dtype=float))
+
+    @property
+    def average_rate(self) -> float:
+        """The mean weighted sum-rate ``throughput / T`` in bit/s/Hz."""
+        return self.throughput / self.trajectory.horizon
 
     def __repr__(self) -> str:
         gap = "None" if self.gap is None else f"{self.gap:.4g}"

@@ -40,9 +40,11 @@ from uavap.checks.props import (
     prop3_report,
     travel_time,
 )
+from uavap.model import units
 from uavap.model.objective import MaxMin, WeightedSumRate
+from uavap.model.scenario import Scenario
 from uavap.result import Result, make_result
-from uavap.util import jsonable
+from uavap.util import format_bits, jsonable
 
 # --------------------------------------------------------------------------- report types
 
@@ -395,24 +397,44 @@ def _fmt(value: float | None) -> str:
     return f"{value:.4g}"
 
 
-def format_report(report: OptimalityReport) -> str:
-    """A human-readable table of the report."""
+def format_report(report: OptimalityReport, scenario: Scenario | None = None) -> str:
+    """A human-readable table of the report.
+
+    With the checked ``scenario`` the numbers of the heading carry its units (metres and
+    seconds or h and h/V; throughput in bits where it has a bandwidth, see
+    :mod:`uavap.model.units`); without it lengths and times are in the scenario's units.
+    """
     p1, p2, p3 = report.prop1, report.prop2, report.prop3
+    if scenario is None:
+        m, s, rate = "", " s", ""
+
+        def data(value: float) -> str:
+            return f"{value:.6f}"
+    else:
+        m = f" {units.length_unit(scenario)}"
+        s = f" {units.time_unit(scenario)}"
+        rate = f" {units.BPS_PER_HZ}"
+
+        def data(value: float) -> str:
+            text = f"{value:.6f} {units.BIT_PER_HZ}"
+            bits = units.to_bits(scenario, value)
+            return text if bits is None else f"{text} ({format_bits(bits)})"
     head = [
-        f"method {report.method} ({report.status}), T = {report.horizon:g}, "
+        f"method {report.method} ({report.status}), T = {report.horizon:g}{s}, "
         f"{report.n_segments} segments",
         *([] if report.weights is None else [
             f"objective {report.objective}: checked as the weighted sum with the equivalent "
             f"weights ({', '.join(f'{w:.4g}' for w in report.weights)})"]),
-        f"x* = ({report.static_point[0]:.6f}, {report.static_point[1]:.6f}), "
-        f"C* = {report.static_value:.6f}",
-        f"Prop. 1: distance to x* {p1.distance:.3g}; {p1.time_within:.4g} s within "
-        f"{p1.tolerance:.3g} of x*, {p1.time_away:.4g} s away (travel time {p1.travel_time:.4g})",
+        f"x* = ({report.static_point[0]:.6f}, {report.static_point[1]:.6f}){m}, "
+        f"C* = {report.static_value:.6f}{rate}",
+        f"Prop. 1: distance to x* {p1.distance:.3g}{m}; {p1.time_within:.4g}{s} within "
+        f"{p1.tolerance:.3g}{m} of x*, {p1.time_away:.4g}{s} away (travel time "
+        f"{p1.travel_time:.4g}{s})",
         f"Prop. 2: {100 * p2.fraction_at_max_speed:.3f} % of non-hover time at V; hover "
-        f"{p2.hover_time:.4g} s in {p2.n_hover_arcs} arc(s), intermediate speed "
-        f"{p2.slow_time:.4g} s ({p2.slow_time_away:.4g} s of it away from x*)",
-        f"Prop. 3: J = {p3.throughput:.6f}, fly-hover {p3.reference_throughput:.6f}, "
-        f"loss C*T - J = {p3.loss:.6f} (fly-hover {p3.reference_loss:.6f})",
+        f"{p2.hover_time:.4g}{s} in {p2.n_hover_arcs} arc(s), intermediate speed "
+        f"{p2.slow_time:.4g}{s} ({p2.slow_time_away:.4g}{s} of it away from x*)",
+        f"Prop. 3: J = {data(p3.throughput)}, fly-hover {data(p3.reference_throughput)}, "
+        f"loss C*T - J = {data(p3.loss)} (fly-hover {data(p3.reference_loss)})",
     ]
     for rep in (report.costate, report.multipliers):
         if rep is None:

@@ -3,7 +3,8 @@
 Keys: ``format, method, status, message, success, throughput, objective ({kind, value}),
 upper_bound, gap, times, waypoints, per_user_bits, feasibility, stats, multipliers,
 scenario`` (the scenario in the same
-structure as a scenario file).
+structure as a scenario file), and where the scenario's channel has a bandwidth
+``throughput_bits, per_user_throughput_bits, average_rate_bit_s`` (:func:`bits_fields`).
 """
 
 from __future__ import annotations
@@ -47,8 +48,22 @@ def result_to_dict(result: Result) -> dict[str, Any]:
             "stats": result.stats,
             "multipliers": None if result.multipliers is None else result.multipliers.to_dict(),
             "scenario": result.scenario.to_dict(),
+            **bits_fields(result),
         }
     )
+
+
+def bits_fields(result: Result) -> dict[str, Any]:
+    """The result JSON's amounts in bits, where the scenario has a bandwidth (else none).
+
+    ``throughput_bits`` (the weighted sum), ``per_user_throughput_bits`` and
+    ``average_rate_bit_s`` (``throughput_bits / T``).
+    """
+    if result.throughput_bits is None:
+        return {}
+    return {"throughput_bits": result.throughput_bits,
+            "per_user_throughput_bits": result.per_user_throughput_bits,
+            "average_rate_bit_s": result.throughput_bits / result.trajectory.horizon}
 
 
 def result_to_json(result: Result) -> str:

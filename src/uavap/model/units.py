@@ -177,6 +177,29 @@ def format_speed(scenario: Scenario, value: float, digits: int = 6) -> str:
     return f"{value:.{digits}g} {speed_unit(scenario)}"
 
 
+#: How each objective kind's value is measured: an amount of data, a time, or a sum of logs.
+_OBJECTIVE_QUANTITY = {"weighted_sum": "data", "max_min": "data", "capped_sum": "data",
+                       "min_time": "time", "proportional_fair": "log"}
+
+
+def format_objective(scenario: Scenario, value: float) -> str:
+    """The value of the scenario's objective (or a bound of it) with its unit.
+
+    An amount of data (``weighted_sum``, ``max_min``, ``capped_sum``) as
+    :func:`format_throughput`, a time (``min_time``) as :func:`format_time`, and
+    ``proportional_fair`` (a weighted sum of logarithms of bit/Hz) as a plain number marked
+    ``"(sum of w log bit/Hz)"``; another kind as a plain number.
+    """
+    quantity = _OBJECTIVE_QUANTITY.get(scenario.objective.kind)
+    if quantity == "data":
+        return format_throughput(scenario, value)
+    if quantity == "time":
+        return format_time(scenario, value)
+    if quantity == "log":
+        return f"{value:.6g} (sum of w log {BIT_PER_HZ})"
+    return f"{value:.6g}"
+
+
 # --------------------------------------------------------------------------- normalisation
 
 
@@ -262,6 +285,7 @@ __all__ = [
     "bandwidth",
     "bits_scale",
     "format_length",
+    "format_objective",
     "format_point",
     "format_rate",
     "format_speed",
