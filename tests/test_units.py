@@ -264,3 +264,28 @@ def test_cli_normalised_units(capsys) -> None:
     text = capsys.readouterr().out
     assert "bit/Hz  (average " in text and "bit/s/Hz)" in text
     assert " h, horizon 24 h/V" in text
+
+
+def test_sweep_on_a_physical_base_exports_bits(tmp_path) -> None:
+    from uavap.sweeps import SweepStore, export, parse_sweep, run_sweep, summary_records
+
+    spec = parse_sweep({
+        "name": "urban-drops", "base": str(URBAN_TOML), "methods": ["flyhover"],
+        "axes": {"horizon": [100.0, 200.0],
+                 # In physical units the dropped users' power is in watts.
+                 "users": {"count": 3, "drops": 2, "area": [[0, 0], [1000, 1000]],
+                           "power": 0.1}},
+    }, source="test")
+    assert all(c.scenario.units == "si" for c in spec.cases)
+    np.testing.assert_allclose(spec.cases[0].scenario.snr_gains, 1e7, rtol=1e-12)
+    with SweepStore(tmp_path / "s.sqlite") as store:
+        run_sweep(spec, store, workers=1, progress=False)
+        export(spec, store, tmp_path / "s.csv")
+        records = summary_records(store, "horizon")
+    import csv
+
+    rows = list(csv.DictReader((tmp_path / "s.csv").open()))
+    assert len(rows) == 4
+    for row in rows:
+        assert float(row["throughput_bits"]) == pytest.approx(float(row["throughput"]) * 1e6)
+    assert all(r["throughput_bits"] == pytest.approx(r["throughput"] * 1e6) for r in records)

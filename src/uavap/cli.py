@@ -300,12 +300,13 @@ def cmd_sweep_plot(args: argparse.Namespace) -> int:
     except SweepError as err:
         raise UsageError(str(err)) from None
     x = args.x
+    # Physical units with a bandwidth: throughput in bits.
+    y = "throughput_bits" if all("throughput_bits" in r for r in records) else "throughput"
     has_gap = any(r["gap"] is not None for r in records)
     fig, axes = plotting.new_figure(1, 2 if has_gap else 1,
                                     figsize=(10.0 if has_gap else 5.5, 4.0))
     axes = np.atleast_1d(axes)
-    plotting.plot_sweep(sweeps.summarise(records, x, "throughput"), x, y="throughput",
-                        ax=axes[0])
+    plotting.plot_sweep(sweeps.summarise(records, x, y), x, y=y, ax=axes[0])
     if has_gap:
         plotting.plot_sweep(sweeps.summarise(records, x, "gap"), x, y="gap", ax=axes[1])
     store_path = Path(args.store)

@@ -552,6 +552,9 @@ def plot_time_away(
     return lines
 
 
+_BIT_PREFIXES = ((1e12, "T"), (1e9, "G"), (1e6, "M"), (1e3, "k"))
+
+
 def plot_sweep(
     summary: Mapping[str, Mapping[str, Any]],
     x: str,
@@ -592,6 +595,12 @@ def plot_sweep(
     if ax is None:
         _, ax = plt.subplots(figsize=(5.5, 4.0), layout="constrained")
     scale = 100.0 if y == "gap" else 1.0
+    ylabel = ("gap to the upper bound [%]" if y == "gap" else
+              "throughput [bit/Hz]" if y == "throughput" else y)
+    if y == "throughput_bits":  # physical units: a readable prefix for the largest mean
+        largest = max(float(np.max(np.abs(s["mean"]))) for s in summary.values())
+        factor, prefix = next(((f, p) for f, p in _BIT_PREFIXES if largest >= f), (1.0, ""))
+        scale, ylabel = 1.0 / factor, f"throughput [{prefix}bit]"
     lines: dict[str, Any] = {}
     bands: dict[str, Any] = {}
     for method in sorted(summary):
@@ -602,10 +611,9 @@ def plot_sweep(
                                         color=line.get_color(), alpha=0.2, lw=0)
     n_max = max(int(s["n"].max()) for s in summary.values())
     ax.set_xlabel(x.replace("_", " "))
-    ax.set_ylabel("gap to the upper bound [%]" if y == "gap" else
-                  "throughput [bit/Hz]" if y == "throughput" else y)
-    ax.set_title(f"{y} vs {x}: mean and {100 * level:g} % interval (up to {n_max} rows/point)",
-                 fontsize="medium")
+    ax.set_ylabel(ylabel)
+    ax.set_title(f"{y.removesuffix('_bits')} vs {x}: mean and {100 * level:g} % interval "
+                 f"(up to {n_max} rows/point)", fontsize="medium")
     ax.grid(alpha=0.3)
     ax.legend(fontsize="small")
     return {"ax": ax, "lines": lines, "bands": bands}

@@ -163,8 +163,11 @@ def _apply(data: dict[str, Any], combo: Mapping[str, Any]) -> dict[str, Any]:
                 target = target.setdefault(key, {})
             target[path[-1]] = value
         elif axis == "power":
+            # In physical units (a base with units = "si") the swept power is in watts.
+            key = "power_w" if data.get("units") == "si" else "power"
             for user in data["users"]:
-                user["power"] = value
+                user.pop("power_dbm", None)
+                user[key] = value
         elif axis in POINT_AXES:
             data["uav"][POINT_AXES[axis][1]] = list(value)
         elif axis == "weights":
@@ -214,9 +217,10 @@ def build_cases(base: Scenario, axes: Mapping[str, tuple[Any, ...]], users: User
             data = json.loads(json.dumps(base_data))
             if users is not None:
                 pts = users.positions(combo["n_users"], drop)  # type: ignore[arg-type]
+                power_key = "power_w" if base.units == "si" else "power"  # watts in SI
                 data["users"] = [
                     {"position": [float(x), float(y)], "weight": users.weight,
-                     "power": users.power} for x, y in pts
+                     power_key: users.power} for x, y in pts
                 ]
             params = _apply(data, combo)
             if users is not None:

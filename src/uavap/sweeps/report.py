@@ -106,6 +106,8 @@ def export_rows(spec: SweepSpec | None, store: SweepStore) -> list[dict[str, Any
         row["objective"] = objective["kind"]
         row["objective_value"] = objective["value"]
         row["params"] = record["params"]
+        if stats.get("bandwidth_hz") is not None and record.get("throughput") is not None:
+            row["throughput_bits"] = record["throughput"] * stats["bandwidth_hz"]
         for key, value in params.items():
             if key not in row:
                 row[key] = json.dumps(value) if isinstance(value, list) else value
@@ -162,7 +164,8 @@ def summary_records(store: SweepStore, x: str) -> list[dict[str, Any]]:
     """``{"method", x, "throughput", "gap", "success"}`` of every stored row with a value.
 
     ``x`` is a column (``horizon``, ``max_speed``, ``altitude``, ``path_loss_exponent``,
-    ``noise_power``, ``n_users``) or a numeric axis in the rows' parameters.
+    ``noise_power``, ``n_users``) or a numeric axis in the rows' parameters. Rows of a
+    scenario in physical units with a bandwidth also have ``throughput_bits``.
     """
     records = store.records()
     out = []
@@ -182,6 +185,9 @@ def summary_records(store: SweepStore, x: str) -> list[dict[str, Any]]:
         out.append({"method": record["method"], x: float(value),
                     "throughput": record["throughput"], "gap": record["gap"],
                     "success": bool(record["success"])})
+        bandwidth = json.loads(record["stats"] or "{}").get("bandwidth_hz")
+        if bandwidth is not None:
+            out[-1]["throughput_bits"] = record["throughput"] * bandwidth
     if not out:
         raise SweepError(f"{store.path}: no results to plot")
     return out

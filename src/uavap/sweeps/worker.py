@@ -73,6 +73,8 @@ def _row_of(item: Mapping[str, Any], result: Result, wall: float) -> dict[str, A
     gap = result.gap
     stats = jsonable({**result.stats, "objective": {
         "kind": result.scenario.objective.kind, "value": result.objective}})
+    if result.scenario.channel.bandwidth_hz is not None:  # physical units: exports in bits
+        stats["bandwidth_hz"] = result.scenario.channel.bandwidth_hz
     return {
         "case_id": item["case_id"], "method": item["method"],
         "config_hash": item["config_hash"], "status": result.status,
