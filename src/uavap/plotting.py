@@ -22,6 +22,7 @@ from matplotlib.axes import Axes
 
 from uavap.analysis.static import static_optimum
 from uavap.io.atomic import atomic_path
+from uavap.model import units
 from uavap.model.channel import rates, sum_rate
 from uavap.model.scenario import Scenario
 from uavap.result import Result
@@ -131,7 +132,7 @@ def plot_trajectory(
     every = time_tick_every or max(horizon / 12.0, 1e-9)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for index, result in enumerate(items):
-        label = labels[index] if labels else f"{result.method} ({result.throughput:.3f})"
+        label = labels[index] if labels else f"{result.method} ({_short_throughput(result)})"
         color = colors[index % len(colors)] if len(items) > 1 else "tab:red"
         traj = result.trajectory
         (line,) = ax.plot(*traj.waypoints.T, "-", color=color, lw=2, label=label, zorder=3)
@@ -144,12 +145,19 @@ def plot_trajectory(
             )
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
-    ax.set_xlabel("x")
-    ax.set_ylabel("y")
+    ax.set_xlabel(units.length_label(scenario, "x"))
+    ax.set_ylabel(units.length_label(scenario, "y"))
+    seconds = " s" if units.is_si(scenario) else ""
     ax.set_title(title if title is not None else f"{scenario.name or 'scenario'}, T = {horizon:g}"
-                 f" (dots every {every:.3g})")
+                 f"{seconds} (dots every {every:.3g}{seconds})")
     ax.legend(loc="best", fontsize="small", framealpha=0.8)
     return out
+
+
+def _short_throughput(result: Result) -> str:
+    """``"9.997 Gbit"`` with a bandwidth, else the bit/Hz to 3 decimals (as in legends)."""
+    bits = result.throughput_bits
+    return f"{result.throughput:.3f}" if bits is None else units.format_bits(bits)
 
 
 def plot_speed(
@@ -179,8 +187,9 @@ def plot_speed(
         lines.append(line)
     limit = items[0].scenario.uav.max_speed
     lines.append(ax.axhline(limit, color="k", ls="--", lw=1, label="max speed"))
-    ax.set_xlabel("t / T" if normalised_time else "t")
-    ax.set_ylabel("speed")
+    scenario = items[0].scenario
+    ax.set_xlabel("t / T" if normalised_time else units.time_label(scenario))
+    ax.set_ylabel(units.speed_label(scenario))
     ax.set_ylim(-0.05 * limit, 1.15 * limit)
     ax.legend(loc="best", fontsize="small")
     return lines
@@ -347,37 +356,45 @@ def plot_user_rates(
     ]
     rate_ax = axes[0] if kind in ("both", "rate") else None
     bits_ax = axes[-1] if kind in ("both", "bits") else None
+    # Physical units with a bandwidth: rates in bit/s and amounts in bits (readable prefixes).
+    rate_factor, rate_unit = units.rate_scale(scenario)
+    bits_factor, bits_unit = units.bits_scale(
+        scenario, float(np.max(result.per_user_bits, initial=0.0)))
     if rate_ax is not None:
         for k in range(scenario.n_users):
-            (line,) = rate_ax.plot(t, r[:, k], color=colors[k % len(colors)], lw=1.4,
-                                   label=names[k])
+            (line,) = rate_ax.plot(t, rate_factor * r[:, k], color=colors[k % len(colors)],
+                                   lw=1.4, label=names[k])
             out.rate_lines.append(line)
         if sum_rate_line:
-            (line,) = rate_ax.plot(t, r @ scenario.weights, "k--", lw=1.2, label="C(t)")
+            (line,) = rate_ax.plot(t, rate_factor * (r @ scenario.weights), "k--", lw=1.2,
+                                   label="C(t)")
             out.rate_lines.append(line)
-        rate_ax.set_ylabel("rate  [bit/s/Hz]")
-        top = float(np.max(r @ scenario.weights if sum_rate_line else r))
+        rate_ax.set_ylabel(f"rate  [{rate_unit}]")
+        top = rate_factor * float(np.max(r @ scenario.weights if sum_rate_line else r))
         rate_ax.set_ylim(0.0, 1.4 * top)  # head room for the legend
         rate_ax.legend(loc="upper center", fontsize="x-small", ncol=3, framealpha=0.8)
     if bits_ax is not None:
         increments = 0.5 * (r[1:] + r[:-1]) * np.diff(t)[:, None]
         bits = np.vstack([np.zeros(scenario.n_users), np.cumsum(increments, axis=0)])
         for k in range(scenario.n_users):
-            (line,) = bits_ax.plot(t, bits[:, k], color=colors[k % len(colors)], lw=1.4,
-                                   label=names[k])
+            (line,) = bits_ax.plot(t, bits_factor * bits[:, k], color=colors[k % len(colors)],
+                                   lw=1.4, label=names[k])
             out.bits_lines.append(line)
         for k, demand in enumerate(scenario.demands):
             if np.isfinite(demand):
                 out.demand_lines.append(bits_ax.axhline(
-                    demand, color=colors[k % len(colors)], ls=":", lw=1.1,
-                    label=f"demand D_{k + 1} = {demand:g}"))
-        bits_ax.set_ylabel("cumulative bits  [bit/Hz]")
+                    bits_factor * demand, color=colors[k % len(colors)], ls=":", lw=1.1,
+                    label=f"demand D_{k + 1} = {bits_factor * demand:g} {bits_unit}"))
+        bits_ax.set_ylabel(f"cumulative bits  [{bits_unit}]")
         if rate_ax is None:
             bits_ax.legend(loc="upper left", fontsize="x-small", framealpha=0.8)
-    axes[-1].set_xlabel("t")
+    axes[-1].set_xlabel(units.time_label(scenario))
+    seconds = " s" if units.is_si(scenario) else ""
+    amount = (f"{result.throughput:.4f}" if result.throughput_bits is None
+              else units.format_bits(result.throughput_bits))
     axes[0].set_title(
         title if title is not None
-        else f"{result.method}, T = {scenario.horizon:g}, J = {result.throughput:.4f}"
+        else f"{result.method}, T = {scenario.horizon:g}{seconds}, J = {amount}"
     )
     return out
 
@@ -459,7 +476,7 @@ def animate(
     horizon = traj.horizon
     background = plot_trajectory(
         result, ax=ax, resolution=resolution, time_tick_every=horizon, colorbar=False,
-        labels=[f"{result.method} ({result.throughput:.3f})"],
+        labels=[f"{result.method} ({_short_throughput(result)})"],
         title=title if title is not None else f"{result.method}, T = {horizon:g}",
     )
     for line in background.paths:
@@ -472,6 +489,9 @@ def animate(
     clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", ha="left",
                     fontsize="small", bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
 
+    si = units.is_si(result.scenario)
+    seconds, speed = (" s", " m/s") if si else ("", "")
+
     def draw(index: int) -> None:
         now = times[index]
         here = traj.sample(now)
@@ -481,7 +501,8 @@ def animate(
         marker.set_data([here[0]], [here[1]])
         segment = min(int(np.searchsorted(traj.times, now, side="right")) - 1,
                       traj.n_segments - 1)
-        clock.set_text(f"t = {now:5.2f} / {horizon:g}, speed {traj.speeds[segment]:.2f}")
+        clock.set_text(f"t = {now:5.2f} / {horizon:g}{seconds}, speed "
+                       f"{traj.speeds[segment]:.2f}{speed}")
 
     figure = ax.figure
     # Lay the figure out once; re-running the layout engine (and the legend's "best"
