@@ -10,6 +10,7 @@ import dataclasses
 import json
 import sys
 from collections.abc import Callable, Sequence
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +20,7 @@ from uavap import __version__, sweeps
 from uavap.analysis.static import static_optimum
 from uavap.checks import check_result, format_report
 from uavap.errors import SweepError, UavapError
+from uavap.io import exports
 from uavap.io.results import load_result, result_to_json, write_result
 from uavap.io.scenarios import load_scenario
 from uavap.model import units
@@ -225,6 +227,38 @@ def cmd_animate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    """Export a result file for other software: CSV, GeoJSON, KML or a QGroundControl plan."""
+    result = load_result(args.result)
+    origin = None if args.origin is None else exports.Origin.parse(args.origin)
+    start = exports.DEFAULT_START
+    if args.start_time is not None:
+        try:
+            start = datetime.fromisoformat(args.start_time.replace("Z", "+00:00"))
+        except ValueError:
+            raise UsageError(f"--start-time must be ISO 8601 (2025-06-01T12:00:00Z), got "
+                             f"{args.start_time!r}") from None
+        if start.tzinfo is None:
+            start = start.replace(tzinfo=UTC)
+    if not 0 <= args.max_loss < 1:
+        raise UsageError(f"--max-loss must be in [0, 1), got {args.max_loss}")
+    out = args.out or str(exports.default_export_path(args.result, args.format))
+    report = exports.export_result(result, args.format, out, origin=origin,
+                                   max_loss=args.max_loss, start_time=start,
+                                   firmware=args.firmware)
+    print(f"{'export':<11} {report.summary()}")
+    if args.format in ("geojson", "kml") and origin is None:
+        print(f"{'note':<11} origin 0, 0 (the default): give --origin LAT,LON for the real "
+              "place of the scenario's (0, 0)")
+    if report.simplification is not None:
+        simple = report.simplification
+        sc = result.scenario
+        print(f"{'mission':<11} {units.format_throughput(sc, simple.throughput_after)} as "
+              f"flown against {units.format_throughput(sc, simple.throughput_before)} "
+              f"(loss {100 * simple.loss:.4f} %, allowed {100 * simple.max_loss:g} %)")
+    return EXIT_OK
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Run or resume a parameter sweep (``--status``, ``--export`` report on it).
 
@@ -378,6 +412,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=int, default=12, help="frames per second (default 12)")
     p.add_argument("--dpi", type=int, default=72, help="frame resolution (default 72)")
     p.set_defaults(handler=cmd_animate)
+
+    p = sub.add_parser("export", help="export a result: csv, geojson, kml or a QGroundControl "
+                                      "plan (qgc-plan)")
+    p.add_argument("result", help="result JSON (uavap solve --out)")
+    p.add_argument("--format", required=True, choices=exports.EXPORT_FORMATS,
+                   help="csv (table per waypoint), geojson / kml (time-stamped path), "
+                        "qgc-plan (QGroundControl mission for PX4 / ArduPilot)")
+    p.add_argument("--origin", help="LAT,LON[,HEIGHT] of the scenario's (0, 0) (x east, "
+                                    "y north; required for qgc-plan, default 0,0)")
+    p.add_argument("--out", help="file to write (default RESULT.csv/.geojson/.kml/.plan)")
+    p.add_argument("--max-loss", dest="max_loss", type=float,
+                   default=exports.DEFAULT_MAX_LOSS,
+                   help="qgc-plan: largest throughput loss of the simplified mission, as a "
+                        "fraction (default 0.001 = 0.1 %%)")
+    p.add_argument("--start-time", dest="start_time",
+                   help="ISO 8601 instant of t = 0 for the time stamps (default "
+                        "1970-01-01T00:00:00Z)")
+    p.add_argument("--firmware", choices=tuple(exports.FIRMWARE_TYPES), default="px4",
+                   help="qgc-plan: firmwareType of the plan (default px4)")
+    p.set_defaults(handler=cmd_export)
 
     p = sub.add_parser("sweep", help="run or resume a parameter sweep / Monte Carlo study")
     p.add_argument("sweep", help="sweep file (.toml or .json, see docs/sweeps.md)")
