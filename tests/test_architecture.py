@@ -27,17 +27,19 @@ LAYERS: list[tuple[str, ...]] = [
     ("uavap.result",),
     ("uavap.solvers",),
     ("uavap.checks",),  # checks of an answer
-    ("uavap.io", "uavap.plotting"),
+    ("uavap.io", "uavap.plotting", "uavap.display"),
     ("uavap.reproduce", "uavap.sweeps"),
     ("uavap.cli",),
 ]
 
 #: Libraries that may be imported inside a function (so that they load only when used).
 HEAVY = ("matplotlib", "cvxpy", "numba", "dask", "distributed", "scipy", "pyarrow", "PIL",
-         "pymap3d", "uavap.plotting")
+         "pymap3d", "uavap.plotting", "uavap.display")
 
-#: The one upward import, inside a function: ``Result.plot`` draws with uavap.plotting.
-UPWARD_EXCEPTIONS = {("uavap.result", "uavap.plotting")}
+#: The upward imports, inside functions: ``Result.plot`` draws with uavap.plotting, and the
+#: Jupyter summaries (``Result._repr_html_``, ``Scenario._repr_html_``) with uavap.display.
+UPWARD_EXCEPTIONS = {("uavap.result", "uavap.plotting"), ("uavap.result", "uavap.display"),
+                     ("uavap.model.scenario", "uavap.display")}
 
 
 def _module_name(path: Path) -> str:

@@ -289,3 +289,25 @@ def test_sweep_on_a_physical_base_exports_bits(tmp_path) -> None:
     for row in rows:
         assert float(row["throughput_bits"]) == pytest.approx(float(row["throughput"]) * 1e6)
     assert all(r["throughput_bits"] == pytest.approx(r["throughput"] * 1e6) for r in records)
+
+
+def test_html_summaries(urban: Scenario, default_scenario, monkeypatch) -> None:
+    from uavap import display
+
+    html = urban._repr_html_()
+    assert "Scenario urban-1km" in html and "200 s" in html and "1 MHz" in html
+    assert "-110 dBm" in html and "data:image/png;base64," in html
+    result = solve(urban, "flyhover")
+    html = result._repr_html_()
+    assert "9.994 Gbit" in html and "Mbit/s" in html and "1414.6 m" in html
+    plain = solve(default_scenario, "straight")._repr_html_()
+    assert "bit/Hz" in plain and "Gbit" not in plain and " h," in plain
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("no display")
+
+    from uavap import plotting
+
+    monkeypatch.setattr(plotting, "new_figure", broken)
+    html = display.result_html(result)
+    assert "no figure: RuntimeError: no display" in html and "9.994 Gbit" in html

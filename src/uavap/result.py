@@ -178,6 +178,12 @@ class Result:
                 f"success={self.success}, throughput={self.throughput:.10g}{objective}, "
                 f"gap={gap}, n_intervals={self.n_intervals})")
 
+    def _repr_html_(self) -> str:
+        """Jupyter: the key numbers with units and a small figure (:mod:`uavap.display`)."""
+        from uavap.display import result_html  # upward, like plot: loads matplotlib
+
+        return result_html(self)
+
     def plot(self, **kwargs: Any) -> Any:
         """Plot the trajectory over the rate map (see :func:`uavap.plotting.plot_trajectory`)."""
         # The one upward import: figures load matplotlib, so only when asked for.

@@ -462,6 +462,12 @@ class Scenario:
         """Shortest feasible horizon |end - start| / max_speed."""
         return self.uav.travel_distance / self.uav.max_speed
 
+    def _repr_html_(self) -> str:
+        """Jupyter: the key numbers with units and the rate map (:mod:`uavap.display`)."""
+        from uavap.display import scenario_html  # upward: figures load only when shown
+
+        return scenario_html(self)
+
     def with_horizon(self, horizon: float) -> Scenario:
         """Return a copy with another horizon (validated)."""
         return replace(self, horizon=horizon)
