@@ -241,7 +241,8 @@ def test_cli_prints_units(tmp_path, capsys) -> None:
     out = tmp_path / "r.json"
     assert main(["solve", str(URBAN_TOML), "--method", "flyhover", "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "throughput  9.994 Gbit  (9993.73 bit/Hz x 1 MHz; average 49.97 Mbit/s" in text
+    assert "throughput  9.994 Gbit  (9993.73 bit/Hz x 1 MHz)\n" in text
+    assert "average     49.97 Mbit/s (49.9686 bit/s/Hz)" in text
     assert "upper bound 10.02 Gbit" in text
     assert "length 1414.554 m, horizon 200 s" in text
     assert main(["check", str(out)]) == 1  # fly-hover is not Pontryagin-optimal
@@ -262,7 +263,8 @@ def test_cli_normalised_units(capsys) -> None:
     default = str(ROOT / "examples" / "scenarios" / "default.toml")
     assert main(["solve", default, "--method", "flyhover"]) == 0
     text = capsys.readouterr().out
-    assert "bit/Hz  (average " in text and "bit/s/Hz)" in text
+    assert "throughput  31.748956 bit/Hz\n" in text  # as before physical units
+    assert "average     1.32287 bit/s/Hz" in text
     assert " h, horizon 24 h/V" in text
 
 

@@ -78,13 +78,12 @@ def _method_options(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _throughput_line(result: Result) -> str:
-    """``9.997 Gbit  (9996.72 bit/Hz x 1 MHz; average 49.98 Mbit/s (...))`` or bit/Hz only."""
+    """``9.997 Gbit  (9996.72 bit/Hz x 1 MHz)`` with a bandwidth, else ``32.009461 bit/Hz``."""
     sc = result.scenario
-    average = units.format_rate(sc, result.average_rate)
     if result.throughput_bits is None:
-        return f"{result.throughput:.6f} {units.BIT_PER_HZ}  (average {average})"
+        return f"{result.throughput:.6f} {units.BIT_PER_HZ}"
     return (f"{units.format_throughput(sc, result.throughput)}  ({result.throughput:.6g} "
-            f"{units.BIT_PER_HZ} x {format_si(sc.channel.bandwidth_hz, 'Hz')}; average {average})")
+            f"{units.BIT_PER_HZ} x {format_si(sc.channel.bandwidth_hz, 'Hz')})")
 
 
 def _summary(result: Result) -> str:
@@ -93,6 +92,7 @@ def _summary(result: Result) -> str:
         f"method      {result.method}",
         f"status      {result.status}" + (f" ({result.message})" if result.message else ""),
         f"throughput  {_throughput_line(result)}",
+        f"average     {units.format_rate(sc, result.average_rate)}",
     ]
     if sc.objective.kind != "weighted_sum":
         lines.append(f"objective   {sc.objective.kind} = "
