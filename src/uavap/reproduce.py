@@ -62,6 +62,7 @@ from uavap.checks import (
 from uavap.io.atomic import atomic_write_text
 from uavap.io.results import write_result
 from uavap.io.scenarios import default_scenario, load_scenario
+from uavap.model import units
 from uavap.model.scenario import Scenario
 from uavap.solvers import Result, methods, options_type, solve
 from uavap.util import jsonable
@@ -358,7 +359,9 @@ def reproduce(
             started = time.perf_counter()
             results[horizon] = _solve_all(base, horizon, settings, compare)
             best = results[horizon]["auto"]
-            progress.say(f"      T = {horizon:4g}: auto J = {best.throughput:.4f} "
+            amount = (f"{best.throughput:.4f} {units.BIT_PER_HZ}" if best.throughput_bits is None
+                      else units.format_throughput(base, best.throughput))
+            progress.say(f"      T = {horizon:4g} {units.time_unit(base)}: auto J = {amount} "
                          f"({best.status}), {time.perf_counter() - started:.1f} s")
 
     # 3. checks and large-T properties
