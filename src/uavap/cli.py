@@ -419,14 +419,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--format", required=True, choices=exports.EXPORT_FORMATS,
                    help="csv (table per waypoint), geojson / kml (time-stamped path), "
                         "qgc-plan (QGroundControl mission for PX4 / ArduPilot)")
-    p.add_argument("--origin", help="LAT,LON[,HEIGHT] of the scenario's (0, 0) (x east, "
-                                    "y north; required for qgc-plan, default 0,0)")
-    p.add_argument("--out", help="file to write (default RESULT.csv/.geojson/.kml/.plan)")
-    p.add_argument("--max-loss", dest="max_loss", type=float,
+    p.add_argument("--origin", metavar="LAT,LON",
+                   help="LAT,LON[,HEIGHT] of the scenario's (0, 0) (x east, y north; "
+                        "required for qgc-plan, default 0,0)")
+    p.add_argument("--out", metavar="FILE",
+                   help="file to write (default RESULT.csv/.geojson/.kml/.plan)")
+    p.add_argument("--max-loss", dest="max_loss", type=float, metavar="FRACTION",
                    default=exports.DEFAULT_MAX_LOSS,
                    help="qgc-plan: largest throughput loss of the simplified mission, as a "
                         "fraction (default 0.001 = 0.1 %%)")
-    p.add_argument("--start-time", dest="start_time",
+    p.add_argument("--start-time", dest="start_time", metavar="ISO",
                    help="ISO 8601 instant of t = 0 for the time stamps (default "
                         "1970-01-01T00:00:00Z)")
     p.add_argument("--firmware", choices=tuple(exports.FIRMWARE_TYPES), default="px4",
