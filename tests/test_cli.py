@@ -184,16 +184,13 @@ def test_new_template_documents_every_field_with_its_default(tmp_path):
         assert key in text
 
 
-def test_new_refuses_to_overwrite_and_si_units(tmp_path, capsys):
+def test_new_refuses_to_overwrite(tmp_path, capsys):
     path = tmp_path / "s.toml"
     path.write_text("keep me")
     assert main(["new", str(path)]) == 2
     assert "exists; pass --force" in capsys.readouterr().err
     assert path.read_text() == "keep me"
     assert main(["new", str(path), "--force"]) == 0 and "[[users]]" in path.read_text()
-    assert main(["new", str(tmp_path / "si.toml"), "--units", "si"]) == 2
-    assert "--units si is not supported yet" in capsys.readouterr().err
-    assert not (tmp_path / "si.toml").exists()
     assert main(["new", str(tmp_path / "z.toml"), "--users", "0"]) == 2
     assert main(["new", str(tmp_path / "z.json")]) == 2
 
@@ -211,3 +208,18 @@ def test_check_says_what_a_dp_plan_is_next_to_its_failed_checks(tmp_path, capsys
     assert first.startswith("method dp (lattice-optimal, within ") and "(optimal)" not in first
     assert main(["check", str(out), "--json"]) == 1
     assert json.loads(capsys.readouterr().out)["verdict"].startswith("lattice-optimal")
+
+
+def test_new_si_template_is_a_valid_physical_scenario(tmp_path, capsys):
+    from uavap.io import load_scenario
+
+    path = tmp_path / "si.toml"
+    assert main(["new", str(path), "--units", "si", "--users", "6"]) == 0
+    scenario = load_scenario(path)
+    assert scenario.units == "si" and scenario.n_users == 6
+    assert scenario.channel.bandwidth_hz == 1e6 and scenario.uav.altitude == 100.0
+    # P beta0 / sigma^2 = 0.1 W * 1e-6 / 1e-14 W = 1e7
+    assert scenario.snr_gains[0] == pytest.approx(1e7, rel=1e-12)
+    assert main(["validate", str(path)]) == 0
+    assert main(["solve", str(path), "--method", "flyhover"]) == 0
+    assert "Gbit" in capsys.readouterr().out

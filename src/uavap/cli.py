@@ -11,6 +11,7 @@ import json
 import os
 import sys
 from collections.abc import Callable, Sequence
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -20,13 +21,15 @@ from uavap import __version__, sweeps
 from uavap.analysis.static import static_optimum
 from uavap.checks import check_result, format_report
 from uavap.errors import SweepError, UavapError
+from uavap.io import exports
 from uavap.io.results import load_result, result_to_json, write_result
 from uavap.io.scenarios import load_scenario
 from uavap.io.template import UNITS, write_template
+from uavap.model import units
 from uavap.model.objective import objective_kinds
 from uavap.reproduce import reproduce
 from uavap.solvers import DEFAULT_METHOD, Result, methods, options_type, solve
-from uavap.util import jsonable
+from uavap.util import format_si, jsonable
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -107,25 +110,37 @@ def _plural(count: int, word: str) -> str:
     return f"{count} {word}" + ("" if count == 1 else "s")
 
 
+def _throughput_line(result: Result) -> str:
+    """``9.997 Gbit  (9996.72 bit/Hz x 1 MHz)`` with a bandwidth, else ``32.009461 bit/Hz``."""
+    sc = result.scenario
+    if result.throughput_bits is None:
+        return f"{result.throughput:.6f} {units.BIT_PER_HZ}"
+    return (f"{units.format_throughput(sc, result.throughput)}  ({result.throughput:.6g} "
+            f"{units.BIT_PER_HZ} x {format_si(sc.channel.bandwidth_hz, 'Hz')})")
+
+
 def _summary(result: Result) -> str:
-    objective = result.scenario.objective
-    unit = f" {objective.unit}" if objective.unit else ""
+    sc = result.scenario
     lines = [
         f"method      {result.method}",
         f"verdict     {result.verdict}",
         f"status      {result.status}" + (f" ({result.message})" if result.message else ""),
-        f"throughput  {result.throughput:.6f} bit/Hz",
+        f"throughput  {_throughput_line(result)}",
+        f"average     {units.format_rate(sc, result.average_rate)}",
     ]
-    if objective.kind != "weighted_sum":
-        lines.append(f"objective   {result.objective_text(6)}")
+    if sc.objective.kind != "weighted_sum":
+        lines.append(f"objective   {sc.objective.kind.replace('_', '-')} = "
+                     f"{units.format_objective(sc, result.objective)}")
     if result.upper_bound is not None:
-        lines.append(f"upper bound {result.upper_bound:.6f}{unit}  "
+        lines.append(f"upper bound {units.format_objective(sc, result.upper_bound)}  "
                      f"(gap {100 * (result.gap or 0):.3f} %)")
     if result.feasibility is not None:
         traj = result.trajectory
         lines.append(
             f"plan        {result.feasibility.summary()}, "
-            f"{_plural(traj.n_segments, 'straight segment')}, length {traj.length:.4f}"
+            f"{_plural(traj.n_segments, 'straight segment')}, "
+            f"length {units.format_length(sc, traj.length, 7)}, "
+            f"horizon {units.format_time(sc, traj.horizon)}"
         )
     wall = result.stats.get("wall_time_s")
     if wall is not None:
@@ -166,22 +181,27 @@ def cmd_optimum(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(jsonable(dataclasses.asdict(optimum)), indent=2))
         return EXIT_OK
-    print(f"x*  = ({optimum.point[0]:.6f}, {optimum.point[1]:.6f})")
-    print(f"C*  = {optimum.value:.6f} bit/s/Hz")
+    unit = units.length_unit(scenario)
+    print(f"x*  = ({optimum.point[0]:.6f}, {optimum.point[1]:.6f}) {unit}")
+    print(f"C*  = {units.format_rate(scenario, optimum.value, 7)}")
     if optimum.tie:
         print("warning: the best two local maxima tie; the static optimum is not unique")
     print(f"{len(optimum.local_maxima)} local maxima:")
     for m in optimum.local_maxima:
-        print(f"  ({m.point[0]:10.6f}, {m.point[1]:10.6f})  C = {m.value:.6f}")
+        print(f"  ({m.point[0]:10.6f}, {m.point[1]:10.6f}) {unit}  C = {m.value:.6f} "
+              f"{units.BPS_PER_HZ}")
     return EXIT_OK
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
     """Check a scenario file."""
     scenario = load_scenario(args.scenario)
+    bandwidth = scenario.channel.bandwidth_hz
     print(
-        f"{args.scenario}: valid: {scenario.n_users} users, horizon {scenario.horizon:g} "
-        f"(shortest feasible {scenario.min_horizon:.6g})"
+        f"{args.scenario}: valid: {scenario.n_users} users, horizon "
+        f"{units.format_time(scenario, scenario.horizon)} (shortest feasible "
+        f"{units.format_time(scenario, scenario.min_horizon)}), {scenario.units} units"
+        + ("" if bandwidth is None else f", bandwidth {format_si(bandwidth, 'Hz')}")
     )
     return EXIT_OK
 
@@ -189,18 +209,20 @@ def cmd_validate(args: argparse.Namespace) -> int:
 def cmd_new(args: argparse.Namespace) -> int:
     """Write a commented scenario template (every field with its rule and default)."""
     path = write_template(args.file, args.users, units=args.units, overwrite=args.force)
-    print(f"{path}: a scenario with {_plural(args.users, 'user')} (the paper's setting); "
+    setting = "the paper's setting" if args.units == "normalised" else "an urban cell, SI units"
+    print(f"{path}: a scenario with {_plural(args.users, 'user')} ({setting}); "
           f"next: uavap validate {path}")
     return EXIT_OK
 
 
 def cmd_check(args: argparse.Namespace) -> int:
     """Check a result file against Props. 1-3 and Pontryagin's conditions (exit 1 on a FAIL)."""
-    report = check_result(load_result(args.result))
+    result = load_result(args.result)
+    report = check_result(result)
     if args.json:
         print(json.dumps(report.to_dict(), indent=2))
     else:
-        print(format_report(report))
+        print(format_report(report, result.scenario))
     return EXIT_OK if report.passed else EXIT_FAILURE
 
 
@@ -246,6 +268,38 @@ def cmd_animate(args: argparse.Namespace) -> int:
     movie = plotting.animate(result, args.out, frames=args.frames, fps=args.fps, dpi=args.dpi)
     plotting.close(movie.figure)
     print(f"animation   {args.out} ({movie.n_frames} frames)")
+    return EXIT_OK
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """Export a result file for other software: CSV, GeoJSON, KML or a QGroundControl plan."""
+    result = load_result(args.result)
+    origin = None if args.origin is None else exports.Origin.parse(args.origin)
+    start = exports.DEFAULT_START
+    if args.start_time is not None:
+        try:
+            start = datetime.fromisoformat(args.start_time.replace("Z", "+00:00"))
+        except ValueError:
+            raise UsageError(f"--start-time must be ISO 8601 (2025-06-01T12:00:00Z), got "
+                             f"{args.start_time!r}") from None
+        if start.tzinfo is None:
+            start = start.replace(tzinfo=UTC)
+    if not 0 <= args.max_loss < 1:
+        raise UsageError(f"--max-loss must be in [0, 1), got {args.max_loss}")
+    out = args.out or str(exports.default_export_path(args.result, args.format))
+    report = exports.export_result(result, args.format, out, origin=origin,
+                                   max_loss=args.max_loss, start_time=start,
+                                   firmware=args.firmware)
+    print(f"{'export':<11} {report.summary()}")
+    if args.format in ("geojson", "kml") and origin is None:
+        print(f"{'note':<11} origin 0, 0 (the default): give --origin LAT,LON for the real "
+              "place of the scenario's (0, 0)")
+    if report.simplification is not None:
+        simple = report.simplification
+        sc = result.scenario
+        print(f"{'mission':<11} {units.format_throughput(sc, simple.throughput_after)} as "
+              f"flown against {units.format_throughput(sc, simple.throughput_before)} "
+              f"(loss {100 * simple.loss:.4f} %, allowed {100 * simple.max_loss:g} %)")
     return EXIT_OK
 
 
@@ -324,12 +378,13 @@ def cmd_sweep_plot(args: argparse.Namespace) -> int:
     except SweepError as err:
         raise UsageError(str(err)) from None
     x = args.x
+    # Physical units with a bandwidth: throughput in bits.
+    y = "throughput_bits" if all("throughput_bits" in r for r in records) else "throughput"
     has_gap = any(r["gap"] is not None for r in records)
     fig, axes = plotting.new_figure(1, 2 if has_gap else 1,
                                     figsize=(10.0 if has_gap else 5.5, 4.0))
     axes = np.atleast_1d(axes)
-    plotting.plot_sweep(sweeps.summarise(records, x, "throughput"), x, y="throughput",
-                        ax=axes[0])
+    plotting.plot_sweep(sweeps.summarise(records, x, y), x, y=y, ax=axes[0])
     if has_gap:
         plotting.plot_sweep(sweeps.summarise(records, x, "gap"), x, y="gap", ax=axes[1])
     store_path = Path(args.store)
@@ -423,6 +478,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=int, default=12, help="frames per second (default 12)")
     p.add_argument("--dpi", type=int, default=72, help="frame resolution (default 72)")
     p.set_defaults(handler=cmd_animate)
+
+    p = sub.add_parser("export", help="export a result: csv, geojson, kml or a QGroundControl "
+                                      "plan (qgc-plan)")
+    p.add_argument("result", help="result JSON (uavap solve --out)")
+    p.add_argument("--format", required=True, choices=exports.EXPORT_FORMATS,
+                   help="csv (table per waypoint), geojson / kml (time-stamped path), "
+                        "qgc-plan (QGroundControl mission for PX4 / ArduPilot)")
+    p.add_argument("--origin", metavar="LAT,LON",
+                   help="LAT,LON[,HEIGHT] of the scenario's (0, 0) (x east, y north; "
+                        "required for qgc-plan, default 0,0)")
+    p.add_argument("--out", metavar="FILE",
+                   help="file to write (default RESULT.csv/.geojson/.kml/.plan)")
+    p.add_argument("--max-loss", dest="max_loss", type=float, metavar="FRACTION",
+                   default=exports.DEFAULT_MAX_LOSS,
+                   help="qgc-plan: largest throughput loss of the simplified mission, as a "
+                        "fraction (default 0.001 = 0.1 %%)")
+    p.add_argument("--start-time", dest="start_time", metavar="ISO",
+                   help="ISO 8601 instant of t = 0 for the time stamps (default "
+                        "1970-01-01T00:00:00Z)")
+    p.add_argument("--firmware", choices=tuple(exports.FIRMWARE_TYPES), default="px4",
+                   help="qgc-plan: firmwareType of the plan (default px4)")
+    p.set_defaults(handler=cmd_export)
 
     p = sub.add_parser("sweep", help="run or resume a parameter sweep / Monte Carlo study")
     p.add_argument("sweep", help="sweep file (.toml or .json, see docs/sweeps.md)")

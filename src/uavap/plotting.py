@@ -24,6 +24,7 @@ from matplotlib.lines import Line2D
 from uavap.analysis.static import static_optimum
 from uavap.checks import DISTANCE_TOL_PER_ALTITUDE, time_within
 from uavap.io.atomic import atomic_path
+from uavap.model import units
 from uavap.model.channel import rates, sum_rate
 from uavap.model.scenario import Scenario
 from uavap.result import Result
@@ -44,22 +45,26 @@ def _times_normalised(scenario: Scenario) -> bool:
 
 
 def length_label(scenario: Scenario, name: str = "x") -> str:
-    """Axis label of a length: ``"x / h"`` in normalised units (h = 1), else the scale."""
+    """Axis label of a length: ``"x [m]"`` (physical), ``"x / h"`` (normalised, h = 1)."""
+    if units.is_si(scenario):
+        return units.length_label(scenario, name)
     if _lengths_normalised(scenario):
         return f"{name} / h"
     return f"{name}  (scenario units, h = {scenario.uav.altitude:g})"
 
 
 def time_label(scenario: Scenario, name: str = "t") -> str:
-    """Axis label of a time: ``"t / (h/V)"`` in normalised units (h = V = 1)."""
+    """Axis label of a time: ``"t [s]"`` (physical), ``"t / (h/V)"`` (h = V = 1)."""
+    if units.is_si(scenario):
+        return units.time_label(scenario, name)
     if _times_normalised(scenario):
         return f"{name} / (h/V)"
     return f"{name}  (scenario units)"
 
 
 def time_text(value: float, scenario: Scenario, spec: str = ".3g") -> str:
-    """A time with its unit for captions: ``"2 h/V"`` in normalised units."""
-    unit = " h/V" if _times_normalised(scenario) else ""
+    """A time with its unit for captions: ``"2 h/V"`` (normalised) or ``"2 s"`` (physical)."""
+    unit = " s" if units.is_si(scenario) else " h/V" if _times_normalised(scenario) else ""
     return f"{value:{spec}}{unit}"
 
 
@@ -439,6 +444,12 @@ def plot_trajectory(
     return out
 
 
+def _short_throughput(result: Result) -> str:
+    """``"9.997 Gbit"`` with a bandwidth, else the bit/Hz to 3 decimals (as in legends)."""
+    bits = result.throughput_bits
+    return f"{result.throughput:.3f}" if bits is None else units.format_bits(bits)
+
+
 def plot_speed(
     results: Result | Sequence[Result],
     ax: Axes | None = None,
@@ -692,31 +703,35 @@ def plot_user_rates(
     rate_ax = axes[0] if kind in ("both", "rate") else None
     bits_ax = axes[-1] if kind in ("both", "bits") else None
     handles: list[Any] = []
+    # Physical units with a bandwidth: rates in bit/s and amounts in bits (readable prefixes).
+    rate_factor, rate_unit = units.rate_scale(scenario)
+    bits_factor, bits_unit = units.bits_scale(
+        scenario, float(np.max(result.per_user_bits, initial=0.0)))
     if rate_ax is not None:
         for k in range(scenario.n_users):
-            (line,) = rate_ax.plot(t, r[:, k], color=colors[k % len(colors)], lw=1.4,
-                                   label=names[k])
+            (line,) = rate_ax.plot(t, rate_factor * r[:, k], color=colors[k % len(colors)],
+                                   lw=1.4, label=names[k])
             out.rate_lines.append(line)
         if sum_rate_line:
-            (line,) = rate_ax.plot(t, r @ scenario.weights, "k--", lw=1.2,
+            (line,) = rate_ax.plot(t, rate_factor * (r @ scenario.weights), "k--", lw=1.2,
                                    label=r"$C(t) = \sum_k w_k R_k$ (weighted)")
             out.rate_lines.append(line)
-        rate_ax.set_ylabel("rate $R_k$ [bit/s/Hz]\n(unweighted)")
+        rate_ax.set_ylabel(f"rate $R_k$ [{rate_unit}]\n(unweighted)")
         rate_ax.set_ylim(0.0, None)
         handles = list(out.rate_lines)
     if bits_ax is not None:
         increments = 0.5 * (r[1:] + r[:-1]) * np.diff(t)[:, None]
         bits = np.vstack([np.zeros(scenario.n_users), np.cumsum(increments, axis=0)])
         for k in range(scenario.n_users):
-            (line,) = bits_ax.plot(t, bits[:, k], color=colors[k % len(colors)], lw=1.4,
-                                   label=names[k])
+            (line,) = bits_ax.plot(t, bits_factor * bits[:, k], color=colors[k % len(colors)],
+                                   lw=1.4, label=names[k])
             out.bits_lines.append(line)
         for k, demand in enumerate(scenario.demands):
             if np.isfinite(demand):
                 out.demand_lines.append(bits_ax.axhline(
-                    demand, color=colors[k % len(colors)], ls=":", lw=1.1,
-                    label=f"demand $D_{{{k + 1}}}$ = {demand:g}"))
-        bits_ax.set_ylabel("bits $b_k(t)$ [bit/Hz]\n(unweighted)")
+                    bits_factor * demand, color=colors[k % len(colors)], ls=":", lw=1.1,
+                    label=f"demand $D_{{{k + 1}}}$ = {bits_factor * demand:g} {bits_unit}"))
+        bits_ax.set_ylabel(f"bits $b_k(t)$ [{bits_unit}]\n(unweighted)")
         if rate_ax is None:
             handles = list(out.bits_lines)
         handles += out.demand_lines
@@ -832,7 +847,8 @@ def animate(
     # The clock is the title's second line: above the map, never over the path.
     clock = ax.title
     limit = scenario.uav.max_speed
-    speed_unit = " V" if limit == 1.0 else f" (V = {limit:g})"
+    speed_unit = (" V" if limit == 1.0 and not units.is_si(scenario)
+                  else f" V (V = {units.format_speed(scenario, limit, 4)})")
 
     def draw(index: int) -> None:
         now = times[index]
@@ -940,6 +956,7 @@ _SWEEP_AXES = {
     "path_loss_exponent": "path-loss exponent alpha", "noise_power": "noise power sigma^2",
     "power": "transmit power P", "n_users": "number of users K",
 }
+_BIT_PREFIXES = ((1e12, "T"), (1e9, "G"), (1e6, "M"), (1e3, "k"))
 
 
 def plot_sweep(
@@ -982,6 +999,12 @@ def plot_sweep(
     if ax is None:
         _, ax = plt.subplots(figsize=(5.5, 4.0), layout="constrained")
     scale = 100.0 if y == "gap" else 1.0
+    ylabel = ("gap to the upper bound [%]" if y == "gap" else
+              "throughput [bit/Hz]" if y == "throughput" else y)
+    if y == "throughput_bits":  # physical units: a readable prefix for the largest mean
+        largest = max(float(np.max(np.abs(s["mean"]))) for s in summary.values())
+        factor, prefix = next(((f, p) for f, p in _BIT_PREFIXES if largest >= f), (1.0, ""))
+        scale, ylabel = 1.0 / factor, f"throughput [{prefix}bit]"
     lines: dict[str, Any] = {}
     bands: dict[str, Any] = {}
     for method in sorted(summary):
@@ -992,10 +1015,9 @@ def plot_sweep(
                                         color=line.get_color(), alpha=0.2, lw=0)
     n_max = max(int(s["n"].max()) for s in summary.values())
     ax.set_xlabel(_SWEEP_AXES.get(x, x.replace("_", " ")))
-    ax.set_ylabel("gap to the upper bound [%]" if y == "gap" else
-                  "throughput [bit/Hz]" if y == "throughput" else y)
-    ax.set_title(f"{y} vs {x}: mean and {100 * level:g} % interval (up to {n_max} rows/point)",
-                 fontsize="medium")
+    ax.set_ylabel(ylabel)
+    ax.set_title(f"{y.removesuffix('_bits')} vs {x}: mean and {100 * level:g} % interval "
+                 f"(up to {n_max} rows/point)", fontsize="medium")
     ax.grid(alpha=0.3)
     ax.legend(fontsize="small")
     return {"ax": ax, "lines": lines, "bands": bands}

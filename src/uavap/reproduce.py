@@ -62,6 +62,7 @@ from uavap.checks import (
 from uavap.io.atomic import atomic_write_text
 from uavap.io.results import write_result
 from uavap.io.scenarios import default_scenario, load_scenario
+from uavap.model import units
 from uavap.model.scenario import Scenario
 from uavap.solvers import Result, methods, options_type, solve
 from uavap.util import jsonable
@@ -359,8 +360,9 @@ def reproduce(
             started = time.perf_counter()
             results[horizon] = _solve_all(base, horizon, settings, compare)
             best = results[horizon]["auto"]
-            progress.say(f"      T = {horizon:4g}: auto {best.objective_text(4)} "
-                         f"({best.verdict}), {time.perf_counter() - started:.1f} s")
+            progress.say(f"      T = {horizon:4g} {units.time_unit(base)}: auto "
+                         f"{best.objective_text(4)} ({best.verdict}), "
+                         f"{time.perf_counter() - started:.1f} s")
 
     # 3. checks and large-T properties
     checks: dict[float, dict[str, OptimalityReport]] = {}

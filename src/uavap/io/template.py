@@ -7,10 +7,11 @@ every registered kind, and how physical numbers map onto uavap's normalised unit
 five users it is the default scenario itself; ``users=K`` keeps the first K of its users
 (K <= 5) or adds users spread over the square between start and end.
 
-Units: uavap's scenarios are normalised (the paper's convention, Sec. VI): lengths in units
-of the altitude h, times in units of h / V, powers as signal-to-noise ratios. Physical units
-(metres, seconds, dBm, MHz) are not supported yet, so ``units="si"`` is refused with the
-recipe for scaling physical numbers.
+Units: ``units="normalised"`` (the paper's convention, Sec. VI): lengths in units of the
+altitude h, times in units of h / V, powers as signal-to-noise ratios; ``units="si"``: the
+field's units (metres, seconds, m/s, dBm, dB, Hz) on an urban cell of 1 km x 1 km
+(H = 100 m, V = 30 m/s, 20 dBm, -110 dBm, -60 dB at 1 m, 1 MHz, T = 200 s), see
+docs/units.md. Either file documents the other convention's fields as comments.
 """
 
 from __future__ import annotations
@@ -20,25 +21,19 @@ import os
 from pathlib import Path
 from typing import Any
 
-from uavap.errors import MISSING, ValidationError
+from uavap.errors import ValidationError
 from uavap.io.atomic import atomic_write_text
 from uavap.io.scenarios import default_scenario
 from uavap.model.constraints import IMPLIED_CONSTRAINTS, constraint_kinds
 from uavap.model.objective import _OBJECTIVES, objective_kinds
 from uavap.model.scenario import Channel, Uav, User
 
-#: The unit systems ``uavap new --units`` knows; only ``normalised`` is supported today.
+#: The unit systems ``uavap new --units`` writes.
 UNITS = ("normalised", "si")
+#: The SI template's cell: side [m], altitude [m], speed [m/s], horizon [s].
+_SI_SIDE, _SI_ALTITUDE, _SI_SPEED, _SI_HORIZON = 1000.0, 100.0, 30.0, 200.0
 #: Users placed when more are asked for than the default scenario has: this box.
 _BOX = ((0.5, 0.5), (7.5, 7.5))
-
-_SI_REFUSAL = (
-    "is not supported yet: physical units (metres, seconds, dBm, MHz) are a later "
-    "addition; uavap's scenarios are normalised: lengths in units of the altitude h (so "
-    "altitude = 1), times in units of h / V (so max_speed = 1), and power / noise_power is "
-    "each user's SNR with the UAV straight above it. Write the normalised template (--units "
-    "normalised) and scale your numbers as its header explains")
-
 
 def _default(cls: type, name: str) -> Any:
     for item in dataclasses.fields(cls):
@@ -121,19 +116,19 @@ def scenario_template(users: int = 5, *, name: str = "", units: str = "normalise
     name : str
         The scenario's ``name``.
     units : {"normalised", "si"}
-        Only ``"normalised"`` is supported; ``"si"`` raises with the scaling recipe.
+        The paper's normalised units, or the field's physical units (module docstring).
 
     Raises
     ------
     ValidationError
-        For ``users < 1``, an unknown unit system or ``units="si"``.
+        For ``users < 1`` or an unknown unit system.
     """
     if units not in UNITS:
         raise ValidationError("--units", f"must be one of {', '.join(UNITS)}", units)
-    if units == "si":
-        raise ValidationError("--units si", _SI_REFUSAL, MISSING)
     if isinstance(users, bool) or not isinstance(users, int) or users < 1:
         raise ValidationError("--users", "must be an integer >= 1", users)
+    if units == "si":
+        return _si_template(users, name)
     base = default_scenario()
     uav = base.uav
     lines = [
@@ -147,7 +142,7 @@ def scenario_template(users: int = 5, *, name: str = "", units: str = "normalise
         "# time) in bit/Hz. From physical numbers: divide lengths by h and times by h / V;",
         "# power / noise_power is a user's SNR when the UAV is straight above it",
         "# (P_k beta_0 / (sigma^2 h^alpha), beta_0 the channel gain at unit distance).",
-        "# Physical units (m, s, dBm, MHz fields) are not supported yet.",
+        "# Physical units (m, s, dBm, MHz): `uavap new FILE --units si`, docs/units.md.",
         "#",
         "# Each field: its rule, then its default; 'required' fields have none.",
         "",
@@ -168,6 +163,7 @@ def scenario_template(users: int = 5, *, name: str = "", units: str = "normalise
               f"sigma^2 > 0 (default {_default(Channel, 'noise_power')!r})"),
         _line("path_loss_exponent", base.channel.path_loss_exponent,
               f"alpha >= 2 (default {_default(Channel, 'path_loss_exponent')!r})"),
+        *_physical_channel_lines(commented=True),
         "",
         "# One [[users]] table per user, at least one. User k's rate at the UAV's ground",
         "# position s: R_k = log2(1 + (P_k / sigma^2) (h^2 + |s - u_k|^2)^(-alpha / 2)).",
@@ -184,6 +180,89 @@ def scenario_template(users: int = 5, *, name: str = "", units: str = "normalise
         if k == 0:
             lines.append("# " + _line("demand", 10.0, "D_k > 0, data to collect in bit/Hz, "
                                        "for capped_sum, min_time (default none)", 28))
+            lines += _physical_power_lines(commented=True)
+    lines += ["", *_objective_lines(), "", *_constraint_lines(), ""]
+    return "\n".join(lines)
+
+
+def _physical_channel_lines(*, commented: bool) -> list[str]:
+    """The [channel] fields of physical units (commented out in the normalised template)."""
+    mark = "# " if commented else ""
+    head = ["# Physical units instead of noise_power (docs/units.md):"] if commented else []
+    return [
+        *head,
+        mark + _line("bandwidth_hz", 1.0e6, "B > 0 [Hz]; reports in bits (default none)", 28),
+        mark + _line("noise_dbm", -110.0, "sigma^2 over the band [dBm] (default none)", 28),
+        "# " + _line("noise_dbm_per_hz", -170.0, "or the noise density [dBm/Hz], with the "
+                     "bandwidth (default none)", 28),
+        mark + _line("reference_gain_db", -60.0, "beta_0, the channel power gain at 1 m [dB] "
+                     "(default none)", 28),
+    ]
+
+
+def _physical_power_lines(*, commented: bool) -> list[str]:
+    """The user power fields of physical units."""
+    mark = "# " if commented else ""
+    return [
+        mark + _line("power_dbm", 20.0, "P_k [dBm], physical units only (default none)", 28),
+        "# " + _line("power_w", 0.1, "or P_k [W] (default none)", 28),
+    ]
+
+
+def _si_template(users: int, name: str) -> str:
+    """The physical-units template: an urban cell of 1 km x 1 km (module docstring)."""
+    weight = _default(User, "weight")
+    side = _SI_SIDE
+    positions = [(round(side * (0.1 + 0.8 * _halton(k + 1, 2)), 1),
+                  round(side * (0.1 + 0.8 * _halton(k + 1, 3)), 1)) for k in range(users)]
+    lines = [
+        f"# uavap scenario in physical units with {users} user{'s' if users != 1 else ''}, "
+        "written by `uavap new --units si`:",
+        f"# a UAV access point at H = {_SI_ALTITUDE:g} m flying at most {_SI_SPEED:g} m/s "
+        f"over a {side / 1000:g} km x {side / 1000:g} km cell,",
+        "# users transmitting 20 dBm, noise -110 dBm over 1 MHz, beta_0 = -60 dB at 1 m. The",
+        "# SNR gain of user k is P_k beta_0 / sigma^2; throughput is reported in bits.",
+        "# Check it with `uavap validate FILE`, solve it with `uavap solve FILE`; the format:",
+        "# docs/scenario-format.md and docs/units.md.",
+        "#",
+        "# Each field: its rule, then its default; 'required' fields have none.",
+        "",
+        _line("units", "si", 'physical units: m, s, m/s, dBm, dB, Hz (default "normalised")'),
+        _line("name", name, 'free label (default "")'),
+        _line("horizon", _SI_HORIZON, "T [s] > 0 and >= |end - start| / max_speed (required)"),
+        "",
+        "[uav]",
+        _line("start", (0.0, 0.0), "ground position [x, y] [m] at t = 0 (required)"),
+        _line("end", (side, side), "ground position [x, y] [m] at t = T (required)"),
+        _line("altitude", _SI_ALTITUDE,
+              f"h [m] > 0, constant (default {_default(Uav, 'altitude')!r})"),
+        _line("max_speed", _SI_SPEED,
+              f"V [m/s] > 0, the speed limit (default {_default(Uav, 'max_speed')!r})"),
+        "",
+        "[channel]",
+        *_physical_channel_lines(commented=False),
+        _line("path_loss_exponent", 2.0,
+              f"alpha >= 2 (default {_default(Channel, 'path_loss_exponent')!r})"),
+        "# " + _line("noise_power", 1.0, "sigma^2 of normalised files only (default "
+                     f"{_default(Channel, 'noise_power')!r})", 28),
+        "",
+        "# One [[users]] table per user, at least one.",
+    ]
+    for k, position in enumerate(positions):
+        lines += [
+            "",
+            "[[users]]",
+            _line("position", position, f"u_{k + 1} = [x, y] [m] (required)"),
+            _line("weight", weight, f"w_k >= 0, not all zero (default {weight!r})"),
+            *_physical_power_lines(commented=False),
+        ]
+        if k == 0:
+            lines += [
+                "# " + _line("power", 1.0, "P_k of normalised files only (default "
+                             f"{_default(User, 'power')!r})", 28),
+                "# " + _line("demand", 1000.0, "D_k > 0, data to collect in bit/Hz (bits / "
+                             "bandwidth), for capped_sum, min_time (default none)", 28),
+            ]
     lines += ["", *_objective_lines(), "", *_constraint_lines(), ""]
     return "\n".join(lines)
 
