@@ -1,4 +1,8 @@
-"""Constructed plans: ``straight`` and the paper's large-T ``flyhover`` plan (Props. 1-2)."""
+"""Constructed plans: ``straight`` and the paper's large-T ``flyhover`` plan (Props. 1-2).
+
+For max-min fairness ``flyhover`` is the fly-hover tour through the time-sharing hover
+points (:mod:`uavap.solvers.tours`).
+"""
 
 from __future__ import annotations
 
@@ -11,10 +15,12 @@ import numpy as np
 
 from uavap.analysis.static import StaticOptimum, reachable_optimum, static_optimum
 from uavap.errors import ValidationError
+from uavap.model.objective import MaxMin
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
 from uavap.result import HEURISTIC, Result, make_result
 from uavap.solvers.base import problem_filter, register
+from uavap.solvers.tours import TourPlan, plan_time_sharing_tour
 
 MIN_INTERVALS = 20
 MAX_INTERVALS = 5000
@@ -202,13 +208,66 @@ def solve_straight(scenario: Scenario, options: BaselineOptions) -> Result:
     )
 
 
+_additive_only = problem_filter(additive=True, method="flyhover")
+
+
+def _flyhover_accepts(scenario: Scenario) -> str | None:
+    """Additive objectives (through x*) and max-min fairness (through the time sharing)."""
+    if isinstance(scenario.objective, MaxMin):
+        return problem_filter(method="flyhover")(scenario)  # constraints only
+    reason = _additive_only(scenario)
+    if reason is not None and "additive" in reason:
+        return (f"flyhover needs an objective that is additive over time or max_min; "
+                f"objective {scenario.objective.kind!r} is neither")
+    return reason
+
+
+def time_sharing_tour(
+    scenario: Scenario, n_intervals: int | None = None
+) -> tuple[Trajectory, TourPlan]:
+    """The fly-hover tour through the time-sharing hover points (max-min's large-T plan)."""
+    plan = plan_time_sharing_tour(scenario)
+    return tour_trajectory(scenario, plan.stops, plan.hover_times,
+                           n_intervals=n_intervals), plan
+
+
+def _solve_flyhover_max_min(scenario: Scenario, options: BaselineOptions) -> Result:
+    trajectory, plan = time_sharing_tour(scenario, options.n_intervals)
+    sharing = plan.sharing
+    visited = plan.stops.shape[0]
+    if plan.source == "straight":
+        what = "the straight line (no tour through the time-sharing points fits)"
+    else:
+        what = f"a tour through {visited} point(s) of the {plan.source}"
+        if plan.dropped:
+            what += f" ({plan.dropped} of its {sharing.points.shape[0]} points out of time)"
+    return make_result(
+        scenario, trajectory, method="flyhover", status=HEURISTIC,
+        message=f"fly-hover {what}, hover times by LP (not optimised)",
+        stats={
+            "iterations": 0,
+            "plan_source": plan.source,
+            "hover_points": plan.stops.tolist(),
+            "hover_times": plan.hover_times.tolist(),
+            "travel_time": plan.travel_time,
+            "predicted_objective": plan.value,
+            "time_sharing_points": sharing.points.tolist(),
+            "time_sharing_fractions": sharing.fractions.tolist(),
+            "time_sharing_value": sharing.value,
+        },
+    )
+
+
 @register(
     "flyhover", BaselineOptions,
-    accepts=problem_filter(additive=True, method="flyhover"),
-    summary="the large-T construction: fly at V to x*, hover, fly at V to the end",
+    accepts=_flyhover_accepts,
+    summary="the large-T construction: fly at V to x*, hover, fly at V to the end "
+            "(max_min: a tour through the time-sharing hover points)",
 )
 def solve_flyhover(scenario: Scenario, options: BaselineOptions) -> Result:
     """The large-T plan: to x* at max speed, hover, to the end at max speed."""
+    if isinstance(scenario.objective, MaxMin):
+        return _solve_flyhover_max_min(scenario, options)
     optimum = static_optimum(scenario)
     hover = default_hover_point(scenario, optimum)
     trajectory = flyhover_trajectory(scenario, options.n_intervals, hover_point=hover)
