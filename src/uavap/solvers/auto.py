@@ -12,7 +12,15 @@ loses 11-20 % for T = 12..24). ``auto`` therefore
    points;
 2. polishes every seed with one NLP built once on a coarse grid of ``coarse_intervals``;
 3. re-solves the ``n_final`` best distinct coarse optima on the full grid of
-   ``n_intervals``, and returns the best feasible one.
+   ``n_intervals``;
+4. solves on the full grid from the starts that make ``auto`` never worse than they are:
+   the NLP's own default start (so ``auto`` is at least plain ``nlp``; on the default
+   scenario's proportional fairness the coarse stage had led elsewhere, 8.3432 against
+   nlp's 8.3978 at T = 24) and, for max-min, the time-sharing tour (so ``auto`` is at least
+   the NLP polish of the large-T plan); and returns the best feasible answer.
+
+For max-min fairness the seeds also include the fly-hover tour through the time-sharing
+hover points (:func:`uavap.solvers.baselines.time_sharing_tour`).
 
 A seed that fails is recorded in ``stats["candidates"]`` and skipped, never fatal.
 """
@@ -29,6 +37,7 @@ import numpy as np
 
 from uavap.analysis.static import StaticOptimum, static_optimum
 from uavap.errors import ValidationError
+from uavap.model.objective import MaxMin
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
 from uavap.result import ERROR, Result, make_result
@@ -38,6 +47,7 @@ from uavap.solvers.baselines import (
     default_hover_point,
     default_n_intervals,
     straight_trajectory,
+    time_sharing_tour,
     tour_trajectory,
 )
 
@@ -73,6 +83,10 @@ class AutoOptions:
         Disk-stencil radius of the DP seed, in lattice steps (>= 1).
     n_random : int
         Extra random fly-hover-fly seeds through random reachable points.
+    direct : bool
+        Also solve at full N from the NLP's default start (and, for max-min, from the
+        time-sharing tour): ``auto`` is then never worse than those (costs one or two
+        full-N solves).
     seed : int
         Seed of the random generator for ``n_random``.
     nlp_options : dict
@@ -91,6 +105,7 @@ class AutoOptions:
     dp_radius: float = 3.0
     n_random: int = 0
     seed: int = 0
+    direct: bool = True
     nlp_options: dict[str, Any] = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
@@ -104,6 +119,8 @@ class AutoOptions:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
                 raise ValidationError(name, f"must be an integer >= {low}", value)
+        if not isinstance(self.direct, bool):
+            raise ValidationError("direct", "must be true or false", self.direct)
         if not (isinstance(self.significance, (int, float)) and 0 <= self.significance <= 1):
             raise ValidationError("significance", "must be a number in [0, 1]", self.significance)
         if not (isinstance(self.dp_radius, (int, float)) and math.isfinite(self.dp_radius)
@@ -144,6 +161,8 @@ def _seeds(
             if length <= scenario.uav.max_speed * scenario.horizon * (1 - 1e-9):
                 label = "tour:" + "-".join(f"max{i}" for i in order)
                 seeds.append((label, lambda p=points: tour_trajectory(scenario, p)))
+    if isinstance(scenario.objective, MaxMin):
+        seeds.append(("timeshare", lambda: time_sharing_tour(scenario)[0]))
     if options.dp and get_method("dp").accepts(scenario) is None:
         seeds.append(("dp", lambda: _dp_seed(scenario, options)))
     rng = np.random.default_rng(options.seed)
@@ -234,6 +253,30 @@ def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
         except Exception as err:
             record.update(final_error=f"{type(err).__name__}: {err}")
         record["time_s"] += time.perf_counter() - started
+
+    direct_records: list[dict[str, Any]] = []
+    if options.direct:
+        # Full-N solves from the starts auto must never be worse than.
+        # Their records come first in stats["candidates"] (the seeds' keep their order).
+        direct: list[tuple[str, Any]] = [("nlp", None)]
+        if isinstance(scenario.objective, MaxMin):
+            direct.append(("timeshare:full", lambda: time_sharing_tour(scenario)[0]))
+        for name, factory in direct:
+            started = time.perf_counter()
+            record = {"seed": name, "direct": True}
+            try:
+                if full is None:
+                    full = prepared(n_full)
+                final = full.solve() if factory is None else full.solve(init=factory())
+                record.update(final_throughput=final.throughput, final_status=final.status,
+                              final_objective=final.objective)
+                if final.success:
+                    finals.append((final.objective, final, record))
+            except Exception as err:
+                record.update(final_error=f"{type(err).__name__}: {err}")
+            record["time_s"] = time.perf_counter() - started
+            direct_records.append(record)
+        candidates = direct_records + candidates
 
     stats: dict[str, Any] = {
         "n_intervals": n_full,
