@@ -15,6 +15,7 @@ from typing import Any
 
 from uavap import __version__
 from uavap.analysis.static import static_optimum
+from uavap.analysis.timesharing import time_sharing
 from uavap.checks import check_result, format_report
 from uavap.errors import UavapError
 from uavap.io.results import load_result, result_to_json, write_result
@@ -118,8 +119,10 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
 
 def cmd_optimum(args: argparse.Namespace) -> int:
-    """Print x*, C* and every local maximum of C."""
+    """Print x*, C* and every local maximum of C (max_min: the time-sharing optimum)."""
     scenario = load_scenario(args.scenario)
+    if args.objective == "max_min":
+        return _print_time_sharing(scenario, args.json)
     optimum = static_optimum(scenario)
     if args.json:
         print(json.dumps(jsonable(dataclasses.asdict(optimum)), indent=2))
@@ -131,6 +134,28 @@ def cmd_optimum(args: argparse.Namespace) -> int:
     print(f"{len(optimum.local_maxima)} local maxima:")
     for m in optimum.local_maxima:
         print(f"  ({m.point[0]:10.6f}, {m.point[1]:10.6f})  C = {m.value:.6f}")
+    return EXIT_OK
+
+
+def _print_time_sharing(scenario: Any, as_json: bool) -> int:
+    """The large-T optimum of max-min fairness: hover points and their time fractions."""
+    sharing = time_sharing(scenario)
+    if as_json:
+        print(json.dumps(jsonable(sharing.to_dict()), indent=2))
+        return EXIT_OK
+    served = [k for k, share in enumerate(sharing.shares) if share == share]  # not NaN
+    print(f"max-min time sharing (shares: {sharing.share_kind}): the best average rates as "
+          "T grows")
+    print(f"value = {sharing.value:.6f} bit/s/Hz per unit share (min_k E[R_k] / s_k; a plan "
+          "of horizon T tends to T x value)")
+    print(f"{len(sharing.fractions)} hover points (fractions of the time):")
+    for point, fraction in zip(sharing.points, sharing.fractions, strict=True):
+        print(f"  ({point[0]:10.6f}, {point[1]:10.6f})  {fraction:.6f}")
+    print("average rates E[R_k], dual weights lambda_k:")
+    for k in served:
+        print(f"  user {k}: {sharing.rates[k]:.6f}  lambda = {sharing.dual[k]:.6f}")
+    print(f"column generation gap {sharing.gap:.1e} ({sharing.rounds} LP solves, "
+          f"{sharing.n_candidates} candidate points)")
     return EXIT_OK
 
 
@@ -247,6 +272,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("optimum", help="static optimum x*, C* and all local maxima of C")
     p.add_argument("scenario")
+    p.add_argument("--objective", choices=("weighted_sum", "max_min"), default="weighted_sum",
+                   help="max_min: the large-T time sharing (hover points and time fractions; "
+                        "shares from the file's objective)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(handler=cmd_optimum)
 
