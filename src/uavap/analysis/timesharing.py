@@ -121,10 +121,22 @@ def _solve_lp(a: np.ndarray) -> LpSolution:
     """One LP solve of :func:`max_min_lp`."""
     from scipy.optimize import linprog  # heavy: loaded when used
 
-    k, m = a.shape
-    scale = float(np.max(np.abs(a))) if a.size else 1.0
-    scale = scale if scale > 0 else 1.0
-    a = a / scale
+    k_all, m = a.shape
+    # z* <= min_k max_j a_kj =: upper. A row whose every entry is >= upper holds for every
+    # mu (it never binds) and leaves the LP; the others are scaled by upper and capped at
+    # _CAP (a column that gives a user more than _CAP * upper is worth that much to it
+    # already), so users whose shares differ by hundreds of orders of magnitude stay
+    # within the solver's precision.
+    upper = float(np.min(np.max(a, axis=1)))
+    if not upper > 0:  # some user gets nothing anywhere: every mu is optimal
+        return LpSolution(0.0, np.eye(1, m).ravel(), np.eye(1, k_all, int(np.argmin(
+            np.max(a, axis=1)))).ravel())
+    rows = np.flatnonzero(np.min(a, axis=1) < upper)
+    if rows.size == 0:
+        rows = np.array([int(np.argmin(np.max(a, axis=1)))])
+    scale = upper
+    a = np.minimum(a[rows] / scale, _CAP)
+    k = rows.size
     # Variables (mu_1..mu_M, z): minimise -z subject to z - (A mu)_k <= 0, sum mu = 1.
     cost = np.zeros(m + 1)
     cost[-1] = -1.0
@@ -138,10 +150,18 @@ def _solve_lp(a: np.ndarray) -> LpSolution:
         raise RuntimeError(f"time-sharing LP failed: {res.message}")
     mu = np.maximum(res.x[:m], 0.0)
     mu /= mu.sum()
-    dual = np.maximum(-np.asarray(res.ineqlin.marginals, dtype=float), 0.0)
+    dual = np.zeros(k_all)
+    dual[rows] = np.maximum(-np.asarray(res.ineqlin.marginals, dtype=float), 0.0)
     total = dual.sum()
-    dual = dual / total if total > 0 else np.full(k, 1.0 / k)
+    if total > 0:
+        dual /= total
+    else:
+        dual[rows] = 1.0 / k
     return LpSolution(float(res.x[-1]) * scale, mu, dual)
+
+
+#: Entries of the scaled LP are capped here (see :func:`_solve_lp`).
+_CAP = 1e9
 
 
 @dataclass(frozen=True)
@@ -161,6 +181,8 @@ class TimeSharing:
         ``E_mu[R_k]`` for every user (served or not).
     shares : ndarray (K,)
         ``s_k`` of the served users, NaN for the others.
+    share_kind : str
+        ``"weight"`` or ``"demand"``: what the shares are.
     dual : ndarray (K,)
         The LP's dual weights lambda (0 for users not served), summing to 1: the hover points
         maximise ``C_lambda(p) = sum_k lambda_k R_k(p) / s_k``, whose maximum is the value.
@@ -182,6 +204,7 @@ class TimeSharing:
     value: float
     rates: np.ndarray
     shares: np.ndarray
+    share_kind: str
     dual: np.ndarray
     dual_value: float
     reachable: bool
@@ -207,23 +230,28 @@ class TimeSharing:
             "points": self.points.tolist(), "fractions": self.fractions.tolist(),
             "value": self.value, "rates": self.rates.tolist(),
             "shares": [None if math.isnan(s) else float(s) for s in self.shares],
+            "share_kind": self.share_kind,
             "dual": self.dual.tolist(), "dual_value": self.dual_value, "gap": self.gap,
             "reachable": self.reachable, "n_candidates": self.n_candidates,
             "rounds": self.rounds,
         }
 
 
-def shares_of(scenario: Scenario, shares: str | None = None) -> np.ndarray:
-    """The max-min shares ``s_k`` (NaN for users with w_k = 0).
+def share_kind(scenario: Scenario, shares: str | None = None) -> str:
+    """``shares`` itself, or by default the scenario's: ``"weight"`` or ``"demand"``.
 
-    ``shares`` is ``"weight"`` or ``"demand"``; None takes them from the scenario's
-    objective (its surrogate for ``min_time``: the demands) when it is max-min, else the
-    weights.
+    The default comes from the scenario's objective (its surrogate for ``min_time``: the
+    demands) when it is max-min, else the weights.
     """
     if shares is None:
         objective = scenario.objective.surrogate(scenario)
         shares = objective.shares if isinstance(objective, MaxMin) else "weight"
-    return MaxMin(shares=shares).share_vector(scenario)
+    return shares
+
+
+def shares_of(scenario: Scenario, shares: str | None = None) -> np.ndarray:
+    """The max-min shares ``s_k`` (NaN for users with w_k = 0); see :func:`share_kind`."""
+    return MaxMin(shares=share_kind(scenario, shares)).share_vector(scenario)
 
 
 def in_ellipse(scenario: Scenario, points: np.ndarray, slack: float = 0.0) -> np.ndarray:
@@ -278,17 +306,29 @@ def candidate_points(
     maxima = [m.point for m in static_optimum(_weighted(scenario, scenario.weights)).local_maxima]
     parts = [np.column_stack([gx.ravel(), gy.ravel()]), users, np.asarray(maxima, dtype=float)]
     if reachable:
-        parts += [_ellipse_boundary(scenario, 256), scenario.start[None], scenario.end[None],
+        parts += [_ellipse_boundary(scenario, 256),
                   scenario.start + np.linspace(0, 1, 17)[:, None] * (scenario.end - scenario.start)]
     points = np.vstack(parts)
-    if reachable:
-        points = points[in_ellipse(scenario, points)]
+    if reachable:  # the start and the end are reachable whatever the rounding
+        points = np.vstack([points[in_ellipse(scenario, points)], scenario.start[None],
+                            scenario.end[None]])
     return points
+
+
+def _ratios(values: np.ndarray, inverse: np.ndarray) -> np.ndarray:
+    """``values * inverse`` (rates over shares), finite: shares may span 600 decades."""
+    with np.errstate(over="ignore"):
+        return np.minimum(values * inverse, _HUGE)
+
+
+#: Rates over shares are clipped here (a user that far from binding never binds).
+_HUGE = 1e300
 
 
 def _pricing(scenario: Scenario, weights: np.ndarray, reachable: bool) -> np.ndarray:
     """Local maxima of the weighted sum-rate with ``weights`` (in the ellipse if reachable)."""
-    weighted = _weighted(scenario, weights)
+    # The maxima do not change with the scale of the weights; keep them near 1.
+    weighted = _weighted(scenario, weights / np.max(weights))
     optimum = static_optimum(weighted)
     points = np.asarray([m.point for m in optimum.local_maxima], dtype=float).reshape(-1, 2)
     if reachable:
@@ -332,7 +372,7 @@ def time_sharing(
     served = np.flatnonzero(~np.isnan(share))
     inverse = 1.0 / share[served]
     pool = candidate_points(scenario, served, reachable)
-    columns = (rates(scenario, pool)[:, served] * inverse).T  # (K_s, M)
+    columns = _ratios(rates(scenario, pool)[:, served], inverse).T  # (K_s, M)
     merge = 1e-7 * scenario.uav.altitude
     rounds = 0
     hint = None
@@ -341,14 +381,14 @@ def time_sharing(
         solution = max_min_lp(columns, dual_hint=hint, tol=tol)
         hint = solution.dual
         weights = np.zeros(scenario.n_users)
-        weights[served] = solution.dual * inverse
+        weights[served] = _ratios(solution.dual, inverse)
         new = _pricing(scenario, weights, reachable)
         if new.size:
             fresh = np.array([np.min(np.linalg.norm(pool - p, axis=1)) > merge for p in new])
             new = new[fresh]
         dual_value = float(np.max(solution.dual @ columns))
         if new.size:
-            new_columns = (rates(scenario, new)[:, served] * inverse).T
+            new_columns = _ratios(rates(scenario, new)[:, served], inverse).T
             dual_value = max(dual_value, float(np.max(solution.dual @ new_columns)))
             pool = np.vstack([pool, new])
             columns = np.hstack([columns, new_columns])
@@ -361,11 +401,12 @@ def time_sharing(
     order = np.argsort(-fractions, kind="stable")
     points, fractions = points[order], fractions[order] / fractions.sum()
     average = fractions @ rates(scenario, points)
-    value = float(np.min(average[served] * inverse))
+    value = float(np.min(_ratios(average[served], inverse)))
     dual = np.zeros(scenario.n_users)
     dual[served] = solution.dual
     return TimeSharing(points=points, fractions=fractions, value=value, rates=average,
-                       shares=share, dual=dual, dual_value=max(dual_value, value),
+                       shares=share, share_kind=share_kind(scenario, shares), dual=dual,
+                       dual_value=max(dual_value, value),
                        reachable=reachable, n_candidates=int(pool.shape[0]), rounds=rounds)
 
 
@@ -384,7 +425,7 @@ def _merge_close(
     limit = _MERGE_ALTITUDES * scenario.uav.altitude
 
     def value_of(p: np.ndarray, f: np.ndarray) -> float:
-        return float(np.min((f @ rates(scenario, p))[served] * inverse))
+        return float(np.min(_ratios((f @ rates(scenario, p))[served], inverse)))
 
     current = value_of(points, fractions)
     merged = True
@@ -412,6 +453,7 @@ __all__ = [
     "candidate_points",
     "in_ellipse",
     "max_min_lp",
+    "share_kind",
     "shares_of",
     "time_sharing",
 ]
