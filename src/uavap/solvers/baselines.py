@@ -15,6 +15,7 @@ import numpy as np
 
 from uavap.analysis.static import StaticOptimum, reachable_optimum, static_optimum
 from uavap.errors import ValidationError
+from uavap.model.evaluation import per_user_bits
 from uavap.model.objective import MaxMin
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
@@ -236,17 +237,27 @@ def _solve_flyhover_max_min(scenario: Scenario, options: BaselineOptions) -> Res
     sharing = plan.sharing
     visited = plan.stops.shape[0]
     if plan.source == "straight":
-        what = "the straight line (no tour through the time-sharing points fits)"
+        what = ("the straight line at V, waiting at an end (no tour through the "
+                "time-sharing points does better)")
     else:
         what = f"a tour through {visited} point(s) of the {plan.source}"
         if plan.dropped:
             what += f" ({plan.dropped} of its {sharing.points.shape[0]} points out of time)"
+    message = f"fly-hover {what}, hover times by LP (not optimised)"
+    # At short horizons the straight line at constant speed can beat every tour.
+    line = straight_trajectory(scenario, options.n_intervals or 1)
+    line_value = scenario.objective.value(scenario, per_user_bits(scenario, line))
+    source = plan.source
+    if line_value > plan.value:
+        trajectory, source = line, "straight at constant speed"
+        message = ("the straight line at constant speed: no tour through the time-sharing "
+                   "points does better (not optimised)")
     return make_result(
         scenario, trajectory, method="flyhover", status=HEURISTIC,
-        message=f"fly-hover {what}, hover times by LP (not optimised)",
+        message=message,
         stats={
             "iterations": 0,
-            "plan_source": plan.source,
+            "plan_source": source,
             "hover_points": plan.stops.tolist(),
             "hover_times": plan.hover_times.tolist(),
             "travel_time": plan.travel_time,
