@@ -1,0 +1,149 @@
+"""Rigorous bounds of the fair objectives: max-min, capped sum, proportional fairness,
+and the certified lower bound of the minimum mission time."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from conftest import make_scenario
+from uavap import Channel, Scenario, Uav, User, solve
+from uavap.analysis.bounds import (
+    max_min_upper_bound,
+    max_over_ellipse,
+    min_time_lower_bound,
+    objective_upper_bound,
+    per_user_bits_bound,
+)
+from uavap.analysis.timesharing import time_sharing
+from uavap.model.channel import sum_rate
+from uavap.model.evaluation import per_user_bits
+from uavap.model.objective import MaxMin
+from uavap.model.trajectory import Trajectory
+
+
+@pytest.fixture(scope="module")
+def max_min_24(default_scenario):
+    return default_scenario.with_objective("max_min")
+
+
+def test_max_min_bound_on_the_default_scenario(max_min_24):
+    # Measured at T = 24: bound 5.7280 (per-user lens 14.0149, cells 7.8783, lens at the
+    # relaxation's weights 5.7280); auto 5.1945, nlp 5.1855, flyhover's tour 5.1558: the
+    # gap of auto is 9.3 % (it was 63 % with the per-user bound alone).
+    bound = max_min_upper_bound(max_min_24)
+    assert bound.value == pytest.approx(5.72797, abs=1e-4)
+    assert bound.per_user == pytest.approx(14.01485, abs=1e-4)
+    assert bound.cells == pytest.approx(24 * time_sharing(max_min_24).value, rel=1e-6)
+    assert bound.value == min(bound.per_user, bound.cells, bound.lens)
+    assert bound.dual.sum() == pytest.approx(1.0)
+    assert objective_upper_bound(max_min_24) == bound.value
+    result = solve(max_min_24, "nlp")
+    assert result.upper_bound == bound.value
+    assert result.objective <= bound.value
+    assert result.gap < 0.1
+
+
+@st.composite
+def small_scenarios(draw):
+    k = draw(st.integers(1, 4))
+    width = draw(st.floats(2.0, 10.0))
+    users = [User((draw(st.floats(0, width)), draw(st.floats(0, width))),
+                  weight=draw(st.floats(0.2, 2.0)), power=draw(st.floats(0.3, 5.0)))
+             for _ in range(k)]
+    start = (draw(st.floats(0, width)), draw(st.floats(0, width)))
+    end = (draw(st.floats(0, width)), draw(st.floats(0, width)))
+    speed = draw(st.floats(0.5, 2.0))
+    distance = math.dist(start, end)
+    horizon = max(distance / speed, 1.0) * draw(st.floats(1.0, 3.0))
+    return Scenario(users, Channel(1.0, draw(st.floats(2.0, 4.0))),
+                    Uav(start, end, draw(st.floats(0.5, 2.0)), speed), horizon,
+                    objective=MaxMin())
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(small_scenarios())
+def test_max_min_bound_dominates_plans_on_random_scenarios(scenario):
+    bound = max_min_upper_bound(scenario)
+    assert bound.value <= bound.per_user
+    for method, options in (("flyhover", None), ("straight", None),
+                            ("nlp", {"n_intervals": 30})):
+        result = solve(scenario, method, options)
+        assert result.objective <= bound.value * (1 + 1e-9), method
+
+
+def test_max_over_ellipse_is_an_upper_bound_and_tight(default_scenario):
+    s = default_scenario.with_horizon(12.0)  # x* is out of reach: the maximum is on the rim
+    value = max_over_ellipse(s)
+    reach = s.uav.max_speed * s.horizon
+    rng = np.random.default_rng(0)
+    centre = (s.start + s.end) / 2
+    points = centre + rng.uniform(-reach / 2, reach / 2, (200_000, 2))
+    inside = (np.linalg.norm(points - s.start, axis=1)
+              + np.linalg.norm(points - s.end, axis=1)) <= reach
+    sampled = float(np.max(sum_rate(s, points[inside])))
+    assert sampled <= value <= sampled * (1 + 1e-3)
+    # A long horizon: the maximum is C* itself.
+    assert max_over_ellipse(default_scenario) == pytest.approx(1.8970480768833984, rel=1e-6)
+
+
+def test_the_bound_of_max_min_tends_to_the_time_sharing_value(default_scenario):
+    # UB(T) / T from below the time-sharing value: travel costs a bounded time.
+    s = default_scenario.with_objective("max_min")
+    value = time_sharing(s).value
+    ratios = [max_min_upper_bound(s.with_horizon(T)).value / (T * value) for T in (24, 50, 200)]
+    assert ratios == sorted(ratios) and ratios[-1] < 1.0
+    assert ratios[-1] > 0.96  # measured 0.7274, 0.8701, 0.9684
+
+
+def test_capped_sum_and_proportional_fair_use_the_per_user_bounds(default_scenario):
+    users = tuple(dataclasses.replace(u, demand=d)
+                  for u, d in zip(default_scenario.users, [4, 30, 4, 30, 4], strict=True))
+    s = dataclasses.replace(default_scenario, users=users)
+    per_user = per_user_bits_bound(s)
+    capped = s.with_objective("capped_sum")
+    assert objective_upper_bound(capped) == pytest.approx(
+        float(s.weights @ np.minimum(per_user, s.demands)), rel=1e-15)
+    fair = s.with_objective("proportional_fair")
+    assert objective_upper_bound(fair) == pytest.approx(
+        float(s.weights @ np.log(per_user)), rel=1e-15)
+
+
+def _demand_scenario(default_scenario, demand: float) -> Scenario:
+    users = tuple(dataclasses.replace(u, demand=demand) for u in default_scenario.users)
+    return dataclasses.replace(default_scenario, users=users).with_objective("min_time")
+
+
+def test_min_time_lower_bound_is_certified(default_scenario):
+    s = _demand_scenario(default_scenario, 5.0)
+    low = min_time_lower_bound(s)
+    # Measured: 21.787; the demands cannot be met before it ...
+    assert low == pytest.approx(21.787, abs=0.05)
+    demand_max_min = s.with_objective({"kind": "max_min", "shares": "demand"})
+    assert max_min_upper_bound(demand_max_min.with_horizon(low)).value < 1.0
+    # ... and a plan meets them at T = 24 (max-min with demand shares 1.039 >= 1).
+    result = solve(demand_max_min.with_horizon(24.0), "nlp")
+    assert result.objective >= 1.0
+    assert low < 24.0
+
+
+def test_min_time_lower_bound_trivial_cases():
+    # One user straight above the segment: b <= T R(0) gives T >= D / R(0).
+    s = make_scenario([(1.0, 0.0)], start=(0.0, 0.0), end=(2.0, 0.0), horizon=5.0)
+    s = dataclasses.replace(s, users=(dataclasses.replace(s.users[0], demand=10.0),))
+    low = min_time_lower_bound(s.with_objective("min_time"))
+    assert low >= 10.0 / math.log2(2.0) * (1 - 1e-9)  # R(0) = log2(1 + 1) = 1
+    # The optimum flies to the user at V, hovers until the demand is met and flies on:
+    # T* = 2 + 10 - (bits of the two legs).
+    legs = per_user_bits(s, Trajectory(np.array([0.0, 1.0, 2.0]),
+                                       np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])))[0]
+    optimum = 2.0 + 10.0 - legs
+    assert low <= optimum < low * (1 + 2e-3)  # measured 10.3302 against 10.3394
+    # A tiny demand: the shortest horizon |end - start| / V.
+    tiny = dataclasses.replace(s, users=(dataclasses.replace(s.users[0], demand=1e-6),))
+    assert min_time_lower_bound(tiny) == pytest.approx(2.0, rel=1e-9)
