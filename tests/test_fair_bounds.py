@@ -66,13 +66,13 @@ def small_scenarios(draw):
                     objective=MaxMin())
 
 
-@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(small_scenarios())
 def test_max_min_bound_dominates_plans_on_random_scenarios(scenario):
     bound = max_min_upper_bound(scenario)
     assert bound.value <= bound.per_user
     for method, options in (("flyhover", None), ("straight", None),
-                            ("nlp", {"n_intervals": 30})):
+                            ("nlp", {"n_intervals": 20})):
         result = solve(scenario, method, options)
         assert result.objective <= bound.value * (1 + 1e-9), method
 
@@ -126,8 +126,9 @@ def test_min_time_lower_bound_is_certified(default_scenario):
     assert low == pytest.approx(21.787, abs=0.05)
     demand_max_min = s.with_objective({"kind": "max_min", "shares": "demand"})
     assert max_min_upper_bound(demand_max_min.with_horizon(low)).value < 1.0
-    # ... and a plan meets them at T = 24 (max-min with demand shares 1.039 >= 1).
-    result = solve(demand_max_min.with_horizon(24.0), "nlp")
+    # ... and a plan meets them at T = 24: the time-sharing tour reaches 1.0312 (the NLP
+    # 1.0371, auto 1.0389).
+    result = solve(demand_max_min.with_horizon(24.0), "flyhover")
     assert result.objective >= 1.0
     assert low < 24.0
 

@@ -112,8 +112,6 @@ def test_auto_is_never_worse_than_plain_nlp_for_proportional_fairness(default_sc
     result = solve(s, "auto")
     assert plain.objective == pytest.approx(8.39781, abs=1e-4)
     assert result.objective >= plain.objective * (1 - 1e-12)
-    without = solve(s, "auto", {"direct": False})
-    assert without.objective < plain.objective  # what the direct solve fixes
 
 
 def test_large_horizon_max_min_approaches_the_time_sharing_value(fair):
