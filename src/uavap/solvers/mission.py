@@ -16,8 +16,9 @@ demand. :func:`solve_min_time` therefore
 
 The lower end of the bracket is the largest T where the *method* found no plan; it is not
 a proof. The certified lower bound (``Result.upper_bound`` for this minimised objective,
-the bound in the objective's direction) comes from the lens relaxation: no plan collects
-more than :func:`uavap.analysis.bounds.per_user_bits_bound` from any user.
+the bound in the objective's direction) is the largest T at which the rigorous max-min
+upper bound with the demands as shares is below 1
+(:func:`uavap.analysis.bounds.min_time_lower_bound`).
 """
 
 from __future__ import annotations
@@ -28,9 +29,7 @@ import time
 from collections.abc import Mapping
 from typing import Any
 
-import numpy as np
-
-from uavap.analysis.bounds import per_user_bits_bound
+from uavap.analysis.bounds import min_time_lower_bound
 from uavap.errors import ValidationError
 from uavap.model.scenario import Scenario
 from uavap.result import INFEASIBLE, Result, make_result
@@ -44,30 +43,13 @@ MEET_TOL = 1e-9
 
 
 def certified_lower_bound(scenario: Scenario, *, rtol: float = 1e-4) -> float:
-    """A horizon below which no plan meets every demand (lens bound of every user's bits).
+    """A horizon below which no plan meets every demand (the max-min bound with demand shares).
 
-    Bisection on T for the smallest horizon at which each served user's rigorous bits bound
-    reaches its demand; never below the shortest feasible horizon |end - start| / V.
+    :func:`uavap.analysis.bounds.min_time_lower_bound` (rigorous: every T whose max-min
+    upper bound with the demands as shares is below 1 is a lower bound), never below the
+    shortest feasible horizon |end - start| / V.
     """
-    served = np.flatnonzero(scenario.weights > 0)
-    demands = scenario.demands[served]
-
-    def possible(horizon: float) -> bool:
-        bound = per_user_bits_bound(scenario.with_horizon(horizon), n_intervals=400)
-        return bool(np.all(bound[served] >= demands))
-
-    lo = scenario.min_horizon
-    if possible(lo):
-        return lo
-    hi = max(lo, 1e-12) * 2.0
-    while not possible(hi):
-        lo, hi = hi, hi * 2.0
-        if hi > 1e15:
-            return lo
-    while hi - lo > rtol * hi:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if possible(mid) else (mid, hi)
-    return lo
+    return max(scenario.min_horizon, min_time_lower_bound(scenario, rtol=rtol))
 
 
 class _Trials:
@@ -137,7 +119,7 @@ def solve_min_time(
     entry.parse_options(options)  # bad options fail before any solve
     started = time.perf_counter()
     limit = scenario.horizon
-    lower = certified_lower_bound(scenario)
+    lower = certified_lower_bound(scenario, rtol=rtol)
     solves: list[dict[str, Any]] = []
     trials = _Trials(inner, method, options)
 
