@@ -196,6 +196,7 @@ def _dp_seed(scenario: Scenario, options: AutoOptions) -> Trajectory:
     "auto", AutoOptions,
     accepts=problem_filter(smooth=True, method="auto"),
     summary="near-global: many seeds polished by one coarse NLP, the best re-solved at full N",
+    refine_with="nlp",
 )
 def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
     """Seeds polished by a coarse NLP; the best re-solved at full N (module docstring)."""

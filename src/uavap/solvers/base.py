@@ -62,6 +62,10 @@ class Method:
         solver.
     summary : str
         One line for listings.
+    refine_with : str or None
+        A method with ``prepare`` that polishes this method's answers for nearby problems
+        (``auto`` -> ``nlp``): a sequence of related solves (the minimum mission time's
+        bisection) runs this method once and the prepared one, warm-started, after.
     """
 
     name: str
@@ -71,6 +75,7 @@ class Method:
     prepare: Callable[[Scenario, Any], PreparedSolver] | None = None
     structure_key: Callable[[Scenario, Any], Hashable] | None = None
     summary: str = ""
+    refine_with: str | None = None
 
     def parse_options(self, options: Mapping[str, Any] | None) -> Any:
         """The options dataclass built from ``options`` (unknown keys rejected)."""
@@ -116,12 +121,14 @@ def register(
     prepare: Callable[[Scenario, Any], PreparedSolver] | None = None,
     structure_key: Callable[[Scenario, Any], Hashable] | None = None,
     summary: str = "",
+    refine_with: str | None = None,
 ) -> Callable[[SolveFunction], SolveFunction]:
     """Register ``function(scenario, options) -> Result`` as method ``name`` (decorator)."""
 
     def decorate(function: SolveFunction) -> SolveFunction:
         _REGISTRY[name] = Method(name, options_type, function, accepts, prepare,
-                                 structure_key, summary or (function.__doc__ or "").split("\n")[0])
+                                 structure_key, summary or (function.__doc__ or "").split("\n")[0],
+                                 refine_with)
         return function
 
     return decorate

@@ -57,7 +57,10 @@ class _Trials:
 
     A method with ``prepare`` (the NLP) is built once at a fixed N (the default for the
     horizon limit unless the options give one) and re-solved for every trial horizon,
-    warm-started from the best plan so far.
+    warm-started from the best plan so far. A method that names a ``refine_with`` method
+    (``auto`` -> ``nlp``) solves the horizon limit itself; the trials after it are solved
+    by that prepared method from the best plan so far (its global search once, then local
+    polishing: the bisection moves T by small steps).
     """
 
     def __init__(self, scenario: Scenario, method: str, options: Mapping[str, Any]) -> None:
@@ -67,15 +70,38 @@ class _Trials:
         names = {f.name for f in dataclasses.fields(self.entry.options_type)}
         self.takes_init = "init" in names and "init" not in options
         self.prepared = None
+        self.refiner: Any = None
         if self.entry.prepare is not None:
             if "n_intervals" in names and self.options.get("n_intervals") is None:
                 self.options["n_intervals"] = default_n_intervals(scenario)
             self.prepared = self.entry.prepare(scenario, self.entry.parse_options(self.options))
+        elif self.entry.refine_with is not None:
+            refiner = get_method(self.entry.refine_with)
+            if refiner.prepare is not None and refiner.accepts(scenario) is None:
+                n = self.options.get("n_intervals") or default_n_intervals(scenario)
+                self.refiner = (refiner, n)
+        self.solved = 0
+
+    def describe(self, count: int) -> str:
+        """``"11 nlp solves"`` or ``"1 auto solve, 10 nlp polishes"``."""
+        if self.refiner is None or count == 1:
+            return f"{count} {self.entry.name} solve{'s' if count != 1 else ''}"
+        return f"1 {self.entry.name} solve, {count - 1} {self.entry.refine_with} polishes"
 
     def solve(self, horizon: float, init: Result | None) -> Result:
         trial = self.scenario.with_horizon(horizon)
         started = time.perf_counter()
-        if self.prepared is not None:
+        self.solved += 1
+        if self.refiner is not None and init is not None:
+            if not isinstance(self.refiner, tuple):
+                result = self.refiner.solve(trial, init=init)
+            else:
+                entry, n = self.refiner
+                self.refiner = entry.prepare(self.scenario, entry.parse_options(
+                    {"n_intervals": n}))
+                result = self.refiner.solve(trial, init=init)
+            result = dataclasses.replace(result, method=self.entry.name)
+        elif self.prepared is not None:
             result = self.prepared.solve(trial, init=init if self.takes_init else None)
         else:
             opts = dict(self.options)
@@ -155,7 +181,7 @@ def solve_min_time(
              "wall_time_s": time.perf_counter() - started}
     result = make_result(
         answer, best.trajectory, method=method, status=best.status,
-        message=(f"min_time: T = {hi:.6g} meets every demand ({len(solves)} {method} solves, "
+        message=(f"min_time: T = {hi:.6g} meets every demand ({trials.describe(len(solves))}, "
                  f"bracket [{lo:.6g}, {hi:.6g}]; no plan is shorter than {lower:.6g})"),
         stats=stats, multipliers=best.multipliers)
     return dataclasses.replace(result, upper_bound=lower)
