@@ -189,3 +189,15 @@ def test_fair_plans_pass_pontryagin_with_their_equivalent_weights(default, kind)
         bare = solve(default.with_objective(kind), "straight")
         assert equivalent_weights(bare) is None
         assert [c.name for c in check_result(bare).checks if c.applicable] == ["feasible"]
+
+
+def test_auto_max_min_beats_the_sum_rate_plan_and_every_seed(default: Scenario) -> None:
+    fair = default.with_objective("max_min")
+    answer = solve(fair, "auto")
+    sum_rate = solve(default, "auto")
+    assert answer.success and answer.per_user_bits.min() > sum_rate.per_user_bits.min()
+    for record in answer.stats["candidates"]:
+        for key in ("coarse_objective", "final_objective"):
+            if key in record:
+                assert answer.objective >= record[key] * (1 - 1e-9), (record["seed"], key)
+    assert 0 < answer.gap < 0.15  # the max-min bound (time sharing, lens) proves it
