@@ -13,11 +13,11 @@ import sys
 from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from uavap import __version__, sweeps
+from uavap import __version__
 from uavap.analysis.static import static_optimum
 from uavap.analysis.timesharing import time_sharing
 from uavap.checks import check_result, format_report
@@ -31,6 +31,9 @@ from uavap.model.objective import objective_kinds
 from uavap.reproduce import reproduce
 from uavap.solvers import DEFAULT_METHOD, Result, methods, options_type, solve
 from uavap.util import format_si, jsonable
+
+if TYPE_CHECKING:  # the sweep subsystem loads when a sweep subcommand runs
+    from uavap import sweeps
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -334,6 +337,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     Exit 0 when every pair of the sweep is stored as a success, 1 when some failed or the
     run was interrupted; a bad sweep file, store or argument exits 2.
     """
+    from uavap import sweeps  # sqlite3, multiprocessing, tqdm: loaded for sweeps only
+
     try:
         spec = sweeps.load_sweep(args.sweep)
         path = (Path(args.store) if args.store is not None
@@ -350,6 +355,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def _sweep_status_export(spec: sweeps.SweepSpec, path: Path, status: bool,
                          export_path: str | None) -> int:
     """``uavap sweep --status`` / ``--export``: read the store only."""
+    from uavap import sweeps  # sqlite3, multiprocessing, tqdm: loaded for sweeps only
+
     if not path.exists():
         if export_path:
             raise SweepError(f"{path}: no such sweep store (run the sweep first)")
@@ -367,6 +374,8 @@ def _sweep_status_export(spec: sweeps.SweepSpec, path: Path, status: bool,
 
 def _sweep_run(spec: sweeps.SweepSpec, path: Path, args: argparse.Namespace) -> int:
     """``uavap sweep``: run or resume the sweep on its store (one runner per store)."""
+    from uavap import sweeps  # sqlite3, multiprocessing, tqdm: loaded for sweeps only
+
     with sweeps.store_lock(path), sweeps.SweepStore(path) as store:
         if args.prune:
             stale = sweeps.plan_sweep(spec, store).stale
@@ -395,7 +404,7 @@ def cmd_sweep_plot(args: argparse.Namespace) -> int:
     Per method, the mean over the rows sharing a value of ``--x`` with its 95 % interval
     (:func:`uavap.sweeps.summarise`); the gap panel only when the store has gaps.
     """
-    from uavap import plotting
+    from uavap import plotting, sweeps
 
     try:
         with sweeps.SweepStore(args.store, readonly=True) as store:
