@@ -110,8 +110,12 @@ def test_auto_is_never_worse_than_plain_nlp_for_proportional_fairness(default_sc
     s = default_scenario.with_objective("proportional_fair")
     plain = solve(s, "nlp")
     result = solve(s, "auto")
-    assert plain.objective == pytest.approx(8.39781, abs=1e-4)
+    # From the sum-rate fly-hover start the NLP ends in one of two local optima (8.3432 or
+    # 8.3978, depending on its scaling); auto finds the better one (a tour seed) either way.
+    assert plain.objective == pytest.approx(8.3432, abs=1e-3) or plain.objective == (
+        pytest.approx(8.39781, abs=1e-4))
     assert result.objective >= plain.objective * (1 - 1e-12)
+    assert result.objective == pytest.approx(8.39781, abs=1e-4)
 
 
 def test_large_horizon_max_min_approaches_the_time_sharing_value(fair):

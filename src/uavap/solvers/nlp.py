@@ -129,6 +129,7 @@ from uavap.solvers.transcription import (
     is_shortest_horizon,
     objective_scale,
     project_to_feasible,
+    rate_reference,
     simpson_bits,
     simpson_objective,
 )
@@ -245,6 +246,26 @@ def structure_key(scenario: Scenario) -> tuple:
     if not scenario.objective.additive:
         key += (repr(scenario.objective), scenario.users)
     return key
+
+
+def _sensitivity(scenario: Scenario, bits: np.ndarray) -> np.ndarray:
+    """|d objective / d b_k| at ``bits``, the weights of the general path's scale.
+
+    The objective is divided by ``delta * C_ref`` with these weights, as the weighted sum is
+    by ``delta * C_ref``: each waypoint's share of the scaled objective is O(1) whatever N
+    (dividing by the objective's total made it O(1/N): at N = 500 IPOPT then stopped at a
+    KKT point 20 % below the optimum). Max-min has no gradient at a kink: the mean of
+    1 / share over the served users.
+    """
+    objective = scenario.objective
+    gradient = objective.bits_gradient(scenario, bits)
+    served = scenario.weights > 0
+    if gradient is None or not np.all(np.isfinite(gradient)) or not np.any(gradient):
+        shares = getattr(objective, "share_vector", None)
+        values = shares(scenario) if shares is not None else scenario.weights
+        inverse = np.where(served, 1.0 / np.where(served, values, 1.0), 0.0)
+        gradient = np.where(served, inverse.sum() / max(int(served.sum()), 1), 0.0)
+    return np.abs(np.asarray(gradient, dtype=float))
 
 
 def _casadi_ops() -> Any:
@@ -482,19 +503,21 @@ class DirectSolver:
         sc = self.scenario if scenario is None else scenario
         if not isinstance(sc, Scenario):
             raise ValidationError("scenario", "must be a Scenario", type(sc).__name__)
-        if structure_key(sc) != self._key:
-            raise ValidationError(
-                "scenario",
-                "differs from the built one in structure (user positions/powers, channel, "
-                "altitude, start or end); build a new DirectSolver",
-                sc.name,
-            )
         if max_speed is not None:
             sc = replace(sc, uav=replace(sc.uav, max_speed=max_speed))
         if horizon is not None:
             sc = sc.with_horizon(horizon)
         if weights is not None:
             sc = sc.with_weights(weights)
+        # After the overrides: a non-additive objective compiles the weights in.
+        if structure_key(sc) != self._key:
+            raise ValidationError(
+                "scenario",
+                "differs from the built one in structure (user positions/powers, channel, "
+                "altitude, start or end, or the weights and demands a non-additive objective "
+                "compiles in); build a new DirectSolver",
+                sc.name,
+            )
         return sc
 
     def _run(
@@ -521,10 +544,7 @@ class DirectSolver:
             bits = simpson_bits(sc, points)
             if aux is None:
                 aux = self.form.aux_start(bits)
-            value = float(self.form.objective(list(bits), list(aux), _NUMPY))
-            # A floor keeps the scale positive where the objective is ~0 at the start.
-            scale = max(abs(value), 1e-9 * sc.horizon * float(sc.snr_gains.max() > 0))
-            scale = scale if math.isfinite(scale) and scale > 0 else 1.0
+            scale = delta * rate_reference(sc, _sensitivity(sc, bits))
             parameters = np.array([delta, scale])
             aux = np.asarray(aux, dtype=float)
             if math.isfinite(self.form.aux_lower):
