@@ -24,7 +24,7 @@ from uavap.model.objective import (
     ProportionalFair,
     objective_kinds,
 )
-from uavap.solvers import solve
+from uavap.solvers import get_method, solve
 from uavap.solvers.baselines import flyhover_trajectory, straight_trajectory
 from uavap.solvers.mission import certified_lower_bound
 
@@ -135,11 +135,13 @@ def test_min_time_brackets_the_shortest_mission(default: Scenario) -> None:
 
 
 def test_min_time_reports_demands_out_of_reach(default: Scenario) -> None:
-    mission = with_demands(default, 50.0).with_objective("min_time")  # T = 24 is too short
+    # Demands of 5 need T = 23.53 (above); a limit of 22.5 is too short, but only the solves
+    # show it: the certified bound (21.79) is below the limit.
+    mission = with_demands(default.with_horizon(22.5), 5.0).with_objective("min_time")
+    assert certified_lower_bound(mission) < 22.5
     result = solve(mission, "nlp", {"n_intervals": 80})
     assert result.status == "infeasible" and not result.success
     assert "cannot be met within the horizon limit" in result.message
-    assert certified_lower_bound(mission) > 24.0  # the lens bound proves it, too
 
 
 def test_min_time_is_refused_by_methods_that_cannot_solve_its_surrogate(default) -> None:
@@ -201,3 +203,46 @@ def test_auto_max_min_beats_the_sum_rate_plan_and_every_seed(default: Scenario) 
             if key in record:
                 assert answer.objective >= record[key] * (1 - 1e-9), (record["seed"], key)
     assert 0 < answer.gap < 0.15  # the max-min bound (time sharing, lens) proves it
+
+
+def test_min_time_at_the_shortest_horizon_and_proven_infeasible(default: Scenario) -> None:
+    tiny = with_demands(default, 0.5).with_objective("min_time")  # the straight line meets it
+    result = solve(tiny, "nlp", {"n_intervals": 60})
+    assert result.success and result.scenario.horizon == default.min_horizon
+    assert "already meets every demand" in result.message and result.stats["n_solves"] == 1
+    hopeless = with_demands(default, 20.0).with_objective("min_time")  # bound: T >= 67
+    result = solve(hopeless, "nlp", {"n_intervals": 60})
+    assert result.status == "infeasible" and "proven infeasible" in result.message
+    assert result.stats["solves"] == []  # refused by the bound, no solve spent
+
+
+def test_prepared_nlp_refuses_new_weights_for_a_compiled_objective(default: Scenario) -> None:
+    nlp = get_method("nlp")
+    fair = default.with_objective("max_min")
+    prepared = nlp.prepare(fair, nlp.parse_options({"n_intervals": 40}))
+    with pytest.raises(ValidationError, match="weights and demands a non-additive objective"):
+        prepared.solve(weights=[1, 1, 1, 1, 10])
+    # The weighted sum takes new weights without a rebuild (a parameter).
+    plain = nlp.prepare(default, nlp.parse_options({"n_intervals": 40}))
+    assert plain.solve(weights=[1, 1, 1, 1, 10]).success
+
+
+def test_proportional_fair_gap_is_a_ratio_of_geometric_means(default: Scenario) -> None:
+    answer = solve(default.with_objective("proportional_fair"), "nlp", {"n_intervals": 60})
+    total = float(default.weights.sum())
+    assert answer.gap == pytest.approx(math.expm1((answer.upper_bound - answer.objective)
+                                                  / total))
+    assert answer.gap > 0  # the bound sum w log UB_k is loose: its gap is a factor
+
+
+def test_cli_labels_the_bound_of_a_minimised_objective(tmp_path, capsys) -> None:
+    data = load_scenario(DEFAULT).to_dict()
+    for user in data["users"]:
+        user["demand"] = 5.0
+    data["horizon"] = 40.0
+    path = tmp_path / "demands.json"
+    path.write_text(json.dumps(data))
+    assert main(["solve", str(path), "--objective", "min_time", "--method", "nlp",
+                 "--intervals", "80"]) == 0
+    out = capsys.readouterr().out
+    assert "lower bound" in out and "upper bound" not in out

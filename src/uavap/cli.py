@@ -136,8 +136,9 @@ def _summary(result: Result) -> str:
         lines.append(f"objective   {sc.objective.kind.replace('_', '-')} = "
                      f"{units.format_objective(sc, result.objective)}")
     if result.upper_bound is not None:
-        lines.append(f"upper bound {units.format_objective(sc, result.upper_bound)}  "
-                     f"(gap {100 * (result.gap or 0):.3f} %)")
+        label = "lower bound" if sc.objective.sense == "min" else "upper bound"
+        gap = "" if result.gap is None else f"  (gap {100 * result.gap:.3f} %)"
+        lines.append(f"{label:<11} {units.format_objective(sc, result.upper_bound)}{gap}")
     if result.feasibility is not None:
         traj = result.trajectory
         lines.append(

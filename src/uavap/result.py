@@ -162,20 +162,17 @@ class Result:
 
     @property
     def gap(self) -> float | None:
-        """Relative optimality gap to the bound.
+        """Relative optimality gap to the bound (:meth:`Objective.gap`).
 
         ``(upper_bound - objective) / |upper_bound|`` for a maximised objective; for a
         minimised one (``min_time``) ``upper_bound`` holds the proven lower bound and the
-        gap is ``(objective - bound) / |objective|``.
+        gap is ``(objective - bound) / |objective|``; for proportional fairness (a sum of
+        logarithms) the ratio of geometric means, ``exp((bound - objective) / sum w) - 1``.
         """
         bound = self.upper_bound
         if bound is None or not math.isfinite(bound) or not math.isfinite(self.objective):
             return None
-        if self.scenario.objective.sense == "min":
-            return None if self.objective == 0 else (self.objective - bound) / abs(self.objective)
-        if bound == 0:
-            return None
-        return (bound - self.objective) / abs(bound)
+        return self.scenario.objective.gap(self.scenario, self.objective, bound)
 
     @property
     def guarantee(self) -> str:

@@ -321,7 +321,8 @@ def check_result(
             if c.name.startswith("prop") else c for c in view.checks[1:])]
         return dataclasses.replace(
             view, checks=tuple(checks), passed=all(c.passed for c in checks),
-            asymptotic=False, objective=kind, weights=tuple(float(w) for w in weights))
+            asymptotic=False, objective=kind, weights=tuple(float(w) for w in weights),
+            verdict=result.verdict)
     scenario = result.scenario
     plan = result.trajectory
     optimum = static_optimum(scenario) if optimum is None else optimum
@@ -380,7 +381,7 @@ def _unchecked_report(result: Result, feasible: Check) -> OptimalityReport:
     optimum = static_optimum(scenario)
     plan = result.trajectory
     x = optimum.array
-    costate = integrated_costate(scenario, plan)
+    costate = integrated_costate(scenario, plan)  # reported (not checked) for the record
     reason = (f"objective {scenario.objective.kind!r} without equivalent weights (a max-min "
               "plan needs the NLP's epigraph multipliers)")
     checks = (feasible, Check("pontryagin", "Pontryagin's conditions", None, None, "", False,
@@ -391,7 +392,8 @@ def _unchecked_report(result: Result, feasible: Check) -> OptimalityReport:
         asymptotic=False, prop1=prop1_report(scenario, plan, x, None),
         prop2=prop2_report(scenario, plan, x, SPEED_TOL, None),
         prop3=prop3_report(scenario, plan, optimum), costate=costate, multipliers=None,
-        checks=checks, passed=feasible.passed, objective=scenario.objective.kind)
+        checks=checks, passed=feasible.passed, objective=scenario.objective.kind,
+        verdict=result.verdict)
 
 
 def _fmt(value: float | None) -> str:

@@ -137,6 +137,14 @@ class Objective:
             return None
         return self.value(scenario, np.asarray(bits_bound, dtype=float))
 
+    def gap(self, scenario: Any, value: float, bound: float) -> float | None:
+        """The relative gap between a plan's ``value`` and the proven ``bound``, or None.
+
+        ``(bound - value) / |bound|`` (maximised); objectives where a relative difference
+        of values means nothing (sums of logarithms) or that are minimised override it.
+        """
+        return None if bound == 0 else (bound - value) / abs(bound)
+
     def describe(self) -> str:
         """One line for humans."""
         return self.kind
@@ -345,6 +353,15 @@ class ProportionalFair(Objective):
         return np.where(scenario.weights > 0, scenario.weights / np.where(b > 0, b, np.inf),
                         0.0)
 
+    def gap(self, scenario: Any, value: float, bound: float) -> float:
+        """``exp((bound - value) / sum w) - 1``, the room of the bits' geometric mean.
+
+        How much the weighted geometric mean of the bits could still grow: a relative
+        difference of sums of logarithms would depend on the unit of the bits.
+        """
+        total = float(scenario.weights[_served(scenario)].sum())
+        return math.expm1((bound - value) / total)
+
     def describe(self) -> str:
         """One line for humans."""
         return "proportional fairness: sum of w_k log(b_k)"
@@ -431,6 +448,10 @@ class MinTime(Objective):
     def bound(self, scenario: Any, bits_bound: np.ndarray) -> float | None:
         """Not derived from bits bounds (see :mod:`uavap.solvers.mission`)."""
         return None
+
+    def gap(self, scenario: Any, value: float, bound: float) -> float | None:
+        """``(value - bound) / value``: the bound is a proven lower bound of the time."""
+        return None if value == 0 else (value - bound) / abs(value)
 
     def describe(self) -> str:
         """One line for humans."""

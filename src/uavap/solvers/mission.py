@@ -33,8 +33,8 @@ from uavap.analysis.bounds import min_time_lower_bound
 from uavap.errors import ValidationError
 from uavap.model.scenario import Scenario
 from uavap.result import INFEASIBLE, Result, make_result
-from uavap.solvers.base import check_accepts, finish, get_method
-from uavap.solvers.baselines import default_n_intervals
+from uavap.solvers.base import check_accepts, get_method
+from uavap.solvers.baselines import default_n_intervals, straight_trajectory
 
 #: Relative width of the final bracket.
 DEFAULT_RTOL = 1e-3
@@ -108,7 +108,12 @@ class _Trials:
             if init is not None and self.takes_init:
                 opts["init"] = init
             result = self.entry.solve(trial, self.entry.parse_options(opts))
-        return finish(result, time.perf_counter() - started)
+        # Only the wall time: the trials' own bounds are not used (a max-min bound per trial
+        # was 40 % of the run).
+        if "wall_time_s" not in result.stats:
+            result = dataclasses.replace(result, stats={
+                **result.stats, "wall_time_s": time.perf_counter() - started})
+        return result
 
 
 def solve_min_time(
@@ -155,9 +160,31 @@ def solve_min_time(
                        "status": result.status, "success": result.success})
         return result
 
+    base = {"horizon_limit": limit, "certified_lower_bound": lower, "inner_method": method}
+    if lower > limit:
+        # Proven: the max-min bound with demand shares stays below 1 up to the limit.
+        plan = straight_trajectory(scenario, 1)
+        result = make_result(
+            scenario, plan, method=method, status=INFEASIBLE,
+            message=(f"min_time: proven infeasible: no plan shorter than {lower:.6g} meets "
+                     f"every demand, and the horizon limit is T = {limit:.6g}"),
+            stats={**base, "bracket": [limit, math.inf], "solves": solves,
+                   "wall_time_s": time.perf_counter() - started})
+        return dataclasses.replace(result, upper_bound=lower)
+    if lower <= scenario.min_horizon * (1 + 1e-12):
+        # The straight line at full speed is the only plan of the shortest horizon.
+        shortest = attempt(scenario.min_horizon, None)
+        if shortest.success and shortest.objective >= 1 - MEET_TOL:
+            answer = scenario.with_horizon(scenario.min_horizon)
+            result = make_result(
+                answer, shortest.trajectory, method=method, status=shortest.status,
+                message=("min_time: the shortest horizon |end - start| / V already meets "
+                         "every demand (the straight line at full speed)"),
+                stats={**base, "bracket": [scenario.min_horizon] * 2, "solves": solves,
+                       "n_solves": len(solves), "wall_time_s": time.perf_counter() - started})
+            return dataclasses.replace(result, upper_bound=scenario.min_horizon)
     best = attempt(limit, None)
     meets = best.success and best.objective >= 1 - MEET_TOL
-    base = {"horizon_limit": limit, "certified_lower_bound": lower, "inner_method": method}
     if not meets:
         plan_scenario = scenario
         result = make_result(
