@@ -29,7 +29,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("uavap.checks",),  # checks of an answer
     ("uavap.io", "uavap.plotting", "uavap.display"),
     ("uavap.reproduce", "uavap.sweeps"),
-    ("uavap.cli",),
+    ("uavap.cli", "uavap._launch"),
 ]
 
 #: Libraries that may be imported inside a function (so that they load only when used).

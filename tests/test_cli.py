@@ -223,3 +223,18 @@ def test_new_si_template_is_a_valid_physical_scenario(tmp_path, capsys):
     assert main(["validate", str(path)]) == 0
     assert main(["solve", str(path), "--method", "flyhover"]) == 0
     assert "Gbit" in capsys.readouterr().out
+
+
+def test_launcher_answers_version_without_the_cli_and_runs_commands(capsys):
+    import subprocess
+    import sys
+
+    from uavap import __version__, _launch
+
+    assert _launch.main(["--version"]) == 0
+    assert capsys.readouterr().out == f"uavap {__version__}\n"
+    assert _launch.main(["validate", "examples/scenarios/default.toml"]) == 0
+    out = subprocess.run([sys.executable, "-c", "import sys; from uavap import _launch; "
+                          "_launch.main(['--version']); print('uavap.cli' in sys.modules)"],
+                         capture_output=True, text=True, check=True).stdout
+    assert out.splitlines()[-1] == "False"
