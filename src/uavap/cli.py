@@ -9,6 +9,7 @@ import argparse
 import dataclasses
 import json
 import sys
+import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -376,22 +377,75 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--x", default="horizon", help="parameter on the x axis (default horizon)")
     p.add_argument("--out", help="figure file (default: STORE-X.png next to the store)")
     p.set_defaults(handler=cmd_sweep_plot)
+    # --debug before or after the subcommand: the traceback of an error, not only its line.
+    parser.add_argument("--debug", action="store_true",
+                        help="print the traceback of an error (for bug reports)")
+    for subparser in sub.choices.values():
+        subparser.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                               help="print the traceback of an error (for bug reports)")
     return parser
 
 
+def _one_line(text: str, limit: int = 2000) -> str:
+    """``text`` on one line (line breaks become ``"; "``), at most ``limit`` characters."""
+    line = "; ".join(part.strip() for part in str(text).splitlines() if part.strip())
+    return line if len(line) <= limit else line[: limit - 3] + "..."
+
+
+def _os_error_text(err: OSError) -> str:
+    """An OSError as ``FILE: REASON`` (the file it concerns and the system's words)."""
+    reason = err.strerror or str(err) or type(err).__name__
+    if err.filename is not None:
+        return f"{err.filename}: {reason}"
+    return reason
+
+
+def _error(command: str, text: str) -> None:
+    print(f"uavap {command}: error: {_one_line(text)}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; returns the exit code instead of exiting."""
+    """Run the CLI; returns the exit code instead of exiting.
+
+    Every failure is one line on stderr: bad input (files, paths, numbers, sizes, a full
+    disk, exhausted memory) exits 2 naming what is wrong; Ctrl-C exits 1; an unexpected
+    internal error exits 1 with "run with --debug for the traceback" (``--debug`` prints it).
+    """
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse exits on --help/--version and on usage errors
         return int(exc.code or 0) if isinstance(exc.code, int) else EXIT_BAD_INPUT
     handler: Callable[[argparse.Namespace], int] = args.handler
+    debug = bool(getattr(args, "debug", False))
+    command = args.command
     try:
         return handler(args)
-    except (UavapError, FileNotFoundError, IsADirectoryError, UsageError) as err:
-        print(f"uavap {args.command}: error: {err}", file=sys.stderr)
+    except (UavapError, UsageError) as err:
+        if debug:
+            traceback.print_exc()
+        _error(command, str(err))
         return EXIT_BAD_INPUT
+    except OSError as err:  # a file or folder the user named, or the disk
+        if debug:
+            traceback.print_exc()
+        _error(command, _os_error_text(err))
+        return EXIT_BAD_INPUT
+    except MemoryError:
+        if debug:
+            traceback.print_exc()
+        _error(command, "out of memory; make the problem smaller (fewer intervals or users, a "
+                        "coarser grid step, fewer cases)")
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"uavap {command}: interrupted", file=sys.stderr)
+        return EXIT_FAILURE
+    except Exception as err:
+        if debug:
+            traceback.print_exc()
+        print(f"uavap {command}: internal error: {_one_line(f'{type(err).__name__}: {err}')} "
+              "(run with --debug for the traceback)", file=sys.stderr)
+        return EXIT_FAILURE
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -15,6 +15,15 @@ from typing import Any
 MISSING: Any = type("Missing", (), {"__repr__": lambda self: "<missing>"})()
 
 
+def _short(value: Any, limit: int = 160) -> str:
+    """``repr(value)``, cut to ``limit`` characters (a message stays one readable line)."""
+    try:
+        text = repr(value)
+    except Exception:  # a value whose repr fails is still named by its type
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 class UavapError(Exception):
     """Root of every error uavap raises for bad input or an unsupported request."""
 
@@ -39,7 +48,7 @@ class ValidationError(UavapError, ValueError):
         self.rule = rule
         self.value = value
         self.source = source
-        text = f"{field} {rule}" if value is MISSING else f"{field} {rule}, got {value!r}"
+        text = f"{field} {rule}" if value is MISSING else f"{field} {rule}, got {_short(value)}"
         if source:
             text = f"{source}: {text}"
         super().__init__(text)
@@ -77,3 +86,36 @@ class UnsupportedProblemError(UavapError, ValueError):
 
 class SweepError(UavapError):
     """A sweep cannot run or its store cannot be used (the message says what to do)."""
+
+
+class FileAccessError(UavapError, OSError):
+    """A file or folder could not be read or written; the message says which, and why.
+
+    Permission denied, a symlink loop, a folder where a file belongs, a full disk, ...
+    Also an :class:`OSError` with ``errno`` and ``filename``.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file the user named (not a temporary file).
+    action : str
+        What was attempted, e.g. ``"read"`` or ``"write"``.
+    reason : str
+        Why it failed (the system's words, e.g. ``"Permission denied"``).
+    errno : int, optional
+        The system error number.
+    """
+
+    def __init__(self, path: Any, action: str, reason: str, errno: int | None = None) -> None:
+        super().__init__(errno, reason, str(path))
+        self.action = action
+        self.message = f"{path}: cannot {action}: {reason}"
+
+    def __str__(self) -> str:
+        return self.message
+
+    @classmethod
+    def from_os_error(cls, path: Any, action: str, err: OSError) -> FileAccessError:
+        """The error for ``err`` (raised while trying to ``action`` ``path``)."""
+        reason = err.strerror or str(err) or type(err).__name__
+        return cls(path, action, reason, err.errno)

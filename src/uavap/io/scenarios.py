@@ -9,39 +9,93 @@ from __future__ import annotations
 
 import json
 import os
+import stat
 import tomllib
 from importlib.resources import files
 from importlib.resources.abc import Traversable
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from uavap.errors import FileFormatError, ValidationError
+from uavap.errors import FileAccessError, FileFormatError, ValidationError
 from uavap.model.scenario import Scenario
 
 #: A scenario file: a path, or a resource of an installed package (importlib.resources).
 ScenarioSource = str | os.PathLike[str] | Traversable
 
 
+#: Largest scenario, sweep or result file read (bytes); larger files are refused unread.
+MAX_FILE_BYTES = 64 * 2**20
+#: Deepest nesting of tables and lists in a file (a scenario file needs 4).
+MAX_NESTING = 32
+
+
+def _nesting_depth(data: Any) -> int:
+    """How deeply tables and lists nest in ``data`` (iterative: no recursion limit)."""
+    deepest = 0
+    stack = [(data, 1)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, dict):
+            children: Any = item.values()
+        elif isinstance(item, list):
+            children = item
+        else:
+            continue
+        deepest = max(deepest, depth)
+        if deepest > MAX_NESTING:
+            break
+        stack.extend((child, depth + 1) for child in children)
+    return deepest
+
+
+def _read_bytes(file: Any) -> bytes:
+    """The bytes of ``file`` (a path or a resource), refusing what is not a small file."""
+    if not isinstance(file, Path):
+        return file.read_bytes()  # a package resource
+    try:
+        info = file.stat()
+        if not stat.S_ISREG(info.st_mode):
+            kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file"
+            raise FileAccessError(file, "read", kind)
+        if info.st_size > MAX_FILE_BYTES:
+            raise FileFormatError(f"{file}: too large ({info.st_size:,} bytes; the limit is "
+                                  f"{MAX_FILE_BYTES:,})")
+        with open(file, "rb") as handle:
+            raw = handle.read(MAX_FILE_BYTES + 1)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{file}: no such file") from None
+    except FileAccessError:
+        raise
+    except OSError as err:
+        raise FileAccessError.from_os_error(file, "read", err) from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise FileFormatError(f"{file}: too large (more than {MAX_FILE_BYTES:,} bytes)")
+    return raw
+
+
 def read_structured(path: ScenarioSource) -> dict[str, Any]:
     """Parse a TOML or JSON file (a path or a package resource) into plain data, by its suffix.
+
+    Files larger than :data:`MAX_FILE_BYTES` or nested deeper than :data:`MAX_NESTING` are
+    refused.
 
     Raises
     ------
     FileNotFoundError
         If the file does not exist.
+    FileAccessError
+        If it cannot be read (a folder, no permission, a symlink loop, not a regular file).
     FileFormatError
-        On a syntax error or an unsupported suffix; the message names the file.
+        On a syntax error, an unsupported suffix, too large a file or too deep a nesting;
+        the message names the file.
     """
     file = Path(path) if isinstance(path, str | os.PathLike) else path
     suffix = PurePosixPath(file.name).suffix.lower()
     if suffix not in {".toml", ".json"}:
         raise FileFormatError(f"{file}: unsupported file type {suffix!r}; use .toml or .json")
+    raw = _read_bytes(file)
     try:
-        raw = file.read_bytes()
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{file}: no such file") from None
-    try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as err:
         raise FileFormatError(f"{file}: not UTF-8 text ({err})") from None
     try:
@@ -50,8 +104,16 @@ def read_structured(path: ScenarioSource) -> dict[str, Any]:
         raise FileFormatError(f"{file}: invalid TOML: {err}") from None
     except json.JSONDecodeError as err:
         raise FileFormatError(f"{file}: invalid JSON: {err}") from None
+    except RecursionError:
+        raise FileFormatError(f"{file}: nested too deeply (the limit is {MAX_NESTING} levels "
+                              "of tables and lists)") from None
+    except ValueError as err:  # e.g. an integer literal of more than 4300 digits
+        raise FileFormatError(f"{file}: invalid {suffix[1:].upper()}: {err}") from None
     if not isinstance(data, dict):
         raise FileFormatError(f"{file}: the top level must be a table/object")
+    if _nesting_depth(data) > MAX_NESTING:
+        raise FileFormatError(f"{file}: nested too deeply (the limit is {MAX_NESTING} levels "
+                              "of tables and lists)")
     return data
 
 
