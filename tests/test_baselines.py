@@ -310,7 +310,7 @@ def test_default_n_intervals(default_scenario):
     assert default_n_intervals(default_scenario.with_horizon(12.0)) == 120
     tiny = make_scenario([[0, 0]], horizon=0.1)
     assert default_n_intervals(tiny) == MIN_INTERVALS
-    huge = make_scenario([[0, 0]], horizon=1e5)
+    huge = make_scenario([[0, 0]], horizon=1e4)  # the longest reach: 1e4 altitudes
     assert default_n_intervals(huge) == MAX_INTERVALS
 
 

@@ -24,6 +24,7 @@ from uavap.model.constraints import (
     FixedEndpoints,
     SpeedLimit,
 )
+from uavap.model.limits import check_memory, evaluation_peak_bytes
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
 from uavap.util import gauss_legendre
@@ -112,7 +113,17 @@ def quadrature_nodes(scenario: Scenario, trajectory: Trajectory) -> tuple[np.nda
     """
     piece_length = scenario.uav.altitude / PIECES_PER_ALTITUDE
     lengths = trajectory.step_lengths
-    pieces = np.maximum(1, np.ceil(lengths / piece_length)).astype(np.int64)
+    pieces_float = np.maximum(1.0, np.ceil(lengths / piece_length))
+    # Refuse before allocating: a plan far longer than V T (a damaged result file) would
+    # need more nodes than memory holds.
+    n_pieces = float(pieces_float.sum())
+    check_memory(evaluation_peak_bytes(n_pieces * GAUSS_ORDER, trajectory.n_segments),
+                 "trajectory",
+                 f"{trajectory.n_segments} segments, length {float(lengths.sum()):.6g}",
+                 f"evaluating the plan ({n_pieces:.3g} quadrature pieces of altitude / "
+                 f"{PIECES_PER_ALTITUDE})",
+                 "a feasible plan is at most max_speed * horizon long; use fewer segments")
+    pieces = pieces_float.astype(np.int64)
     segment = np.repeat(np.arange(trajectory.n_segments), pieces)
     first_piece = np.cumsum(pieces) - pieces
     index_in_segment = np.arange(segment.size) - np.repeat(first_piece, pieces)

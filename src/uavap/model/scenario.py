@@ -16,6 +16,7 @@ import numpy as np
 
 from uavap.errors import MISSING, ValidationError
 from uavap.model.constraints import IMPLIED_CONSTRAINTS, Constraint, constraint_from_dict
+from uavap.model.limits import check_scale
 from uavap.model.objective import Objective, WeightedSumRate, objective_from_dict
 from uavap.util import suggestion
 
@@ -26,7 +27,11 @@ def _number(value: Any, name: str) -> float:
     """Coerce to a finite float or raise naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ValidationError(name, "must be a number", value)
-    out = float(value)
+    try:
+        out = float(value)
+    except OverflowError:  # an integer literal too large for a float
+        raise ValidationError(name, "must be a finite number (too large for a float)",
+                              value) from None
     if not math.isfinite(out):
         raise ValidationError(name, "must be finite", out)
     return out
@@ -276,7 +281,8 @@ class Scenario:
             )
         object.__setattr__(self, "users", users)
         object.__setattr__(self, "horizon", horizon)
-        object.__setattr__(self, "name", str(self.name))
+        if not isinstance(self.name, str):
+            raise ValidationError("name", "must be a string", self.name)
         if not isinstance(self.objective, Objective):
             raise ValidationError("objective", "must be an Objective", self.objective)
         constraints = self.constraints
@@ -288,6 +294,7 @@ class Scenario:
                 raise ValidationError(f"constraints[{index}]",
                                       "must be a Constraint that is not implied", item)
         object.__setattr__(self, "constraints", constraints)
+        check_scale(self)  # numbers the solvers' products keep finite (uavap.model.limits)
         self.objective.validate(self)
         for item in constraints:
             item.validate(self)

@@ -1,0 +1,225 @@
+"""Issue 20: every hostile input gives one line (exit 2) or a correct answer, never a traceback.
+
+One test (or a parametrised group) per row of the issue's two tables; the fuzz suite
+(``tests/test_fuzz.py``) generates many more inputs of the same kinds.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+import uavap.io.scenarios as scenario_io
+from uavap.cli import main
+from uavap.errors import FileAccessError, FileFormatError, ValidationError
+from uavap.io import load_result, load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT = ROOT / "examples" / "scenarios" / "default.toml"
+DEFAULT_TEXT = DEFAULT.read_text()
+
+
+def run(capsys, *args: str) -> tuple[int, str, str]:
+    code = main([str(a) for a in args])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def one_line_error(err: str, *expected: str) -> None:
+    """``err`` is exactly one line, no traceback, containing every ``expected`` text."""
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "internal error" not in err, err
+    for text in expected:
+        assert text in lines[0], (text, lines[0])
+
+
+def scenario_file(tmp_path: Path, replace: tuple[str, str] | None = None,
+                  name: str = "s.toml") -> Path:
+    text = DEFAULT_TEXT if replace is None else DEFAULT_TEXT.replace(*replace)
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+# --------------------------------------------------------------------------- bad paths
+
+
+def test_symlink_loop_is_one_line(tmp_path, capsys):
+    a, b = tmp_path / "a.toml", tmp_path / "b.toml"
+    a.symlink_to(b)
+    b.symlink_to(a)
+    code, _, err = run(capsys, "validate", a)
+    assert code == 2
+    one_line_error(err, str(a), "cannot read", "symbolic links")
+
+
+def test_unreadable_scenario_is_one_line(tmp_path, capsys, monkeypatch):
+    path = scenario_file(tmp_path)
+
+    def denied(*args, **kwargs):
+        raise PermissionError(errno.EACCES, "Permission denied", str(path))
+
+    monkeypatch.setattr(scenario_io, "open", denied, raising=False)
+    code, _, err = run(capsys, "solve", path)
+    assert code == 2
+    one_line_error(err, str(path), "cannot read", "Permission denied")
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root reads files without permission")
+def test_unreadable_scenario_for_real(tmp_path, capsys):
+    path = scenario_file(tmp_path)
+    path.chmod(0)
+    code, _, err = run(capsys, "validate", path)
+    assert code == 2
+    one_line_error(err, str(path), "Permission denied")
+
+
+def test_folder_and_fifo_are_refused(tmp_path, capsys):
+    folder = tmp_path / "d.toml"
+    folder.mkdir()
+    code, _, err = run(capsys, "validate", folder)
+    assert code == 2
+    one_line_error(err, "a folder")
+    fifo = tmp_path / "p.toml"
+    os.mkfifo(fifo)
+    code, _, err = run(capsys, "validate", fifo)  # would block for ever if it were read
+    assert code == 2
+    one_line_error(err, "not a regular file")
+
+
+def test_reading_errors_in_the_library_are_uavap_errors(tmp_path):
+    folder = tmp_path / "folder.toml"
+    folder.mkdir()
+    with pytest.raises(FileAccessError) as info:
+        load_scenario(folder)
+    assert isinstance(info.value, OSError)
+    with pytest.raises(FileNotFoundError, match="no such file"):
+        load_scenario(tmp_path / "absent.toml")
+
+
+# --------------------------------------------------------------------------- overflow
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field"),
+    [
+        ("horizon = 24.0", "horizon = 1e308", "horizon"),
+        ("altitude = 1.0", "altitude = 1e308", "uav.altitude"),
+        ("max_speed = 1.0", "max_speed = 1e308", "uav.max_speed"),
+        ("horizon = 24.0", "horizon = 1" + "0" * 400, "horizon must be a finite number"),
+        ("position = [1.5, 6.5]", "position = [1e308, 6.5]", "users[0].position"),
+        ("position = [1.5, 6.5]", "position = [-1e308, -1e308]", "users[0].position"),
+        ("weight = 1.0", "weight = 1e308", "users[0].weight"),
+        ("altitude = 1.0", "altitude = 1e-9", "horizon makes the reach"),
+    ],
+)
+def test_overflowing_numbers_are_refused_at_validation(tmp_path, capsys, old, new, field):
+    path = scenario_file(tmp_path, (old, new))
+    for command in (["validate", path], ["solve", path, "--method", "flyhover"]):
+        code, _, err = run(capsys, *command)
+        assert code == 2
+        one_line_error(err, str(path), field)
+
+
+def test_huge_integer_in_json_is_one_line(tmp_path, capsys):
+    data = json.loads(json.dumps(load_scenario(DEFAULT).to_dict()))
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps(data).replace('"horizon": 24.0', '"horizon": 1' + "0" * 5000))
+    code, _, err = run(capsys, "validate", path)
+    assert code == 2
+    one_line_error(err, str(path))
+
+
+# --------------------------------------------------------------------------- nesting, size
+
+
+@pytest.mark.parametrize("suffix", [".json", ".toml"])
+def test_deep_nesting_is_one_line(tmp_path, capsys, suffix):
+    path = tmp_path / f"deep{suffix}"
+    if suffix == ".json":
+        path.write_text('{"a": ' + "[" * 50_000 + "]" * 50_000 + "}")
+    else:
+        path.write_text("a = " + "[" * 50_000 + "]" * 50_000 + "\n")
+    code, _, err = run(capsys, "validate", path)
+    assert code == 2
+    one_line_error(err, str(path), "nested too deeply")
+    code, _, err = run(capsys, "check", path.with_suffix(".json") if suffix == ".json" else path)
+    assert code == 2
+
+
+def test_moderate_nesting_beyond_the_limit(tmp_path):
+    path = tmp_path / "deep.json"
+    path.write_text('{"a": ' + "[" * 40 + "]" * 40 + "}")
+    with pytest.raises(FileFormatError, match="nested too deeply"):
+        load_scenario(path)
+
+
+def test_too_large_file_is_refused_unread(tmp_path, monkeypatch):
+    monkeypatch.setattr(scenario_io, "MAX_FILE_BYTES", 1000)
+    path = scenario_file(tmp_path, ("name = ", "# " + "x" * 2000 + "\nname = "))
+    with pytest.raises(FileFormatError, match="too large"):
+        load_scenario(path)
+
+
+def test_name_must_be_a_string():
+    from uavap.model.scenario import Scenario
+
+    scenario = load_scenario(DEFAULT)
+    with pytest.raises(ValidationError, match="name must be a string, got None"):
+        Scenario(scenario.users, scenario.channel, scenario.uav, scenario.horizon, name=None)
+
+
+# --------------------------------------------------------------------------- internal errors
+
+
+def test_internal_error_is_one_line_and_debug_shows_the_traceback(tmp_path, capsys,
+                                                                   monkeypatch):
+    import uavap.cli as cli
+
+    def broken(args):
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr(cli, "cmd_validate", broken)
+    parser = cli.build_parser
+    monkeypatch.setattr(cli, "build_parser", lambda: _with_handler(parser(), broken))
+    code, _, err = run(capsys, "validate", DEFAULT)
+    assert code == 1
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert "internal error: ZeroDivisionError: a bug" in err
+    assert "run with --debug for the traceback" in err
+    for args in (["--debug", "validate", DEFAULT], ["validate", DEFAULT, "--debug"]):
+        code, _, err = run(capsys, *args)
+        assert code == 1 and "Traceback" in err
+
+
+def _with_handler(parser, handler):
+    for action in parser._subparsers._group_actions:
+        action.choices["validate"].set_defaults(handler=handler)
+    return parser
+
+
+def test_ctrl_c_is_one_line(capsys, monkeypatch):
+    import uavap.cli as cli
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    parser = cli.build_parser
+    monkeypatch.setattr(cli, "build_parser", lambda: _with_handler(parser(), interrupted))
+    code, _, err = run(capsys, "validate", DEFAULT)
+    assert code == 1 and err.strip() == "uavap validate: interrupted"
+
+
+def test_result_load_errors_name_file_and_field(tmp_path):
+    path = tmp_path / "r.json"
+    scenario = {**load_scenario(DEFAULT).to_dict(), "horizon": "x"}
+    path.write_text(json.dumps({"method": "x", "status": "optimal", "times": [0, 1],
+                                "waypoints": [[0, 0], [0, 0]], "scenario": scenario}))
+    with pytest.raises(ValidationError, match=r"r\.json: scenario\.horizon must be a number"):
+        load_result(path)
