@@ -223,3 +223,206 @@ def test_result_load_errors_name_file_and_field(tmp_path):
                                 "waypoints": [[0, 0], [0, 0]], "scenario": scenario}))
     with pytest.raises(ValidationError, match=r"r\.json: scenario\.horizon must be a number"):
         load_result(path)
+
+
+# --------------------------------------------------------------------------- result files
+
+
+@pytest.fixture(scope="module")
+def result_data(tmp_path_factory):
+    from uavap import solve
+    from uavap.io import result_to_dict
+
+    result = solve(load_scenario(DEFAULT), "nlp", {"n_intervals": 40})
+    return json.loads(json.dumps(result_to_dict(result)))
+
+
+def _damaged(data, path, value):
+    """A deep copy of ``data`` with ``value`` at ``path`` (a tuple of keys / indices)."""
+    out = json.loads(json.dumps(data))
+    target = out
+    for key in path[:-1]:
+        target = target[key]
+    if value is _DELETE:
+        del target[path[-1]]
+    else:
+        target[path[-1]] = value
+    return out
+
+
+_DELETE = object()
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "field"),
+    [
+        (("throughput",), "a lot", "throughput must be a number"),
+        (("throughput",), [1, 2], "throughput must be a number"),
+        (("upper_bound",), "x", "upper_bound must be a number"),
+        (("times", 3), "0.5", "times[3] must be a number"),
+        (("times", 3), True, "times[3] must be a number"),
+        (("times", 3), 1e308, "times[3] must be at most"),
+        (("times", 3), 0.0, "times[3] must be > times[2]"),
+        (("times",), "0 1 2", "times must be a list of numbers"),
+        (("waypoints", 2), [1.0], "waypoints[2] must be a point"),
+        (("waypoints", 2, 0), "1", "waypoints[2][0] must be a number"),
+        (("waypoints", 2), [1e308, 1e308], "waypoints[2] must be within"),
+        (("waypoints", 2), [1e300, -1e300], "waypoints[2] must be within"),
+        (("status",), "great", "status must be one of"),
+        (("status",), 1, "status must be one of"),
+        (("method",), 3, "method must be a string"),
+        (("stats",), [1, 2], "stats must be a table"),
+        (("multipliers", "speed"), [1.0], "multipliers.speed must have one entry per segment"),
+        (("multipliers", "speed", 0), "x", "multipliers.speed[0] must be a number"),
+        (("multipliers",), [1.0], "multipliers must be a table"),
+        (("format",), "uavap-result/9", "format must be 'uavap-result/1'"),
+        (("success",), "yes", "success must be true or false"),
+        (("per_user_bits",), [1.0], "per_user_bits must have one entry per user"),
+        (("scenario", "horizon"), "long", "scenario.horizon must be a number"),
+    ],
+)
+def test_damaged_result_is_refused_with_the_field(tmp_path, capsys, result_data, path, value,
+                                                  field):
+    file = tmp_path / "r.json"
+    file.write_text(json.dumps(_damaged(result_data, path, value)))
+    for command in ("check", "plot"):
+        code, _, err = run(capsys, command, file)
+        assert code == 2, (command, err)
+        one_line_error(err, str(file), field)
+    assert not (tmp_path / "r-trajectory.png").exists()
+
+
+def test_undamaged_result_still_loads(tmp_path, capsys, result_data):
+    file = tmp_path / "r.json"
+    file.write_text(json.dumps({**result_data, "from_the_future": 1}))  # unknown: ignored
+    assert load_result(file).status == result_data["status"]
+    code, _, err = run(capsys, "check", file)
+    assert code in (0, 1) and "error" not in err
+
+
+def test_plot_to_an_unknown_format_is_one_line(tmp_path, capsys, result_data):
+    file = tmp_path / "r.json"
+    file.write_text(json.dumps(result_data))
+    code, _, err = run(capsys, "plot", file, "--out", tmp_path / "x.xyz")
+    assert code == 2
+    one_line_error(err, "x.xyz", "cannot write a figure of type 'xyz'")
+    code, _, err = run(capsys, "solve", DEFAULT, "--method", "straight", "--plot",
+                       tmp_path / "y.xyz")
+    assert code == 2
+    one_line_error(err, "y.xyz")
+    code, _, err = run(capsys, "animate", file, "--out", tmp_path / "m.mp4")
+    assert code == 2
+    one_line_error(err, "m.mp4", "cannot write an animation")
+    code, _, err = run(capsys, "animate", file, "--out", tmp_path / "m.gif", "--frames",
+                       "1000000000")
+    assert code == 2
+    one_line_error(err, "--frames")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def test_out_into_a_read_only_folder_is_one_line(tmp_path, capsys, monkeypatch):
+    import tempfile
+
+    def denied(*args, **kwargs):
+        raise PermissionError(errno.EACCES, "Permission denied", "whatever")
+
+    monkeypatch.setattr(tempfile, "mkstemp", denied)
+    target = tmp_path / "r.json"
+    code, _, err = run(capsys, "solve", DEFAULT, "--method", "straight", "--out", target)
+    assert code == 2
+    one_line_error(err, str(target), "cannot write", "Permission denied")
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+def test_out_into_a_read_only_folder_for_real(tmp_path, capsys):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    folder.chmod(0o500)
+    code, _, err = run(capsys, "solve", DEFAULT, "--method", "straight", "--out",
+                       folder / "r.json")
+    assert code == 2
+    one_line_error(err, "r.json", "Permission denied")
+
+
+def test_out_under_a_file_is_one_line(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    for target in (blocker / "r.json", blocker / "sub" / "r.json"):
+        code, _, err = run(capsys, "solve", DEFAULT, "--method", "straight", "--out", target)
+        assert code == 2
+        one_line_error(err, str(target), "cannot write", "not a folder")
+    code, _, err = run(capsys, "solve", DEFAULT, "--method", "straight", "--out", tmp_path)
+    assert code == 2
+    one_line_error(err, "cannot write")
+
+
+@pytest.mark.parametrize("stage", ["write", "fsync"])
+def test_full_disk_keeps_the_old_file_and_leaves_no_temporary(tmp_path, capsys, monkeypatch,
+                                                                stage):
+    target = tmp_path / "r.json"
+    target.write_text("old")
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    if stage == "write":
+        monkeypatch.setattr(Path, "write_text", full)
+    else:
+        monkeypatch.setattr(os, "fsync", full)
+    code, _, err = run(capsys, "solve", DEFAULT, "--method", "straight", "--out", target)
+    assert code == 2
+    one_line_error(err, str(target), "No space left on device")
+    assert target.read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]
+
+
+def test_orphaned_temporaries_are_removed_by_the_next_write(tmp_path):
+    import subprocess
+    import sys
+
+    from uavap.io.atomic import TEMP_MARK, atomic_write_text
+
+    target = tmp_path / "r.json"
+    # A writer killed between its last byte and the rename leaves a complete temporary.
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    orphan = tmp_path / f".r.json.{dead}.abcd1234{TEMP_MARK}.json"
+    orphan.write_text("{}")
+    other = tmp_path / f".other.json.{dead}.abcd1234{TEMP_MARK}.json"
+    other.write_text("{}")
+    mine = tmp_path / f".r.json.{os.getpid()}.live0000{TEMP_MARK}.json"  # a running writer
+    mine.write_text("{}")
+    atomic_write_text(target, "new")
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert orphan.name not in names and target.read_text() == "new"
+    assert other.name in names and mine.name in names  # other targets, live writers: kept
+
+
+def test_kill_9_during_writes_leaves_old_or_new_and_no_accumulating_temporaries(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from uavap.io.atomic import TEMP_MARK, atomic_write_text
+
+    target = tmp_path / "r.json"
+    atomic_write_text(target, json.dumps({"n": -1}))
+    writer = ("import json, sys\nfrom uavap.io.atomic import atomic_write_text\n"
+              "print('ready', flush=True)\n"
+              "for i in range(10**9):\n"
+              f"    atomic_write_text({str(target)!r}, "
+              "json.dumps({'n': i, 'pad': 'x' * 200000}))\n")
+    for delay in (0.05, 0.11, 0.17, 0.23):
+        child = subprocess.Popen([sys.executable, "-c", writer], stdout=subprocess.PIPE)
+        assert child.stdout.readline().strip() == b"ready"
+        time.sleep(delay)
+        child.send_signal(signal.SIGKILL)
+        child.wait()
+        json.loads(target.read_text())  # complete: the old or a new version, never half
+    atomic_write_text(target, json.dumps({"n": "last"}))  # cleans what the kills left
+    assert [p.name for p in tmp_path.iterdir() if TEMP_MARK in p.name] == []
+    assert json.loads(target.read_text()) == {"n": "last"}

@@ -22,6 +22,7 @@ from uavap.checks import check_result, format_report
 from uavap.errors import SweepError, UavapError
 from uavap.io.results import load_result, result_to_json, write_result
 from uavap.io.scenarios import load_scenario
+from uavap.model.limits import check_memory
 from uavap.model.objective import objective_kinds
 from uavap.reproduce import reproduce
 from uavap.solvers import DEFAULT_METHOD, Result, methods, options_type, solve
@@ -99,6 +100,10 @@ def _summary(result: Result) -> str:
 
 def cmd_solve(args: argparse.Namespace) -> int:
     """Solve a scenario file."""
+    if args.plot:  # refuse a figure type matplotlib cannot write before solving
+        from uavap import plotting
+
+        plotting.figure_format(args.plot)
     scenario = load_scenario(args.scenario)
     if args.horizon is not None:
         scenario = scenario.with_horizon(args.horizon)
@@ -172,14 +177,16 @@ def _print_flush(line: str) -> None:
 
 
 _PLOT_KINDS = ("trajectory", "speed", "rates")
+MAX_FRAMES = 10_000
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
     """Draw a figure of a result file: trajectory on the rate map, speed, or per-user rates."""
     from uavap import plotting
 
-    result = load_result(args.result)
     out = args.out or str(Path(args.result).with_name(f"{Path(args.result).stem}-{args.kind}.png"))
+    plotting.figure_format(out)
+    result = load_result(args.result)
     if args.kind == "trajectory":
         figure = plotting.plot_trajectory(result).ax.figure
     elif args.kind == "speed":
@@ -196,8 +203,14 @@ def cmd_animate(args: argparse.Namespace) -> int:
     """Write an animated GIF of a result file's flight."""
     from uavap import plotting
 
-    if args.frames < 2 or args.fps < 1:
-        raise UsageError("--frames must be >= 2 and --fps >= 1")
+    if not (2 <= args.frames <= MAX_FRAMES and 1 <= args.fps <= 100 and 10 <= args.dpi <= 1000):
+        raise UsageError(f"--frames must be in [2, {MAX_FRAMES}], --fps in [1, 100] and --dpi "
+                         "in [10, 1000]")
+    # Pillow keeps every frame in memory until the file is written (RGBA, 5 x 4.4 inches).
+    frame_bytes = 4 * (5.0 * args.dpi) * (4.4 * args.dpi)
+    check_memory(args.frames * frame_bytes + 2**27, "--frames", args.frames,
+                 f"{args.frames} frames at {args.dpi} dpi", "use fewer frames or a lower --dpi")
+    plotting.animation_format(args.out)
     result = load_result(args.result)
     movie = plotting.animate(result, args.out, frames=args.frames, fps=args.fps, dpi=args.dpi)
     plotting.close(movie.figure)

@@ -19,13 +19,18 @@ if not os.environ.get("DISPLAY") and "MPLBACKEND" not in os.environ:
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
+from matplotlib.backend_bases import FigureCanvasBase
 
 from uavap.analysis.static import static_optimum
+from uavap.errors import FileFormatError
 from uavap.io.atomic import atomic_path
 from uavap.model.channel import rates, sum_rate
 from uavap.model.scenario import Scenario
 from uavap.result import Result
 from uavap.solvers.dp import stencil_moves
+
+#: Figure formats matplotlib writes (by file suffix).
+_FORMATS = frozenset(FigureCanvasBase.get_supported_filetypes())
 
 
 @dataclass
@@ -186,9 +191,46 @@ def plot_speed(
     return lines
 
 
+def figure_format(path: str | os.PathLike[str]) -> str:
+    """The figure format of ``path`` by its suffix (``png`` without one), if matplotlib has it.
+
+    Raises
+    ------
+    FileFormatError
+        For a suffix matplotlib cannot write (the message lists the ones it can).
+    """
+    suffix = os.path.splitext(os.fspath(path))[1].lstrip(".").lower() or "png"
+    formats = _FORMATS
+    if suffix not in formats:
+        raise FileFormatError(f"{os.fspath(path)}: cannot write a figure of type {suffix!r}; "
+                              f"use one of {', '.join(sorted(formats))}")
+    return suffix
+
+
+def animation_format(path: str | os.PathLike[str]) -> str:
+    """The animation format of ``path`` by its suffix, if Pillow writes animations of it.
+
+    Raises
+    ------
+    FileFormatError
+        For a suffix Pillow cannot write as an animation (``.gif``, ``.webp``, ``.png``
+        can).
+    """
+    from PIL import Image
+
+    suffix = os.path.splitext(os.fspath(path))[1].lower()
+    registered = Image.registered_extensions()
+    usable = sorted(ext for ext, fmt in registered.items() if fmt in Image.SAVE_ALL
+                    and ext in (".gif", ".webp", ".png", ".apng"))
+    if suffix not in usable:
+        raise FileFormatError(f"{os.fspath(path)}: cannot write an animation of type "
+                              f"{suffix or 'without a suffix'!r}; use {', '.join(usable)}")
+    return registered[suffix]
+
+
 def save_figure(figure: Any, path: str | os.PathLike[str], *, dpi: int = 130) -> None:
     """Save ``figure`` atomically (temporary file + rename); the format follows the suffix."""
-    suffix = os.path.splitext(os.fspath(path))[1].lstrip(".") or "png"
+    suffix = figure_format(path)
     with atomic_path(path) as tmp:
         figure.savefig(tmp, format=suffix, dpi=dpi)
 
