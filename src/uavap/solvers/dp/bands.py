@@ -243,3 +243,81 @@ def _format_bytes(n: float) -> str:
             return f"{n:.1f} {unit}"
         n /= 1024
     return f"{n:.1f} TiB"  # pragma: no cover
+
+
+#: Steps and rows sampled by :func:`_estimate_peak_bytes` (its cost is their product).
+_ESTIMATE_STEPS = 65
+_ESTIMATE_ROWS = 4096
+
+
+@dataclass(eq=False)
+class _Estimate:
+    """The size of a run estimated from samples of its bands, before any band is planned."""
+
+    peak_bytes: float
+    states: float  # band states over all steps (~ back-pointers)
+    band_rows: float
+    box: tuple[float, float]  # rows, cols of the lattice box
+
+
+def _estimate_peak_bytes(problem: LatticeProblem) -> _Estimate:
+    """Estimate the peak memory of planning and running the DP from samples of the bands.
+
+    The bands of ``_ESTIMATE_STEPS`` steps are measured exactly on at most
+    ``_ESTIMATE_ROWS`` rows each (evenly spaced) and integrated over steps and rows; the
+    bands are convex and change smoothly with the step, so this is within a few per cent
+    of what :func:`_plan` would find, at a cost that does not grow with the lattice. Used
+    to refuse a run before its planning allocates (the planning alone holds ~40 bytes per
+    band row of every step).
+    """
+    st = problem.stencil
+    n = problem.n_steps
+    ry = st.reach_y
+    rho = problem.scenario.uav.max_speed * problem.leg_duration / problem.grid_step
+    ey = float(problem.end_index[1])
+    steps = np.unique(np.linspace(0, n, min(n + 1, _ESTIMATE_STEPS)).round().astype(np.int64))
+    states, rows_total = [], []
+    y_lo, y_hi, x_lo, x_hi = math.inf, -math.inf, math.inf, -math.inf
+    for i in steps.tolist():
+        low = max(-i * ry, math.floor(ey - (n - i) * ry - rho) - 1)
+        high = min(i * ry, math.ceil(ey + (n - i) * ry + rho) + 1)
+        if high < low:
+            states.append(0.0)
+            rows_total.append(0.0)
+            continue
+        count = high - low + 1
+        rows = (np.arange(low, high + 1) if count <= _ESTIMATE_ROWS
+                else np.unique(np.linspace(low, high, _ESTIMATE_ROWS).round().astype(np.int64)))
+        spacing = count / rows.size
+        lo, hi = problem.row_spans(i, rows)
+        width = np.maximum(hi - lo + 1, 0).astype(float)
+        full = width > 0
+        states.append(float(width.sum()) * spacing)
+        rows_total.append(float(full.sum()) * spacing)
+        if full.any():
+            y_lo, y_hi = min(y_lo, float(rows[full].min())), max(y_hi, float(rows[full].max()))
+            x_lo, x_hi = min(x_lo, float(lo[full].min())), max(x_hi, float(hi[full].max()))
+    # Integrate the samples over all steps 0 .. N (trapezoid in the step index).
+    if steps.size > 1:
+        gaps = np.diff(steps).astype(float)
+        weights = np.zeros(steps.size)
+        weights[:-1] += gaps / 2
+        weights[1:] += gaps / 2
+        weights[0] += 0.5
+        weights[-1] += 0.5
+    else:
+        weights = np.ones(1)
+    total_states = float(np.dot(weights, states))
+    total_rows = float(np.dot(weights, rows_total))
+    box_rows = max(1.0, y_hi - y_lo + 1) if math.isfinite(y_lo) else 1.0
+    box_cols = max(1.0, x_hi - x_lo + 1) if math.isfinite(x_lo) else 1.0
+    padded = (box_rows + 2 * st.reach_y) * (box_cols + 2 * st.reach_x)
+    row_count = (min(n * ry, math.ceil(ey + n * ry + rho) + 1)
+                 - max(-n * ry, math.floor(ey - n * ry - rho) - 1) + 1)
+    chunk = max(1, _BAND_CHUNK // max(row_count, 1)) * row_count
+    peak = (total_states * st.index_dtype.itemsize  # back-pointers
+            + total_rows * (24 + 16 + 16)  # planning entries, band copies, lo/hi kept
+            + min(chunk, (n + 1) * row_count) * _BAND_BYTES_PER_ENTRY
+            + 2 * padded * 8 + 3 * box_rows * box_cols * 9  # value buffers, C, union mask
+            + (1 << 20))
+    return _Estimate(peak, total_states, total_rows, (box_rows, box_cols))

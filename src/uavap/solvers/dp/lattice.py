@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from uavap.errors import ValidationError
 from uavap.model.channel import sum_rate
 from uavap.model.evaluation import GAUSS_ORDER, PIECES_PER_ALTITUDE
 from uavap.model.scenario import Scenario
@@ -21,6 +22,8 @@ from uavap.solvers.dp.stencil import _Stencil
 from uavap.util import gauss_legendre
 
 _SLACK = 1e-9  # lattice units: geometric tests are supersets by this much
+#: Most lattice steps across the reach V T (lattice indices stay far inside int64).
+MAX_LATTICE_STEPS = 1e7
 _REACH_RTOL = 1e-12  # relative slack on "within reach of the end"
 
 
@@ -159,6 +162,11 @@ def build_problem(scenario: Scenario, options: DpOptions | None = None) -> Latti
     g = options.grid_step if options.grid_step is not None else default_grid_step(scenario)
     st = _Stencil.build(options.stencil)
     speed, horizon = scenario.uav.max_speed, scenario.horizon
+    if speed * horizon / g > MAX_LATTICE_STEPS:
+        raise ValidationError(
+            "grid_step", f"must be >= {speed * horizon / MAX_LATTICE_STEPS:.6g}: the lattice "
+            f"would span more than {MAX_LATTICE_STEPS:g} steps across the reach max_speed * "
+            "horizon", g)
     delta = st.longest * g / speed
     end_index = (scenario.end - scenario.start) / g
     n = math.floor(horizon / delta * (1 + 1e-12))

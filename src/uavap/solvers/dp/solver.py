@@ -13,11 +13,12 @@ from tqdm import tqdm
 
 from uavap.errors import ValidationError
 from uavap.model.channel import sum_rate_grid
+from uavap.model.limits import check_memory
 from uavap.model.scenario import Scenario
 from uavap.result import OPTIMAL, Result, make_result
 from uavap.solvers.base import problem_filter, register
 from uavap.solvers.dp import compiled as compiled_kernel
-from uavap.solvers.dp.bands import _format_bytes, _Plan, _plan, _Strip
+from uavap.solvers.dp.bands import _estimate_peak_bytes, _format_bytes, _Plan, _plan, _Strip
 from uavap.solvers.dp.kernels import decomposed_max, shifted_max
 from uavap.solvers.dp.lattice import LatticeProblem, build_problem
 from uavap.solvers.dp.options import DpOptions
@@ -84,7 +85,8 @@ def _backward_compiled(
     moves = np.ascontiguousarray(st.moves, dtype=np.int64)
     term_rows = (term[:, 1] - plan.origin[1]).astype(np.int64)
     term_cols = (term[:, 0] - plan.origin[0]).astype(np.int64)
-    chunk = max(1, n if bar is None else int(n * 0.2 / max(plan.est_seconds, 1e-9)))
+    # Chunks of ~0.2 s: the bar moves, and Ctrl-C is seen between chunks (numba cannot).
+    chunk = max(1, int(n * 0.2 / max(plan.est_seconds, 1e-9)))
     for stop in range(n, 0, -chunk):
         first = max(0, stop - chunk)
         compiled_kernel.backward_steps(
@@ -95,6 +97,27 @@ def _backward_compiled(
         if bar is not None:
             bar.update(stop - first)
     return layout, back
+
+
+def _check_memory_before_planning(problem: LatticeProblem, options: DpOptions) -> None:
+    """Refuse a run whose estimated peak exceeds the limit before its bands are planned.
+
+    The estimate (:func:`~uavap.solvers.dp.bands._estimate_peak_bytes`) samples the bands,
+    so it costs little whatever the lattice; the limit is ``memory_limit_bytes`` or the
+    memory the machine has available, whichever is smaller.
+    """
+    estimate = _estimate_peak_bytes(problem)
+    detail = (f"~{estimate.states:,.0f} back-pointer entries over {problem.n_steps:,} steps, "
+              f"lattice box ~{estimate.box[0]:,.0f} x {estimate.box[1]:,.0f}")
+    if estimate.peak_bytes > options.memory_limit_bytes:
+        raise ValidationError(
+            "memory_limit_bytes",
+            f"is below the estimated peak memory of the DP ({_format_bytes(estimate.peak_bytes)}: "
+            f"{detail}); raise memory_limit_bytes, use a larger grid_step or a smaller stencil",
+            options.memory_limit_bytes,
+        )
+    check_memory(estimate.peak_bytes, "grid_step", problem.grid_step,
+                 f"the DP lattice ({detail})", "use a larger grid_step or a smaller stencil")
 
 
 def solve_lattice(
@@ -124,6 +147,7 @@ def solve_lattice(
         raise ValueError(f"unknown kernel {kernel!r}")
     started = time.perf_counter()
     problem = build_problem(scenario, options)
+    _check_memory_before_planning(problem, options)
     plan = _plan(problem, kernel)
     if plan.peak_bytes > options.memory_limit_bytes:
         raise ValidationError(
