@@ -22,6 +22,7 @@ from typing import Any, Protocol, TypeVar
 
 from uavap.analysis.bounds import objective_upper_bound
 from uavap.errors import UnsupportedProblemError, ValidationError
+from uavap.model.limits import check_intervals_size
 from uavap.model.scenario import Scenario
 from uavap.result import Result
 from uavap.util import suggestion
@@ -168,6 +169,8 @@ def run(scenario: Scenario, method: str, options: Mapping[str, Any] | None) -> R
         raise ValidationError("scenario", "must be a Scenario", type(scenario).__name__)
     parsed = entry.parse_options(options)
     check_accepts(entry, scenario)
+    for name in ("n_intervals", "coarse_intervals"):  # sizes every method turns into plans
+        check_intervals_size(getattr(parsed, name, None), method)
     started = time.perf_counter()
     result = entry.solve(scenario, parsed)
     return finish(result, time.perf_counter() - started)

@@ -95,9 +95,17 @@ their multipliers from grid to grid.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import io
 import math
+import os
+import signal
+import sys
+import tempfile
+import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -105,6 +113,7 @@ import casadi as ca
 import numpy as np
 
 from uavap.errors import ValidationError
+from uavap.model.limits import check_intervals_size, check_memory, nlp_peak_bytes
 from uavap.model.objective import NUMPY_OPS as _NUMPY
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
@@ -170,6 +179,94 @@ WARM_START_OPTIONS: dict[str, Any] = {
 }
 
 
+@contextlib.contextmanager
+def _interrupts() -> Iterator[Any]:
+    """Note Ctrl-C (SIGINT) during a block; yields a function that says whether it came.
+
+    IPOPT runs inside CasADi, which catches the KeyboardInterrupt raised by Python's
+    handler and reports a failed solve (``NonIpopt_Exception_Thrown``); callers that loop
+    over solves (``auto``'s seeds) would go on. The block's caller re-raises instead.
+    Outside the main thread, or where SIGINT is ignored (pool workers), nothing changes.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield lambda: False
+        return
+    previous = signal.getsignal(signal.SIGINT)
+    if not callable(previous):  # SIG_IGN or SIG_DFL: leave it alone
+        yield lambda: False
+        return
+    hits: list[bool] = []
+
+    def handler(signum: int, frame: Any) -> None:
+        hits.append(True)
+        previous(signum, frame)
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield lambda: bool(hits)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@contextlib.contextmanager
+def _captured_stdout() -> Iterator[list[str]]:
+    """Capture what IPOPT prints (its option messages) instead of letting it reach stdout.
+
+    CasADi sends its output to Python's ``sys.stdout``; anything printed by C code goes to
+    file descriptor 1. Both are redirected for the block; the lines go into the yielded list.
+    """
+    lines: list[str] = []
+    text = io.StringIO()
+    with contextlib.suppress(Exception):
+        sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:  # no file descriptor 1 at all
+        saved = None
+    with tempfile.TemporaryFile() as sink, contextlib.redirect_stdout(text):
+        if saved is not None:
+            os.dup2(sink.fileno(), 1)
+        try:
+            yield lines
+        finally:
+            with contextlib.suppress(Exception):
+                ctypes.CDLL(None).fflush(None)
+            if saved is not None:
+                os.dup2(saved, 1)
+                os.close(saved)
+        sink.seek(0)
+        lines.extend(sink.read().decode("utf-8", "replace").splitlines())
+    lines.extend(text.getvalue().splitlines())
+
+
+def _check_ipopt_option(key: str, value: Any) -> None:
+    """Refuse an IPOPT option IPOPT does not know or whose value it refuses.
+
+    IPOPT checks options when the solver is created, so a one-variable NLP is built with
+    the option alone (a few milliseconds); its complaint becomes the ValidationError.
+    """
+    x = ca.SX.sym("x")
+    with _captured_stdout() as printed:
+        try:
+            ca.nlpsol("uavap_option_probe", "ipopt", {"x": x, "f": x * x},
+                      {"ipopt": {key: value, "print_level": 0, "sb": "yes"},
+                       "print_time": False})
+            problem = None
+        except (RuntimeError, NotImplementedError, TypeError) as err:
+            problem = str(err)
+    if problem is None:
+        return
+    if "No such IPOPT option" in problem:
+        raise ValidationError(f"ipopt_options.{key}", "is not an IPOPT option (see IPOPT's "
+                              "option reference)", key)
+    if "type mismatch" in problem or "is_" in problem:
+        raise ValidationError(f"ipopt_options.{key}", "has the wrong type for this IPOPT "
+                              "option", value)
+    detail = next((line.strip() for line in printed if "not a valid setting" in line), "")
+    raise ValidationError(f"ipopt_options.{key}", "is not a valid setting"
+                          + (f" ({detail})" if detail else " for this IPOPT option"), value)
+
+
 def _status_word(ipopt_status: str) -> str:
     return IPOPT_STATUS.get(ipopt_status, ERROR)
 
@@ -220,6 +317,8 @@ class NlpOptions:
         object.__setattr__(self, "tol", check_positive(self.tol, "tol"))
         object.__setattr__(self, "verbose", check_bool(self.verbose, "verbose"))
         extra = check_passthrough(self.ipopt_options, "ipopt_options", _RESERVED_IPOPT)
+        for key, value in (extra or {}).items():
+            _check_ipopt_option(key, value)
         object.__setattr__(self, "ipopt_options", extra)
         object.__setattr__(self, "multilevel", check_bool(self.multilevel, "multilevel"))
 
@@ -361,6 +460,11 @@ class DirectSolver:
         self.n_intervals = int(opts.n_intervals)  # type: ignore[arg-type]
         self.levels = (multilevel_sizes(self.n_intervals) if opts.multilevel
                        else [self.n_intervals])
+        expanded = scenario.n_users * (2 * self.n_intervals + 1) <= EXPAND_LIMIT
+        check_intervals_size(self.n_intervals, "nlp")
+        check_memory(nlp_peak_bytes(scenario.n_users, self.levels, expanded), "n_intervals",
+                     self.n_intervals, f"the NLP with {self.n_intervals:,} intervals and "
+                     f"{scenario.n_users:,} users", "use fewer intervals (or fewer users)")
         self._key = structure_key(scenario)
         # The weighted-sum graph (weights as a parameter) unless the objective needs its form.
         self.form = None if scenario.objective.additive else scenario.objective.smooth_form(
@@ -540,7 +644,10 @@ class DirectSolver:
             inputs["lam_g0"] = lam0
         started = time.perf_counter()
         try:
-            sol = solver(**inputs)
+            with _interrupts() as interrupted:
+                sol = solver(**inputs)
+            if interrupted():  # CasADi turned Ctrl-C into a failed solve: stop for real
+                raise KeyboardInterrupt
             stats = solver.stats()
             ipopt_status = str(stats.get("return_status", "unknown"))
             iterations = int(stats.get("iter_count", 0))
