@@ -29,6 +29,7 @@ import numpy as np
 
 from uavap.analysis.static import StaticOptimum, static_optimum
 from uavap.errors import ValidationError
+from uavap.model.limits import check_memory, nlp_peak_bytes
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
 from uavap.result import ERROR, Result, make_result
@@ -40,6 +41,7 @@ from uavap.solvers.baselines import (
     straight_trajectory,
     tour_trajectory,
 )
+from uavap.util import with_progress
 
 
 @dataclass(frozen=True)
@@ -100,13 +102,16 @@ class AutoOptions:
             raise ValidationError("n_intervals", "must be >= 2", self.n_intervals)
         for name, low in (("n_final", 1), ("max_hover_seeds", 1), ("max_tour_stops", 0),
                           ("tour_candidates", 1),
-                          ("dp_cells", 10), ("n_random", 0)):
+                          ("dp_cells", 10), ("n_random", 0), ("seed", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
                 raise ValidationError(name, f"must be an integer >= {low}", value)
-        if not (isinstance(self.significance, (int, float)) and 0 <= self.significance <= 1):
+        _check_seed_counts(self)
+        if isinstance(self.significance, bool) or not (
+                isinstance(self.significance, (int, float)) and 0 <= self.significance <= 1):
             raise ValidationError("significance", "must be a number in [0, 1]", self.significance)
-        if not (isinstance(self.dp_radius, (int, float)) and math.isfinite(self.dp_radius)
+        if isinstance(self.dp_radius, bool) or not (
+                isinstance(self.dp_radius, (int, float)) and math.isfinite(self.dp_radius)
                 and self.dp_radius >= 1):
             raise ValidationError("dp_radius", "must be a finite number >= 1", self.dp_radius)
         if not isinstance(self.nlp_options, dict):
@@ -115,6 +120,33 @@ class AutoOptions:
             if key in self.nlp_options:
                 raise ValidationError(f"nlp_options.{key}", "is set by auto itself; use the "
                                       "auto options", self.nlp_options[key])
+        try:  # the NLP's own checks (unknown keys, IPOPT option names), before any work
+            get_method("nlp").parse_options(self.nlp_options)
+        except ValidationError as err:
+            name = err.field.removeprefix("options.")
+            raise ValidationError(f"nlp_options.{name}", err.rule, err.value) from None
+
+
+#: Most seeds ``auto`` polishes (each costs one coarse NLP solve).
+MAX_SEEDS = 2000
+
+
+def _check_seed_counts(options: AutoOptions) -> None:
+    """Refuse options that would make more than :data:`MAX_SEEDS` seeds."""
+    for name, high in (("max_tour_stops", 8), ("tour_candidates", 64),
+                       ("max_hover_seeds", MAX_SEEDS), ("n_random", MAX_SEEDS)):
+        if getattr(options, name) > high:
+            raise ValidationError(name, f"must be <= {high} (auto polishes at most "
+                                  f"{MAX_SEEDS} seeds, one coarse NLP solve each)",
+                                  getattr(options, name))
+    best = min(options.tour_candidates, options.max_hover_seeds)
+    tours = sum(math.perm(best, stops) for stops in range(2, options.max_tour_stops + 1))
+    total = 2 + options.max_hover_seeds + tours + options.n_random + int(options.dp)
+    if total > MAX_SEEDS:
+        raise ValidationError("n_random" if options.n_random else "max_tour_stops",
+                              f"would make up to {total:,} seeds; auto polishes at most "
+                              f"{MAX_SEEDS} (one coarse NLP solve each)",
+                              options.n_random if options.n_random else options.max_tour_stops)
 
 
 def _reachable(scenario: Scenario, point: np.ndarray) -> bool:
@@ -186,6 +218,12 @@ def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
     resolving = math.ceil(scenario.uav.max_speed * scenario.horizon / (2 * scenario.uav.altitude))
     n_coarse = options.coarse_intervals or max(20, math.ceil(n_full / 4), resolving)
     n_coarse = min(n_coarse, n_full)
+    # Both NLPs are alive at the end (multilevel grids add ~1/3): refuse before any work.
+    check_memory(nlp_peak_bytes(scenario.n_users, [math.ceil(4 * n / 3) for n in
+                                                  {n_coarse, n_full}], expanded=False),
+                 "n_intervals", n_full, f"the NLPs of auto ({n_coarse:,} and {n_full:,} "
+                 f"intervals, {scenario.n_users:,} users)",
+                 "use fewer intervals (n_intervals, coarse_intervals)")
     optimum = static_optimum(scenario)
     nlp_options = dict(options.nlp_options)
     nlp = get_method("nlp")
@@ -196,7 +234,8 @@ def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
     coarse = prepared(n_coarse)
     candidates: list[dict[str, Any]] = []
     polished: list[tuple[float, Result, dict[str, Any]]] = []
-    for name, factory in _seeds(scenario, options, optimum):
+    for name, factory in with_progress(_seeds(scenario, options, optimum), "auto: seeds",
+                                       unit="seed"):
         started = time.perf_counter()
         record: dict[str, Any] = {"seed": name}
         try:
