@@ -34,7 +34,7 @@ LAYERS: list[tuple[str, ...]] = [
 
 #: Libraries that may be imported inside a function (so that they load only when used).
 HEAVY = ("matplotlib", "cvxpy", "numba", "dask", "distributed", "scipy", "pyarrow", "PIL",
-         "uavap.plotting")
+         "tqdm", "uavap.plotting")
 
 #: The one upward import, inside a function: ``Result.plot`` draws with uavap.plotting.
 UPWARD_EXCEPTIONS = {("uavap.result", "uavap.plotting")}

@@ -1,5 +1,7 @@
 """Small helpers every layer may use: did-you-mean hints, JSON-ready data, quadrature rules.
 
+Also the progress bars of long work (:func:`progress_bar`, :func:`with_progress`).
+
 This module imports nothing of uavap but :mod:`uavap.errors`, so any module may import it.
 """
 
@@ -9,7 +11,7 @@ import dataclasses
 import difflib
 import functools
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -79,3 +81,24 @@ class ReadOnlyDict(dict):
 
     def __reduce__(self) -> Any:
         return (ReadOnlyDict, (dict(self),))
+
+
+def progress_bar(total: int, desc: str, *, unit: str = "it", delay: float = 2.0) -> Any:
+    """A tqdm bar on stderr for long work: shown on a terminal only, after ``delay`` seconds.
+
+    Short runs never show it and non-terminals (pipes, logs, tests) never do; use it as a
+    context manager and call ``update(n)``.
+    """
+    from tqdm import tqdm  # loaded only by long work
+
+    return tqdm(total=total, desc=desc, unit=unit, leave=False, delay=delay, disable=None)
+
+
+def with_progress(items: Iterable[Any], desc: str, *, unit: str = "it",
+                  delay: float = 2.0) -> Iterator[Any]:
+    """Iterate over ``items`` with a :func:`progress_bar` (shown only for long loops)."""
+    items = list(items)
+    with progress_bar(len(items), desc, unit=unit, delay=delay) as bar:
+        for item in items:
+            yield item
+            bar.update(1)

@@ -26,7 +26,9 @@ import numpy as np
 
 from uavap.analysis.static import StaticOptimum, static_optimum
 from uavap.model.channel import _CHUNK_ENTRIES, user_rate_profile
+from uavap.model.limits import check_memory
 from uavap.model.scenario import Scenario
+from uavap.util import progress_bar
 
 DEFAULT_INTERVALS = 1000
 DEFAULT_BOXES = 20_000
@@ -216,6 +218,12 @@ def upper_bound(
     -------
     UpperBound
     """
+    # Refuse sizes memory cannot hold before allocating (the box scan keeps an
+    # intervals x 2048 mask; every refine round may add 3 boxes per interval).
+    boxes = min(target_boxes, 2e7 / max(scenario.n_users, 1)) + 3.0 * n_intervals * refine_rounds
+    check_memory(n_intervals * (2048 + 96) + boxes * 80 + scenario.n_users * 64, "n_intervals",
+                 n_intervals, f"the upper bound ({n_intervals:,} intervals, ~{boxes:,.0f} "
+                 "boxes)", "use fewer intervals, boxes or refine rounds")
     optimum = static_optimum(scenario) if optimum is None else optimum
     c_star = optimum.value * (1 + _SAFETY)
     horizon, speed = scenario.horizon, scenario.uav.max_speed
@@ -226,15 +234,19 @@ def upper_bound(
     users = scenario.user_positions
     per_interval = np.empty(n_intervals)
     step = max(1, _CHUNK_ENTRIES // (4 * scenario.n_users))
-    for lo in range(0, n_intervals, step):
-        hi = min(lo + step, n_intervals)
-        dist = _distance_to_lens(
-            users, scenario.start, radius_start[lo:hi], scenario.end, radius_end[lo:hi]
-        )
-        dist = np.maximum(dist * (1 - _SAFETY) - _SAFETY * scenario.uav.altitude, 0.0)
-        bound = (user_rate_profile(scenario, dist) @ scenario.weights) * (1 + _SAFETY)
-        per_interval[lo:hi] = np.minimum(bound, c_star)
-    box = _box_bound(scenario, t_a, t_b, target_boxes, refine_rounds)
+    # Many users take long (~1.5 us per interval and user): a bar on a terminal after 2 s.
+    with progress_bar(2 * n_intervals, "upper bound", unit="interval") as bar:
+        for lo in range(0, n_intervals, step):
+            hi = min(lo + step, n_intervals)
+            dist = _distance_to_lens(
+                users, scenario.start, radius_start[lo:hi], scenario.end, radius_end[lo:hi]
+            )
+            dist = np.maximum(dist * (1 - _SAFETY) - _SAFETY * scenario.uav.altitude, 0.0)
+            bound = (user_rate_profile(scenario, dist) @ scenario.weights) * (1 + _SAFETY)
+            per_interval[lo:hi] = np.minimum(bound, c_star)
+            bar.update(hi - lo)
+        box = _box_bound(scenario, t_a, t_b, target_boxes, refine_rounds)
+        bar.update(n_intervals)
     per_interval = np.minimum(per_interval, box)
     value = float(np.sum((t_b - t_a) * per_interval)) * (1 + _SAFETY)
     trivial = horizon * c_star
@@ -247,6 +259,8 @@ def per_user_bits_bound(scenario: Scenario, *, n_intervals: int = DEFAULT_INTERV
     The same lens relaxation as :func:`upper_bound`, user by user: on each time interval
     user k's rate is at most its rate at the closest point of the enclosing lens.
     """
+    check_memory(n_intervals * 96.0 + scenario.n_users * 64.0, "n_intervals", n_intervals,
+                 f"the per-user bounds ({n_intervals:,} intervals)", "use fewer intervals")
     horizon, speed = scenario.horizon, scenario.uav.max_speed
     grid = _time_grid(horizon, n_intervals)
     t_a, t_b = grid[:-1], grid[1:]
