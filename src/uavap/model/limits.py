@@ -47,6 +47,8 @@ MAGNITUDE_MAX = 1e100
 COORDINATE_RANGE = 1e10
 REACH_RANGE = 1e4
 MAX_USERS = 100_000
+#: Most time intervals of a plan any method builds (``n_intervals``, ``--intervals``).
+INTERVALS_LIMIT = 1_000_000
 #: log10 of the largest value a product may take (finite with room to spare) and of the
 #: smallest a square's operand may take (its square stays a normal float).
 _LOG_FINITE = 300.0
@@ -255,17 +257,29 @@ def check_memory(estimate: float, field: str, value: Any, what: str, advice: str
 
 
 def nlp_peak_bytes(n_users: int, sizes: list[int] | tuple[int, ...], expanded: bool) -> float:
-    """Estimated peak memory of the NLP with the grids ``sizes`` (bytes, measured).
+    """Estimated peak memory of the NLPs on the grids ``sizes`` (bytes, measured).
 
-    CasADi's graph and IPOPT's (MUMPS) factors grow with N and with N K: about 32 KiB per
-    interval plus 1.5 KiB per interval and user (mapped graph; ~11 KiB per interval and
-    user expanded), measured for K = 5 ... 2000, N = 100 ... 128,000 (``benchmarks``).
+    CasADi's graph and IPOPT's (MUMPS) factors grow with N and with N K: about 24 KiB per
+    interval plus 1.2 KiB per interval and user for the mapped graph, 24 KiB per interval
+    and user expanded (peak RSS of full solves, K = 5 ... 2000, N = 100 ... 128,000).
     """
-    total = 0.0
-    for n in sizes:
-        per_interval = 32 * 1024 + (11 * 1024 if expanded else 1536) * n_users
-        total += float(n) * per_interval
-    return 96 * 2**20 + total
+    per_interval = 24 * 1024 * n_users if expanded else 24 * 1024 + 1229 * n_users
+    return 64 * 2**20 + float(sum(sizes)) * per_interval
+
+
+def plan_peak_bytes(n_intervals: int) -> float:
+    """Least memory any method needs for a plan of ``n_intervals`` (its evaluation), bytes."""
+    return evaluation_peak_bytes(10.0 * n_intervals, n_intervals) + 48.0 * n_intervals
+
+
+def check_intervals_size(n_intervals: Any, method: str) -> None:
+    """Refuse ``n_intervals`` above :data:`INTERVALS_LIMIT` or above what memory holds."""
+    if isinstance(n_intervals, bool) or not isinstance(n_intervals, (int, np.integer)):
+        return
+    if n_intervals > INTERVALS_LIMIT:
+        raise ValidationError("n_intervals", f"must be <= {INTERVALS_LIMIT:,}", n_intervals)
+    check_memory(plan_peak_bytes(int(n_intervals)), "n_intervals", n_intervals,
+                 f"a plan of {int(n_intervals):,} intervals ({method})", "use fewer intervals")
 
 
 def evaluation_peak_bytes(n_nodes: float, n_segments: float) -> float:
@@ -275,14 +289,17 @@ def evaluation_peak_bytes(n_nodes: float, n_segments: float) -> float:
 
 __all__ = [
     "COORDINATE_RANGE",
+    "INTERVALS_LIMIT",
     "MAGNITUDE_MAX",
     "MAGNITUDE_MIN",
     "MAX_USERS",
     "REACH_RANGE",
+    "check_intervals_size",
     "check_memory",
     "check_scale",
     "evaluation_peak_bytes",
     "format_bytes",
     "memory_budget",
     "nlp_peak_bytes",
+    "plan_peak_bytes",
 ]

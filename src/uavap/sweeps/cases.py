@@ -20,7 +20,7 @@ import numpy as np
 from uavap.errors import ValidationError
 from uavap.model.scenario import Scenario
 from uavap.sweeps._checks import field_error
-from uavap.util import jsonable
+from uavap.util import jsonable, with_progress
 
 if TYPE_CHECKING:  # (spec.py imports this module)
     from uavap.sweeps.spec import SweepSpec
@@ -209,32 +209,33 @@ def build_cases(base: Scenario, axes: Mapping[str, tuple[Any, ...]], users: User
     drops = range(users.drops) if users is not None else [None]
     seed = users.seed if users is not None else None
     cases: dict[str, Case] = {}
-    for combo in _combinations(axes, users, combine):
-        for drop in drops:
-            data = json.loads(json.dumps(base_data))
-            if users is not None:
-                pts = users.positions(combo["n_users"], drop)  # type: ignore[arg-type]
-                data["users"] = [
-                    {"position": [float(x), float(y)], "weight": users.weight,
-                     "power": users.power} for x, y in pts
-                ]
-            params = _apply(data, combo)
-            if users is not None:
-                params["drop_index"] = drop
-                params["seed"] = seed
-            try:
-                scenario = Scenario.from_dict(data)
-            except ValidationError as err:
-                axis = _FIELD_TO_AXIS.get(err.field)
-                where = ", ".join(f"{k} = {v}" for k, v in params.items() if k != "seed")
-                if axis in combo:
-                    name = f"axes.{axis}[{axes[axis].index(combo[axis])}]"
-                else:
-                    name = f"base.{err.field}"
-                raise field_error(name, f"{err.rule} (in the case {where})", err.value,
-                                  source) from None
-            cid = case_id_of(scenario, seed, drop)
-            cases.setdefault(cid, Case(cid, scenario, params, seed, drop))
+    pairs = [(combo, drop) for combo in _combinations(axes, users, combine)
+             for drop in drops]
+    for combo, drop in with_progress(pairs, "sweep: building cases", unit="case"):
+        data = json.loads(json.dumps(base_data))
+        if users is not None:
+            pts = users.positions(combo["n_users"], drop)  # type: ignore[arg-type]
+            data["users"] = [
+                {"position": [float(x), float(y)], "weight": users.weight,
+                 "power": users.power} for x, y in pts
+            ]
+        params = _apply(data, combo)
+        if users is not None:
+            params["drop_index"] = drop
+            params["seed"] = seed
+        try:
+            scenario = Scenario.from_dict(data)
+        except ValidationError as err:
+            axis = _FIELD_TO_AXIS.get(err.field)
+            where = ", ".join(f"{k} = {v}" for k, v in params.items() if k != "seed")
+            if axis in combo:
+                name = f"axes.{axis}[{axes[axis].index(combo[axis])}]"
+            else:
+                name = f"base.{err.field}"
+            raise field_error(name, f"{err.rule} (in the case {where})", err.value,
+                              source) from None
+        cid = case_id_of(scenario, seed, drop)
+        cases.setdefault(cid, Case(cid, scenario, params, seed, drop))
     return tuple(cases.values())
 
 

@@ -10,6 +10,7 @@ every combination is checked as a scenario before anything runs.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -21,6 +22,7 @@ import numpy as np
 from uavap import __version__
 from uavap.errors import FileFormatError, ValidationError
 from uavap.io.scenarios import load_scenario, read_structured
+from uavap.model.limits import MAX_USERS, check_memory
 from uavap.model.objective import objective_from_dict
 from uavap.model.scenario import Scenario
 from uavap.solvers import get_method, options_type
@@ -41,6 +43,8 @@ from uavap.util import suggestion
 TOP_KEYS = ("name", "description", "base", "axes", "combine", "methods", "options", "run")
 RUN_KEYS = ("continuation", "chain_length", "batch_seconds")
 USERS_KEYS = ("count", "drops", "area", "seed", "weight", "power")
+#: Most cases a sweep may have (each is a scenario held in memory and a row per method).
+MAX_CASES = 100_000
 
 
 @dataclass(frozen=True)
@@ -176,7 +180,14 @@ def _parse_users(raw: Any, base: Scenario, source: str) -> UsersAxis:
     if not counts_list:
         raise field_error(f"{where}.count", "must be a non-empty list", [], source)
     counts = tuple(_int_field(c, f"{where}.count", 1, source) for c in counts_list)
+    for c in counts:
+        if c > MAX_USERS:
+            raise field_error(f"{where}.count", f"must be <= {MAX_USERS:,} (users per scenario)",
+                              c, source)
     drops = _int_field(raw.get("drops", 1), f"{where}.drops", 1, source)
+    if drops > MAX_CASES:
+        raise field_error(f"{where}.drops", f"must be <= {MAX_CASES:,} (cases per sweep)", drops,
+                          source)
     seed = _int_field(raw.get("seed", 0), f"{where}.seed", 0, source)
     if "area" in raw:
         area = raw["area"]
@@ -247,6 +258,31 @@ def _parse_methods(data: Mapping[str, Any], continuation: bool, chain_length: in
             config["continuation"] = {"chain_length": chain_length}
         out.append(MethodSpec(name, opts, cont, stable_hash(config)))
     return tuple(out)
+
+
+def _check_sweep_size(axes: Mapping[str, tuple[Any, ...]], users: UsersAxis | None,
+                      combine: str, base: Scenario, source: str) -> None:
+    """Refuse a sweep of more than :data:`MAX_CASES` cases, or one memory cannot hold.
+
+    Counted from the axis lengths before any case is built (each case holds its scenario:
+    ~2 KiB plus ~300 bytes per user).
+    """
+    lengths = [len(v) for v in axes.values()]
+    if users is not None:
+        lengths.append(len(users.counts))
+    combos = math.prod(lengths) if combine == "product" else max(lengths, default=1)
+    drops = users.drops if users is not None else 1
+    n_cases = combos * drops
+    if n_cases > MAX_CASES:
+        raise field_error("axes", f"make {n_cases:,} cases; a sweep may have at most "
+                          f"{MAX_CASES:,} (use fewer values or drops, or several sweeps)",
+                          {k: len(v) for k, v in axes.items()}, source)
+    per_case = max(users.counts) if users is not None else base.n_users
+    try:
+        check_memory(n_cases * (2048.0 + 300.0 * per_case), "axes", n_cases,
+                     f"the {n_cases:,} cases of the sweep", "use fewer cases or users")
+    except ValidationError as err:
+        raise err.with_source(source) if source else err from None
 
 
 def parse_sweep(data: Mapping[str, Any], source: str = "", root: Path | None = None) -> SweepSpec:
@@ -345,6 +381,7 @@ def parse_sweep(data: Mapping[str, Any], source: str = "", root: Path | None = N
     if not is_number(batch_seconds) or batch_seconds < 0:
         raise field_error("run.batch_seconds", "must be a number >= 0", batch_seconds, source)
     methods = _parse_methods(data, continuation, chain_length, source)
+    _check_sweep_size(axes, users, combine, base, source)
     # Expanding validates every combination (e.g. a horizon too short for a speed).
     cases = build_cases(base, axes, users, combine, source)
     return SweepSpec(name=name, base=base, axes=axes, users=users, combine=combine,
