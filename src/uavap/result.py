@@ -126,9 +126,13 @@ class Result:
 
     @property
     def success(self) -> bool:
-        """True when the status is a success word, the plan is feasible and values finite."""
+        """True when the status is a success word, the plan is feasible and values finite.
+
+        A non-finite objective, throughput or upper bound is never a success.
+        """
         feasible = self.feasibility.feasible if self.feasibility is not None else True
-        return (self.status in SUCCESS_STATUSES and feasible
+        bounded = self.upper_bound is None or math.isfinite(self.upper_bound)
+        return (self.status in SUCCESS_STATUSES and feasible and bounded
                 and math.isfinite(self.objective) and math.isfinite(self.throughput))
 
     @property
