@@ -214,14 +214,46 @@ def solve_flyhover(scenario: Scenario, options: BaselineOptions) -> Result:
     trajectory = flyhover_trajectory(scenario, options.n_intervals, hover_point=hover)
     reached = bool(np.array_equal(hover, optimum.array))
     where = "x*" if reached else "the best reachable point (x* is out of reach)"
+    hover_time, miss = _time_at(trajectory, hover)
     return make_result(
         scenario, trajectory, method="flyhover", status=HEURISTIC,
-        message=f"fly-hover-fly through {where} (not optimised)",
+        message=_describe_flyhover(trajectory, where, hover_time, miss, options.n_intervals),
         stats={
             "iterations": 0,
             "hover_point": [float(v) for v in hover],
             "static_optimum": list(optimum.point),
             "static_value": optimum.value,
-            "reaches_static_optimum": reached,
+            "reaches_static_optimum": reached and hover_time > 1e-9 * scenario.horizon,
+            "hover_time": hover_time,
         },
     )
+
+
+def _time_at(trajectory: Trajectory, point: np.ndarray) -> tuple[float, float]:
+    """Time the plan spends at ``point`` (hover segments there) and its closest approach."""
+    tol = 1e-9 * max(1.0, float(np.abs(point).max()))
+    near = np.hypot(*(trajectory.waypoints - point).T) <= tol
+    hover = float(trajectory.durations[near[:-1] & near[1:]].sum())
+    # Closest approach of the straight segments to the point.
+    a, d = trajectory.waypoints[:-1], trajectory.steps
+    sq = np.einsum("ij,ij->i", d, d)
+    frac = np.clip(np.einsum("ij,ij->i", point - a, d) / np.where(sq > 0, sq, 1.0), 0.0, 1.0)
+    miss = float(np.hypot(*(a + frac[:, None] * d - point).T).min())
+    return hover, miss
+
+
+def _describe_flyhover(trajectory: Trajectory, where: str, hover_time: float, miss: float,
+                       n_intervals: int | None) -> str:
+    """The message of ``flyhover``: what the returned plan does, not only what was aimed at."""
+    if hover_time > 1e-9 * trajectory.horizon:
+        return (f"fly-hover-fly through {where}, hovering there {hover_time:.6g} of "
+                f"{trajectory.horizon:.6g} (not optimised)")
+    sampled = ("(the exact plan)" if n_intervals is None
+               else f"sampled on {n_intervals} interval{'s' * (n_intervals != 1)}")
+    if trajectory.n_segments == 1:
+        return (f"fly-hover-fly {sampled}: the straight line start -> end, which misses "
+                f"{where} by {miss:.3g} (use more intervals; not optimised)")
+    if miss <= 1e-9 * max(1.0, trajectory.length):
+        return f"fly-hover-fly {sampled}: passes {where} without hovering (not optimised)"
+    return (f"fly-hover-fly {sampled}: misses {where} by {miss:.3g} and never hovers there "
+            "(use more intervals; not optimised)")
