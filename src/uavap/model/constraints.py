@@ -24,10 +24,15 @@ import numpy as np
 from uavap.errors import ValidationError
 from uavap.util import suggestion
 
-#: Absolute tolerance on end-point positions and on the horizon (relative beyond 1).
+#: Tolerance on end-point positions (absolute; never below 16 ulps of the largest
+#: coordinate of start and end, the float spacing far from the origin) and on the horizon
+#: (absolute, relative beyond T = 1).
 POSITION_TOLERANCE = 1e-9
-#: Relative tolerance on the speed limit.
+#: Relative tolerance on the speed limit (plus the rounding of the coordinates themselves).
 SPEED_TOLERANCE = 1e-9
+#: Rounding of a segment's length from the rounding of its end points: a few ulps of the
+#: largest coordinate (1e-16 relative for each of the four coordinates).
+_ROUNDING = 4.0 * float(np.finfo(float).eps)
 
 
 @dataclass(frozen=True)
@@ -102,8 +107,9 @@ class Constraint:
 class FixedEndpoints(Constraint):
     """Start at ``uav.start`` at t = 0 and end at ``uav.end`` at t = T (implied).
 
-    Margins: minus the start error, minus the end error, minus the horizon error relative
-    to ``max(1, T)``.
+    Margins: minus the start and end errors (divided by ``max(1, 16 eps |x| / tolerance)``
+    for the largest coordinate ``|x|`` of start and end, so the tolerance is never below the
+    float spacing there), minus the horizon error relative to ``max(1, T)``.
     """
 
     kind: ClassVar[str] = "fixed_endpoints"
@@ -111,11 +117,13 @@ class FixedEndpoints(Constraint):
     tolerance: ClassVar[float] = POSITION_TOLERANCE
 
     def margins(self, scenario: Any, trajectory: Any) -> np.ndarray:
-        """``[-start_error, -end_error, -horizon_error / max(1, T)]``."""
+        """``[-start_error / s, -end_error / s, -horizon_error / max(1, T)]``, ``s`` the scale."""
+        largest = max(abs(v) for v in (*scenario.uav.start, *scenario.uav.end))
+        scale = max(1.0, 4.0 * _ROUNDING * largest / POSITION_TOLERANCE)
         start_error = math.dist(trajectory.waypoints[0], scenario.uav.start)
         end_error = math.dist(trajectory.waypoints[-1], scenario.uav.end)
         horizon_error = abs(trajectory.horizon - scenario.horizon) / max(1.0, scenario.horizon)
-        return np.array([-start_error, -end_error, -horizon_error])
+        return np.array([-start_error / scale, -end_error / scale, -horizon_error])
 
     def describe(self) -> str:
         """One line for humans."""
@@ -124,15 +132,22 @@ class FixedEndpoints(Constraint):
 
 @dataclass(frozen=True)
 class SpeedLimit(Constraint):
-    """``|s'| <= V`` on every segment (implied). Margin ``1 - |step| / (V dt)`` per segment."""
+    """``|s'| <= V`` on every segment (implied). Margin ``1 - |step| / (V dt)`` per segment.
+
+    The length of a step is known only to the rounding of its end points (a few ulps of
+    the largest coordinate): far from the origin that rounding is credited to the plan.
+    """
 
     kind: ClassVar[str] = "speed_limit"
     implied: ClassVar[bool] = True
     tolerance: ClassVar[float] = SPEED_TOLERANCE
 
     def margins(self, scenario: Any, trajectory: Any) -> np.ndarray:
-        """``1 - |p_{i+1} - p_i| / (V (t_{i+1} - t_i))`` for every segment."""
-        return 1.0 - trajectory.step_lengths / (scenario.uav.max_speed * trajectory.durations)
+        """``1 - (|p_{i+1} - p_i| - rounding) / (V (t_{i+1} - t_i))`` for every segment."""
+        points = np.abs(trajectory.waypoints).max(axis=1)
+        rounding = _ROUNDING * np.maximum(points[:-1], points[1:])
+        return 1.0 - (trajectory.step_lengths - rounding) / (scenario.uav.max_speed
+                                                              * trajectory.durations)
 
     def describe(self) -> str:
         """One line for humans."""

@@ -69,11 +69,15 @@ class FeasibilityReport:
         if self.feasible:
             return f"feasible (max speed ratio {self.max_speed_ratio:.9f})"
         parts = []
-        if self.start_error > POSITION_TOLERANCE:
+        endpoints = next((c for c in self.checks if c.name == FixedEndpoints.kind), None)
+        wrong = (endpoints.violating if endpoints is not None else tuple(
+            i for i, e in enumerate((self.start_error, self.end_error, self.horizon_error))
+            if e > POSITION_TOLERANCE))
+        if 0 in wrong:
             parts.append(f"start off by {self.start_error:.3g}")
-        if self.end_error > POSITION_TOLERANCE:
+        if 1 in wrong:
             parts.append(f"end off by {self.end_error:.3g}")
-        if self.horizon_error > POSITION_TOLERANCE:
+        if 2 in wrong:
             parts.append(f"ends at the wrong time (off by {self.horizon_error:.3g})")
         if self.violating_segments:
             parts.append(

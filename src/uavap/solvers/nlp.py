@@ -466,6 +466,7 @@ class DirectSolver:
                      self.n_intervals, f"the NLP with {self.n_intervals:,} intervals and "
                      f"{scenario.n_users:,} users", "use fewer intervals (or fewer users)")
         self._key = structure_key(scenario)
+        self._origin = np.array(scenario.start, dtype=float)  # the NLP's coordinate origin
         # The weighted-sum graph (weights as a parameter) unless the objective needs its form.
         self.form = None if scenario.objective.additive else scenario.objective.smooth_form(
             scenario)
@@ -494,7 +495,10 @@ class DirectSolver:
     def _build(self, n: int, warm: bool) -> Any:
         sc = self.scenario
         k = sc.n_users
-        users = sc.user_positions
+        # Coordinates relative to the start (the structure fixes it): far from the origin,
+        # absolute coordinates would leave IPOPT only the float spacing there to work with.
+        origin = self._origin
+        users = sc.user_positions - origin
         gains = np.asarray(sc.snr_gains, dtype=float)
         h2 = sc.uav.altitude**2
         half = sc.channel.path_loss_exponent / 2.0
@@ -506,8 +510,8 @@ class DirectSolver:
 
         x = ca.MX.sym("x", 2 * (n - 1) + self.n_aux)
         inner = ca.reshape(x[: 2 * (n - 1)], 2, n - 1)
-        start = ca.DM(sc.start)
-        end = ca.DM(sc.end)
+        start = ca.DM(sc.start - origin)
+        end = ca.DM(sc.end - origin)
         path = ca.horzcat(start, inner, end)
         steps = path[:, 1:] - path[:, :-1]
         mids = (path[:, 1:] + path[:, :-1]) / 2
@@ -605,7 +609,7 @@ class DirectSolver:
         solver = self._nlp(n, warm=warm)
         delta = sc.horizon / n
         limit = sc.uav.max_speed * delta
-        x0 = points[1:-1].reshape(-1)
+        x0 = (points[1:-1] - self._origin).reshape(-1)
         n_rows = n
         if self.form is None:
             weights = sc.objective.rate_weights(sc)
@@ -667,7 +671,7 @@ class DirectSolver:
             ipopt_status, x_opt = "non-finite iterate", x0
             message += "; non-finite iterate, returning the initial guess"
         m = 2 * (n - 1)
-        out = np.vstack([sc.start, x_opt[:m].reshape(n - 1, 2), sc.end])
+        out = np.vstack([sc.start, x_opt[:m].reshape(n - 1, 2) + self._origin, sc.end])
         lam = lam_all[:n] * scale
         objective = -f_opt * scale if math.isfinite(f_opt) else float("nan")
         return _Run(out, lam, x_opt[m:], -lam_all[n:], objective, ipopt_status, iterations,
