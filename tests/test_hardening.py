@@ -11,6 +11,7 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import uavap.io.scenarios as scenario_io
@@ -426,3 +427,77 @@ def test_kill_9_during_writes_leaves_old_or_new_and_no_accumulating_temporaries(
     atomic_write_text(target, json.dumps({"n": "last"}))  # cleans what the kills left
     assert [p.name for p in tmp_path.iterdir() if TEMP_MARK in p.name] == []
     assert json.loads(target.read_text()) == {"n": "last"}
+
+
+# --------------------------------------------------------------------------- no silent wrong answer
+
+
+def test_a_non_finite_bound_is_never_a_success():
+    import dataclasses
+
+    from uavap import solve
+
+    result = solve(load_scenario(DEFAULT), "straight")
+    assert result.success
+    assert not dataclasses.replace(result, upper_bound=float("inf")).success
+    assert not dataclasses.replace(result, upper_bound=float("nan")).success
+
+
+def test_huge_weight_is_refused_not_an_infinite_success(tmp_path, capsys):
+    path = scenario_file(tmp_path, ("weight = 1.0", "weight = 1e308"))
+    code, out, err = run(capsys, "solve", path, "--method", "flyhover", "--json")
+    assert code == 2 and out == ""
+    one_line_error(err, "users[0].weight must be at most 1e+100")
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["--intervals", "1"], "the straight line start -> end, which misses x*"),
+        (["--intervals", "2"], "passes x* without hovering"),
+        ([], "through x*, hovering there"),
+        (["--intervals", "240"], "through x*, hovering there"),
+        (["--horizon", "10000"], "through x*, hovering there 99"),
+        (["--horizon", "12"], "passes the best reachable point (x* is out of reach)"),
+    ],
+)
+def test_flyhover_message_describes_the_plan_it_returned(capsys, args, expected):
+    code, out, _ = run(capsys, "solve", DEFAULT, "--method", "flyhover", "--json", *args)
+    assert code == 0
+    data = json.loads(out)
+    assert expected in data["message"], data["message"]
+    hover = data["stats"]["hover_time"]
+    if "hovering there" in expected:
+        assert hover > 0 and data["stats"]["reaches_static_optimum"]
+    else:
+        assert hover < 1e-6 and not data["stats"]["reaches_static_optimum"]
+
+
+def test_horizon_1e308_flyhover_is_refused(capsys):
+    code, out, err = run(capsys, "solve", DEFAULT, "--method", "flyhover", "--horizon", "1e308")
+    assert code == 2 and out == ""
+    one_line_error(err, "horizon must be between")
+
+
+def test_far_from_the_origin_auto_solves_like_at_the_origin():
+    from dataclasses import replace
+
+    from uavap import solve
+    from uavap.model.scenario import Uav, User
+
+    base = load_scenario(DEFAULT)
+    offset = 1e9
+    far = replace(base, users=tuple(User((u.position[0] + offset, u.position[1] + offset))
+                                    for u in base.users),
+                  uav=Uav((offset, offset), (offset + 8, offset + 8)))
+    result = solve(far, "auto")
+    assert result.status == "optimal" and result.success, result.message
+    assert result.throughput == pytest.approx(32.00946, rel=2e-6)
+    assert result.feasibility.feasible
+    # The tolerances grew with the coordinates, not beyond: a plan 1e-3 off is still wrong.
+    from uavap.model.evaluation import check_feasibility
+    from uavap.model.trajectory import Trajectory
+
+    shifted = Trajectory(result.trajectory.times,
+                         result.trajectory.waypoints + np.array([0.0, 1e-3]))
+    assert not check_feasibility(far, shifted).feasible

@@ -6,8 +6,10 @@ Exit codes: 0 success, 1 solver failure (a non-success status), 2 bad input.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
+import os
 import sys
 import traceback
 from collections.abc import Callable, Sequence
@@ -439,6 +441,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             traceback.print_exc()
         _error(command, str(err))
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # stdout closed early (``uavap ... | head``): stop quietly
+        with contextlib.suppress(OSError, ValueError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_FAILURE
     except OSError as err:  # a file or folder the user named, or the disk
         if debug:
             traceback.print_exc()
