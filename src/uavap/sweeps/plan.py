@@ -32,6 +32,9 @@ class SweepPlan:
         Pairs stored with other method options; re-solved (replaced) by a run.
     stale : set
         Stored pairs that no longer belong to the sweep (kept unless pruned).
+    damaged : int
+        Stored rows whose checksum does not match (their pairs are to do: a run deletes
+        and re-solves them).
     """
 
     cases: list[Case]
@@ -41,6 +44,7 @@ class SweepPlan:
     todo: list[tuple[str, str]]
     outdated: set[tuple[str, str]]
     stale: set[tuple[str, str]]
+    damaged: int = 0
 
 
 def plan_sweep(spec: SweepSpec, store: SweepStore, *, retry_failed: bool = False) -> SweepPlan:
@@ -62,7 +66,7 @@ def plan_sweep(spec: SweepSpec, store: SweepStore, *, retry_failed: bool = False
     todo = [k for k in expected if k in todo_set]
     stale = set(stored) - set(expected)
     return SweepPlan(cases, expected, done - todo_set, failed - todo_set, todo, outdated,
-                     stale)
+                     stale, len(store.damaged))
 
 
 def _stored_init(key: tuple[str, str], plan: SweepPlan,

@@ -55,6 +55,9 @@ def status_table(spec: SweepSpec, store: SweepStore) -> str:
     total_done = len(plan.done) - len(plan.failed)
     lines.append(f"  {'total':<12}{total_done:>8}{len(plan.failed):>8}{len(plan.todo):>11}")
     lines.extend(stale_lines(plan.stale, plan.outdated))
+    if plan.damaged:
+        lines.append(f"{plan.damaged} stored results are damaged (checksum mismatch) and "
+                     "counted as remaining; a run re-solves them")
     return "\n".join(lines)
 
 

@@ -2,12 +2,15 @@
 
 Only the parent process of a run writes to a store (:class:`SweepStore`); a second runner on
 the same store is refused by :func:`store_lock`. The format (``meta.format`` =
-:data:`FORMAT`) is stable: stores written by earlier versions stay readable.
+:data:`FORMAT`) is stable: stores written by earlier versions stay readable (their rows
+have no checksum and are trusted; new rows get one).
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import math
 import os
 import sqlite3
 import zlib
@@ -77,6 +80,7 @@ CREATE TABLE IF NOT EXISTS results (
     trajectory BLOB,
     error TEXT,
     finished_at REAL NOT NULL,
+    checksum TEXT,
     UNIQUE (case_id, method)
 );
 """
@@ -87,6 +91,55 @@ _ROW_COLUMNS = (
     "drop_index", "status", "success", "message", "throughput", "upper_bound", "gap",
     "wall_time_s", "stats", "n_points", "trajectory", "error", "finished_at",
 )
+_REAL = frozenset({"horizon", "max_speed", "altitude", "path_loss_exponent", "noise_power",
+                   "throughput", "upper_bound", "gap", "wall_time_s", "finished_at"})
+_INTEGER = frozenset({"n_users", "seed", "drop_index", "success", "n_points"})
+_BLOB = frozenset({"trajectory"})
+#: An SQLite database file starts with these 16 bytes.
+_SQLITE_HEADER = b"SQLite format 3\x00"
+
+
+def _normalised(row: Mapping[str, Any]) -> tuple[Any, ...]:
+    """The values of ``row`` as SQLite stores and returns them (so checksums agree)."""
+    out = []
+    for column in _ROW_COLUMNS:
+        value = row[column]
+        if value is not None:
+            if column in _REAL:
+                value = float(value)
+                if math.isnan(value):  # SQLite stores NaN as NULL
+                    value = None
+            elif column in _INTEGER:
+                value = int(value)
+            elif column in _BLOB:
+                value = bytes(value)
+            else:
+                value = str(value)
+        out.append(value)
+    return tuple(out)
+
+
+def row_checksum(values: Sequence[Any]) -> str:
+    """SHA-256 (hex) of a row's values in :data:`_ROW_COLUMNS` order, each typed and sized.
+
+    Text enters as its UTF-8 bytes, so a row read back as bytes (``text_factory=bytes``)
+    gives the same digest; floats by their exact hex form.
+    """
+    digest = hashlib.sha256()
+    for column, value in zip(_ROW_COLUMNS, values, strict=True):
+        if value is None:
+            part = b"N"
+        elif isinstance(value, bool | int):
+            part = b"I" + str(int(value)).encode()
+        elif isinstance(value, float):
+            part = b"F" + value.hex().encode()
+        elif isinstance(value, bytes | bytearray | memoryview):
+            part = (b"B" if column in _BLOB else b"S") + bytes(value)
+        else:
+            part = b"S" + str(value).encode("utf-8", "surrogatepass")
+        digest.update(len(part).to_bytes(8, "little"))
+        digest.update(part)
+    return digest.hexdigest()
 
 
 class SweepStore:
@@ -95,7 +148,9 @@ class SweepStore:
     Parameters
     ----------
     path : str or PathLike
-        The database file (created with its schema when missing).
+        The database file (created with its schema when missing; an existing file must
+        already be a uavap sweep store: an empty or foreign file is refused, never
+        overwritten).
     readonly : bool
         Open an existing store for reading only.
     memory : bool
@@ -106,7 +161,11 @@ class SweepStore:
     Notes
     -----
     Each :meth:`add` is one transaction, so a crash loses at most the results not yet
-    committed; ``UNIQUE(case_id, method)`` keeps every pair at most once.
+    committed; ``UNIQUE(case_id, method)`` keeps every pair at most once. Every row carries
+    a checksum of its values (:func:`row_checksum`), verified whenever rows are read: a
+    damaged row is left out of :meth:`keys` and :meth:`records` and listed in
+    :attr:`damaged` (row ids), so a run re-solves it. Every SQLite error becomes a
+    :class:`~uavap.errors.SweepError` that names the store and says what to do.
     """
 
     def __init__(self, path: str | os.PathLike[str], *, readonly: bool = False,
@@ -114,16 +173,33 @@ class SweepStore:
         if readonly and memory:
             raise ValueError("a store in memory cannot be read-only (it starts empty)")
         self.path = Path(path)
-        if memory:
-            self.conn = sqlite3.connect(":memory:")
-        elif readonly:
-            if not self.path.exists():
-                raise SweepError(f"{self.path}: no such sweep store")
-            self.conn = sqlite3.connect(f"file:{self.path}?mode=ro", uri=True, timeout=30)
-        else:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.conn = sqlite3.connect(self.path, timeout=30)
+        #: Row ids whose checksum did not match when they were last read.
+        self.damaged: set[int] = set()
+        existing = False
         try:
+            if memory:
+                self.conn = sqlite3.connect(":memory:")
+            elif readonly:
+                if not self.path.exists():
+                    raise SweepError(f"{self.path}: no such sweep store")
+                self._check_file()
+                existing = True
+                self.conn = sqlite3.connect(f"file:{self.path}?mode=ro", uri=True, timeout=30)
+            else:
+                existing = self.path.exists() or self.path.is_symlink()
+                if existing:
+                    self._check_file()
+                else:
+                    self.path.parent.mkdir(parents=True, exist_ok=True)
+                self.conn = sqlite3.connect(self.path, timeout=30)
+        except OSError as err:
+            raise SweepError(f"{self.path}: cannot open the sweep store: "
+                             f"{err.strerror or err}") from None
+        except sqlite3.Error as err:
+            raise SweepError(self._explain(err, "opening it")) from None
+        try:
+            if existing:  # read the format before writing anything into a foreign file
+                self._check_format()
             if not readonly:
                 self.conn.execute("PRAGMA journal_mode=WAL")
                 self.conn.execute("PRAGMA synchronous=FULL")
@@ -131,13 +207,66 @@ class SweepStore:
                     self.conn.executescript(_SCHEMA)
                     self.conn.execute("INSERT OR IGNORE INTO meta VALUES ('format', ?)",
                                       (FORMAT,))
+                    columns = {r[1] for r in self.conn.execute("PRAGMA table_info(results)")}
+                    if "checksum" not in columns:  # a store of uavap before checksums
+                        self.conn.execute("ALTER TABLE results ADD COLUMN checksum TEXT")
+            self._check_format()
+        except SweepError:
+            self.conn.close()
+            raise
+        except sqlite3.Error as err:
+            self.conn.close()
+            raise SweepError(self._explain(err, "opening it")) from None
+
+    def _check_file(self) -> None:
+        """Refuse an existing file that cannot be a store (empty, a folder, not SQLite)."""
+        if self.path.is_dir():
+            raise SweepError(f"{self.path}: a folder, not a uavap sweep store")
+        with open(self.path, "rb") as handle:
+            head = handle.read(len(_SQLITE_HEADER))
+        if not head:
+            raise SweepError(f"{self.path}: an empty file, not a uavap sweep store; delete it "
+                             "or choose another --store")
+        if head != _SQLITE_HEADER:
+            raise SweepError(f"{self.path}: not a uavap sweep store (not an SQLite database); "
+                             "refusing to touch it: choose another --store")
+
+    def _check_format(self) -> None:
+        try:
             fmt = self.conn.execute("SELECT value FROM meta WHERE key = 'format'").fetchone()
-        except sqlite3.DatabaseError as err:
-            self.conn.close()
-            raise SweepError(f"{self.path}: not a uavap sweep store ({err})") from None
+        except sqlite3.OperationalError as err:
+            if "no such table" in str(err):
+                raise SweepError(f"{self.path}: not a uavap sweep store (an SQLite database "
+                                 "of something else); refusing to touch it: choose another "
+                                 "--store") from None
+            raise
         if fmt is None or fmt[0] != FORMAT:
-            self.conn.close()
             raise SweepError(f"{self.path}: not a uavap sweep store (format {fmt})")
+
+    def _explain(self, err: sqlite3.Error, action: str) -> str:
+        """One line for an SQLite error: which store, what happened, what to do."""
+        text = str(err)
+        low = text.lower()
+        if "full" in low:
+            return (f"{self.path}: the disk is full ({action}); the results committed so far "
+                    "are kept: free some space and re-run to resume")
+        if "malformed" in low or "not a database" in low or "corrupt" in low:
+            return (f"{self.path}: the store is damaged ({text}, {action}); move it aside and "
+                    "re-run to start a new store, or recover what is left with "
+                    f"'sqlite3 {self.path} .recover'")
+        if "locked" in low or "busy" in low:
+            return (f"{self.path}: the store is busy ({text}, {action}); another process "
+                    "holds it: wait and retry")
+        if "readonly" in low or "read-only" in low or "unable to open" in low:
+            return f"{self.path}: cannot use the store ({text}, {action}); check its folder"
+        return f"{self.path}: SQLite error ({text}, {action})"
+
+    @contextlib.contextmanager
+    def _sqlite(self, action: str) -> Iterator[None]:
+        try:
+            yield
+        except sqlite3.Error as err:
+            raise SweepError(self._explain(err, action)) from None
 
     def close(self) -> None:
         """Close the connection."""
@@ -151,46 +280,97 @@ class SweepStore:
 
     def set_meta(self, key: str, value: str) -> None:
         """Record a metadata value (e.g. the last sweep spec)."""
-        with self.conn:
+        with self._sqlite("writing its metadata"), self.conn:
             self.conn.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, value))
 
+    def _rows(self, where: str = "", params: Sequence[Any] = (),
+              columns: Sequence[str] = _ROW_COLUMNS) -> Iterator[tuple[int, dict[str, Any]]]:
+        """Verified rows ``(id, {column: value})`` in id order; damaged ids go to ``damaged``.
+
+        Text is read as bytes and decoded here, so a damaged (undecodable) row is reported
+        instead of stopping the scan.
+        """
+        names = ", ".join(_ROW_COLUMNS)
+        sql = f"SELECT id, checksum, {names} FROM results {where} ORDER BY id"
+        wanted = set(columns)
+        previous = self.conn.text_factory
+        self.conn.text_factory = bytes
+        try:
+            with self._sqlite("reading results"):
+                for row in self.conn.execute(sql, tuple(params)):
+                    row_id, stored, values = row[0], row[1], row[2:]
+                    if stored is not None and row_checksum(values) != stored.decode(
+                            "ascii", "replace"):
+                        self.damaged.add(row_id)
+                        continue
+                    try:
+                        record = {
+                            c: (v.decode("utf-8") if isinstance(v, bytes) and c not in _BLOB
+                                else v)
+                            for c, v in zip(_ROW_COLUMNS, values, strict=True) if c in wanted}
+                    except UnicodeDecodeError:
+                        self.damaged.add(row_id)
+                        continue
+                    self.damaged.discard(row_id)
+                    yield row_id, record
+        finally:
+            self.conn.text_factory = previous
+
     def keys(self) -> dict[tuple[str, str], tuple[str, bool]]:
-        """``(case_id, method) -> (config_hash, success)`` of every stored row."""
-        cur = self.conn.execute("SELECT case_id, method, config_hash, success FROM results")
-        return {(c, m): (h, bool(s)) for c, m, h, s in cur}
+        """``(case_id, method) -> (config_hash, success)`` of every stored, undamaged row."""
+        columns = ("case_id", "method", "config_hash", "success")
+        return {(r["case_id"], r["method"]): (r["config_hash"], bool(r["success"]))
+                for _, r in self._rows(columns=columns)}
 
     def add(self, rows: Sequence[Mapping[str, Any]]) -> None:
         """Commit ``rows`` (full row dicts) in one transaction; a re-solved pair is replaced."""
-        marks = ", ".join("?" for _ in _ROW_COLUMNS)
-        sql = f"INSERT OR REPLACE INTO results ({', '.join(_ROW_COLUMNS)}) VALUES ({marks})"
-        with self.conn:
-            self.conn.executemany(sql, [tuple(r[c] for c in _ROW_COLUMNS) for r in rows])
+        columns = (*_ROW_COLUMNS, "checksum")
+        marks = ", ".join("?" for _ in columns)
+        sql = f"INSERT OR REPLACE INTO results ({', '.join(columns)}) VALUES ({marks})"
+        values = []
+        for row in rows:
+            normal = _normalised(row)
+            values.append((*normal, row_checksum(normal)))
+        with self._sqlite("committing results"), self.conn:
+            self.conn.executemany(sql, values)
 
     def trajectory(self, case_id: str, method: str) -> tuple[np.ndarray, np.ndarray] | None:
-        """The stored plan ``(times, waypoints)`` of a pair, or None."""
-        row = self.conn.execute(
-            "SELECT trajectory, n_points FROM results WHERE case_id = ? AND method = ?",
-            (case_id, method)).fetchone()
-        if row is None or row[0] is None:
-            return None
-        return decode_trajectory(row[0], row[1])
+        """The stored plan ``(times, waypoints)`` of a pair, or None (also when damaged)."""
+        for _, row in self._rows("WHERE case_id = ? AND method = ?", (case_id, method),
+                                 columns=("trajectory", "n_points")):
+            if row["trajectory"] is None:
+                return None
+            try:
+                return decode_trajectory(row["trajectory"], row["n_points"])
+            except (zlib.error, ValueError, TypeError):
+                return None
+        return None
 
     def records(self, keys: Iterable[tuple[str, str]] | None = None) -> list[dict[str, Any]]:
-        """Stored rows as dicts (trajectory and stats decoded lazily: blobs are kept)."""
-        cur = self.conn.execute("SELECT * FROM results ORDER BY id")
-        names = [d[0] for d in cur.description]
-        rows = [dict(zip(names, r, strict=True)) for r in cur]
-        if keys is not None:
-            wanted = set(keys)
-            rows = [r for r in rows if (r["case_id"], r["method"]) in wanted]
-        return rows
+        """Stored, undamaged rows as dicts (trajectory and stats kept encoded)."""
+        wanted = None if keys is None else set(keys)
+        out = []
+        for row_id, record in self._rows():
+            if wanted is None or (record["case_id"], record["method"]) in wanted:
+                out.append({"id": row_id, **record})
+        return out
 
     def delete(self, keys: Iterable[tuple[str, str]]) -> int:
         """Delete the given pairs; return how many rows went."""
-        with self.conn:
+        with self._sqlite("deleting results"), self.conn:
             cur = self.conn.executemany(
                 "DELETE FROM results WHERE case_id = ? AND method = ?", list(keys))
         return cur.rowcount
+
+    def delete_damaged(self) -> int:
+        """Delete the rows found damaged (a run then re-solves their pairs); how many."""
+        ids = sorted(self.damaged)
+        if not ids:
+            return 0
+        with self._sqlite("deleting damaged results"), self.conn:
+            self.conn.executemany("DELETE FROM results WHERE id = ?", [(i,) for i in ids])
+        self.damaged.clear()
+        return len(ids)
 
 
 def default_store_path(sweep_path: str | os.PathLike[str]) -> Path:
@@ -200,25 +380,50 @@ def default_store_path(sweep_path: str | os.PathLike[str]) -> Path:
 
 @contextlib.contextmanager
 def store_lock(store_path: str | os.PathLike[str]) -> Iterator[None]:
-    """One runner per store: hold an exclusive ``flock`` on ``STORE.lock`` (POSIX only).
+    """One runner per store: exclusive ``flock`` locks keyed on the resolved file (POSIX).
+
+    Two locks: on ``REAL.lock`` next to the resolved path ``REAL`` (symlinks to one store
+    share it, and it covers the store's creation), and on the store file itself (its device
+    and inode: hard links and other mounts of one file share it). A missing store is
+    created, empty, under the first lock. Close the store before leaving the block (on
+    local file systems flock and SQLite's own locks do not interfere).
 
     Raises
     ------
     SweepError
         When another process holds the lock (another ``uavap sweep`` on this store).
     """
-    path = Path(store_path)
     if fcntl is None:  # pragma: no cover - not POSIX
         yield
         return
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path.with_name(path.name + ".lock"), "a") as handle:
+    real = Path(os.path.realpath(store_path))
+    busy = f"{store_path}: another uavap sweep is running on this store"
+    try:
+        real.parent.mkdir(parents=True, exist_ok=True)
+        handle = open(real.with_name(real.name + ".lock"), "a")
+    except OSError as err:
+        raise SweepError(f"{store_path}: cannot lock the sweep store: "
+                         f"{err.strerror or err}") from None
+    with handle:
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
-            raise SweepError(f"{path}: another uavap sweep is running on this store") \
-                from None
+            raise SweepError(busy) from None
+        if not real.exists():
+            SweepStore(real).close()
         try:
-            yield
+            inode = os.open(real, os.O_RDONLY)
+        except OSError as err:
+            raise SweepError(f"{store_path}: cannot open the sweep store: "
+                             f"{err.strerror or err}") from None
+        try:
+            try:
+                fcntl.flock(inode, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                raise SweepError(busy) from None
+            try:
+                yield
+            finally:
+                fcntl.flock(handle, fcntl.LOCK_UN)
         finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+            os.close(inode)
