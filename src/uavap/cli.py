@@ -254,6 +254,11 @@ def _sweep_status_export(spec: sweeps.SweepSpec, path: Path, status: bool,
         if export_path:
             n = sweeps.export(spec, store, export_path)
             print(f"exported {n} results to {export_path}")
+            expected = len(sweeps.plan_sweep(spec, store).expected)
+            if n < expected:
+                damaged = f", {len(store.damaged)} of them damaged" if store.damaged else ""
+                print(f"{expected - n} of the sweep's {expected} results are missing (not "
+                      f"solved yet{damaged}); run the sweep to complete it", file=sys.stderr)
     return EXIT_OK
 
 
@@ -276,7 +281,8 @@ def _sweep_run(spec: sweeps.SweepSpec, path: Path, args: argparse.Namespace) -> 
     if report.lost:
         print(f"{report.lost} results were lost with failed tasks; re-run to retry them")
     if report.interrupted:
-        print("interrupted: committed results are kept; re-run to resume", file=sys.stderr)
+        why = f"stopped: {report.aborted}" if report.aborted else "interrupted"
+        print(f"{why}; committed results are kept; re-run to resume", file=sys.stderr)
         return EXIT_FAILURE
     return EXIT_FAILURE if report.failed or report.lost else EXIT_OK
 

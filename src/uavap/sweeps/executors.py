@@ -2,17 +2,20 @@
 
 :func:`open_executor` yields a :class:`concurrent.futures.Executor` and its number of
 slots. The local pool uses ``forkserver`` (uavap preloaded) and workers that ignore Ctrl-C
-and exit when their parent vanishes; on an error or Ctrl-C its workers are terminated
-rather than waited for. Dask (``uavap[sweep]``) is imported only for a scheduler address.
+and exit when their parent vanishes (within milliseconds on Linux); on an error or Ctrl-C
+its workers are terminated rather than waited for. Dask (``uavap[sweep]``) is imported only
+for a scheduler address.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import ctypes
 import multiprocessing
 import os
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -66,15 +69,34 @@ def _watch_parent(pid: int, period: float) -> None:
             os._exit(1)
 
 
-def _worker_init(parent: int | None = None, period: float = 1.0) -> None:
+def _die_with_parent() -> None:
+    """Linux: ask the kernel to SIGKILL this process when its parent process ends.
+
+    A pool worker's parent is the forkserver, which exits as soon as the process that owns
+    the pool is gone (its pipe closes), so the workers go within milliseconds, even while
+    they run a long solve that holds the GIL (where a watching thread cannot run).
+    """
+    if not sys.platform.startswith("linux"):  # pragma: no cover
+        return
+    with contextlib.suppress(Exception):
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL))
+
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _worker_init(parent: int | None = None, period: float = 0.2) -> None:
     """Pool worker set-up: Ctrl-C goes to the parent only; exit when the parent is gone.
 
     A parent killed with SIGKILL cannot shut its pool down, and a pool worker waiting for
-    work would wait for ever; a daemon thread checks every ``period`` seconds that
-    ``parent`` still exists and ends the worker otherwise.
+    work would wait for ever. On Linux the kernel kills the worker when its parent (the
+    forkserver, which follows the pool's owner) ends (:func:`_die_with_parent`); elsewhere,
+    and as a fallback, a daemon thread checks every ``period`` seconds that ``parent`` still
+    exists and ends the worker otherwise.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if parent is not None:
+        _die_with_parent()
         threading.Thread(target=_watch_parent, args=(parent, period), daemon=True,
                          name="uavap-parent-watch").start()
 

@@ -115,6 +115,12 @@ class SweepReport:
     startup_s : float
         Time until the executor was ready.
     interrupted : bool
+        Ctrl-C, a worker that died, or a store that could not take more results (a full
+        disk): the run stopped early, what was committed is kept (``aborted`` says why).
+    aborted : str or None
+        Why the run stopped early, when it did not stop for Ctrl-C.
+    damaged : int
+        Stored rows found damaged (checksum mismatch), deleted and re-solved by this run.
     lost : int
         Pairs of tasks that failed as a whole (not stored; a re-run retries them).
     stale_keys : list
@@ -131,6 +137,8 @@ class SweepReport:
     case_time_s: float = 0.0
     startup_s: float = 0.0
     interrupted: bool = False
+    aborted: str | None = None
+    damaged: int = 0
     lost: int = 0
     stale_keys: list[tuple[str, str]] = field(default_factory=list, repr=False)
 
@@ -195,6 +203,10 @@ def run_sweep(
     report = SweepReport(total=len(plan.expected), skipped=len(plan.done),
                          stale=len(plan.stale), outdated=len(plan.outdated),
                          stale_keys=sorted(plan.stale))
+    if plan.damaged:  # their pairs are in the plan's to-do list: delete, then re-solve
+        report.damaged = store.delete_damaged()
+        out.write(f"note: {report.damaged} stored results were damaged (checksum mismatch) "
+                  "and are re-solved\n")
     units = work_units(spec, plan, store)
     by_id = {c.case_id: c for c in plan.cases}
     options = {m.name: m.options for m in spec.methods}
@@ -255,8 +267,11 @@ def run_sweep(
     except KeyboardInterrupt:
         report.interrupted = True
     except BrokenProcessPool as err:
-        raise SweepError(f"a worker process died ({err}); committed results are kept, "
-                         "re-run to resume") from None
+        report.interrupted = True
+        report.aborted = f"a worker process died ({err or 'killed'})"
+    except SweepError as err:  # the store could not take the results (a full disk)
+        report.interrupted = True
+        report.aborted = str(err)
     finally:
         bar.close()
     report.case_time_s = observed[0]
