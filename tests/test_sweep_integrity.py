@@ -350,3 +350,14 @@ def test_export_says_how_many_are_missing(solved, tmp_path, capsys):
     assert code == 0
     assert f"exported {TOTAL - 5} results" in out
     assert f"5 of the sweep's {TOTAL} results are missing (not solved yet)" in err
+
+
+def test_batches_are_bounded_in_memory():
+    from uavap.sweeps.plan import MAX_BATCH_BYTES, next_batch
+
+    unit = {"items": [{}], "cost": 1, "bytes": MAX_BATCH_BYTES // 3}
+    queue = [dict(unit) for _ in range(10)]
+    batch = next_batch(queue, per_case=1e-6, target=10.0, in_flight_cap=1)
+    assert len(batch) == 3 and len(queue) == 7
+    big = [{"items": [{}], "cost": 1, "bytes": 4 * MAX_BATCH_BYTES}]
+    assert len(next_batch(big, per_case=1e-6, target=10.0, in_flight_cap=1)) == 1

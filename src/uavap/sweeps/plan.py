@@ -2,7 +2,8 @@
 
 :func:`plan_sweep` compares a sweep with its store. :func:`work_units` groups the pairs to
 solve into units (one case with its methods, or a piece of a horizon continuation chain)
-and :func:`next_batch` packs units into tasks of about ``batch_seconds``.
+and :func:`next_batch` packs units into tasks of about ``batch_seconds`` (and at most
+:data:`MAX_BATCH_BYTES` of scenarios).
 """
 
 from __future__ import annotations
@@ -117,8 +118,16 @@ def work_units(spec: SweepSpec, plan: SweepPlan, store: SweepStore) -> list[dict
                             item["init"] = _stored_init(prev, plan, store)
                     items.append(item)
             if items:
-                units.append({"items": items, "cost": len(items)})
+                size = sum(1024 + 160 * len(it["scenario"]["users"])
+                           + (0 if it.get("init") is None else 64 * len(it["init"]["times"]))
+                           for it in items)
+                units.append({"items": items, "cost": len(items), "bytes": size})
     return units
+
+
+#: Largest task sent to a worker (its scenarios and warm starts, estimated), bytes: the
+#: runner keeps two tasks per worker in flight, so this bounds its memory.
+MAX_BATCH_BYTES = 32 * 2**20
 
 
 def next_batch(queue: list[dict[str, Any]], per_case: float | None, target: float,
@@ -130,8 +139,11 @@ def next_batch(queue: list[dict[str, Any]], per_case: float | None, target: floa
     budget = min(target, max(per_case, remaining / max(1, in_flight_cap)))
     batch = [queue.pop()]
     cost = batch[0]["cost"] * per_case
-    while queue and cost + queue[-1]["cost"] * per_case <= budget:
+    size = batch[0].get("bytes", 0)
+    while (queue and cost + queue[-1]["cost"] * per_case <= budget
+           and size + queue[-1].get("bytes", 0) <= MAX_BATCH_BYTES):
         unit = queue.pop()
         batch.append(unit)
         cost += unit["cost"] * per_case
+        size += unit.get("bytes", 0)
     return batch
