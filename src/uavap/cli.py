@@ -6,10 +6,12 @@ Exit codes: 0 success, 1 solver failure (a non-success status), 2 bad input.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import os
 import sys
+import traceback
 from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
@@ -27,6 +29,7 @@ from uavap.io.results import load_result, result_to_json, write_result
 from uavap.io.scenarios import load_scenario
 from uavap.io.template import UNITS, write_template
 from uavap.model import units
+from uavap.model.limits import check_memory
 from uavap.model.objective import objective_kinds
 from uavap.reproduce import reproduce
 from uavap.solvers import DEFAULT_METHOD, Result, methods, options_type, solve
@@ -155,6 +158,10 @@ def _summary(result: Result) -> str:
 
 def cmd_solve(args: argparse.Namespace) -> int:
     """Solve a scenario file."""
+    if args.plot:  # refuse a figure type matplotlib cannot write before solving
+        from uavap import plotting
+
+        plotting.figure_format(args.plot)
     scenario = load_scenario(args.scenario)
     if args.horizon is not None:
         scenario = scenario.with_horizon(args.horizon)
@@ -267,14 +274,16 @@ def _print_flush(line: str) -> None:
 
 
 _PLOT_KINDS = ("trajectory", "speed", "rates")
+MAX_FRAMES = 10_000
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
     """Draw a figure of a result file: trajectory on the rate map, speed, or per-user rates."""
     from uavap import plotting
 
-    result = load_result(args.result)
     out = args.out or str(Path(args.result).with_name(f"{Path(args.result).stem}-{args.kind}.png"))
+    plotting.figure_format(out)
+    result = load_result(args.result)
     if args.kind == "trajectory":
         figure = plotting.plot_trajectory(result).ax.figure
     elif args.kind == "speed":
@@ -291,8 +300,14 @@ def cmd_animate(args: argparse.Namespace) -> int:
     """Write an animated GIF of a result file's flight."""
     from uavap import plotting
 
-    if args.frames < 2 or args.fps < 1:
-        raise UsageError("--frames must be >= 2 and --fps >= 1")
+    if not (2 <= args.frames <= MAX_FRAMES and 1 <= args.fps <= 100 and 10 <= args.dpi <= 1000):
+        raise UsageError(f"--frames must be in [2, {MAX_FRAMES}], --fps in [1, 100] and --dpi "
+                         "in [10, 1000]")
+    # Pillow keeps every frame in memory until the file is written (RGBA, 5 x 4.4 inches).
+    frame_bytes = 4 * (5.0 * args.dpi) * (4.4 * args.dpi)
+    check_memory(args.frames * frame_bytes + 2**27, "--frames", args.frames,
+                 f"{args.frames} frames at {args.dpi} dpi", "use fewer frames or a lower --dpi")
+    plotting.animation_format(args.out)
     result = load_result(args.result)
     movie = plotting.animate(result, args.out, frames=args.frames, fps=args.fps, dpi=args.dpi)
     plotting.close(movie.figure)
@@ -370,6 +385,11 @@ def _sweep_status_export(spec: sweeps.SweepSpec, path: Path, status: bool,
         if export_path:
             n = sweeps.export(spec, store, export_path)
             print(f"exported {n} results to {export_path}")
+            expected = len(sweeps.plan_sweep(spec, store).expected)
+            if n < expected:
+                damaged = f", {len(store.damaged)} of them damaged" if store.damaged else ""
+                print(f"{expected - n} of the sweep's {expected} results are missing (not "
+                      f"solved yet{damaged}); run the sweep to complete it", file=sys.stderr)
     return EXIT_OK
 
 
@@ -394,7 +414,8 @@ def _sweep_run(spec: sweeps.SweepSpec, path: Path, args: argparse.Namespace) -> 
     if report.lost:
         print(f"{report.lost} results were lost with failed tasks; re-run to retry them")
     if report.interrupted:
-        print("interrupted: committed results are kept; re-run to resume", file=sys.stderr)
+        why = f"stopped: {report.aborted}" if report.aborted else "interrupted"
+        print(f"{why}; committed results are kept; re-run to resume", file=sys.stderr)
         return EXIT_FAILURE
     return EXIT_FAILURE if report.failed or report.lost else EXIT_OK
 
@@ -559,26 +580,79 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--x", default="horizon", help="parameter on the x axis (default horizon)")
     p.add_argument("--out", help="figure file (default: STORE-X.png next to the store)")
     p.set_defaults(handler=cmd_sweep_plot)
+    # --debug before or after the subcommand: the traceback of an error, not only its line.
+    parser.add_argument("--debug", action="store_true",
+                        help="print the traceback of an error (for bug reports)")
+    for subparser in sub.choices.values():
+        subparser.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                               help="print the traceback of an error (for bug reports)")
     return parser
 
 
+def _one_line(text: str, limit: int = 2000) -> str:
+    """``text`` on one line (line breaks become ``"; "``), at most ``limit`` characters."""
+    line = "; ".join(part.strip() for part in str(text).splitlines() if part.strip())
+    return line if len(line) <= limit else line[: limit - 3] + "..."
+
+
+def _os_error_text(err: OSError) -> str:
+    """An OSError as ``FILE: REASON`` (the file it concerns and the system's words)."""
+    reason = err.strerror or str(err) or type(err).__name__
+    if err.filename is not None:
+        return f"{err.filename}: {reason}"
+    return reason
+
+
+def _error(command: str, text: str) -> None:
+    print(f"uavap {command}: error: {_one_line(text)}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; returns the exit code instead of exiting."""
+    """Run the CLI; returns the exit code instead of exiting.
+
+    Every failure is one line on stderr: bad input (files, paths, numbers, sizes, a full
+    disk, exhausted memory) exits 2 naming what is wrong; Ctrl-C exits 1; an unexpected
+    internal error exits 1 with "run with --debug for the traceback" (``--debug`` prints it).
+    """
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse exits on --help/--version and on usage errors
         return int(exc.code or 0) if isinstance(exc.code, int) else EXIT_BAD_INPUT
     handler: Callable[[argparse.Namespace], int] = args.handler
+    debug = bool(getattr(args, "debug", False))
+    command = args.command
     try:
         return handler(args)
-    except BrokenPipeError:  # e.g. `uavap check r.json | head`: the reader left early
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return EXIT_FAILURE
-    except (UavapError, FileNotFoundError, FileExistsError, IsADirectoryError,
-            UsageError) as err:
-        print(f"uavap {args.command}: error: {err}", file=sys.stderr)
+    except (UavapError, UsageError) as err:
+        if debug:
+            traceback.print_exc()
+        _error(command, str(err))
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # stdout closed early (``uavap ... | head``): stop quietly
+        with contextlib.suppress(OSError, ValueError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_FAILURE
+    except OSError as err:  # a file or folder the user named, or the disk
+        if debug:
+            traceback.print_exc()
+        _error(command, _os_error_text(err))
+        return EXIT_BAD_INPUT
+    except MemoryError:
+        if debug:
+            traceback.print_exc()
+        _error(command, "out of memory; make the problem smaller (fewer intervals or users, a "
+                        "coarser grid step, fewer cases)")
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"uavap {command}: interrupted", file=sys.stderr)
+        return EXIT_FAILURE
+    except Exception as err:
+        if debug:
+            traceback.print_exc()
+        print(f"uavap {command}: internal error: {_one_line(f'{type(err).__name__}: {err}')} "
+              "(run with --debug for the traceback)", file=sys.stderr)
+        return EXIT_FAILURE
 
 
 if __name__ == "__main__":  # pragma: no cover
