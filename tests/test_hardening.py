@@ -501,3 +501,20 @@ def test_far_from_the_origin_auto_solves_like_at_the_origin():
     shifted = Trajectory(result.trajectory.times,
                          result.trajectory.waypoints + np.array([0.0, 1e-3]))
     assert not check_feasibility(far, shifted).feasible
+
+
+@pytest.mark.parametrize("offset", [0.0, 1e9, 9e9])
+def test_hover_scenario_far_from_the_origin_flies(offset):
+    # start = end, x* out of reach: the hover point lies on the reachable disk's rim, and
+    # far from the origin its tour is longer than the horizon by rounding only.
+    from uavap import solve
+    from uavap.model.scenario import Scenario
+
+    scenario = Scenario.from_dict({
+        "horizon": 10.0, "uav": {"start": [offset, offset], "end": [offset, offset]},
+        "users": [{"position": [offset + 30.0, offset + 20.0]},
+                  {"position": [offset - 25.0, offset + 3.0]}]})
+    for method, options in (("flyhover", {}), ("nlp", {"n_intervals": 30})):
+        result = solve(scenario, method, options)
+        assert result.success and result.feasibility.feasible, (method, result.message)
+    assert "without hovering" in solve(scenario, "flyhover").message

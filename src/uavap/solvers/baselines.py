@@ -127,11 +127,16 @@ def tour_trajectory(
             nodes[i] = nodes[-1]
     legs = [float(np.linalg.norm(b - a)) / speed for a, b in itertools.pairwise(nodes)]
     slack = horizon - sum(legs)
-    if slack < -1e-9 * max(1.0, horizon):
+    # Far from the origin a leg's length is known only to the rounding of its end points.
+    rounding = 8.0 * float(np.finfo(float).eps) * float(np.abs(np.array(nodes)).max()) \
+        * len(legs) / speed
+    if slack < -(1e-9 * max(1.0, horizon) + rounding):
         raise ValidationError(
             "stops", f"must be reachable within the horizon (the tour needs {sum(legs):.6g})",
             [p.tolist() for p in nodes[1:-1]],
         )
+    if slack < 0:  # over by rounding only: shorten every leg to fit the horizon exactly
+        legs = [leg * horizon / sum(legs) for leg in legs]
     slack = max(slack, 0.0)
     # Give each flight leg a few ulps of the spare time so that rounding in the running
     # clock can never make a leg (however short, however late) faster than V.
@@ -215,6 +220,10 @@ def solve_flyhover(scenario: Scenario, options: BaselineOptions) -> Result:
     reached = bool(np.array_equal(hover, optimum.array))
     where = "x*" if reached else "the best reachable point (x* is out of reach)"
     hover_time, miss = _time_at(trajectory, hover)
+    # Below this a hover is rounding (of the clock, and of coordinates far from the origin).
+    instant = max(1e-9 * scenario.horizon, 16.0 * float(np.finfo(float).eps)
+                  * float(np.abs(trajectory.waypoints).max()) / scenario.uav.max_speed)
+    hover_time = hover_time if hover_time > instant else 0.0
     return make_result(
         scenario, trajectory, method="flyhover", status=HEURISTIC,
         message=_describe_flyhover(trajectory, where, hover_time, miss, options.n_intervals),
@@ -223,7 +232,7 @@ def solve_flyhover(scenario: Scenario, options: BaselineOptions) -> Result:
             "hover_point": [float(v) for v in hover],
             "static_optimum": list(optimum.point),
             "static_value": optimum.value,
-            "reaches_static_optimum": reached and hover_time > 1e-9 * scenario.horizon,
+            "reaches_static_optimum": reached and hover_time > 0,
             "hover_time": hover_time,
         },
     )
@@ -231,7 +240,7 @@ def solve_flyhover(scenario: Scenario, options: BaselineOptions) -> Result:
 
 def _time_at(trajectory: Trajectory, point: np.ndarray) -> tuple[float, float]:
     """Time the plan spends at ``point`` (hover segments there) and its closest approach."""
-    tol = 1e-9 * max(1.0, float(np.abs(point).max()))
+    tol = 16.0 * float(np.finfo(float).eps) * max(1.0, float(np.abs(point).max()))
     near = np.hypot(*(trajectory.waypoints - point).T) <= tol
     hover = float(trajectory.durations[near[:-1] & near[1:]].sum())
     # Closest approach of the straight segments to the point.
@@ -245,7 +254,7 @@ def _time_at(trajectory: Trajectory, point: np.ndarray) -> tuple[float, float]:
 def _describe_flyhover(trajectory: Trajectory, where: str, hover_time: float, miss: float,
                        n_intervals: int | None) -> str:
     """The message of ``flyhover``: what the returned plan does, not only what was aimed at."""
-    if hover_time > 1e-9 * trajectory.horizon:
+    if hover_time > 0:
         return (f"fly-hover-fly through {where}, hovering there {hover_time:.6g} of "
                 f"{trajectory.horizon:.6g} (not optimised)")
     sampled = ("(the exact plan)" if n_intervals is None
@@ -253,7 +262,8 @@ def _describe_flyhover(trajectory: Trajectory, where: str, hover_time: float, mi
     if trajectory.n_segments == 1:
         return (f"fly-hover-fly {sampled}: the straight line start -> end, which misses "
                 f"{where} by {miss:.3g} (use more intervals; not optimised)")
-    if miss <= 1e-9 * max(1.0, trajectory.length):
+    if miss <= max(1e-9 * trajectory.length, 64.0 * float(np.finfo(float).eps)
+                   * max(1.0, float(np.abs(trajectory.waypoints).max()))):
         return f"fly-hover-fly {sampled}: passes {where} without hovering (not optimised)"
     return (f"fly-hover-fly {sampled}: misses {where} by {miss:.3g} and never hovers there "
             "(use more intervals; not optimised)")
