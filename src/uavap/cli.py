@@ -182,11 +182,19 @@ _PLOT_KINDS = ("trajectory", "speed", "rates")
 MAX_FRAMES = 10_000
 
 
+def _beside(path: str | Path, tail: str) -> Path:
+    """``dir/name.ext`` -> ``dir/name{tail}``: the default output next to an input file."""
+    source = Path(path)
+    if not source.name:
+        raise UsageError(f"{str(path)!r} is not a file name")
+    return source.with_name(f"{source.stem}{tail}")
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     """Draw a figure of a result file: trajectory on the rate map, speed, or per-user rates."""
     from uavap import plotting
 
-    out = args.out or str(Path(args.result).with_name(f"{Path(args.result).stem}-{args.kind}.png"))
+    out = args.out or str(_beside(args.result, f"-{args.kind}.png"))
     plotting.figure_format(out)
     result = load_result(args.result)
     if args.kind == "trajectory":
@@ -311,7 +319,7 @@ def cmd_sweep_plot(args: argparse.Namespace) -> int:
         plotting.plot_sweep(sweeps.summarise(records, x, "gap"), x, y="gap", ax=axes[1])
     store_path = Path(args.store)
     target = (Path(args.out) if args.out is not None
-              else store_path.with_name(f"{store_path.stem}-{x}.png"))
+              else _beside(store_path, f"-{x}.png"))
     plotting.save_figure(fig, target)
     plotting.close(fig)
     print(f"figure {target}")
