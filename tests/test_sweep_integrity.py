@@ -235,7 +235,7 @@ def test_a_full_disk_stops_the_run_and_it_resumes_with_nothing_lost(solved, tmp_
         return real_add(self, rows)
 
     monkeypatch.setattr(SweepStore, "add", add_until_full)
-    code, out, err = cli_run(capsys, "sweep", sweep, "--store", store, "--workers", "1",
+    code, _, err = cli_run(capsys, "sweep", sweep, "--store", store, "--workers", "1",
                              "--quiet")
     assert code == 1, err
     assert "stopped:" in err and "the disk is full" in err and "re-run to resume" in err
@@ -317,7 +317,7 @@ def test_a_killed_worker_exits_1_as_documented(tmp_path):
         children = {p for p in workers if _descendants(p)}
         victims = sorted(workers - children) or sorted(workers)
         os.kill(victims[-1], signal.SIGKILL)
-        out, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
