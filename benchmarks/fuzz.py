@@ -93,7 +93,17 @@ def generate(n_inputs: int, seed: int) -> list[dict[str, Any]]:
             inputs.append({"kind": "extreme", "files": {"extreme.json": content},
                            "argv": argv, "keep": True})
 
+    @settings(max_examples=max(1, n_inputs // 20), **common)
+    @given(content=fuzzing.sweep_files(), command=st.sampled_from(["status", "export", "init"]))
+    def sweep_inputs(content: bytes, command: str) -> None:
+        argv = {"status": ["sweep", "{dir}/hostile.json", "--status"],
+                "export": ["sweep", "{dir}/hostile.json", "--export", "{dir}/e.csv"],
+                "init": ["solve", "{dir}/s.toml", "--method", "nlp", "--intervals", "20",
+                         "--init", "{dir}/hostile.json"]}[command]
+        inputs.append({"kind": "sweep", "files": {"hostile.json": content}, "argv": argv})
+
     del seed  # hypothesis draws fresh examples; the counts, not the inputs, are compared
+    sweep_inputs()
     scenario_inputs()
     result_inputs()
     line_inputs()
@@ -202,6 +212,7 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--timeout", type=float, default=30.0)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--keep", help="write the files of failing inputs into this folder")
     args = parser.parse_args()
 
     started = time.perf_counter()
@@ -220,6 +231,12 @@ def main() -> int:
         slowest.append((seconds, detail.get("argv", [])))
         if kind not in ("ok", "clear"):
             failures.append((kind, detail))
+            if args.keep:  # the input's files, to reproduce it
+                folder = Path(args.keep) / f"{len(failures):04d}-{kind}"
+                folder.mkdir(parents=True, exist_ok=True)
+                for name, content in job[1]["files"].items():
+                    (folder / name).write_bytes(content)
+                (folder / "argv.json").write_text(json.dumps(job[1]["argv"]))
         done = sum(counts.values())
         if done % 250 == 0:
             print(f"  {done}/{len(inputs)}: {dict(counts)}", flush=True)

@@ -395,3 +395,24 @@ def extreme_commands(data: dict[str, Any], *, fast: bool = True) -> list[list[st
         out.append(["solve", "{dir}/extreme.json", *options, "--out", "{dir}/r.json"])
         out.append(["check", "{dir}/r.json"])
     return out
+
+
+# --------------------------------------------------------------------------- sweep files
+
+SWEEP_DATA: dict[str, Any] = {
+    "name": "fuzz",
+    "base": {k: v for k, v in DEFAULT_DATA.items() if k != "name"},
+    "methods": ["straight", "flyhover"],
+    "axes": {"horizon": [14.0, 24.0], "max_speed": [1.0],
+             "users": {"count": [3], "drops": 2, "area": [[0, 0], [8, 8]], "seed": 1}},
+    "options": {"flyhover": {"n_intervals": 20}},
+    "run": {"continuation": True, "chain_length": 0, "batch_seconds": 1.0},
+}
+
+
+@st.composite
+def sweep_files(draw: Any) -> bytes:
+    """A hostile sweep file (JSON) made from a small valid one."""
+    if draw(st.integers(0, 5)) == 0:
+        return draw(corrupted_bytes(json.dumps(SWEEP_DATA)))
+    return dumps_json(draw(mutated_data(SWEEP_DATA))).encode("utf-8", "surrogatepass")

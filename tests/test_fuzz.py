@@ -19,6 +19,7 @@ from fuzzing import (
     result_files,
     run_cli,
     scenario_files,
+    sweep_files,
     verdict,
 )
 
@@ -115,3 +116,18 @@ def test_scenarios_at_the_scale_limits_solve_or_are_refused(workspace, data):
                 assert result["throughput"] is not None and result["objective"]["value"] \
                     is not None
         (case / "r.json").unlink(missing_ok=True)
+
+
+@FUZZ
+@given(data=__import__("hypothesis").strategies.data())
+def test_hostile_sweep_files(workspace, data):
+    content = data.draw(sweep_files())
+    case = _fresh(workspace["folder"], "sweep")
+    path = case / "hostile.json"
+    path.write_bytes(content)
+    outcome = run_cli(["sweep", str(path), "--status"], case)
+    _assert_clear(outcome)
+    assert not (case / "hostile.sqlite").exists()  # --status never creates a store
+    outcome = run_cli(["solve", str(workspace["scenario"]), "--method", "nlp", "--intervals",
+                       "20", "--init", str(path)], case)
+    _assert_clear(outcome)

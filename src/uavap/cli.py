@@ -12,6 +12,7 @@ import json
 import os
 import sys
 import traceback
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -449,7 +450,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     debug = bool(getattr(args, "debug", False))
     command = args.command
     try:
-        return handler(args)
+        with warnings.catch_warnings():
+            if not debug:  # CVXPY's accuracy notes: the result's status already says so
+                warnings.filterwarnings("ignore", "Solution may be inaccurate", UserWarning)
+            return handler(args)
     except (UavapError, UsageError) as err:
         if debug:
             traceback.print_exc()
