@@ -249,3 +249,73 @@ def test_user_scale_numbers_in_arrays():
     base = default_scenario()
     users = tuple(User(tuple(p)) for p in positions)
     assert Scenario(users, base.channel, base.uav, base.horizon).n_users == 50
+
+
+# --------------------------------------------------------------------------- Ctrl-C
+
+
+def _interrupt_after(argv: list[str], delay: float, env: dict | None = None) -> tuple[
+        int, str, float]:
+    """Start ``argv``, send SIGINT after ``delay`` s; (exit code, stderr, seconds to exit)."""
+    import os
+    import signal
+    import time
+
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, cwd=ROOT, env={**os.environ, **(env or {})})
+    time.sleep(delay)
+    assert proc.poll() is None, proc.stderr.read()
+    proc.send_signal(signal.SIGINT)
+    sent = time.monotonic()
+    try:
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc.returncode, err, time.monotonic() - sent
+
+
+def test_ctrl_c_stops_auto_with_many_seeds_at_once():
+    # Inside IPOPT, CasADi turns Ctrl-C into a failed solve; auto used to go on seeding.
+    code = ("from uavap.io import default_scenario\nfrom uavap import solve\n"
+            "solve(default_scenario(), 'auto', {'n_random': 1900})\n")
+    returncode, err, seconds = _interrupt_after([sys.executable, "-c", code], 4.0)
+    assert returncode == -2 and "KeyboardInterrupt" in err  # Python's exit on Ctrl-C
+    assert seconds < 2.0, seconds
+
+
+def test_ctrl_c_stops_the_bound_of_many_users(tmp_path):
+    rng = np.random.default_rng(1)
+    users = [{"position": [float(x), float(y)]} for x, y in rng.random((20_000, 2)) * 8]
+    path = tmp_path / "many.json"
+    path.write_text(json.dumps({"horizon": 24.0, "uav": {"start": [0, 0], "end": [8, 8]},
+                                "users": users}))
+    returncode, err, seconds = _interrupt_after(
+        [sys.executable, "-m", "uavap.cli", "solve", str(path), "--method", "straight"], 5.0,
+        {"PYTHONPATH": str(ROOT / "src")})
+    assert returncode == 1 and err.strip() == "uavap solve: interrupted", err
+    assert seconds < 1.0, seconds
+
+
+def test_long_bounds_show_progress(monkeypatch):
+    import uavap.analysis.bounds as bounds
+
+    seen = []
+
+    class Bar:
+        def __init__(self, total, desc, **kwargs):
+            seen.append((total, desc))
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def update(self, n):
+            seen.append(n)
+
+    monkeypatch.setattr(bounds, "progress_bar", Bar)
+    bounds.upper_bound(default_scenario())
+    assert seen[0] == (2 * bounds.DEFAULT_INTERVALS, "upper bound")
+    assert sum(n for n in seen[1:]) == 2 * bounds.DEFAULT_INTERVALS
