@@ -10,7 +10,10 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
 @pytest.mark.slow
-def test_notebook_runs_and_shows_summaries():
+def test_notebook_runs_and_shows_summaries(monkeypatch):
+    # The kernel inherits the environment: CI's MPLBACKEND=Agg would replace the notebook's
+    # inline backend, and no figure would be shown.
+    monkeypatch.delenv("MPLBACKEND", raising=False)
     nbformat = pytest.importorskip("nbformat")
     nbclient = pytest.importorskip("nbclient")
     pytest.importorskip("ipykernel")
