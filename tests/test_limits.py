@@ -279,7 +279,7 @@ def test_ctrl_c_stops_auto_with_many_seeds_at_once():
     # Inside IPOPT, CasADi turns Ctrl-C into a failed solve; auto used to go on seeding.
     code = ("from uavap.io import default_scenario\nfrom uavap import solve\n"
             "solve(default_scenario(), 'auto', {'n_random': 1900})\n")
-    returncode, err, seconds = _interrupt_after([sys.executable, "-c", code], 4.0)
+    returncode, err, seconds = _interrupt_after([sys.executable, "-c", code], 3.0)
     assert returncode == -2 and "KeyboardInterrupt" in err  # Python's exit on Ctrl-C
     assert seconds < 2.0, seconds
 
@@ -291,7 +291,7 @@ def test_ctrl_c_stops_the_bound_of_many_users(tmp_path):
     path.write_text(json.dumps({"horizon": 24.0, "uav": {"start": [0, 0], "end": [8, 8]},
                                 "users": users}))
     returncode, err, seconds = _interrupt_after(
-        [sys.executable, "-m", "uavap.cli", "solve", str(path), "--method", "straight"], 5.0,
+        [sys.executable, "-m", "uavap.cli", "solve", str(path), "--method", "straight"], 4.5,
         {"PYTHONPATH": str(ROOT / "src")})
     assert returncode == 1 and err.strip() == "uavap solve: interrupted", err
     assert seconds < 1.0, seconds

@@ -143,6 +143,10 @@ class SweepReport:
     stale_keys: list[tuple[str, str]] = field(default_factory=list, repr=False)
 
 
+class _Aborted(Exception):
+    """The store refused a commit: the run stops (what was committed before is kept)."""
+
+
 def _full_row(row: Mapping[str, Any], case: Case, options: Mapping[str, Any]) -> dict[str, Any]:
     sc = case.scenario
     return {
@@ -249,8 +253,12 @@ def run_sweep(
                             out.write(f"warning: a task of {lost} results failed "
                                       f"({type(err).__name__}: {err}); re-run to retry them\n")
                             continue
-                        store.add([_full_row(r, by_id[r["case_id"]], options[r["method"]])
-                                   for r in rows])
+                        try:
+                            store.add([_full_row(r, by_id[r["case_id"]], options[r["method"]])
+                                       for r in rows])
+                        except SweepError as err:  # e.g. a full disk: stop, keep the rest
+                            report.aborted = str(err)
+                            raise _Aborted from None
                         bad = sum(1 for r in rows if not r["success"])
                         n_failed += bad
                         report.solved += len(rows)
@@ -269,9 +277,8 @@ def run_sweep(
     except BrokenProcessPool as err:
         report.interrupted = True
         report.aborted = f"a worker process died ({err or 'killed'})"
-    except SweepError as err:  # the store could not take the results (a full disk)
+    except _Aborted:  # the store could not take the results (a full disk)
         report.interrupted = True
-        report.aborted = str(err)
     finally:
         bar.close()
     report.case_time_s = observed[0]
