@@ -264,6 +264,7 @@ _DELETE = object()
         (("times", 3), True, "times[3] must be a number"),
         (("times", 3), 1e308, "times[3] must be at most"),
         (("times", 3), 0.0, "times[3] must be > times[2]"),
+        (("times", 1), 5e-324, "times[1] must be at least"),
         (("times",), "0 1 2", "times must be a list of numbers"),
         (("waypoints", 2), [1.0], "waypoints[2] must be a point"),
         (("waypoints", 2, 0), "1", "waypoints[2][0] must be a number"),

@@ -150,6 +150,15 @@ def _check_result_data(data: Mapping[str, Any], scenario: Scenario) -> tuple[Tra
             raise ValidationError(f"waypoints[{index}]", f"must be within {COORDINATE_RANGE:g} "
                                   f"altitudes ({far:.6g}) of the origin", point)
     trajectory = Trajectory(times, points)
+    # A step shorter than the float spacing of the horizon cannot come from a plan (and its
+    # speed would overflow).
+    shortest = 1e-16 * trajectory.horizon
+    steps = np.diff(times)
+    if np.any(steps < shortest):
+        bad = int(np.argmax(steps < shortest)) + 1
+        raise ValidationError(f"times[{bad}]", f"must be at least {shortest:.3g} (1e-16 of the "
+                              f"horizon) after times[{bad - 1}] = {float(times[bad - 1])!r}",
+                              float(times[bad]))
     # Multipliers (files of uavap before the protocol kept them in stats).
     stats = data.get("stats")
     if stats is not None and not isinstance(stats, Mapping):
