@@ -94,10 +94,12 @@ def generate(n_inputs: int, seed: int) -> list[dict[str, Any]]:
                            "argv": argv, "keep": True})
 
     @settings(max_examples=max(1, n_inputs // 20), **common)
-    @given(content=fuzzing.sweep_files(), command=st.sampled_from(["status", "export", "init"]))
+    @given(content=fuzzing.sweep_files(), command=st.sampled_from(["status", "export", "init",
+                                                                  "run"]))
     def sweep_inputs(content: bytes, command: str) -> None:
         argv = {"status": ["sweep", "{dir}/hostile.json", "--status"],
                 "export": ["sweep", "{dir}/hostile.json", "--export", "{dir}/e.csv"],
+                "run": ["sweep", "{dir}/hostile.json", "--workers", "1", "--quiet"],
                 "init": ["solve", "{dir}/s.toml", "--method", "nlp", "--intervals", "20",
                          "--init", "{dir}/hostile.json"]}[command]
         inputs.append({"kind": "sweep", "files": {"hostile.json": content}, "argv": argv})
@@ -164,7 +166,8 @@ class Pool:
 
     def _start(self) -> list[Any]:
         parent, child = self.context.Pipe()
-        process = self.context.Process(target=_worker, args=(child, self.base), daemon=True)
+        # Not a daemon: a sweep input starts its own process pool.
+        process = self.context.Process(target=_worker, args=(child, self.base), daemon=False)
         process.start()
         child.close()
         return [process, parent, None, 0.0]  # process, pipe, current input, started
