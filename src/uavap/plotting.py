@@ -200,10 +200,9 @@ def figure_format(path: str | os.PathLike[str]) -> str:
         For a suffix matplotlib cannot write (the message lists the ones it can).
     """
     suffix = os.path.splitext(os.fspath(path))[1].lstrip(".").lower() or "png"
-    formats = _FORMATS
-    if suffix not in formats:
+    if suffix not in _FORMATS:
         raise FileFormatError(f"{os.fspath(path)}: cannot write a figure of type {suffix!r}; "
-                              f"use one of {', '.join(sorted(formats))}")
+                              f"use one of {', '.join(sorted(_FORMATS))}")
     return suffix
 
 

@@ -85,11 +85,18 @@ def check_scale(scenario: Any) -> None:
     _magnitude(speed, "uav.max_speed")
     _magnitude(horizon, "horizon")
     _magnitude(channel.noise_power, "channel.noise_power")
-    for index, user in enumerate(scenario.users):
-        _magnitude(user.weight, f"users[{index}].weight", upper_only=True)
-        _magnitude(user.power, f"users[{index}].power")
-        if user.demand is not None:
-            _magnitude(user.demand, f"users[{index}].demand", upper_only=True)
+    # Per user, vectorised (100,000 users are checked in milliseconds); the first offender
+    # is named.
+    powers = np.array([u.power for u in scenario.users])
+    demands = np.nan_to_num(scenario.demands, nan=0.0)
+    for values, name, upper_only in ((scenario.weights, "weight", True),
+                                     (powers, "power", False), (demands, "demand", True)):
+        bad = np.abs(values) > MAGNITUDE_MAX
+        if not upper_only:
+            bad |= np.abs(values) < MAGNITUDE_MIN
+        if bad.any():
+            index = int(np.argmax(bad))
+            _magnitude(float(values[index]), f"users[{index}].{name}", upper_only=upper_only)
     far = COORDINATE_RANGE * h
     positions = scenario.user_positions
     for name, point in (("uav.start", uav.start), ("uav.end", uav.end)):
