@@ -519,3 +519,23 @@ def test_hover_scenario_far_from_the_origin_flies(offset):
         result = solve(scenario, method, options)
         assert result.success and result.feasibility.feasible, (method, result.message)
     assert "without hovering" in solve(scenario, "flyhover").message
+
+
+@pytest.mark.parametrize(
+    ("text", "field"),
+    [("[axes]\nhorizon = [1" + "0" * 400 + "]\n", "axes.horizon[0] must be a finite number"),
+     ("[axes]\nusers = {count = 3, weight = 1" + "0" * 400 + "}\n", "axes.users.weight"),
+     ("[axes]\nweights = [[1" + "0" * 400 + ", 1, 1, 1, 1]]\n", "axes.weights[0]"),
+     ("[run]\nbatch_seconds = 1" + "0" * 400 + "\n", "run.batch_seconds"),
+     ('methods = ["dp"]\n[options.dp]\ngrid_step = 1' + "0" * 400 + "\n",
+      "options.dp.grid_step"),
+     ('methods = ["auto"]\n[options.auto]\ndp_radius = 1' + "0" * 400 + "\n",
+      "options.auto.dp_radius"),
+     ('methods = ["nlp"]\n[options.nlp]\ntol = 1' + "0" * 400 + "\n", "options.nlp.tol")],
+)
+def test_huge_integers_in_sweep_files_are_one_line(tmp_path, capsys, text, field):
+    path = tmp_path / "s.toml"
+    path.write_text(f'base = "{DEFAULT.as_posix()}"\n' + text)
+    code, _, err = run(capsys, "sweep", path, "--status")
+    assert code == 2
+    one_line_error(err, str(path), field)

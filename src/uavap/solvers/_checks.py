@@ -27,9 +27,13 @@ def check_positive(value: Any, name: str) -> float:
     """A finite number > 0, else a ValidationError."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ValidationError(name, "must be a number", value)
-    if not math.isfinite(float(value)) or value <= 0:
+    try:
+        out = float(value)
+    except OverflowError:  # an integer too large for a float
+        raise ValidationError(name, "must be finite and > 0", value) from None
+    if not math.isfinite(out) or out <= 0:
         raise ValidationError(name, "must be finite and > 0", value)
-    return float(value)
+    return out
 
 
 def check_bool(value: Any, name: str) -> bool:

@@ -111,7 +111,7 @@ class AutoOptions:
                 isinstance(self.significance, (int, float)) and 0 <= self.significance <= 1):
             raise ValidationError("significance", "must be a number in [0, 1]", self.significance)
         if isinstance(self.dp_radius, bool) or not (
-                isinstance(self.dp_radius, (int, float)) and math.isfinite(self.dp_radius)
+                isinstance(self.dp_radius, (int, float)) and self.dp_radius < 1e300
                 and self.dp_radius >= 1):
             raise ValidationError("dp_radius", "must be a finite number >= 1", self.dp_radius)
         if not isinstance(self.nlp_options, dict):

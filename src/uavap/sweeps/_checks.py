@@ -26,6 +26,10 @@ def field_error(field_name: str, rule: str, value: Any, source: str) -> Validati
 
 
 def is_number(value: Any) -> bool:
-    """True for a finite int or float (not a bool)."""
-    return (not isinstance(value, bool) and isinstance(value, (int, float))
-            and math.isfinite(float(value)))
+    """True for a finite int or float (not a bool; not an integer too large for a float)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:
+        return False

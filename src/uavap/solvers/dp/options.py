@@ -46,7 +46,10 @@ class DpOptions:
             number = (int, float, np.integer, np.floating)
             if isinstance(step, bool) or not isinstance(step, number):
                 raise ValidationError("grid_step", "must be a number or None", step)
-            step = float(step)
+            try:
+                step = float(step)
+            except OverflowError:  # an integer too large for a float
+                step = math.inf
             if not math.isfinite(step) or step <= 0:
                 raise ValidationError("grid_step", "must be finite and > 0", step)
             object.__setattr__(self, "grid_step", step)

@@ -43,7 +43,10 @@ def _parse_stencil(stencil: Any) -> tuple[str, float]:
         r = stencil[1]
         if isinstance(r, bool) or not isinstance(r, (int, float, np.integer, np.floating)):
             raise ValidationError("stencil", "disk radius must be a number", raw)
-        r = float(r)
+        try:
+            r = float(r)
+        except OverflowError:  # an integer too large for a float
+            r = math.inf
         if not math.isfinite(r) or r < 1.0:
             raise ValidationError(
                 "stencil", "disk radius must be >= 1 (in grid steps; < 1 leaves only hover)", raw
