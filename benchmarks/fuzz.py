@@ -93,7 +93,7 @@ def generate(n_inputs: int, seed: int) -> list[dict[str, Any]]:
             inputs.append({"kind": "extreme", "files": {"extreme.json": content},
                            "argv": argv, "keep": True})
 
-    @settings(max_examples=max(1, n_inputs // 20), **common)
+    @settings(max_examples=max(1, n_inputs // 8), **common)
     @given(content=fuzzing.sweep_files(), command=st.sampled_from(["status", "export", "init",
                                                                   "run"]))
     def sweep_inputs(content: bytes, command: str) -> None:

@@ -115,8 +115,18 @@ def mutated_data(draw: Any, base: dict[str, Any], max_mutations: int = 3) -> Any
         if _depth(data) > 8:  # a deep value went in: it stays the last mutation
             break
         paths = _paths(data)
+        numbers = [p for p in paths if p and isinstance(_get(data, p), (int, float))
+                   and not isinstance(_get(data, p), bool)]
+        action = draw(st.sampled_from(["number", "number", "replace", "replace", "delete",
+                                       "add"]))
+        if action == "number" and numbers:  # a numeric field gets an extreme or odd number
+            path = draw(st.sampled_from(numbers))
+            data = _set(data, path, draw(st.one_of(
+                st.sampled_from(EXTREME_FLOATS), st.sampled_from(EXTREME_INTS),
+                st.sampled_from([10**400, -(10**400), 10**5000]),  # beyond any float
+                st.sampled_from([True, "1.0", None, [1.0]]))))
+            continue
         path = draw(st.sampled_from(paths))
-        action = draw(st.sampled_from(["replace", "replace", "replace", "delete", "add"]))
         if action == "delete" and path:
             data = _set(data, path, None, delete=True)
         elif action == "add" and isinstance(_get(data, path), dict):
