@@ -70,11 +70,14 @@ def generate(n_inputs: int, seed: int) -> list[dict[str, Any]]:
 
     @settings(max_examples=n_results, **common)
     @given(content=fuzzing.result_files(result), command=st.sampled_from(
-        ["check", "check", "plot", "animate"]))
+        ["check", "check", "plot", "animate", "init"]))
     def result_inputs(content: bytes, command: str) -> None:
         argv = [command, "{dir}/hostile.json"]
         if command == "animate":
             argv += ["--out", "{dir}/m.gif", "--frames", "3", "--dpi", "20"]
+        if command == "init":
+            argv = ["solve", "{dir}/s.toml", "--method", "nlp", "--intervals", "20", "--init",
+                    "{dir}/hostile.json"]
         inputs.append({"kind": "result", "files": {"hostile.json": content}, "argv": argv})
 
     @settings(max_examples=n_lines, **common)
@@ -104,13 +107,42 @@ def generate(n_inputs: int, seed: int) -> list[dict[str, Any]]:
                          "--init", "{dir}/hostile.json"]}[command]
         inputs.append({"kind": "sweep", "files": {"hostile.json": content}, "argv": argv})
 
+    store = _small_store()
+
+    @settings(max_examples=max(1, n_inputs // 20), **common)
+    @given(content=fuzzing.corrupted_store(store), command=st.sampled_from(
+        ["status", "export", "plot", "run"]))
+    def store_inputs(content: bytes, command: str) -> None:
+        argv = {"status": ["sweep", "{dir}/q.toml", "--store", "{dir}/q.sqlite", "--status"],
+                "export": ["sweep", "{dir}/q.toml", "--store", "{dir}/q.sqlite", "--export",
+                           "{dir}/e.csv"],
+                "plot": ["sweep-plot", "{dir}/q.sqlite", "--out", "{dir}/p.png"],
+                "run": ["sweep", "{dir}/q.toml", "--store", "{dir}/q.sqlite", "--workers", "1",
+                        "--quiet"]}[command]
+        inputs.append({"kind": "store", "argv": argv,
+                       "files": {"q.sqlite": content, "q.toml": fuzzing.QUICK_SWEEP.encode()}})
+
     del seed  # hypothesis draws fresh examples; the counts, not the inputs, are compared
+    store_inputs()
     sweep_inputs()
     scenario_inputs()
     result_inputs()
     line_inputs()
     extreme_inputs()
     return inputs
+
+
+def _small_store() -> bytes:
+    """The bytes of a small solved sweep store (the corrupted stores start from it)."""
+    from uavap.cli import main as cli
+
+    with tempfile.TemporaryDirectory() as folder:
+        sweep = Path(folder) / "q.toml"
+        sweep.write_text(fuzzing.QUICK_SWEEP)
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert cli(["sweep", str(sweep), "--store", f"{folder}/q.sqlite", "--workers", "1",
+                        "--quiet"]) == 0
+        return (Path(folder) / "q.sqlite").read_bytes()
 
 
 # --------------------------------------------------------------------------- the workers

@@ -426,3 +426,34 @@ def sweep_files(draw: Any) -> bytes:
     if draw(st.integers(0, 5)) == 0:
         return draw(corrupted_bytes(json.dumps(SWEEP_DATA)))
     return dumps_json(draw(mutated_data(SWEEP_DATA))).encode("utf-8", "surrogatepass")
+
+
+QUICK_SWEEP = f"""
+base = "{DEFAULT_TOML.as_posix()}"
+methods = ["straight", "flyhover"]
+[axes]
+horizon = [14.0, 24.0]
+users = {{ count = [3], drops = 2, area = [[0, 0], [8, 8]], seed = 7 }}
+"""
+
+
+@st.composite
+def corrupted_store(draw: Any, store: bytes) -> bytes:
+    """A sweep store's bytes with a stretch overwritten, bytes flipped, or cut short."""
+    data = bytearray(store)
+    action = draw(st.sampled_from(["flip", "flip", "stretch", "truncate", "zero-page"]))
+    if action == "truncate":
+        return bytes(data[: draw(st.integers(0, len(data) - 1))])
+    if action == "stretch":
+        at = draw(st.integers(0, len(data) - 1))
+        size = draw(st.sampled_from([1, 32, 512, 4096, 8192]))
+        data[at:at + size] = draw(st.binary(min_size=size, max_size=size))
+        return bytes(data[: len(store)])
+    if action == "zero-page":
+        page = draw(st.integers(0, max(0, len(data) // 4096 - 1)))
+        data[page * 4096:(page + 1) * 4096] = bytes(4096)
+        return bytes(data)
+    for _ in range(draw(st.integers(1, 32))):
+        at = draw(st.integers(0, len(data) - 1))
+        data[at] ^= draw(st.integers(1, 255))
+    return bytes(data)
