@@ -361,3 +361,17 @@ def test_batches_are_bounded_in_memory():
     assert len(batch) == 3 and len(queue) == 7
     big = [{"items": [{}], "cost": 1, "bytes": 4 * MAX_BATCH_BYTES}]
     assert len(next_batch(big, per_case=1e-6, target=10.0, in_flight_cap=1)) == 1
+
+
+def test_undecodable_text_in_the_store_is_one_line(solved, tmp_path, capsys):
+    sweep, store = copy_store(solved, tmp_path)
+    data = bytearray(store.read_bytes())
+    at = data.find(b"uavap-sweep-store/1")
+    assert at > 0
+    data[at + 3] = 0xFF  # not UTF-8 any more
+    store.write_bytes(bytes(data))
+    for args in (["sweep", sweep, "--store", store, "--status"],
+                 ["sweep-plot", store, "--out", tmp_path / "p.png"]):
+        code, _, err = cli_run(capsys, *args)
+        assert code == 2
+        one_line(err, str(store), "damaged")

@@ -214,7 +214,7 @@ class SweepStore:
         except SweepError:
             self.conn.close()
             raise
-        except sqlite3.Error as err:
+        except (sqlite3.Error, UnicodeDecodeError) as err:  # undecodable text: damaged
             self.conn.close()
             raise SweepError(self._explain(err, "opening it")) from None
 
@@ -243,14 +243,17 @@ class SweepStore:
         if fmt is None or fmt[0] != FORMAT:
             raise SweepError(f"{self.path}: not a uavap sweep store (format {fmt})")
 
-    def _explain(self, err: sqlite3.Error, action: str) -> str:
+    def _explain(self, err: sqlite3.Error | UnicodeDecodeError, action: str) -> str:
         """One line for an SQLite error: which store, what happened, what to do."""
         text = str(err)
         low = text.lower()
+        if isinstance(err, UnicodeDecodeError):
+            text, low = f"undecodable text: {err.reason}", "malformed"
         if "full" in low:
             return (f"{self.path}: the disk is full ({action}); the results committed so far "
                     "are kept: free some space and re-run to resume")
-        if "malformed" in low or "not a database" in low or "corrupt" in low:
+        if ("malformed" in low or "not a database" in low or "corrupt" in low
+                or "could not decode" in low):
             return (f"{self.path}: the store is damaged ({text}, {action}); move it aside and "
                     "re-run to start a new store, or recover what is left with "
                     f"'sqlite3 {self.path} .recover'")
@@ -265,7 +268,7 @@ class SweepStore:
     def _sqlite(self, action: str) -> Iterator[None]:
         try:
             yield
-        except sqlite3.Error as err:
+        except (sqlite3.Error, UnicodeDecodeError) as err:
             raise SweepError(self._explain(err, action)) from None
 
     def close(self) -> None:
