@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import json
 import math
 import os
 import sqlite3
@@ -95,6 +96,7 @@ _REAL = frozenset({"horizon", "max_speed", "altitude", "path_loss_exponent", "no
                    "throughput", "upper_bound", "gap", "wall_time_s", "finished_at"})
 _INTEGER = frozenset({"n_users", "seed", "drop_index", "success", "n_points"})
 _BLOB = frozenset({"trajectory"})
+_JSON = frozenset({"params", "scenario", "options", "stats"})
 #: An SQLite database file starts with these 16 bytes.
 _SQLITE_HEADER = b"SQLite format 3\x00"
 
@@ -311,7 +313,10 @@ class SweepStore:
                             c: (v.decode("utf-8") if isinstance(v, bytes) and c not in _BLOB
                                 else v)
                             for c, v in zip(_ROW_COLUMNS, values, strict=True) if c in wanted}
-                    except UnicodeDecodeError:
+                        if stored is None:  # a row without checksum: its JSON must parse
+                            for c in _JSON & wanted:
+                                json.loads(record[c])
+                    except (UnicodeDecodeError, ValueError, TypeError):
                         self.damaged.add(row_id)
                         continue
                     self.damaged.discard(row_id)
