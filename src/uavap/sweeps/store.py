@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import json
 import math
 import os
 import sqlite3
@@ -95,6 +96,7 @@ _REAL = frozenset({"horizon", "max_speed", "altitude", "path_loss_exponent", "no
                    "throughput", "upper_bound", "gap", "wall_time_s", "finished_at"})
 _INTEGER = frozenset({"n_users", "seed", "drop_index", "success", "n_points"})
 _BLOB = frozenset({"trajectory"})
+_JSON = frozenset({"params", "scenario", "options", "stats"})
 #: An SQLite database file starts with these 16 bytes.
 _SQLITE_HEADER = b"SQLite format 3\x00"
 
@@ -214,7 +216,7 @@ class SweepStore:
         except SweepError:
             self.conn.close()
             raise
-        except sqlite3.Error as err:
+        except (sqlite3.Error, UnicodeDecodeError) as err:  # undecodable text: damaged
             self.conn.close()
             raise SweepError(self._explain(err, "opening it")) from None
 
@@ -243,14 +245,17 @@ class SweepStore:
         if fmt is None or fmt[0] != FORMAT:
             raise SweepError(f"{self.path}: not a uavap sweep store (format {fmt})")
 
-    def _explain(self, err: sqlite3.Error, action: str) -> str:
+    def _explain(self, err: sqlite3.Error | UnicodeDecodeError, action: str) -> str:
         """One line for an SQLite error: which store, what happened, what to do."""
         text = str(err)
         low = text.lower()
+        if isinstance(err, UnicodeDecodeError):
+            text, low = f"undecodable text: {err.reason}", "malformed"
         if "full" in low:
             return (f"{self.path}: the disk is full ({action}); the results committed so far "
                     "are kept: free some space and re-run to resume")
-        if "malformed" in low or "not a database" in low or "corrupt" in low:
+        if ("malformed" in low or "not a database" in low or "corrupt" in low
+                or "could not decode" in low):
             return (f"{self.path}: the store is damaged ({text}, {action}); move it aside and "
                     "re-run to start a new store, or recover what is left with "
                     f"'sqlite3 {self.path} .recover'")
@@ -265,7 +270,7 @@ class SweepStore:
     def _sqlite(self, action: str) -> Iterator[None]:
         try:
             yield
-        except sqlite3.Error as err:
+        except (sqlite3.Error, UnicodeDecodeError) as err:
             raise SweepError(self._explain(err, action)) from None
 
     def close(self) -> None:
@@ -308,7 +313,10 @@ class SweepStore:
                             c: (v.decode("utf-8") if isinstance(v, bytes) and c not in _BLOB
                                 else v)
                             for c, v in zip(_ROW_COLUMNS, values, strict=True) if c in wanted}
-                    except UnicodeDecodeError:
+                        if stored is None:  # a row without checksum: its JSON must parse
+                            for c in _JSON & wanted:
+                                json.loads(record[c])
+                    except (UnicodeDecodeError, ValueError, TypeError):
                         self.damaged.add(row_id)
                         continue
                     self.damaged.discard(row_id)
