@@ -34,7 +34,7 @@ def max_min_24(default_scenario):
 
 def test_max_min_bound_on_the_default_scenario(max_min_24):
     # Measured at T = 24: bound 5.7280 (per-user lens 14.0149, cells 7.8783, lens at the
-    # relaxation's weights 5.7280); auto 5.1945, nlp 5.1855, flyhover's tour 5.1558: the
+    # relaxation's weights 5.7280); auto 5.1945, nlp 5.1945, flyhover's tour 5.1558: the
     # gap of auto is 9.3 % (it was 63 % with the per-user bound alone).
     bound = max_min_upper_bound(max_min_24)
     assert bound.value == pytest.approx(5.72797, abs=1e-4)

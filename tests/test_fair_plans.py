@@ -91,8 +91,8 @@ def test_flyhover_still_refuses_other_non_additive_objectives(default_scenario):
 
 
 def test_auto_for_max_min_is_at_least_nlp_and_the_tour_polish(fair):
-    # Measured at T = 24: auto 5.19451 (winner: the NLP from the time-sharing tour at full
-    # N), plain nlp 5.18551 (from the sum-rate fly-hover through x*), flyhover 5.15578.
+    # Measured at T = 24: auto 5.19451 and plain nlp 5.19451 (from the sum-rate fly-hover
+    # through x*; 5.18551 before the max-min scale used the binding users), flyhover 5.15578.
     result = solve(fair, "auto")
     seeds = {c["seed"] for c in result.stats["candidates"]}
     assert {"timeshare", "timeshare:full", "nlp"} <= seeds

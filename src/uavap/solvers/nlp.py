@@ -353,8 +353,10 @@ def _sensitivity(scenario: Scenario, bits: np.ndarray) -> np.ndarray:
     The objective is divided by ``delta * C_ref`` with these weights, as the weighted sum is
     by ``delta * C_ref``: each waypoint's share of the scaled objective is O(1) whatever N
     (dividing by the objective's total made it O(1/N): at N = 500 IPOPT then stopped at a
-    KKT point 20 % below the optimum). Max-min has no gradient at a kink: the mean of
-    1 / share over the served users.
+    KKT point 20 % below the optimum). Max-min has no gradient at a kink: the average of
+    the subgradients ``e_k / s_k`` of the users within a factor 2 of the minimum (the mean of
+    1 / share over every served user let the near users set the scale: on wide maps the
+    scaled objective was then 10^3 too small and IPOPT stopped 1.5e-3 short).
     """
     objective = scenario.objective
     gradient = objective.bits_gradient(scenario, bits)
@@ -363,8 +365,25 @@ def _sensitivity(scenario: Scenario, bits: np.ndarray) -> np.ndarray:
         shares = getattr(objective, "share_vector", None)
         values = shares(scenario) if shares is not None else scenario.weights
         inverse = np.where(served, 1.0 / np.where(served, values, 1.0), 0.0)
-        gradient = np.where(served, inverse.sum() / max(int(served.sum()), 1), 0.0)
+        ratio = np.where(served, np.asarray(bits, dtype=float) * inverse, np.inf)
+        low = float(np.min(ratio)) if np.any(served) else 0.0
+        active = served & (ratio <= 2.0 * low) if low > 0 else served
+        gradient = np.where(active, inverse / max(int(active.sum()), 1), 0.0)
     return np.abs(np.asarray(gradient, dtype=float))
+
+
+def _general_scale(scenario: Scenario, bits: np.ndarray) -> float:
+    """The rate scale of a general objective, as :func:`objective_scale` for the sum.
+
+    ``rate_reference`` with the sensitivities as weights, unless the sensitivity-weighted
+    mean rate of the initial plan is below 1 % of it: then that mean, floored at 1e-9 of it.
+    """
+    sensitivity = _sensitivity(scenario, bits)
+    bound = rate_reference(scenario, sensitivity)
+    mean = float(sensitivity @ np.asarray(bits, dtype=float)) / scenario.horizon
+    if not math.isfinite(mean):
+        return bound
+    return bound if mean >= 0.01 * bound else max(mean, 1e-9 * bound)
 
 
 def _casadi_ops() -> Any:
@@ -652,7 +671,7 @@ class DirectSolver:
             bits = simpson_bits(sc, points)
             if aux is None:
                 aux = self.form.aux_start(bits)
-            scale = delta * rate_reference(sc, _sensitivity(sc, bits))
+            scale = delta * _general_scale(sc, bits)
             parameters = np.array([delta, scale])
             aux = np.asarray(aux, dtype=float)
             if math.isfinite(self.form.aux_lower):

@@ -76,7 +76,7 @@ import numpy as np
 
 from uavap.model.objective import CappedSum, MaxMin, Objective, ProportionalFair
 from uavap.model.scenario import Scenario
-from uavap.solvers.sca.surrogate import user_slopes
+from uavap.solvers.sca.surrogate import quiet_inaccuracy, user_slopes
 from uavap.solvers.transcription import quadrature_points, simpson_bits, simpson_weights
 
 
@@ -350,8 +350,9 @@ class FairSurrogateProblem:
                 self.retries += 1
             last = number == len(attempts) - 1
             try:
-                self.problem.solve(solver=solver, verbose=verbose, enforce_dpp=True,
-                                   **{**options, **attempt})
+                with quiet_inaccuracy():
+                    self.problem.solve(solver=solver, verbose=verbose, enforce_dpp=True,
+                                       **{**options, **attempt})
             except cp.error.SolverError:
                 if last:
                     raise

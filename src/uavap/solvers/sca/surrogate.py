@@ -44,8 +44,10 @@ objective is scaled by ``1 / (delta C_ref)`` as the NLP's (:func:`nlp.rate_refer
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Mapping
+import warnings
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -53,6 +55,15 @@ import numpy as np
 from uavap.model.channel import _CHUNK_ENTRIES, sum_rate
 from uavap.model.scenario import Scenario
 from uavap.solvers.transcription import quadrature_points, simpson_weights
+
+
+@contextlib.contextmanager
+def quiet_inaccuracy() -> Iterator[None]:
+    """Silence CVXPY's "Solution may be inaccurate" warning: the status word reports it."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Solution may be inaccurate",
+                                category=UserWarning)
+        yield
 
 _LN2 = math.log(2.0)
 
@@ -196,7 +207,8 @@ class SurrogateProblem:
 
     def solve(self, solver: str, verbose: bool, options: Mapping[str, Any]) -> str:
         """Solve for the current parameters; return CVXPY's status (may raise SolverError)."""
-        self.problem.solve(solver=solver, verbose=verbose, enforce_dpp=True, **options)
+        with quiet_inaccuracy():
+            self.problem.solve(solver=solver, verbose=verbose, enforce_dpp=True, **options)
         return str(self.problem.status)
 
 
