@@ -28,8 +28,12 @@ thr             the evaluator's throughput of the returned plan
 kernel          the kernel our cost model picked: compiled (numba, the exact bands) or the
                 numpy ones (generic / decomposed, on rectangles around the bands)
 
+Then the fresh-process table: ``uavap solve --method dp`` as a command (its
+``stats.wall_time_s``, kernel loading included, and the process's wall time) against the
+plain numpy DP above run once in a fresh process, at grid_step 0.1, T = 24.
+
 Run: ``.venv/bin/python benchmarks/dp_scaling.py`` (about four minutes on 2 cores;
-``--quick``: grid_step 0.1 rows only).
+``--quick``: grid_step 0.1 rows only; ``--fresh``: only the fresh-process table).
 """
 
 from __future__ import annotations
@@ -175,12 +179,64 @@ def run_full(horizon: float, grid_step: float, stencil: str) -> dict:
     return {"full_s": best, "rss": _maxrss_bytes() - base, "value": value, "box": cells}
 
 
+def run_full_cold(horizon: float, grid_step: float, stencil: str) -> dict:
+    """The comparison in a fresh process: one run, no warm-up (numpy already imported)."""
+    from uavap.solvers.dp import DpOptions, build_problem
+
+    problem = build_problem(load(horizon), DpOptions(grid_step=grid_step, stencil=stencil))
+    started = time.perf_counter()
+    value, _ = full_box_dp(problem)
+    return {"full_s": time.perf_counter() - started, "value": value}
+
+
+def run_cli(horizon: float, grid_step: float, stencil: str) -> dict:
+    """``uavap solve --method dp`` as a process: its ``stats.wall_time_s`` and its wall time."""
+    import json
+    import subprocess
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as folder:
+        out = Path(folder) / "r.json"
+        started = time.perf_counter()
+        subprocess.run([str(Path(sys.executable).with_name("uavap")), "solve",
+                        str(ROOT / "examples" / "scenarios" / "default.toml"),
+                        "--method", "dp", "--horizon", f"{horizon:g}", "--grid-step",
+                        f"{grid_step:g}", "--stencil", stencil, "--out", str(out)],
+                       check=True, capture_output=True)
+        process_s = time.perf_counter() - started
+        stats = json.loads(out.read_text())["stats"]
+    return {"wall_s": stats["wall_time_s"], "process_s": process_s, "kernel": stats["kernel"],
+            "value": stats["lattice_value"]}
+
+
+def fresh_table() -> None:
+    """Each side in a fresh process: the cost a user of one command pays."""
+    header = (f"{'T':>4} {'g':>5} {'stencil':>8} {'ours wall_time_s':>16} {'kernel':>10} "
+              f"{'process s':>9} {'plain numpy s':>13} {'ratio':>6}")
+    print()
+    print("# fresh processes: `uavap solve --method dp` (stats.wall_time_s, kernel loading "
+          "included) against the plain numpy DP in a fresh process; target ratio <= 0.5")
+    print(header)
+    print("-" * len(header))
+    for stencil in ("paper", "disk:1", "disk:3"):
+        ours = min((run_cli(24.0, 0.1, stencil) for _ in range(3)), key=lambda r: r["wall_s"])
+        full = min((in_fresh_process(run_full_cold, 24.0, 0.1, stencil) for _ in range(3)),
+                   key=lambda r: r["full_s"])
+        assert abs(full["value"] - ours["value"]) <= 1e-12 * abs(ours["value"])
+        print(f"{24:4g} {0.1:5g} {stencil:>8} {ours['wall_s']:16.3f} {ours['kernel']:>10} "
+              f"{ours['process_s']:9.2f} {full['full_s']:13.3f} "
+              f"{ours['wall_s'] / full['full_s']:6.2f}", flush=True)
+
+
 def in_fresh_process(function, *args):
     with ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn")) as pool:
         return pool.submit(function, *args).result()
 
 
 def main() -> None:
+    if "--fresh" in sys.argv:
+        fresh_table()
+        return
     mib = 2**20
     header = (
         f"{'T':>4} {'g':>5} {'stencil':>8} {'N':>5} {'M':>4} {'states':>9} {'active':>11} "
@@ -216,6 +272,7 @@ def main() -> None:
         )
     for note in notes:
         print(note)
+    fresh_table()
 
 
 if __name__ == "__main__":

@@ -170,7 +170,8 @@ def _plan(problem: LatticeProblem, kernel: str = "auto") -> _Plan:
     compiled_s = (active * st.n_moves * compiled_kernel.NS_PER_STATE_MOVE
                   + band_rows * compiled_kernel.ROW_OVERHEAD_S)
     numpy_s = min(costs) * n / len(sample) if sample else 0.0
-    if kernel == "compiled" or (kernel == "auto" and compiled_s < numpy_s
+    loading_s = 0.0 if compiled_kernel.loaded() else compiled_kernel.LOAD_S
+    if kernel == "compiled" or (kernel == "auto" and compiled_s + loading_s < numpy_s
                                 and compiled_kernel.available()):
         _, last_lo, last_hi = bands[n]
         plan = _Plan(  # cells: back-pointers, one per band state of steps 0 .. N-1

@@ -54,6 +54,18 @@ def available() -> bool:
             _imports = True
     return _imports
 
+#: What a process pays before the first compiled step: importing numba (~0.5 s) and
+#: loading the cached kernel (0.1-0.3 s; a first compilation takes ~1 s more). Charged by
+#: the planner until the kernel is loaded, so a fresh process picks the numpy kernels for a
+#: lattice they solve in less (the paper's lattice at T = 24: 0.14 s against 1.5 s).
+LOAD_S = 1.0
+
+
+def loaded() -> bool:
+    """Whether this process has already loaded the compiled kernel."""
+    return _compiled is not None
+
+
 #: Rough cost of one (state, move) pair, for the kernel choice (measured on a 2-core
 #: machine: 0.7-1.4 ns from disk:10 to disk:1) and of one band row.
 NS_PER_STATE_MOVE = 1.2e-9
