@@ -19,7 +19,6 @@ from uavap.model.trajectory import Trajectory
 from uavap.solvers import MAX_ITERATIONS, OPTIMAL, SUCCESS_STATUSES, methods, nlp, solve
 from uavap.solvers.baselines import flyhover_trajectory, straight_trajectory
 from uavap.solvers.nlp import (
-    EXPAND_LIMIT,
     IPOPT_STATUS,
     DirectSolver,
     NlpOptions,
@@ -332,17 +331,39 @@ def test_accurate_where_rates_are_far_below_their_bound():
     assert default.throughput >= tight.throughput * (1 - 1e-7)
 
 
-def test_many_users_keep_the_compact_graph():
-    # Expanding K * (2N + 1) scalar terms costs ~1e-4 s each to build (74 s at K = 1000,
-    # N = 200); above EXPAND_LIMIT the mapped graph is kept and still solves correctly.
+def test_many_users_solve_with_the_mapped_graph():
+    # The graph is never expanded (an expanded K = 1000, N = 200 NLP took 74 s to build).
     rng = np.random.default_rng(0)
     users = [User(tuple(p)) for p in rng.uniform(0, 20, (400, 2))]
     scenario = Scenario(users, Channel(), Uav((0, 0), (20, 20), 1.0, 1.0), 40.0)
     solver = DirectSolver(scenario, 40)
-    assert not solver.expanded and 400 * 81 > EXPAND_LIMIT
+    assert not solver.expanded
     result = solver.solve()
     assert result.success and check_feasibility(result.scenario, result.trajectory).feasible
     assert result.throughput >= solve(scenario, "flyhover", {"n_intervals": 40}).throughput
+
+
+def test_built_nlps_are_shared_within_the_process(default_scenario):
+    # A second solver of the same structure, N and options builds nothing and answers the
+    # same; other weights build their own NLP, whose answer is that of a fresh process's.
+    nlp.clear_solver_cache()
+    first = DirectSolver(default_scenario, 60)
+    assert first.n_builds == 1
+    second = DirectSolver(default_scenario.with_horizon(20.0), 60)
+    assert second.n_builds == 0 and second.build_time_s < first.build_time_s
+    r1, r2 = first.solve(horizon=20.0), second.solve()
+    assert r2.stats["reused_build"] and not r1.stats["reused_build"]
+    np.testing.assert_array_equal(r1.trajectory.waypoints, r2.trajectory.waypoints)
+    weights = [3.0, 1.0, 1.0, 0.5, 2.0]
+    reweighted = second.solve(weights=weights)
+    assert second.n_builds == 1
+    nlp.clear_solver_cache()
+    fresh = DirectSolver(default_scenario.with_horizon(20.0).with_weights(weights), 60).solve()
+    np.testing.assert_allclose(reweighted.trajectory.waypoints, fresh.trajectory.waypoints,
+                               atol=1e-12)
+    assert reweighted.throughput == pytest.approx(fresh.throughput, rel=1e-12)
+    # Other IPOPT options are another NLP.
+    assert DirectSolver(default_scenario, 60, options={"tol": 1e-7}).n_builds == 1
 
 
 # ------------------------------------------------------------------- multilevel solves

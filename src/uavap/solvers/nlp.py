@@ -41,7 +41,20 @@ Build once, solve many
 :class:`DirectSolver` builds the NLP once for the *structure*: user positions and powers,
 the number of users, altitude, path-loss exponent, noise, start, end and N. Without a
 rebuild one may change the **horizon**, the **maximum speed** (both enter only through the
-bound ``(V T / N)^2``), the **user weights** (an NLP parameter) and the **initial guess**.
+bound ``(V T / N)^2``) and the **initial guess**; new **user weights** build a new NLP (the
+weights are constants of the rate function, see below), kept for the next solve.
+
+How the graph is built
+----------------------
+The rate of one point is a CasADi SX function with the weights as constants, mapped
+(``map(n, "serial")``) over the interior waypoints and the midpoints, and the NLP is not
+expanded: the build costs ~0.02 s at N = 240 and grows slowly with N and K. (Weights as a
+parameter vector inside the mapped function made the build ~6x and every IPOPT iteration
+~2x slower at K = 50, N = 240; expanding the graph to scalar expressions saved ~35 % per
+iteration but cost 0.8 s to build at K = 5, N = 240, paid back only after ~300
+iterations.) Built solvers are kept in a small per-process cache keyed by the structure,
+the weights, N and the IPOPT options (:func:`clear_solver_cache`), so repeated solves of
+one structure (``auto``'s seeds, horizon sweeps, bisections) build once.
 
 Multilevel solves
 -----------------
@@ -105,6 +118,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -157,11 +171,18 @@ _RESERVED_IPOPT = frozenset(
      "print_level"}
 )
 
-#: Expand the NLP to scalar (SX) expressions when K * (2N + 1) is at most this; above it,
-#: keep the compact mapped (MX) graph. Expanding evaluates ~2.5x faster but builds in
-#: ~1e-4 s per unit of K (2N + 1): at K = 1000, N = 200 the build took 74 s against 1.4 s
-#: mapped (then 7 s vs 14 s to solve). 25,000 keeps the default scenario expanded to N = 2000.
-EXPAND_LIMIT = 25_000
+#: Built nlpsol objects kept per process (see the module docstring), and the largest
+#: NLP cached, in units of K (2N + 1) (bigger ones are rebuilt: they are rare and large).
+SOLVER_CACHE_SIZE = 16
+SOLVER_CACHE_MAX_SIZE = 2_000_000
+_SOLVER_CACHE: OrderedDict[tuple, Any] = OrderedDict()
+_SOLVER_CACHE_LOCK = threading.Lock()
+
+
+def clear_solver_cache() -> None:
+    """Forget every built NLP of this process (each is rebuilt on its next use)."""
+    with _SOLVER_CACHE_LOCK:
+        _SOLVER_CACHE.clear()
 
 #: Multilevel solves (see :class:`DirectSolver`): each grid this many times coarser than
 #: the next, none coarser than ``MULTILEVEL_MIN`` intervals.
@@ -500,9 +521,8 @@ class DirectSolver:
         self.n_intervals = int(opts.n_intervals)  # type: ignore[arg-type]
         self.levels = (multilevel_sizes(self.n_intervals) if opts.multilevel
                        else [self.n_intervals])
-        expanded = scenario.n_users * (2 * self.n_intervals + 1) <= EXPAND_LIMIT
         check_intervals_size(self.n_intervals, "nlp")
-        check_memory(nlp_peak_bytes(scenario.n_users, self.levels, expanded), "n_intervals",
+        check_memory(nlp_peak_bytes(scenario.n_users, self.levels, False), "n_intervals",
                      self.n_intervals, f"the NLP with {self.n_intervals:,} intervals and "
                      f"{scenario.n_users:,} users", "use fewer intervals (or fewer users)")
         self._key = structure_key(scenario)
@@ -518,27 +538,50 @@ class DirectSolver:
         self._hover_cache: dict = {}
         self.n_solves = 0
         self.expanded = False
+        self.n_builds = 0  # NLPs this instance built (not found in the process's cache)
         started = time.perf_counter()
-        # (n, warm) -> nlpsol; cold NLPs of the finer levels are built only if needed.
-        self._solvers: dict[tuple[int, bool], Any] = {}
-        self._nlp(self.levels[0], warm=False)
+        # (n, warm, weights) -> nlpsol; cold NLPs of the finer levels are built only if
+        # needed, and so are those of other weights.
+        self._solvers: dict[tuple, Any] = {}
+        weights = self._rate_weights(scenario)
+        self._nlp(self.levels[0], warm=False, weights=weights)
         for n in self.levels[1:]:
-            self._nlp(n, warm=True)
-        self.expanded = scenario.n_users * (2 * self.n_intervals + 1) <= EXPAND_LIMIT
+            self._nlp(n, warm=True, weights=weights)
         self.build_time_s = time.perf_counter() - started
+
+    def _rate_weights(self, scenario: Scenario) -> np.ndarray | None:
+        """The weights the rate function compiles in (None for a general objective)."""
+        if self.form is not None:
+            return None
+        return np.asarray(scenario.objective.rate_weights(scenario), dtype=float)
 
     # ------------------------------------------------------------------ construction
 
-    def _nlp(self, n: int, *, warm: bool) -> Any:
-        """The compiled NLP on ``n`` intervals (built on first use)."""
-        key = (n, warm)
+    def _nlp(self, n: int, *, warm: bool, weights: np.ndarray | None) -> Any:
+        """The compiled NLP on ``n`` intervals (built on first use, or from the cache)."""
+        weights_key = None if weights is None else weights.tobytes()
+        key = (n, warm, weights_key)
         if key not in self._solvers:
-            self._solvers[key] = self._build(n, warm)
+            options = self.options
+            shared = (self._key, n, warm, weights_key, options.tol, options.max_iter,
+                      options.verbose, repr(sorted((options.ipopt_options or {}).items())))
+            with _SOLVER_CACHE_LOCK:
+                solver = _SOLVER_CACHE.get(shared)
+                if solver is not None:
+                    _SOLVER_CACHE.move_to_end(shared)
+            if solver is None:
+                solver = self._build(n, warm, weights)
+                self.n_builds += 1
+                if self.scenario.n_users * (2 * n + 1) <= SOLVER_CACHE_MAX_SIZE:
+                    with _SOLVER_CACHE_LOCK:
+                        _SOLVER_CACHE[shared] = solver
+                        while len(_SOLVER_CACHE) > SOLVER_CACHE_SIZE:
+                            _SOLVER_CACHE.popitem(last=False)
+            self._solvers[key] = solver
         return self._solvers[key]
 
-    def _build(self, n: int, warm: bool) -> Any:
+    def _build(self, n: int, warm: bool, weights: np.ndarray | None) -> Any:
         sc = self.scenario
-        k = sc.n_users
         # Coordinates relative to the start (the structure fixes it): far from the origin,
         # absolute coordinates would leave IPOPT only the float spacing there to work with.
         origin = self._origin
@@ -562,18 +605,17 @@ class DirectSolver:
         # |p_{i+1} - p_i|^2 / h^2, shape (N, 1)
         speed_rows = ca.transpose(ca.sum1(steps**2)) / self._length**2
         if self.form is None:
-            # C(s) / C_ref for one point s; the rate weights (divided by C_ref) are a parameter.
-            w = ca.SX.sym("w", k)
-            rate = ca.Function("rate", [s, w], [ca.dot(w, user_rates)])
-            wp = ca.MX.sym("w", k)
-            # Map over points, broadcast the weights, sum the outputs.
-            sum_inner = rate.map("rate_inner", "serial", n - 1, [1], [0])(inner, wp)
-            sum_mids = rate.map("rate_mids", "serial", n, [1], [0])(mids, wp)
-            ends = rate(start, wp) + rate(end, wp)
+            # C(s) for one point s, the weights compiled in (module docstring); 1 / C_ref is
+            # the parameter.
+            rate = ca.Function("rate", [s], [ca.dot(ca.DM(weights), user_rates)])
+            inverse_scale = ca.MX.sym("inverse_scale")
+            sum_inner = ca.sum2(rate.map(n - 1, "serial")(inner))
+            sum_mids = ca.sum2(rate.map(n, "serial")(mids))
+            ends = rate(start) + rate(end)
             # f = -J / (delta C_ref): Simpson's 1-4-1 per segment, interior nodes counted twice.
-            objective = -(ends + 2.0 * sum_inner + 4.0 * sum_mids) / 6.0
+            objective = -inverse_scale * (ends + 2.0 * sum_inner + 4.0 * sum_mids) / 6.0
             constraints = speed_rows
-            parameters = wp
+            parameters = inverse_scale
         else:
             # Every user's Simpson bits, then the objective's smooth form of them.
             rate = ca.Function("rates", [s], [user_rates])
@@ -589,7 +631,6 @@ class DirectSolver:
             constraints = ca.vertcat(speed_rows, *[row / params[1] for row in rows])
             parameters = params
 
-        expand = k * (2 * n + 1) <= EXPAND_LIMIT
         ipopt: dict[str, Any] = {
             "linear_solver": "mumps",
             "hessian_approximation": "exact",
@@ -609,7 +650,7 @@ class DirectSolver:
             {"x": x, "p": parameters, "f": objective, "g": constraints},
             {
                 "ipopt": ipopt,
-                "expand": expand,
+                "expand": False,
                 "print_time": False,
                 "error_on_fail": False,
                 "verbose_init": False,
@@ -653,7 +694,7 @@ class DirectSolver:
         aux_multipliers: np.ndarray | None = None,
     ) -> _Run:
         """One IPOPT run on ``n`` intervals from feasible ``points`` (N+1, 2)."""
-        solver = self._nlp(n, warm=warm)
+        solver = self._nlp(n, warm=warm, weights=self._rate_weights(sc))
         delta = sc.horizon / n
         limit = sc.uav.max_speed * delta
         length2 = self._length**2
@@ -664,7 +705,7 @@ class DirectSolver:
             rated = sc if weights is sc.weights else sc.with_weights(weights)
             c_ref = objective_scale(rated, points)
             scale = delta * c_ref  # the objective is -J / (delta C_ref)
-            parameters = weights / c_ref
+            parameters = np.array([1.0 / c_ref])
             lbg: Any = -np.inf
             ubg: Any = limit**2 / length2
         else:
@@ -761,8 +802,8 @@ class DirectSolver:
             "n_intervals": n,
             "init": init_label(init),
             "build_time_s": self.build_time_s,
-            "reused_build": self.n_solves > 0,
-            "expanded": self.expanded,
+            "reused_build": self.n_solves > 0 or self.n_builds == 0,
+            "expanded": False,
         }
         self.n_solves += 1
         if is_shortest_horizon(sc):
