@@ -1,15 +1,16 @@
-"""Scaling of the direct method ``nlp`` against a plain CasADi Opti model and scipy SLSQP.
+"""Cold ``nlp`` solves against a careful plain CasADi formulation, and scipy SLSQP.
 
-Default scenario, T = 24, N in {100, 240, 500, 1000, 2000}, inits straight and flyhover.
+T = 24, K in {5 (the default scenario), 50, 300 (random users)}, N in {100, 240, 1000,
+2000}, from the fly-hover plan and from the straight line (the same waypoints for all).
 
-* ``nlp``: :class:`uavap.solvers.nlp.DirectSolver` (vectorised ``nlpsol``, expanded to SX),
-  multilevel from N = 480 (``levels``: grid, c = cold / w = warm start, iterations); ``iter``
-  is the total over the levels, ``solve s`` includes all of them.
-* ``1-level``: the same DirectSolver with ``multilevel=False`` (one cold IPOPT run at N).
-* ``opti``: the same NLP (same Simpson objective and scaling, same squared constraints, same
-  IPOPT options) written the straightforward way with ``casadi.Opti``: one constraint per
-  step in a Python loop, MX expressions, no expansion. ``opti solve`` is IPOPT's own wall
-  time (``t_wall_total``), so Opti's lazy nlpsol construction is not counted against it.
+* ours: one ``solve(scenario, "nlp", {"n_intervals": N, "init": waypoints})`` with nothing
+  built before (the per-process solver cache cleared), in a warm Python process; ``build``
+  and ``b+s`` (build + solve) from its stats, ``call`` the whole call (the upper bound of the
+  scenario computed once before, as a sweep would); ``levels``: grid, c = cold / w = warm
+  start, iterations (multilevel from N = 480).
+* careful: the same NLP (Simpson objective scaled by C_ref, squared speed rows, same IPOPT
+  options) as a careful user writes it: the rate of one point as an SX function, mapped with
+  ``map(n, "serial")``, ``expand=False``, exact Hessian; its build + solve.
 * ``slsqp``: scipy SLSQP with analytic gradients (model's ``sum_rate_gradient``), N <= 200.
 
 Run: ``.venv/bin/python benchmarks/nlp_scaling.py [--quick]``. Prints a table; not a test.
@@ -31,8 +32,8 @@ from uavap.model.channel import sum_rate, sum_rate_gradient
 from uavap.model.evaluation import throughput
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
+from uavap.solvers import nlp, solve
 from uavap.solvers.baselines import flyhover_trajectory, straight_trajectory
-from uavap.solvers.nlp import DirectSolver
 from uavap.solvers.transcription import project_to_feasible, rate_reference
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,51 +52,55 @@ def initial(scenario: Scenario, init: str, n: int) -> np.ndarray:
     return flyhover_trajectory(scenario, n).waypoints
 
 
-def plain_opti(scenario: Scenario, n: int, init: str) -> dict:
-    """The NLP as a user would write it by hand with casadi.Opti."""
+def scenario_with_users(n_users: int) -> Scenario:
+    """The default scenario at T = 24 (K = 5), or K random users over [-1, 9]^2 (seed K)."""
+    scenario = load_default().with_horizon(24.0)
+    if n_users == scenario.n_users:
+        return scenario
+    rng = np.random.default_rng(n_users)
+    data = scenario.to_dict()
+    template = data["users"][0]
+    data["users"] = [dict(template, position=[float(x), float(y)])
+                     for x, y in rng.uniform(-1.0, 9.0, (n_users, 2))]
+    return Scenario.from_dict(data)
+
+
+def careful_casadi(scenario: Scenario, n: int, waypoints: np.ndarray) -> dict:
+    """The same NLP as a careful CasADi user writes it (the formulation of issue 16).
+
+    The weighted rate of one point as an SX function (weights as constants), mapped over
+    the waypoints and the midpoints with ``map(n, "serial")``, ``expand=False``, IPOPT with
+    the exact Hessian and the same options, the same Simpson objective scaled by C_ref and
+    the same squared speed rows. Timed from the first CasADi call to the solution (build +
+    solve), after the same initial waypoints were made.
+    """
     started = time.perf_counter()
-    delta = scenario.horizon / n
-    c_ref = rate_reference(scenario)
     users, gains, w = scenario.user_positions, scenario.snr_gains, scenario.weights
     h2 = scenario.uav.altitude**2
-    opti = ca.Opti()
-    inner = opti.variable(2, n - 1)
-    points = [ca.DM(scenario.start)] + [inner[:, i] for i in range(n - 1)]
-    points.append(ca.DM(scenario.end))
-
-    def rate(s):
-        total = 0
-        for k in range(scenario.n_users):
-            z = h2 + (s[0] - users[k, 0]) ** 2 + (s[1] - users[k, 1]) ** 2
-            total += w[k] * ca.log(1 + gains[k] / z) / math.log(2.0)
-        return total
-
-    objective = 0
-    for i in range(n):
-        a, b = points[i], points[i + 1]
-        objective += (rate(a) + 4 * rate((a + b) / 2) + rate(b)) / 6
-        opti.subject_to(ca.sumsqr(b - a) <= (scenario.uav.max_speed * delta) ** 2)
-    opti.minimize(-objective / c_ref)
-    opti.set_initial(inner, initial(scenario, init, n)[1:-1].T)
-    opti.solver("ipopt", {"print_time": False}, IPOPT)
+    c_ref = rate_reference(scenario)
+    s = ca.SX.sym("s", 2)
+    z = h2 + (s[0] - ca.DM(users[:, 0])) ** 2 + (s[1] - ca.DM(users[:, 1])) ** 2
+    rate = ca.Function("rate", [s], [ca.dot(ca.DM(w), ca.log1p(ca.DM(gains) / z))
+                                      / math.log(2.0) / c_ref])
+    x = ca.MX.sym("x", 2, n - 1)
+    path = ca.horzcat(ca.DM(scenario.start), x, ca.DM(scenario.end))
+    nodes = rate.map(n + 1, "serial")(path)
+    mids = rate.map(n, "serial")((path[:, 1:] + path[:, :-1]) / 2)
+    objective = -(2 * ca.sum2(nodes) - nodes[0] - nodes[n] + 4 * ca.sum2(mids)) / 6
+    speed_rows = ca.transpose(ca.sum1((path[:, 1:] - path[:, :-1]) ** 2))
+    solver = ca.nlpsol("careful", "ipopt", {"x": ca.vec(x), "f": objective, "g": speed_rows},
+                       {"expand": False, "print_time": False, "ipopt": IPOPT})
     build = time.perf_counter() - started
-    started = time.perf_counter()
-    try:
-        sol = opti.solve()
-        x = np.asarray(sol.value(inner))
-        stats = sol.stats()
-    except RuntimeError:
-        x = np.asarray(opti.debug.value(inner))
-        stats = opti.stats()
+    limit2 = (scenario.uav.max_speed * scenario.horizon / n) ** 2
+    sol = solver(x0=waypoints[1:-1].reshape(-1), ubg=limit2)
     wall = time.perf_counter() - started
-    plan_points = np.vstack([scenario.start, x.T.reshape(n - 1, 2), scenario.end])
-    plan_points, _ = project_to_feasible(plan_points, scenario.start, scenario.end,
-                                         scenario.uav.max_speed * delta)
+    x_opt = np.asarray(sol["x"]).reshape(n - 1, 2)
+    plan_points, _ = project_to_feasible(np.vstack([scenario.start, x_opt, scenario.end]),
+                                         scenario.start, scenario.end, math.sqrt(limit2))
     return {
         "build": build,
-        "solve": float(stats.get("t_wall_total", wall)),
         "wall": wall,
-        "iterations": int(stats.get("iter_count", -1)),
+        "iterations": int(solver.stats()["iter_count"]),
         "throughput": throughput(scenario, Trajectory.uniform(plan_points, scenario.horizon)),
     }
 
@@ -149,56 +154,70 @@ def slsqp(scenario: Scenario, n: int, init: str) -> dict:
             "throughput": throughput(scenario, Trajectory.uniform(plan_points, scenario.horizon))}
 
 
-def _best_of(solver: DirectSolver, init: str):
-    """Fastest of two solves after a warm-up (the first call allocates IPOPT's workspace)."""
-    solver.solve(init=init)
-    return min((solver.solve(init=init) for _ in range(2)), key=lambda r: r.stats["solve_time_s"])
+def ours_cold(scenario: Scenario, n: int, waypoints: np.ndarray) -> dict:
+    """One ``solve(scenario, "nlp", ...)`` from the same waypoints, nothing built before."""
+    nlp.clear_solver_cache()
+    init = Trajectory.uniform(waypoints, scenario.horizon)
+    started = time.perf_counter()
+    result = solve(scenario, "nlp", {"n_intervals": n, "init": init})
+    wall = time.perf_counter() - started
+    return {"wall": wall, "build": result.stats["build_time_s"],
+            "build_solve": result.stats["build_time_s"] + result.stats["solve_time_s"],
+            "iterations": result.stats["iterations"], "throughput": result.throughput,
+            "levels": "/".join(f"{lv['n_intervals']}{'w' if lv['warm_start'] else 'c'}"
+                               f"{lv['iterations']}" for lv in result.stats["levels"])}
 
 
 def main() -> None:
     quick = "--quick" in sys.argv
-    scenario = load_default().with_horizon(24.0)
-    sizes = [100, 240, 500] if quick else [100, 240, 500, 1000, 2000]
-    header = (f"{'N':>5} {'init':>8} | {'iter':>4} {'build s':>7} {'solve s':>7} {'throughput':>12}"
-              f" {'levels':>19} | {'1-level it':>10} {'solve s':>7}"
-              f" | {'opti it':>7} {'build s':>7} {'solve s':>7} {'ratio':>5} {'throughput':>12}"
-              f" | {'slsqp it':>8} {'solve s':>7} {'throughput':>12}")
+    sizes = [100, 240] if quick else [100, 240, 1000, 2000]
+    user_counts = [5, 50] if quick else [5, 50, 300]
+    repeats = 3
+    header = (f"{'K':>4} {'N':>5} {'init':>8} | {'iter':>4} {'build':>6} {'b+s':>6} {'call':>6}"
+              f" {'levels':>15} | {'iter':>4} {'build':>6} {'b+s':>6} | {'ratio':>5} "
+              f"{'ratio call':>10} | {'d thr':>9} | {'slsqp it':>8} {'s':>6} {'d thr':>9}")
+    print("# ours: solve(scenario, 'nlp', {n_intervals, init}) from nothing built (cache "
+          "cleared); careful: the plain CasADi formulation of issue 16; fastest of "
+          f"{repeats}, interleaved. b+s: build + solve; call: the whole solve() call (bound "
+          "and evaluation included); ratio = ours b+s / careful b+s (target <= 1.0)")
     print(header)
     print("-" * len(header))
-    solve_times: dict[tuple[int, str], float] = {}
-    ratios = []
-    for n in sizes:
-        solver = DirectSolver(scenario, n)
-        single = DirectSolver(scenario, n, options={"multilevel": False})
-        for init in ("straight", "flyhover"):
-            best, one = (_best_of(s, init) for s in (solver, single))
-            ours = best.stats
-            levels = "/".join(f"{lv['n_intervals']}{'w' if lv['warm_start'] else 'c'}"
-                              f"{lv['iterations']}" for lv in ours["levels"])
-            solve_times[(n, init)] = ours["solve_time_s"]
-            opti = plain_opti(scenario, n, init)
-            ratio = ours["solve_time_s"] / opti["solve"]
-            ratios.append(ratio)
-            line = (f"{n:>5} {init:>8} | {ours['iterations']:>4} {ours['build_time_s']:>7.3f}"
-                    f" {ours['solve_time_s']:>7.3f} {best.throughput:>12.6f} {levels:>19}"
-                    f" | {one.stats['iterations']:>10} {one.stats['solve_time_s']:>7.3f}"
-                    f" | {opti['iterations']:>7} {opti['build']:>7.3f} {opti['solve']:>7.3f}"
-                    f" {ratio:>5.2f} {opti['throughput']:>12.6f}")
-            if n <= 200:
-                ref = slsqp(scenario, n, init)
-                flag = "" if ref["ok"] else "*"
-                line += (f" | {ref['iterations']:>7}{flag:1} {ref['solve']:>7.3f}"
-                         f" {ref['throughput']:>12.6f}")
-            else:
-                line += f" | {'-':>8} {'-':>7} {'-':>12}"
-            print(line, flush=True)
+    ratios, call_ratios = [], []
+    solve(load_default(), "nlp", {"n_intervals": 40})  # warm process: imports, IPOPT loaded
+    careful_casadi(load_default(), 40, straight_trajectory(load_default(), 40).waypoints)
+    for k in user_counts:
+        scenario = scenario_with_users(k)
+        solve(scenario, "straight")  # the upper bound of this scenario, computed once
+        for n in sizes:
+            for init in ("flyhover", "straight"):
+                waypoints = initial(scenario, init, n)
+                ours, plain = None, None
+                for _ in range(repeats):
+                    o = ours_cold(scenario, n, waypoints)
+                    c = careful_casadi(scenario, n, waypoints)
+                    ours = o if ours is None or o["build_solve"] < ours["build_solve"] else ours
+                    plain = c if plain is None or c["wall"] < plain["wall"] else plain
+                ratio = ours["build_solve"] / plain["wall"]
+                call_ratio = ours["wall"] / plain["wall"]
+                ratios.append(ratio)
+                call_ratios.append(call_ratio)
+                d_thr = ours["throughput"] / plain["throughput"] - 1
+                line = (f"{k:>4} {n:>5} {init:>8} | {ours['iterations']:>4} {ours['build']:>6.3f}"
+                        f" {ours['build_solve']:>6.3f} {ours['wall']:>6.3f} {ours['levels']:>15}"
+                        f" | {plain['iterations']:>4} {plain['build']:>6.3f} {plain['wall']:>6.3f}"
+                        f" | {ratio:>5.2f} {call_ratio:>10.2f} | {d_thr:>9.1e}")
+                if n <= 200 and k <= 50:
+                    ref = slsqp(scenario, n, init)
+                    flag = "" if ref["ok"] else "*"
+                    line += (f" | {ref['iterations']:>7}{flag:1} {ref['solve']:>6.2f}"
+                             f" {ref['throughput'] / plain['throughput'] - 1:>9.1e}")
+                print(line, flush=True)
     print()
-    print(f"max solve-time ratio nlp / plain Opti: {max(ratios):.2f} (target <= 1.0)")
-    if 240 in sizes and 2000 in sizes:
-        growth = solve_times[(2000, "flyhover")] / solve_times[(240, "flyhover")]
-        print(f"flyhover solve time N=2000 / N=240: {growth:.2f} "
-              f"(linear would be {2000 / 240:.2f})")
-    print("SLSQP '*': did not report success. Opti 'solve s' is IPOPT's t_wall_total.")
+    print(f"ratio ours / careful (build + solve): max {max(ratios):.2f}, median "
+          f"{float(np.median(ratios)):.2f} (target <= 1.0); whole call: max "
+          f"{max(call_ratios):.2f}, median {float(np.median(call_ratios)):.2f}")
+    print("d thr: throughput relative to the careful formulation's. SLSQP '*': did not "
+          "report success.")
 
 
 if __name__ == "__main__":

@@ -429,3 +429,19 @@ def test_failing_coarsest_level_falls_back_to_the_plain_solve(default: Scenario,
     assert result.status == MAX_ITERATIONS
     assert result.trajectory.n_segments == 480
     assert_feasible(result)
+
+
+def test_threads_give_the_same_answer(default_scenario):
+    # K (2N + 1) = 5 * 1601 is above THREADS_MIN_SIZE: the map runs on threads when asked.
+    one = solve(default_scenario, "nlp", {"n_intervals": 800, "threads": 1})
+    two = solve(default_scenario, "nlp", {"n_intervals": 800, "threads": 2})
+    assert one.stats["threads"] == 1 and two.stats["threads"] == 2
+    np.testing.assert_allclose(two.trajectory.waypoints, one.trajectory.waypoints, atol=1e-9)
+    small = solve(default_scenario, "nlp", {"n_intervals": 40, "threads": 2})
+    assert small.stats["threads"] == 1  # below THREADS_MIN_SIZE
+
+
+@pytest.mark.parametrize("bad", [0, -1, 65, 1.5, "2", True])
+def test_threads_are_validated(default_scenario, bad):
+    with pytest.raises(ValidationError, match="threads"):
+        solve(default_scenario, "nlp", {"threads": bad})

@@ -47,7 +47,8 @@ weights are constants of the rate function, see below), kept for the next solve.
 How the graph is built
 ----------------------
 The rate of one point is a CasADi SX function with the weights as constants, mapped
-(``map(n, "serial")``) over the interior waypoints and the midpoints, and the NLP is not
+(``map(n, "serial")``, or ``"thread"`` on the cores available, :class:`NlpOptions`) over
+the interior waypoints and the midpoints, and the NLP is not
 expanded: the build costs ~0.02 s at N = 240 and grows slowly with N and K. (Weights as a
 parameter vector inside the mapped function made the build ~6x and every IPOPT iteration
 ~2x slower at K = 50, N = 240; expanding the graph to scalar expressions saved ~35 % per
@@ -321,6 +322,12 @@ class NlpOptions:
         Solve on coarser grids first (nested iteration, see :class:`DirectSolver`) when
         N >= ``MULTILEVEL_FACTOR * MULTILEVEL_MIN`` (480). ``max_iter`` and ``tol`` apply
         to each level.
+    threads : int or None
+        CPU threads that evaluate the rate function over the waypoints (CasADi's
+        ``map(n, "thread", threads)``; the answer is the same). Default (None): the
+        environment variable ``UAVAP_THREADS``, else the cores this process may use (at most
+        4); NLPs with ``K (2N + 1)`` below :data:`THREADS_MIN_SIZE` stay on one thread, where
+        starting threads costs more than it saves. Sweep workers run with one thread.
     """
 
     n_intervals: int | None = None
@@ -330,6 +337,7 @@ class NlpOptions:
     verbose: bool = False
     ipopt_options: Mapping[str, Any] | None = field(default=None, compare=False)
     multilevel: bool = True
+    threads: int | None = None
 
     def __post_init__(self) -> None:
         n = check_int(self.n_intervals, "n_intervals", 2, allow_none=True)
@@ -343,6 +351,28 @@ class NlpOptions:
             _check_ipopt_option(key, value)
         object.__setattr__(self, "ipopt_options", extra)
         object.__setattr__(self, "multilevel", check_bool(self.multilevel, "multilevel"))
+        threads = check_int(self.threads, "threads", 1, allow_none=True)
+        if threads is not None and threads > MAX_THREADS:
+            raise ValidationError("threads", f"must be an integer in [1, {MAX_THREADS}]",
+                                  threads)
+        object.__setattr__(self, "threads", threads)
+
+
+#: Most evaluation threads, and the smallest NLP (K (2N + 1)) that uses more than one.
+MAX_THREADS = 64
+THREADS_MIN_SIZE = 4000
+
+
+def default_threads() -> int:
+    """``UAVAP_THREADS`` if it is a positive integer, else the usable cores (at most 4)."""
+    value = os.environ.get("UAVAP_THREADS", "").strip()
+    if value.isdigit() and int(value) >= 1:
+        return min(int(value), MAX_THREADS)
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on every platform
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, 4))
 
 
 # --------------------------------------------------------------------------- the solver
@@ -563,8 +593,9 @@ class DirectSolver:
         key = (n, warm, weights_key)
         if key not in self._solvers:
             options = self.options
-            shared = (self._key, n, warm, weights_key, options.tol, options.max_iter,
-                      options.verbose, repr(sorted((options.ipopt_options or {}).items())))
+            shared = (self._key, n, warm, weights_key, self._threads(n), options.tol,
+                      options.max_iter, options.verbose,
+                      repr(sorted((options.ipopt_options or {}).items())))
             with _SOLVER_CACHE_LOCK:
                 solver = _SOLVER_CACHE.get(shared)
                 if solver is not None:
@@ -579,6 +610,19 @@ class DirectSolver:
                             _SOLVER_CACHE.popitem(last=False)
             self._solvers[key] = solver
         return self._solvers[key]
+
+    def _threads(self, n: int) -> int:
+        """Evaluation threads of the NLP on ``n`` intervals (see :class:`NlpOptions`)."""
+        if self.scenario.n_users * (2 * n + 1) < THREADS_MIN_SIZE:
+            return 1
+        return self.options.threads or default_threads()
+
+    def _map(self, function: Any, n: int, size: int) -> Any:
+        """``function`` mapped over ``size`` points, on the NLP's threads."""
+        threads = self._threads(n)
+        if threads == 1:
+            return function.map(size, "serial")
+        return function.map(size, "thread", min(threads, size))
 
     def _build(self, n: int, warm: bool, weights: np.ndarray | None) -> Any:
         sc = self.scenario
@@ -609,8 +653,8 @@ class DirectSolver:
             # the parameter.
             rate = ca.Function("rate", [s], [ca.dot(ca.DM(weights), user_rates)])
             inverse_scale = ca.MX.sym("inverse_scale")
-            sum_inner = ca.sum2(rate.map(n - 1, "serial")(inner))
-            sum_mids = ca.sum2(rate.map(n, "serial")(mids))
+            sum_inner = ca.sum2(self._map(rate, n, n - 1)(inner))
+            sum_mids = ca.sum2(self._map(rate, n, n)(mids))
             ends = rate(start) + rate(end)
             # f = -J / (delta C_ref): Simpson's 1-4-1 per segment, interior nodes counted twice.
             objective = -inverse_scale * (ends + 2.0 * sum_inner + 4.0 * sum_mids) / 6.0
@@ -620,10 +664,10 @@ class DirectSolver:
             # Every user's Simpson bits, then the objective's smooth form of them.
             rate = ca.Function("rates", [s], [user_rates])
             params = ca.MX.sym("p", 2)  # delta, objective scale
-            sum_inner = ca.sum2(rate.map(n - 1, "serial")(inner))
-            sum_mids = ca.sum2(rate.map(n, "serial")(mids))
+            sum_inner = ca.sum2(self._map(rate, n, n - 1)(inner))
+            sum_mids = ca.sum2(self._map(rate, n, n)(mids))
             bits = params[0] * (rate(start) + rate(end) + 2.0 * sum_inner + 4.0 * sum_mids) / 6.0
-            bit_list = [bits[i] for i in range(k)]
+            bit_list = [bits[i] for i in range(sc.n_users)]
             aux = [x[2 * (n - 1) + i] for i in range(self.n_aux)]
             ops = _casadi_ops()
             objective = -self.form.objective(bit_list, aux, ops) / params[1]
@@ -804,6 +848,7 @@ class DirectSolver:
             "build_time_s": self.build_time_s,
             "reused_build": self.n_solves > 0 or self.n_builds == 0,
             "expanded": False,
+            "threads": self._threads(n),
         }
         self.n_solves += 1
         if is_shortest_horizon(sc):

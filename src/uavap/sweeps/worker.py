@@ -10,6 +10,8 @@ in a small per-thread cache by :func:`_prepared_solver`.
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import threading
 import time
 import traceback
@@ -108,6 +110,9 @@ def run_batch(units: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     predecessor failed or there is none. A case that raises gives a row with status
     ``error`` and the traceback; the batch itself never raises.
     """
+    if multiprocessing.parent_process() is not None:
+        # Workers run side by side on the cores: one NLP evaluation thread each.
+        os.environ.setdefault("UAVAP_THREADS", "1")
     rows = []
     for unit in units:
         solved: dict[tuple[str, str], Any] = {}
