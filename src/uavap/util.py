@@ -12,6 +12,7 @@ import dataclasses
 import difflib
 import functools
 import math
+import os
 from collections.abc import Iterable, Iterator, Mapping
 from typing import Any
 
@@ -112,6 +113,21 @@ def format_bits(value: float, digits: int = 4) -> str:
 def format_bit_rate(value: float, digits: int = 4) -> str:
     """A data rate with a readable prefix: ``format_bit_rate(4.5e7) == "45 Mbit/s"``."""
     return format_si(value, "bit/s", digits)
+
+
+def default_threads() -> int:
+    """``UAVAP_THREADS`` if it is a positive integer, else the usable cores (at most 4).
+
+    The parallelism of one solve: the NLP's evaluation threads, ``auto``'s seed workers.
+    """
+    value = os.environ.get("UAVAP_THREADS", "").strip()
+    if value.isdigit() and int(value) >= 1:
+        return min(int(value), 64)
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on every platform
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, 4))
 
 
 def progress_bar(total: int, desc: str, *, unit: str = "it", delay: float = 2.0) -> Any:

@@ -29,7 +29,9 @@ from __future__ import annotations
 
 import itertools
 import math
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -37,7 +39,7 @@ import numpy as np
 
 from uavap.analysis.static import StaticOptimum, static_optimum
 from uavap.errors import ValidationError
-from uavap.model.limits import check_memory, nlp_peak_bytes
+from uavap.model.limits import check_memory, memory_budget, nlp_peak_bytes
 from uavap.model.objective import MaxMin
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
@@ -51,7 +53,7 @@ from uavap.solvers.baselines import (
     time_sharing_tour,
     tour_trajectory,
 )
-from uavap.util import with_progress
+from uavap.util import default_threads, progress_bar, with_progress
 
 
 @dataclass(frozen=True)
@@ -93,6 +95,11 @@ class AutoOptions:
         Seed of the random generator for ``n_random``.
     nlp_options : dict
         Extra options for the NLPs (``max_iter``, ``tol``, ...).
+    workers : int or None
+        Threads that polish seeds and run the full-N solves side by side (CasADi releases
+        the GIL while IPOPT runs; each NLP then evaluates on one thread). Default: the
+        environment variable ``UAVAP_THREADS``, else the cores this process may use (at
+        most 4). The answer does not depend on it.
     """
 
     n_intervals: int | None = None
@@ -109,6 +116,7 @@ class AutoOptions:
     seed: int = 0
     direct: bool = True
     nlp_options: dict[str, Any] = field(default_factory=dict, compare=False)
+    workers: int | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "n_intervals", check_intervals(self.n_intervals))
@@ -121,6 +129,10 @@ class AutoOptions:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
                 raise ValidationError(name, f"must be an integer >= {low}", value)
+        if self.workers is not None and (
+                isinstance(self.workers, bool) or not isinstance(self.workers, (int, np.integer))
+                or not 1 <= self.workers <= 64):
+            raise ValidationError("workers", "must be an integer in [1, 64]", self.workers)
         if not isinstance(self.direct, bool):
             raise ValidationError("direct", "must be true or false", self.direct)
         _check_seed_counts(self)
@@ -214,6 +226,33 @@ def _random_reachable_point(scenario: Scenario, rng: np.random.Generator) -> np.
     return centre
 
 
+def _in_parallel(function: Any, items: list[Any], workers: int, desc: str,
+                 unit: str) -> list[Any]:
+    """``[function(item) for item in items]`` on up to ``workers`` threads, in order.
+
+    CasADi releases the GIL while IPOPT runs, so seeds polish side by side. A progress bar
+    (``desc``) after two seconds. Ctrl-C cancels what has not started and waits for the
+    running solves (each a short coarse NLP) before it propagates.
+    """
+    if workers <= 1 or len(items) <= 1:
+        return list(with_progress(map(function, items), desc, unit=unit) if desc
+                    else map(function, items))
+    out: list[Any] = [None] * len(items)
+    pool = ThreadPoolExecutor(max_workers=min(workers, len(items)),
+                              thread_name_prefix="uavap-auto")
+    try:
+        futures = {pool.submit(function, item): index for index, item in enumerate(items)}
+        with progress_bar(len(items) if desc else 0, desc or "auto", unit=unit) as bar:
+            for future in as_completed(futures):
+                out[futures[future]] = future.result()
+                bar.update(1)
+    except BaseException:
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+    return out
+
+
 def _dp_seed(scenario: Scenario, options: AutoOptions) -> Trajectory:
     reach = scenario.uav.max_speed * scenario.horizon
     grid_step = reach / options.dp_cells
@@ -239,38 +278,54 @@ def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
     n_coarse = options.coarse_intervals or max(20, math.ceil(n_full / 4), resolving)
     n_coarse = min(n_coarse, n_full)
     # Both NLPs are alive at the end (multilevel grids add ~1/3): refuse before any work.
-    check_memory(nlp_peak_bytes(scenario.n_users, [math.ceil(4 * n / 3) for n in
-                                                  {n_coarse, n_full}], expanded=False),
-                 "n_intervals", n_full, f"the NLPs of auto ({n_coarse:,} and {n_full:,} "
-                 f"intervals, {scenario.n_users:,} users)",
+    peak = nlp_peak_bytes(scenario.n_users, [math.ceil(4 * n / 3) for n in
+                                             {n_coarse, n_full}], expanded=False)
+    check_memory(peak, "n_intervals", n_full, f"the NLPs of auto ({n_coarse:,} and "
+                 f"{n_full:,} intervals, {scenario.n_users:,} users)",
                  "use fewer intervals (n_intervals, coarse_intervals)")
     optimum = static_optimum(scenario)
+    # Every worker thread holds its own pair of NLPs: fewer workers where memory is short.
+    workers = max(1, min(options.workers or default_threads(),
+                         int(memory_budget() // max(peak, 1.0))))
     nlp_options = dict(options.nlp_options)
+    if workers > 1:
+        # The seeds run side by side: one evaluation thread per NLP (the same answer).
+        nlp_options.setdefault("threads", 1)
     nlp = get_method("nlp")
+    local = threading.local()
 
     def prepared(n: int) -> Any:
-        return nlp.prepare(scenario, nlp.parse_options({**nlp_options, "n_intervals": n}))
+        """The solver of the calling thread on ``n`` intervals (DirectSolver is not thread-safe)."""
+        solvers = local.__dict__.setdefault("solvers", {})
+        if n not in solvers:
+            solvers[n] = nlp.prepare(scenario, nlp.parse_options({**nlp_options,
+                                                                  "n_intervals": n}))
+        return solvers[n]
 
-    coarse = prepared(n_coarse)
-    candidates: list[dict[str, Any]] = []
-    polished: list[tuple[float, Result, dict[str, Any]]] = []
-    for name, factory in with_progress(_seeds(scenario, options, optimum), "auto: seeds",
-                                       unit="seed"):
+    prepared(n_coarse)  # bad NLP options fail here, before any seed
+
+    def polish(item: tuple[str, Any]) -> tuple[dict[str, Any], Any]:
+        name, factory = item
         started = time.perf_counter()
         record: dict[str, Any] = {"seed": name}
+        found = None
         try:
             seed_plan = factory()
-            result = coarse.solve(init=seed_plan)
+            result = prepared(n_coarse).solve(init=seed_plan)
             record.update(coarse_throughput=result.throughput, coarse_status=result.status,
                           coarse_objective=result.objective)
             if result.success:
-                polished.append((result.objective, result, record))
+                found = (result.objective, result, record)
         except Exception as err:  # a failing seed is skipped, never fatal
             record.update(error=f"{type(err).__name__}: {err}")
         record["time_s"] = time.perf_counter() - started
-        candidates.append(record)
+        return record, found
 
-    finals: list[tuple[float, Result, dict[str, Any]]] = []
+    seeds = _seeds(scenario, options, optimum)
+    outcomes = _in_parallel(polish, seeds, workers, "auto: seeds", "seed")
+    candidates = [record for record, _ in outcomes]
+    polished = [found for _, found in outcomes if found is not None]
+
     polished.sort(key=lambda item: -item[0])
     distinct: list[tuple[float, Result, dict[str, Any]]] = []
     for item in polished:
@@ -279,46 +334,47 @@ def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
             distinct.append(item)
         if len(distinct) == options.n_final:
             break
-    full = coarse if n_full == n_coarse else None
+
+    # The full-N solves: the best distinct coarse optima, then the starts auto must never
+    # be worse than (the NLP's default start; for max-min, the time-sharing tour).
+    jobs: list[tuple[dict[str, Any], Any]] = []
     for _, result, record in distinct:
+        jobs.append((record, result if n_full == n_coarse else result.trajectory))
+    direct_records: list[dict[str, Any]] = []
+    if options.direct:
+        direct_records.append({"seed": "nlp", "direct": True})
+        jobs.append((direct_records[-1], None))
+        if isinstance(scenario.objective, MaxMin):
+            direct_records.append({"seed": "timeshare:full", "direct": True})
+            jobs.append((direct_records[-1], lambda: time_sharing_tour(scenario)[0]))
+
+    def final_solve(job: tuple[dict[str, Any], Any]) -> Any:
+        record, start = job
         started = time.perf_counter()
+        found = None
         try:
-            if full is None:
-                full = prepared(n_full)
-            final = full.solve(init=result.trajectory) if full is not coarse else result
+            if isinstance(start, Result):  # n_full == n_coarse: the coarse optimum itself
+                final = start
+            else:
+                init = start() if callable(start) else start
+                solver = prepared(n_full)
+                final = solver.solve() if init is None else solver.solve(init=init)
             record.update(final_throughput=final.throughput, final_status=final.status,
                           final_objective=final.objective)
             if final.success:
-                finals.append((final.objective, final, record))
+                found = (final.objective, final, record)
         except Exception as err:
             record.update(final_error=f"{type(err).__name__}: {err}")
-        record["time_s"] += time.perf_counter() - started
+        record["time_s"] = record.get("time_s", 0.0) + time.perf_counter() - started
+        return found
 
-    direct_records: list[dict[str, Any]] = []
-    if options.direct:
-        # Full-N solves from the starts auto must never be worse than.
-        # Their records come first in stats["candidates"] (the seeds' keep their order).
-        direct: list[tuple[str, Any]] = [("nlp", None)]
-        if isinstance(scenario.objective, MaxMin):
-            direct.append(("timeshare:full", lambda: time_sharing_tour(scenario)[0]))
-        for name, factory in direct:
-            started = time.perf_counter()
-            record = {"seed": name, "direct": True}
-            try:
-                if full is None:
-                    full = prepared(n_full)
-                final = full.solve() if factory is None else full.solve(init=factory())
-                record.update(final_throughput=final.throughput, final_status=final.status,
-                              final_objective=final.objective)
-                if final.success:
-                    finals.append((final.objective, final, record))
-            except Exception as err:
-                record.update(final_error=f"{type(err).__name__}: {err}")
-            record["time_s"] = time.perf_counter() - started
-            direct_records.append(record)
-        candidates = direct_records + candidates
+    finals = [found for found in _in_parallel(final_solve, jobs, workers, "", "solve")
+              if found is not None]
+    # Their records come first in stats["candidates"] (the seeds' keep their order).
+    candidates = direct_records + candidates
 
     stats: dict[str, Any] = {
+        "workers": workers,
         "n_intervals": n_full,
         "coarse_intervals": n_coarse,
         "n_seeds": len(candidates),

@@ -157,6 +157,7 @@ from uavap.solvers.transcription import (
     simpson_bits,
     simpson_objective,
 )
+from uavap.util import default_threads
 
 #: IPOPT return_status -> uavap status word.
 IPOPT_STATUS = {
@@ -363,16 +364,6 @@ MAX_THREADS = 64
 THREADS_MIN_SIZE = 4000
 
 
-def default_threads() -> int:
-    """``UAVAP_THREADS`` if it is a positive integer, else the usable cores (at most 4)."""
-    value = os.environ.get("UAVAP_THREADS", "").strip()
-    if value.isdigit() and int(value) >= 1:
-        return min(int(value), MAX_THREADS)
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):  # not on every platform
-        cores = os.cpu_count() or 1
-    return max(1, min(cores, 4))
 
 
 # --------------------------------------------------------------------------- the solver
@@ -593,7 +584,9 @@ class DirectSolver:
         key = (n, warm, weights_key)
         if key not in self._solvers:
             options = self.options
-            shared = (self._key, n, warm, weights_key, self._threads(n), options.tol,
+            # The thread too: a worker thread of auto's seed pool gets its own IPOPT.
+            shared = (self._key, n, warm, weights_key, self._threads(n),
+                      threading.get_ident(), options.tol,
                       options.max_iter, options.verbose,
                       repr(sorted((options.ipopt_options or {}).items())))
             with _SOLVER_CACHE_LOCK:
