@@ -445,3 +445,41 @@ def test_threads_give_the_same_answer(default_scenario):
 def test_threads_are_validated(default_scenario, bad):
     with pytest.raises(ValidationError, match="threads"):
         solve(default_scenario, "nlp", {"threads": bad})
+
+
+@pytest.mark.parametrize("n", [2, 3, 9])
+def test_assembled_derivatives_equal_casadis_own(n):
+    # The hand-assembled gradient and Hessian of the Lagrangian (nlp_derivatives) against
+    # CasADi's automatic ones on the same NLP: alpha = 3, unit length 2.5, random point.
+    import casadi as ca
+
+    from uavap.solvers.nlp_derivatives import weighted_sum_derivatives
+
+    rng = np.random.default_rng(n)
+    users, weights, gains = rng.uniform(-3, 3, (4, 2)), rng.uniform(0.1, 2, 4), rng.uniform(1, 9, 4)
+    length, h2 = 2.5, 2.5**2
+    s = ca.SX.sym("s", 2)
+    z = h2 + (s[0] - ca.DM(users[:, 0])) ** 2 + (s[1] - ca.DM(users[:, 1])) ** 2
+    rate = ca.dot(ca.DM(weights), ca.log1p(ca.DM(gains) * z ** (-1.5)))
+    start, end = ca.DM([0.3, -0.2]), ca.DM([4.0, 1.0])
+    derived = weighted_sum_derivatives(s, rate, n, start, end, length,
+                                       lambda function, size: function.map(size, "serial"))
+    one = ca.Function("rate", [s], [rate])
+    x, scale = ca.SX.sym("x", 2 * (n - 1)), ca.SX.sym("p")
+    lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n)
+    path = ca.horzcat(start, ca.reshape(x, 2, n - 1) * length, end)
+    mids = (path[:, 1:] + path[:, :-1]) / 2
+    f = -scale * (sum(one(path[:, i]) * (1 if i in (0, n) else 2) for i in range(n + 1))
+                  + 4 * sum(one(mids[:, i]) for i in range(n))) / 6
+    g = ca.transpose(ca.sum1((path[:, 1:] - path[:, :-1]) ** 2)) / length**2
+    lagrangian = lam_f * f + ca.dot(lam_g, g)
+    reference = ca.Function("ref", [x, scale, lam_f, lam_g],
+                            [f, ca.gradient(f, x), ca.triu(ca.hessian(lagrangian, x)[0])])
+    point = rng.uniform(-2, 2, 2 * (n - 1))
+    args = (point, 0.7, 1.3, rng.uniform(0, 2, n))
+    f_ref, grad_ref, hess_ref = (np.asarray(ca.densify(v)) for v in reference(*args))
+    f_ours, grad_ours = (np.asarray(v) for v in derived["grad_f"](*args[:2]))
+    hess_ours = np.asarray(ca.densify(derived["hess_lag"](*args)))
+    np.testing.assert_allclose(f_ours, f_ref, rtol=1e-14)
+    np.testing.assert_allclose(grad_ours, grad_ref, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(hess_ours, hess_ref, rtol=1e-12, atol=1e-13)

@@ -145,6 +145,7 @@ from uavap.result import (
 from uavap.solvers._checks import check_bool, check_int, check_passthrough, check_positive
 from uavap.solvers.base import parse_options, problem_filter, register
 from uavap.solvers.baselines import default_n_intervals, straight_trajectory
+from uavap.solvers.nlp_derivatives import weighted_sum_derivatives
 from uavap.solvers.transcription import (
     SHORTEST_HORIZON_MESSAGE,
     check_init,
@@ -644,7 +645,8 @@ class DirectSolver:
         if self.form is None:
             # C(s) for one point s, the weights compiled in (module docstring); 1 / C_ref is
             # the parameter.
-            rate = ca.Function("rate", [s], [ca.dot(ca.DM(weights), user_rates)])
+            weighted = ca.dot(ca.DM(weights), user_rates)
+            rate = ca.Function("rate", [s], [weighted])
             inverse_scale = ca.MX.sym("inverse_scale")
             sum_inner = ca.sum2(self._map(rate, n, n - 1)(inner))
             sum_mids = ca.sum2(self._map(rate, n, n)(mids))
@@ -653,7 +655,12 @@ class DirectSolver:
             objective = -inverse_scale * (ends + 2.0 * sum_inner + 4.0 * sum_mids) / 6.0
             constraints = speed_rows
             parameters = inverse_scale
+            # Gradient and Hessian assembled from one-point derivatives (half the time).
+            derivatives = weighted_sum_derivatives(
+                s, weighted, n, start, end, self._length,
+                lambda function, size: self._map(function, n, size))
         else:
+            derivatives = {}
             # Every user's Simpson bits, then the objective's smooth form of them.
             rate = ca.Function("rates", [s], [user_rates])
             params = ca.MX.sym("p", 2)  # delta, objective scale
@@ -691,6 +698,7 @@ class DirectSolver:
                 "print_time": False,
                 "error_on_fail": False,
                 "verbose_init": False,
+                **derivatives,
             },
         )
 
