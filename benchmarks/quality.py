@@ -52,6 +52,14 @@ Run: ``.venv/bin/python benchmarks/quality.py`` (about 10-15 minutes on 2 cores 
 ``--jobs 2``; ``--quick`` is a smoke run of 4 small cases). ``--json PATH`` also writes every
 case (scenario included) for later inspection.
 
+Speed (issue 16): each case also times one careful plain CasADi solve from the straight line
+(``benchmarks/nlp_scaling.py``'s ``careful_casadi``, same N) in the same worker, and the
+summary prints auto's time against it (target: median ratio <= 3). Run with ``--jobs 1``
+for that measurement, so that auto's seed threads have the cores to themselves. The default
+run (seed 2024, 30 cases, N <= 200) also asserts that auto is nowhere worse than before the
+speed work: ``benchmarks/data/auto_baseline.json`` holds auto's throughput per case at
+commit c0ec93f.
+
 Other objectives
 ----------------
 ``--objectives max_min proportional_fair capped_sum min_time`` runs, for each case and
@@ -77,6 +85,7 @@ import statistics
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 from typing import Any
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -95,6 +104,15 @@ from uavap.solvers.baselines import default_n_intervals, tour_trajectory  # noqa
 from uavap.solvers.nlp import DirectSolver  # noqa: E402
 
 MISS_TOL = 1e-6
+BASELINE = Path(__file__).resolve().parent / "data" / "auto_baseline.json"
+
+
+def load_baseline() -> dict[str, float] | None:
+    """auto's throughput per case before issue 16 (seed 2024, 30 cases, N <= 200), or None."""
+    if not BASELINE.exists():
+        return None
+    data = json.loads(BASELINE.read_text())
+    return {case: entry["throughput"] for case, entry in data["auto"].items()}
 N_PARAMS = 8
 COLUMNS = ("straight", "flyhover", "sca", "multi", "auto")
 
@@ -197,6 +215,13 @@ def run_case(args: tuple[int, int, int, int, int]) -> dict[str, Any]:
             best, best_start, ok = r.throughput, j, True
     row.update(multi=best, multi_ok=ok, multi_start=best_start, multi_values=multi_values,
                t_multi=time.perf_counter() - started)
+    # The reference of issue 16: one careful plain CasADi solve from the straight line.
+    from nlp_scaling import careful_casadi
+
+    from uavap.solvers.baselines import straight_trajectory
+
+    plain = careful_casadi(sc, n, straight_trajectory(sc, n).waypoints)
+    row.update(t_careful=plain["wall"], careful=plain["throughput"])
     r = solve(sc, "auto", {"n_intervals": n})
     row.update(auto=r.throughput, auto_ok=r.success, t_auto=r.stats["wall_time_s"],
                UB=r.upper_bound, gap=r.gap, winner=r.stats.get("winner"),
@@ -234,7 +259,8 @@ def print_table(rows: list[dict[str, Any]]) -> None:
               f"{r['t_sca']:>6.2f} {r['it_sca']:>6}  {r['winner']}")
 
 
-def print_summary(rows: list[dict[str, Any]]) -> None:
+def print_summary(rows: list[dict[str, Any]],
+                  baseline: dict[str, float] | None = None) -> None:
     misses = [r for r in rows if not r["d_auto"] >= -MISS_TOL]
     print()
     print(f"cases: {len(rows)}; auto below the best column by more than {MISS_TOL:g} relative: "
@@ -253,11 +279,24 @@ def print_summary(rows: list[dict[str, Any]]) -> None:
     t_auto = statistics.median(r["t_auto"] for r in rows)
     t_multi = statistics.median(r["t_multi"] for r in rows)
     ratios = [r["t_auto"] / r["t_straight"] for r in rows if r["t_straight"] > 0]
+    t_careful = statistics.median(r["t_careful"] for r in rows)
+    careful_ratios = [r["t_auto"] / r["t_careful"] for r in rows if r["t_careful"] > 0]
     print(f"median times [s]: straight {t_str:.3f}, flyhover {t_fh:.3f}, auto {t_auto:.3f}, "
           f"multistart {t_multi:.3f}")
-    print(f"median auto / median straight = {t_auto / t_str:.2f} (target <= 3); median of "
+    print(f"median auto / median straight = {t_auto / t_str:.2f}; median of "
           f"per-case t_auto / t_straight = {statistics.median(ratios):.2f}; "
           f"median multistart / median auto = {t_multi / t_auto:.2f}")
+    print(f"careful plain CasADi from straight (issue 16): median {t_careful:.3f} s; median "
+          f"auto / median careful = {t_auto / t_careful:.2f}; median of per-case t_auto / "
+          f"t_careful = {statistics.median(careful_ratios):.2f} (target <= 3)")
+    if baseline is not None:
+        worse = [(r["case"], r["auto"], baseline[str(r["case"])]) for r in rows
+                 if str(r["case"]) in baseline and r["auto"] < baseline[str(r["case"])]
+                 * (1 - MISS_TOL)]
+        print(f"auto against {BASELINE.name} (auto before the speed work of issue 16): "
+              f"worse in {len(worse)} of {sum(str(r['case']) in baseline for r in rows)} cases"
+              + "".join(f"\n  case {c}: {a:.9g} < {b:.9g}" for c, a, b in worse))
+        assert not worse, "auto is worse than before the speed work on some case"
     print_sca_summary(rows)
     gaps = [r["gap"] for r in rows if r["gap"] is not None]
     if gaps:
@@ -439,7 +478,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"seed {args.seed}, {len(rows)} cases, N <= {max_n}, {n_multi} random starts, "
           f"{args.jobs} jobs")
     print_table(rows)
-    print_summary(rows)
+    # The stored values are those of the default run (seed 2024, 30 cases, N <= 200).
+    same_run = (args.seed, n_cases, max_n) == (2024, 30, 200)
+    print_summary(rows, load_baseline() if same_run else None)
     print(f"total wall time {time.perf_counter() - started:.1f} s")
     if args.json:
         with open(args.json, "w") as f:
