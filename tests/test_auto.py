@@ -88,3 +88,27 @@ def test_one_user_auto_hovers_above_the_user(one_user):
 def test_bad_options_name_the_field(default_scenario, options, field):
     with pytest.raises(ValidationError, match=field.replace(".", r"\.")):
         solve(default_scenario, "auto", options)
+
+
+def test_screening_many_seeds_keeps_the_answer(default_scenario):
+    # Forced on the default scenario (T = 24: 18 seeds in two coarse optima, 32.0087 and
+    # 25.6632): every seed screened on a grid 4x coarser, two go on, the same answer.
+    full = solve(default_scenario, "auto", {"workers": 1})
+    screened = solve(default_scenario, "auto", {"workers": 1, "screen_size": 1,
+                                                "screen_keep": 2})
+    assert screened.throughput == pytest.approx(full.throughput, rel=1e-9)
+    records = [c for c in screened.stats["candidates"] if not c.get("direct")]
+    assert len(records) == full.stats["n_seeds"] - 1  # every seed, minus the direct "nlp"
+    assert all("screen_objective" in c or "screen_error" in c for c in records)
+    polished = [c for c in records if "coarse_objective" in c]
+    assert len(polished) == 2
+    assert all(c["time_s"] >= c["screen_time_s"] for c in records)
+
+
+def test_workers_give_the_same_answer(default_scenario):
+    one = solve(default_scenario.with_horizon(16.0), "auto", {"workers": 1})
+    two = solve(default_scenario.with_horizon(16.0), "auto", {"workers": 2})
+    assert two.stats["workers"] == 2 and one.stats["workers"] == 1
+    assert two.throughput == one.throughput
+    assert [c["seed"] for c in two.stats["candidates"]] == [
+        c["seed"] for c in one.stats["candidates"]]

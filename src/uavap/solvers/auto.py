@@ -95,6 +95,12 @@ class AutoOptions:
         Seed of the random generator for ``n_random``.
     nlp_options : dict
         Extra options for the NLPs (``max_iter``, ``tol``, ...).
+    screen_size : int
+        When ``K * coarse_intervals`` exceeds this (many users), every seed is first
+        polished on a grid 4x coarser and only the best seed of each of the
+        ``screen_keep`` best distinct optima there goes on to the coarse grid; 0: never.
+    screen_keep : int
+        How many distinct screened optima go on to the coarse grid.
     workers : int or None
         Threads that polish seeds and run the full-N solves side by side (CasADi releases
         the GIL while IPOPT runs; each NLP then evaluates on one thread). Default: the
@@ -116,6 +122,8 @@ class AutoOptions:
     seed: int = 0
     direct: bool = True
     nlp_options: dict[str, Any] = field(default_factory=dict, compare=False)
+    screen_size: int = 20_000
+    screen_keep: int = 4
     workers: int | None = None
 
     def __post_init__(self) -> None:
@@ -125,7 +133,8 @@ class AutoOptions:
             raise ValidationError("n_intervals", "must be >= 2", self.n_intervals)
         for name, low in (("n_final", 1), ("max_hover_seeds", 1), ("max_tour_stops", 0),
                           ("tour_candidates", 1),
-                          ("dp_cells", 10), ("n_random", 0), ("seed", 0)):
+                          ("dp_cells", 10), ("n_random", 0), ("seed", 0),
+                          ("screen_size", 0), ("screen_keep", 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
                 raise ValidationError(name, f"must be an integer >= {low}", value)
@@ -304,14 +313,14 @@ def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
 
     prepared(n_coarse)  # bad NLP options fail here, before any seed
 
-    def polish(item: tuple[str, Any]) -> tuple[dict[str, Any], Any]:
+    def polish(item: tuple[str, Any], n: int = n_coarse) -> tuple[dict[str, Any], Any]:
         name, factory = item
         started = time.perf_counter()
         record: dict[str, Any] = {"seed": name}
         found = None
         try:
             seed_plan = factory()
-            result = prepared(n_coarse).solve(init=seed_plan)
+            result = prepared(n).solve(init=seed_plan)
             record.update(coarse_throughput=result.throughput, coarse_status=result.status,
                           coarse_objective=result.objective)
             if result.success:
@@ -322,9 +331,44 @@ def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
         return record, found
 
     seeds = _seeds(scenario, options, optimum)
+    n_screen = max(10, n_coarse // 4)
+    screening = (options.screen_size > 0 and len(seeds) > options.screen_keep
+                 and scenario.n_users * n_coarse > options.screen_size and n_screen < n_coarse)
+    screened: list[dict[str, Any]] = []
+    if screening:
+        # Many users make every coarse polish expensive: polish every seed on a grid 4x
+        # coarser first, and only the best seed of each of the best distinct optima there
+        # on the coarse grid (at K = 1000 the 22 seeds ended in 2 optima).
+        first = _in_parallel(lambda item: polish(item, n_screen), seeds, workers,
+                             "auto: screening seeds", "seed")
+        ranked = sorted(((found[0], index) for index, (_, found) in enumerate(first)
+                         if found is not None), key=lambda item: -item[0])
+        keep: list[tuple[float, int]] = []
+        for value, index in ranked:
+            if all(abs(value - other) > 1e-6 * max(1.0, abs(other)) for other, _ in keep):
+                keep.append((value, index))
+            if len(keep) == options.screen_keep:
+                break
+        chosen = {index for _, index in keep}
+        for index, (record, found) in enumerate(first):
+            record = {"seed": record["seed"], "screen_intervals": n_screen,
+                      **{f"screen_{key.removeprefix('coarse_')}": value
+                         for key, value in record.items() if key != "seed"}}
+            screened.append(record)
+            if index in chosen:
+                plan = found[1].trajectory
+                seeds[index] = (seeds[index][0], lambda plan=plan: plan)
+        seeds = [seed for index, seed in enumerate(seeds) if index in chosen]
     outcomes = _in_parallel(polish, seeds, workers, "auto: seeds", "seed")
     candidates = [record for record, _ in outcomes]
     polished = [found for _, found in outcomes if found is not None]
+    if screening:  # every seed's screening record; the ones left behind have only that
+        by_name = {record["seed"]: record for record in candidates}
+        candidates = [
+            {**record, **by_name.get(record["seed"], {}),
+             "time_s": record["screen_time_s"]
+             + by_name.get(record["seed"], {}).get("time_s", 0.0)}
+            for record in screened]
 
     polished.sort(key=lambda item: -item[0])
     distinct: list[tuple[float, Result, dict[str, Any]]] = []
