@@ -179,3 +179,15 @@ def test_co_located_users():
     opt = static_optimum(s)
     np.testing.assert_allclose(opt.point, (1.0, 1.0), rtol=0, atol=1e-9)
     assert opt.value == pytest.approx(3.0, rel=1e-14)
+
+
+def test_close_pairs_agree_with_the_kd_tree():
+    from scipy.spatial import cKDTree
+
+    from uavap.analysis import static
+
+    rng = np.random.default_rng(3)
+    points = rng.uniform(0, 10, (400, 2))
+    ours = {tuple(p) for p in static._close_pairs(points, 0.3)}
+    tree = {tuple(sorted(p)) for p in cKDTree(points).query_pairs(0.3, output_type="ndarray")}
+    assert ours == tree and len(ours) > 10

@@ -214,15 +214,29 @@ def _climb(
         # Climbs that meet share a basin from here on: keep the higher one only.
         idx = np.flatnonzero(active)
         if idx.size > 1:
-            from scipy.spatial import cKDTree  # heavy: loaded when maxima are merged
-
-            pairs = cKDTree(x[idx]).query_pairs(merge_tol, output_type="ndarray")
+            pairs = _close_pairs(x[idx], merge_tol)
             if pairs.size:
                 a, b = idx[pairs[:, 0]], idx[pairs[:, 1]]
                 lower = np.where(value[a] >= value[b], b, a)
                 keep[lower] = False
                 active[lower] = False
     return x[keep], value[keep], hess[keep]
+
+
+#: Up to this many points, close pairs are found by all pairwise distances (numpy); above,
+#: by a k-d tree (scipy.spatial, whose import alone costs ~0.2 s of a 1 s command).
+_PAIRWISE_MAX = 1500
+
+
+def _close_pairs(points: np.ndarray, tol: float) -> np.ndarray:
+    """Index pairs ``(i, j)``, ``i < j``, of points at most ``tol`` apart, shape (P, 2)."""
+    if points.shape[0] <= _PAIRWISE_MAX:
+        gap = points[:, None, :] - points[None, :, :]
+        close = np.einsum("ijk,ijk->ij", gap, gap) <= tol * tol
+        return np.argwhere(np.triu(close, 1))
+    from scipy.spatial import cKDTree  # heavy: loaded only for many points
+
+    return cKDTree(points).query_pairs(tol, output_type="ndarray")
 
 
 def _is_local_max(hess: np.ndarray) -> np.ndarray:
