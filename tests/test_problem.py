@@ -183,6 +183,9 @@ def test_non_finite_objective_is_never_success(default: Scenario) -> None:
 
 
 def test_prepared_solver_reuses_the_build(default: Scenario) -> None:
+    from uavap.solvers.nlp import clear_solver_cache
+
+    clear_solver_cache()  # built NLPs are shared within the process: start from none
     nlp = get_method("nlp")
     options = nlp.parse_options({"n_intervals": 60})
     assert nlp.structure_key(default, options) == nlp.structure_key(
