@@ -7,6 +7,7 @@ first use, so importing this package loads no solver library.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -40,7 +41,8 @@ DEFAULT_METHOD = "auto"
 
 
 def solve(
-    scenario: Scenario, method: str = DEFAULT_METHOD, options: Mapping[str, Any] | None = None
+    scenario: Scenario, method: str = DEFAULT_METHOD, options: Mapping[str, Any] | None = None,
+    *, certify: float | None = None, time_limit: float | None = None,
 ) -> Result:
     """Solve ``scenario`` with ``method``.
 
@@ -51,6 +53,14 @@ def solve(
         A registered method name (see :func:`methods`); unknown names raise ValueError.
     options : mapping, optional
         Method options; unknown keys raise :class:`uavap.errors.ValidationError`.
+    certify : float, optional
+        A target relative gap: after the method, the relaxed-lattice bound is refined (and
+        the NLP re-started where the bound's best relaxed path leaves the plan) until the
+        gap is at most this or ``time_limit`` passes (:mod:`uavap.solvers.certify`).
+        ``stats["certify"]`` says whether it was met; additive objectives only (others keep
+        their bound and report it).
+    time_limit : float, optional
+        Seconds for the whole solve with ``certify`` (default 60).
 
     Returns
     -------
@@ -68,9 +78,18 @@ def solve(
     A horizon-free objective (``min_time``) is solved by a bisection on the horizon over
     its fixed-horizon surrogate with ``method`` (:mod:`uavap.solvers.mission`).
     """
+    from uavap.solvers.certify import certify as certify_result
+    from uavap.solvers.certify import check_certify
+
+    tol, limit = check_certify(certify, time_limit)
+    started = time.perf_counter()
     if isinstance(scenario, Scenario) and scenario.objective.horizon_free:
-        return solve_min_time(scenario, method, options)
-    return run(scenario, method, options)
+        result = solve_min_time(scenario, method, options)
+    else:
+        result = run(scenario, method, options)
+    if tol is not None:
+        result = certify_result(result, tol, limit, started)
+    return result
 
 
 __all__ = [

@@ -180,7 +180,12 @@ def run(scenario: Scenario, method: str, options: Mapping[str, Any] | None) -> R
         check_intervals_size(getattr(parsed, name, None), method)
     started = time.perf_counter()
     result = entry.solve(scenario, parsed)
-    return finish(result, time.perf_counter() - started)
+    result = finish(result, time.perf_counter() - started)
+    if entry.name == "auto":  # the default solve: the relaxed lattice within a small budget
+        from uavap.solvers.certify import with_lattice_bound
+
+        result = with_lattice_bound(result)
+    return result
 
 
 def finish(result: Result, wall_time_s: float) -> Result:

@@ -1,0 +1,628 @@
+"""The relaxed-lattice upper bound: a DP over space-time cells that no feasible plan can beat.
+
+Cover the plane with square cells of side g (a nested family: cells of level L + 1 halve
+those of level L) and split [0, T] into n steps of length delta = T / n. For a feasible
+plan p, let c_j be a cell holding p(t_j). Then
+
+* ``c_0`` holds the start, ``c_n`` the end, and every ``c_j`` meets the lens
+  ``D(start, V t_j) ∩ D(end, V (T - t_j))``;
+* consecutive cells are within ``V delta`` of each other (the distance between the two
+  squares): a fixed stencil of index offsets (``g hypot(max(|di|-1, 0), max(|dk|-1, 0))
+  <= V delta``);
+* for ``t`` in ``[t_j, t_j + tau]`` (and in ``[t_j - tau, t_j]``), ``p(t)`` lies in the cell
+  ``c_j`` dilated by ``V tau``; over such a set ``C`` is at most ``B(c, V tau)``, the
+  smaller of the separable bound ``sum_k w_k f_k(dist(u_k, set))`` and the second-order
+  Taylor bound ``C(centre) + |grad C(centre)| rho + M+ rho^2 / 2`` (``rho`` the radius of the
+  set around the cell's centre, ``M`` a bound of the Hessian's largest eigenvalue over it).
+
+So the throughput of p is at most the sum over the nodes of the node rewards
+``r(c) = (delta / m) sum_{i=1..m} B(c, V i delta / (2 m))`` (half of it at the end nodes,
+computed at the start and end points themselves), and the best sum over all cell
+sequences obeying the three rules, a max-plus DP, bounds every plan. As g, delta -> 0 with
+``V delta / g`` fixed it converges to the optimum, first order in g where the plan flies and
+second order where it hovers (docs/theory.md, "The relaxed-lattice bound").
+
+Refinement (branch and bound on nodes): with a forward pass F and a backward pass G, the
+best relaxed value through node (j, c) is ``F + G - r``. For any threshold theta (the
+incumbent's value), a plan worth at least theta visits only nodes whose value through them is
+at least theta, so the DP restricted to those nodes, and on the next level to their
+children (and to the cells between them at the new half-steps), still bounds every plan
+worth at least theta: ``max(restricted DP, theta)`` bounds every plan. Each level halves g
+and delta; the surviving tube narrows as the gap closes.
+
+Rounding: distances shrink by a relative 1e-12, values and rewards grow by relative
+margins of 1e-10; the DP's sums of positive numbers lose at most n ulps, covered by a final
+relative margin of 1e-9.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from uavap.model.channel import _CHUNK_ENTRIES, sum_rate, sum_rate_gradient, user_rate_profile
+from uavap.model.limits import check_memory
+from uavap.model.scenario import Scenario
+
+_SAFETY = 1e-12
+_MARGIN = 1e-10
+_FINAL = 1e-9
+#: Default ratio ``V delta / g`` (stencil radius in cells).
+DEFAULT_RATIO = 2.0
+#: Default sub-steps per half step in the node reward.
+DEFAULT_SUBSTEPS = 2
+#: Cells across the reachable region at the coarsest level.
+DEFAULT_CELLS = 48
+#: Most nodes a level may hold (memory: ~40 bytes each).
+MAX_NODES = 30_000_000
+
+
+@dataclass(frozen=True)
+class LatticeLevel:
+    """One level of the relaxed lattice.
+
+    Attributes
+    ----------
+    grid_step : float
+        Cell side g.
+    n_steps : int
+        Time steps n (delta = T / n).
+    value : float
+        The rigorous bound of this level: ``max(restricted DP, threshold)``.
+    dp_value : float
+        The DP's own value (``-inf`` when every node was pruned).
+    nodes : int
+        Space-time nodes the DP visited.
+    kept : int
+        Nodes whose value through them reaches the threshold (they seed the next level).
+    time_s : float
+        Wall time of the level.
+    """
+
+    grid_step: float
+    n_steps: int
+    value: float
+    dp_value: float
+    nodes: int
+    kept: int
+    time_s: float
+
+
+@dataclass(frozen=True)
+class LatticeBound:
+    """The relaxed-lattice bound and how it was reached.
+
+    Attributes
+    ----------
+    value : float
+        Rigorous upper bound of ``sum_k w_k b_k`` over every feasible plan (the smallest
+        over the levels).
+    threshold : float
+        The pruning threshold (``-inf``: none, every node kept).
+    levels : tuple of LatticeLevel
+        Coarse to fine.
+    path : ndarray, shape (n + 1, 2)
+        Cell centres of a best relaxed path of the finest level (where the bound "flies").
+    path_times : ndarray, shape (n + 1,)
+        Its times.
+    """
+
+    value: float
+    threshold: float
+    levels: tuple[LatticeLevel, ...]
+    path: np.ndarray = field(repr=False)
+    path_times: np.ndarray = field(repr=False)
+
+    @property
+    def grid_step(self) -> float:
+        """Cell side of the finest level."""
+        return self.levels[-1].grid_step
+
+    @property
+    def n_steps(self) -> int:
+        """Time steps of the finest level."""
+        return self.levels[-1].n_steps
+
+    @property
+    def resolution(self) -> str:
+        """``"g=0.0117 n=1024 (5 levels)"``."""
+        return f"g={self.grid_step:.3g} n={self.n_steps} ({len(self.levels)} levels)"
+
+
+# ------------------------------------------------------------------ cell value bounds
+
+
+@dataclass(frozen=True)
+class _CellData:
+    """What the node bounds need of each distinct cell (independent of the tilt)."""
+
+    centres: np.ndarray  # (P, 2)
+    values: np.ndarray  # (P,) C at the centre
+    gradient: np.ndarray  # (P, 2) grad C at the centre
+    separable: np.ndarray  # (P, m) sum_k w_k f_k(dist(u_k, cell dilated by r_i))
+    curvature: np.ndarray  # (P, m) bound of the largest Hessian eigenvalue, clipped at 0
+    rho: np.ndarray  # (m,) radius of the dilated cell around its centre
+    radii: np.ndarray  # (m,) dilation radii
+    half: float
+
+
+def _cell_data(scenario: Scenario, centres: np.ndarray, half: float,
+               radii: np.ndarray) -> _CellData:
+    """Per-cell ingredients of the node bounds (module docstring), rounded outward."""
+    users = scenario.user_positions
+    weights = scenario.weights
+    gamma = scenario.snr_gains
+    h2 = scenario.uav.altitude**2
+    b = scenario.channel.path_loss_exponent / 2.0
+    ln2 = math.log(2.0)
+    n_cells, m = centres.shape[0], radii.size
+    separable = np.empty((n_cells, m))
+    curvature = np.empty((n_cells, m))
+    values = np.asarray(sum_rate(scenario, centres), dtype=float).reshape(n_cells)
+    gradient = np.asarray(sum_rate_gradient(scenario, centres), dtype=float).reshape(n_cells, 2)
+    step = max(1, _CHUNK_ENTRIES // max(scenario.n_users, 1))
+    rho = (half * math.sqrt(2.0) + radii) * (1 + _SAFETY)
+    for lo in range(0, n_cells, step):
+        block = centres[lo : lo + step]
+        offset = np.abs(block[:, None, :] - users[None])
+        gap = np.maximum(offset - half, 0.0)
+        to_cell = np.hypot(gap[..., 0], gap[..., 1])
+        to_centre = np.hypot(offset[..., 0], offset[..., 1])
+        for i, radius in enumerate(radii):
+            dist = np.maximum(to_cell * (1 - _SAFETY) - radius * (1 + _SAFETY)
+                              - _SAFETY * scenario.uav.altitude, 0.0)
+            separable[lo : lo + step, i] = (user_rate_profile(scenario, dist) @ weights
+                                            ) * (1 + _MARGIN)
+            r_min = np.maximum(to_centre * (1 - _SAFETY) - rho[i], 0.0)
+            r_max = (to_centre + rho[i]) * (1 + _SAFETY)
+            z_min, z_max = h2 + r_min**2, h2 + r_max**2
+            zb_max, zb_min = z_max**b, z_min**b
+            second_max = (b / ln2) * gamma * ((b + 1.0) * zb_max + gamma) / (
+                z_min * (zb_min + gamma)) ** 2
+            slope_max = -(b / ln2) * gamma / (z_max * (zb_max + gamma))
+            curvature[lo : lo + step, i] = np.maximum(
+                (4.0 * r_max**2 * second_max + 2.0 * slope_max) @ weights * (1 + _MARGIN), 0.0)
+    return _CellData(centres, values, gradient, separable, curvature, rho, radii, half)
+
+
+def _tilted_bounds(data: _CellData, index: np.ndarray, tilt: np.ndarray) -> np.ndarray:
+    """``sum_i max over cell index[p] dilated by r_i of C(x) + tilt[p] . x``: shape (P,).
+
+    The smaller of the separable bound plus the support function of the dilated square in
+    the tilt's direction, and the second-order Taylor bound of the tilted function.
+    """
+    centre = data.centres[index]
+    value = data.values[index]
+    grad = data.gradient[index] + tilt
+    linear = np.einsum("pj,pj->p", tilt, centre)
+    norm_tilt = np.hypot(tilt[:, 0], tilt[:, 1])
+    norm_grad = np.hypot(grad[:, 0], grad[:, 1])
+    box = data.half * (np.abs(tilt[:, 0]) + np.abs(tilt[:, 1]))
+    # Rounding of the tilted terms: a few ulps of the magnitudes involved.
+    slack = 1e-12 * (np.abs(linear) + np.abs(value) + norm_tilt * (np.abs(centre).sum(axis=1)
+                                                                   + data.half))
+    total = np.zeros(index.size)
+    for i, (radius, rho) in enumerate(zip(data.radii, data.rho, strict=True)):
+        first = data.separable[index, i] + linear + box + radius * norm_tilt
+        taylor = (value * (1 + np.sign(value) * _MARGIN) + linear + norm_grad * rho
+                  * (1 + _MARGIN) + data.curvature[index, i] * rho**2 / 2.0)
+        total += np.minimum(first, taylor) + slack
+    return total
+
+
+def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
+                 radii: np.ndarray) -> np.ndarray:
+    """Upper bounds of C over each square (centre, half-side) dilated by each radius: (P, m)."""
+    data = _cell_data(scenario, centres, half, radii)
+    index = np.arange(centres.shape[0])
+    zero = np.zeros((centres.shape[0], 2))
+    out = np.empty((centres.shape[0], radii.size))
+    for i in range(radii.size):
+        single = _CellData(data.centres, data.values, data.gradient, data.separable[:, i : i + 1],
+                           data.curvature[:, i : i + 1], data.rho[i : i + 1],
+                           data.radii[i : i + 1], half)
+        out[:, i] = _tilted_bounds(single, index, zero)
+    return out
+
+
+# ------------------------------------------------------------------ lattice geometry
+
+
+def _stencil_widths(ratio: float) -> list[tuple[int, int]]:
+    """Rows ``(dk, w)`` of the integer disk ``hypot(di, dk) <= ratio`` (w: half-width in di)."""
+    radius = ratio * (1 + 1e-9)
+    top = math.floor(radius)
+    return [(dk, math.floor(math.sqrt(max(radius * radius - dk * dk, 0.0))))
+            for dk in range(-top, top + 1)]
+
+
+def _max_filter(x: np.ndarray, rows: list[tuple[int, int]]) -> np.ndarray:
+    """Max over the stencil (3x3 box plus the integer disk) of a -inf padded array."""
+    y = x.copy()
+    np.maximum(y[1:], x[:-1], out=y[1:])
+    np.maximum(y[:-1], x[1:], out=y[:-1])
+    z = y.copy()
+    np.maximum(z[:, 1:], y[:, :-1], out=z[:, 1:])
+    np.maximum(z[:, :-1], y[:, 1:], out=z[:, :-1])
+    widest = max(w for _, w in rows)
+    by_width = [z]
+    current = z
+    for w in range(1, widest + 1):
+        nxt = current.copy()
+        np.maximum(nxt[w:], z[:-w], out=nxt[w:])
+        np.maximum(nxt[:-w], z[w:], out=nxt[:-w])
+        by_width.append(nxt)
+        current = nxt
+    out = np.full_like(x, -np.inf)
+    for dk, w in rows:
+        src = by_width[w]
+        if dk > 0:
+            np.maximum(out[:, dk:], src[:, :-dk], out=out[:, dk:])
+        elif dk < 0:
+            np.maximum(out[:, :dk], src[:, -dk:], out=out[:, :dk])
+        else:
+            np.maximum(out, src, out=out)
+    return out
+
+
+@dataclass
+class _Window:
+    """A rectangle of cells ``[i0, i0 + ni) x [k0, k0 + nk)`` and a boolean mask over it."""
+
+    i0: int
+    k0: int
+    mask: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.mask.shape
+
+
+def _transfer(values: np.ndarray, src: _Window, dst: _Window, rows: list[tuple[int, int]],
+              pad: int) -> np.ndarray:
+    """Max over the stencil of ``values`` (on ``src``) evaluated on the cells of ``dst``."""
+    ni, nk = values.shape
+    padded = np.full((ni + 2 * pad, nk + 2 * pad), -np.inf)
+    padded[pad : pad + ni, pad : pad + nk] = values
+    spread = _max_filter(padded, rows)
+    out = np.full(dst.shape, -np.inf)
+    # Padded array origin in global indices: (src.i0 - pad, src.k0 - pad).
+    gi0, gk0 = src.i0 - pad, src.k0 - pad
+    lo_i, hi_i = max(gi0, dst.i0), min(gi0 + spread.shape[0], dst.i0 + dst.shape[0])
+    lo_k, hi_k = max(gk0, dst.k0), min(gk0 + spread.shape[1], dst.k0 + dst.shape[1])
+    if lo_i < hi_i and lo_k < hi_k:
+        out[lo_i - dst.i0 : hi_i - dst.i0, lo_k - dst.k0 : hi_k - dst.k0] = spread[
+            lo_i - gi0 : hi_i - gi0, lo_k - gk0 : hi_k - gk0]
+    return out
+
+
+class _Grid:
+    """Cells of side g with a fixed origin; cell (i, k) is ``origin + g [i, i+1] x [k, k+1]``."""
+
+    def __init__(self, origin: np.ndarray, side: float) -> None:
+        self.origin = origin
+        self.side = side
+
+    def centres(self, win: _Window) -> np.ndarray:
+        i = win.i0 + np.arange(win.shape[0]) + 0.5
+        k = win.k0 + np.arange(win.shape[1]) + 0.5
+        x = self.origin[0] + self.side * i
+        y = self.origin[1] + self.side * k
+        return np.stack(np.meshgrid(x, y, indexing="ij"), axis=-1)
+
+    def distance(self, win: _Window, point: np.ndarray) -> np.ndarray:
+        """Distance from ``point`` to every cell of the window (shrunk for rounding)."""
+        c = self.centres(win)
+        gap = np.maximum(np.abs(c - point) - self.side / 2.0, 0.0)
+        return np.hypot(gap[..., 0], gap[..., 1]) * (1 - _SAFETY)
+
+    def window_around(self, low: np.ndarray, high: np.ndarray) -> _Window:
+        """The window of cells meeting the box ``[low, high]``."""
+        lo = np.floor((low - self.origin) / self.side).astype(int) - 1
+        hi = np.floor((high - self.origin) / self.side).astype(int) + 1
+        return _Window(int(lo[0]), int(lo[1]),
+                       np.ones((int(hi[0] - lo[0] + 1), int(hi[1] - lo[1] + 1)), dtype=bool))
+
+
+def _lens_mask(scenario: Scenario, grid: _Grid, win: _Window, t: float) -> np.ndarray:
+    speed, horizon = scenario.uav.max_speed, scenario.horizon
+    slack = _SAFETY * (scenario.uav.altitude + speed * horizon)
+    near_start = grid.distance(win, scenario.start) <= speed * t * (1 + 1e-9) + slack
+    near_end = grid.distance(win, scenario.end) <= speed * (horizon - t) * (1 + 1e-9) + slack
+    return near_start & near_end
+
+
+def _shrink(win: _Window) -> _Window | None:
+    """The window cropped to the bounding box of its mask (None when empty)."""
+    rows = np.flatnonzero(win.mask.any(axis=1))
+    cols = np.flatnonzero(win.mask.any(axis=0))
+    if rows.size == 0:
+        return None
+    return _Window(win.i0 + int(rows[0]), win.k0 + int(cols[0]),
+                   win.mask[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1].copy())
+
+
+# ------------------------------------------------------------------ one level
+
+
+@dataclass
+class _LevelState:
+    grid: _Grid
+    n_steps: int
+    windows: list[_Window]
+    through: list[np.ndarray] | None = None
+    dp_value: float = -np.inf
+
+
+def _first_windows(scenario: Scenario, grid: _Grid, n_steps: int) -> list[_Window] | None:
+    speed, horizon = scenario.uav.max_speed, scenario.horizon
+    start, end = scenario.start, scenario.end
+    out = []
+    for j in range(n_steps + 1):
+        t = horizon * j / n_steps
+        ra, rb = speed * t, speed * (horizon - t)
+        low = np.maximum(start - ra, end - rb)
+        high = np.minimum(start + ra, end + rb)
+        win = grid.window_around(np.minimum(low, high), np.maximum(low, high))
+        win.mask = _lens_mask(scenario, grid, win, t)
+        shrunk = _shrink(win)
+        if shrunk is None:
+            return None
+        out.append(shrunk)
+    return out
+
+
+def _children(win: _Window) -> _Window:
+    mask = np.repeat(np.repeat(win.mask, 2, axis=0), 2, axis=1)
+    return _Window(2 * win.i0, 2 * win.k0, mask)
+
+
+def _refined_windows(scenario: Scenario, coarse: _LevelState,
+                     kept: list[np.ndarray]) -> list[_Window] | None:
+    """Windows of the next level: children of kept nodes, and the cells between them."""
+    grid = _Grid(coarse.grid.origin, coarse.grid.side / 2.0)
+    n_fine = 2 * coarse.n_steps
+    rows = _stencil_widths(scenario.uav.max_speed * scenario.horizon / n_fine / grid.side)
+    pad = max(w for _, w in rows) + 2
+    even: list[_Window | None] = []
+    for win, keep in zip(coarse.windows, kept, strict=True):
+        child = _children(_Window(win.i0, win.k0, keep))
+        t = scenario.horizon * len(even) * 2 / n_fine
+        child.mask &= _lens_mask(scenario, grid, child, t)
+        even.append(_shrink(child))
+    if any(w is None for w in even):
+        return None
+    out: list[_Window] = []
+    for j in range(coarse.n_steps):
+        a, b = even[j], even[j + 1]
+        out.append(a)
+        # The cells within V delta of kept cells at both neighbouring even steps.
+        lo_i = min(a.i0, b.i0) - pad
+        lo_k = min(a.k0, b.k0) - pad
+        hi_i = max(a.i0 + a.shape[0], b.i0 + b.shape[0]) + pad
+        hi_k = max(a.k0 + a.shape[1], b.k0 + b.shape[1]) + pad
+        box = _Window(lo_i, lo_k, np.ones((hi_i - lo_i, hi_k - lo_k), dtype=bool))
+        near_a = _transfer(np.where(a.mask, 0.0, -np.inf), a, box, rows, pad) == 0.0
+        near_b = _transfer(np.where(b.mask, 0.0, -np.inf), b, box, rows, pad) == 0.0
+        t = scenario.horizon * (2 * j + 1) / n_fine
+        box.mask = near_a & near_b & _lens_mask(scenario, grid, box, t)
+        mid = _shrink(box)
+        if mid is None:
+            return None
+        out.append(mid)
+    out.append(even[-1])
+    return out
+
+
+def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
+                 threshold: float) -> tuple[float, list[np.ndarray], int, np.ndarray]:
+    """Forward and backward DP over the windows: (value, kept masks, nodes, best path)."""
+    grid, n = state.grid, state.n_steps
+    horizon, speed = scenario.horizon, scenario.uav.max_speed
+    delta = horizon / n
+    rows = _stencil_widths(speed * delta / grid.side)
+    pad = max(w for _, w in rows) + 2
+    windows = state.windows
+    # Rewards: the tilt-free ingredients once per distinct cell, then per node.
+    keys, counts = [], []
+    for win in windows:
+        ii, kk = np.nonzero(win.mask)
+        keys.append(np.column_stack([ii + win.i0, kk + win.k0]))
+        counts.append(ii.size)
+    flat = np.vstack(keys)
+    unique, inverse = np.unique(flat, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    centres = grid.origin + grid.side * (unique + 0.5)
+    radii = speed * delta * np.arange(1, substeps + 1) / (2 * substeps)
+    data = _cell_data(scenario, centres, grid.side / 2.0, radii)
+    weight = delta / substeps
+    zero = np.zeros((unique.shape[0], 2))
+    node_reward = weight * _tilted_bounds(data, np.arange(unique.shape[0]), zero)[inverse]
+    rewards: list[np.ndarray] = []
+    offset = 0
+    for j, win in enumerate(windows):
+        r = np.full(win.shape, -np.inf)
+        r[win.mask] = node_reward[offset : offset + counts[j]]
+        offset += counts[j]
+        rewards.append(r)
+    end_value = []
+    for point in (scenario.start, scenario.end):
+        point_data = _cell_data(scenario, point[None, :], 0.0, radii)
+        end_value.append(weight / 2.0 * float(_tilted_bounds(
+            point_data, np.zeros(1, dtype=int), np.zeros((1, 2)))[0]))
+    rewards[0] = np.where(windows[0].mask, end_value[0], -np.inf)
+    rewards[-1] = np.where(windows[-1].mask, end_value[1], -np.inf)
+
+    forward = [rewards[0]]
+    for j in range(n):
+        spread = _transfer(forward[j], windows[j], windows[j + 1], rows, pad)
+        forward.append(spread + rewards[j + 1])
+    value = float(np.max(forward[-1]))
+    backward = rewards[-1]
+    through: list[np.ndarray] = [np.empty(0)] * (n + 1)
+    through[n] = forward[n]
+    for j in range(n - 1, -1, -1):
+        spread = _transfer(backward, windows[j + 1], windows[j], rows, pad)
+        backward = spread + rewards[j]
+        through[j] = forward[j] + spread
+    forward.clear()
+    kept, path = [], np.empty((n + 1, 2))
+    for j, win in enumerate(windows):
+        tj = through[j]
+        kept.append(win.mask & (tj * (1 + _FINAL) >= threshold) & np.isfinite(tj))
+        flat_index = int(np.argmax(tj))
+        i, k = np.unravel_index(flat_index, tj.shape)
+        path[j] = grid.origin + grid.side * (np.array([i + win.i0, k + win.k0]) + 0.5)
+    path[0], path[-1] = scenario.start, scenario.end
+    return value * (1 + _FINAL), kept, int(flat.shape[0]), path
+
+
+def relaxed_lattice_bound(
+    scenario: Scenario,
+    *,
+    threshold: float | None = None,
+    rtol: float | None = None,
+    time_limit: float | None = None,
+    max_levels: int = 6,
+    cells: int = DEFAULT_CELLS,
+    ratio: float = DEFAULT_RATIO,
+    substeps: int = DEFAULT_SUBSTEPS,
+    max_nodes: int = MAX_NODES,
+    total_nodes: int | None = None,
+    weights: np.ndarray | None = None,
+) -> LatticeBound:
+    """A rigorous upper bound of ``sum_k w_k b_k`` from the relaxed lattice (module docstring).
+
+    Level 0 has about ``cells`` cells across the reachable region (side g0 = V T / cells)
+    and ``n0 = ceil(V T / (ratio g0))`` steps; every further level halves both, keeping only
+    the nodes through which a relaxed plan can still reach ``threshold``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    threshold : float, optional
+        The value of a known plan (or any number): nodes that cannot reach it are pruned
+        and the bound of a level is ``max(DP value, threshold)``. Without it nothing is
+        pruned and every level covers the whole reachable region.
+    rtol : float, optional
+        Stop once ``(bound - threshold) / bound <= rtol``.
+    time_limit : float, optional
+        Start no new level after this many seconds (a level is predicted from the last one:
+        one that would end past the limit is not started).
+    max_levels : int
+        At most this many levels.
+    cells : int
+        Cells across the reachable region at level 0.
+    ratio : float
+        ``V delta / g``: the stencil's radius in cells (>= 1).
+    substeps : int
+        Sub-steps per half step in the node reward (more: tighter, slower).
+    max_nodes : int
+        A level that would hold more space-time nodes is not run.
+    total_nodes : int, optional
+        A deterministic work budget: no level is started that would bring the nodes of all
+        levels above it (the first level always runs).
+    weights : ndarray, optional
+        Non-negative rate weights (default the scenario's).
+
+    Returns
+    -------
+    LatticeBound
+    """
+    started = time.perf_counter()
+    if weights is not None:
+        scenario = scenario.with_weights([float(w) for w in weights])
+    served = scenario.weights > 0
+    horizon, speed = scenario.horizon, scenario.uav.max_speed
+    reach = speed * horizon
+    theta = -np.inf if threshold is None else float(threshold)
+    if not served.any():
+        zero = np.array([scenario.start, scenario.end])
+        return LatticeBound(max(0.0, theta), theta, (), zero, np.array([0.0, horizon]))
+    if not served.all():  # zero-weight users add nothing
+        from dataclasses import replace
+
+        scenario = replace(scenario, users=tuple(u for u, s in zip(scenario.users, served,
+                                                                      strict=True) if s))
+    side = reach / cells
+    n_steps = max(1, math.ceil(reach / (ratio * side)))
+    origin = (scenario.start + scenario.end) / 2.0 - reach / 2.0 - side / 3.0
+    grid = _Grid(origin, side)
+    check_memory(40.0 * (cells + 4) ** 2 * (n_steps + 1), "cells", cells,
+                 f"the relaxed lattice ({cells} cells across, {n_steps} steps)",
+                 "use fewer cells")
+    windows = _first_windows(scenario, grid, n_steps)
+    levels: list[LatticeLevel] = []
+    best, path, times = math.inf, np.array([scenario.start, scenario.end]), np.array(
+        [0.0, horizon])
+    state = None if windows is None else _LevelState(grid, n_steps, windows)
+    last_time = 0.0
+    while state is not None and len(levels) < max_levels:
+        nodes = sum(int(w.mask.sum()) for w in state.windows)
+        if nodes > max_nodes:
+            break
+        if levels and total_nodes is not None and (
+                sum(level.nodes for level in levels) + nodes > total_nodes):
+            break
+        if levels and time_limit is not None:
+            # Cost grows with the nodes; predict from the last level.
+            predicted = last_time * nodes / max(levels[-1].nodes, 1)
+            if time.perf_counter() - started + predicted > time_limit:
+                break
+        level_start = time.perf_counter()
+        dp_value, kept, nodes, level_path = _solve_level(scenario, state, substeps, theta)
+        value = max(dp_value, theta)
+        n_kept = int(sum(int(k.sum()) for k in kept))
+        last_time = time.perf_counter() - level_start
+        levels.append(LatticeLevel(state.grid.side, state.n_steps, value, dp_value, nodes,
+                                   n_kept, last_time))
+        if value < best:
+            best = value
+            path = level_path
+            times = np.linspace(0.0, horizon, state.n_steps + 1)
+        if rtol is not None and math.isfinite(theta) and best - theta <= rtol * abs(best):
+            break
+        if n_kept == 0:
+            break
+        if time_limit is not None and time.perf_counter() - started > time_limit:
+            break
+        windows = _refined_windows(scenario, state, kept)
+        if windows is None:  # some step keeps no cell: no relaxed plan reaches theta
+            best = min(best, theta)
+        state = None if windows is None else _LevelState(
+            _Grid(state.grid.origin, state.grid.side / 2.0), 2 * state.n_steps, windows)
+    if not levels:  # nothing ran: no lattice bound
+        best = math.inf
+    return LatticeBound(best, theta, tuple(levels), path, times)
+
+
+def lattice_applies(scenario: Scenario) -> bool:
+    """True when the scenario's objective is additive with non-negative rate weights."""
+    objective = scenario.objective
+    if not objective.additive or objective.horizon_free or objective.sense != "max":
+        return False
+    weights = objective.rate_weights(scenario)
+    return weights is not None and bool(np.all(np.asarray(weights) >= 0))
+
+
+def objective_lattice_bound(scenario: Scenario, threshold: float | None = None,
+                            **options: object) -> LatticeBound | None:
+    """:func:`relaxed_lattice_bound` of an additive objective ``sum_k c_k b_k`` (c >= 0).
+
+    The objective's rate weights replace the user weights; None for an objective that is
+    not additive (or has a negative rate weight). ``threshold`` is in the objective's
+    units (the value of a known plan).
+    """
+    if not lattice_applies(scenario):
+        return None
+    weights = scenario.objective.rate_weights(scenario)
+    return relaxed_lattice_bound(scenario, threshold=threshold, weights=np.asarray(weights),
+                                 **options)  # type: ignore[arg-type]
+
+
+__all__ = ["LatticeBound", "LatticeLevel", "lattice_applies", "objective_lattice_bound",
+           "relaxed_lattice_bound"]
+

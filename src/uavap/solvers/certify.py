@@ -1,0 +1,218 @@
+"""Certified answers: the relaxed-lattice bound after a solve, and ``solve(..., certify=TOL)``.
+
+Two uses of :mod:`uavap.analysis.cellbound`:
+
+* :func:`with_lattice_bound` (the default ``auto`` solve): a relaxed lattice within a fixed
+  work budget (:data:`DEFAULT_BUDGET` space-time nodes, about half a second, less than the
+  solve itself), pruned with the answer's own value; the result's bound becomes the smaller
+  of the lens bound and the lattice's. Deterministic: the budget counts nodes, not seconds.
+* :func:`certify` (``solve(..., certify=TOL, time_limit=S)``, ``uavap solve --certify``):
+  refines the lattice around the plans that can still beat the answer until the gap is at
+  most TOL or the time is up; where the bound's best relaxed path leaves the answer's
+  path, the NLP is started from it (a plan the seeds missed), and a better plan replaces
+  the answer and raises the pruning threshold.
+
+``stats["bound"]`` records which bound is attached (``method``: ``"lens"`` or
+``"relaxed lattice"``), both values and the lattice's resolution; ``stats["certify"]`` the
+tolerance, the achieved gap, whether it was met, the time spent and the NLP re-seeds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from uavap.analysis.cellbound import LatticeBound, lattice_applies, objective_lattice_bound
+from uavap.errors import ValidationError
+from uavap.model.trajectory import Trajectory
+from uavap.result import Result
+from uavap.solvers.base import get_method
+
+#: Work budget of the default solve's lattice (space-time nodes over all levels).
+DEFAULT_BUDGET = 600_000
+#: Default time limit of ``certify`` in seconds.
+DEFAULT_TIME_LIMIT = 60.0
+#: A relaxed path farther than this (in altitudes) from the plan at some time seeds the NLP.
+SEED_DISTANCE = 0.5
+
+
+def check_certify(tol: Any, time_limit: Any) -> tuple[float | None, float | None]:
+    """Validate ``certify`` and ``time_limit`` (ValidationError naming the field)."""
+    out = []
+    for name, value, low in (("certify", tol, 0.0), ("time_limit", time_limit, 0.0)):
+        if value is None:
+            out.append(None)
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValidationError(name, "must be a number", value)
+        try:
+            number = float(value)
+        except OverflowError:
+            raise ValidationError(name, "must be a finite number", value) from None
+        if not math.isfinite(number) or number <= low:
+            raise ValidationError(name, f"must be a finite number > {low:g}", value)
+        out.append(number)
+    if out[1] is not None and out[0] is None:
+        raise ValidationError("time_limit", "is only used with certify (the tolerance)",
+                              time_limit)
+    return out[0], out[1]
+
+
+def _bound_stats(result: Result, lens: float | None, lattice: LatticeBound | None,
+                 bound: float | None) -> dict[str, Any]:
+    stats: dict[str, Any] = {"lens": lens, "value": bound}
+    method = "lens"
+    if lattice is not None and lattice.levels:
+        stats["lattice"] = lattice.value
+        stats["lattice_resolution"] = {
+            "grid_step": lattice.grid_step, "n_steps": lattice.n_steps,
+            "levels": len(lattice.levels),
+            "nodes": [level.nodes for level in lattice.levels],
+            "values": [level.value for level in lattice.levels],
+        }
+        if bound is not None and math.isfinite(lattice.value) and (
+                lens is None or lattice.value < lens):
+            method = "relaxed lattice"
+    stats["method"] = method
+    return stats
+
+
+def _combined(result: Result, lattice: LatticeBound | None) -> float | None:
+    lens = result.upper_bound
+    if lattice is None or not math.isfinite(lattice.value):
+        return lens
+    return lattice.value if lens is None else min(lens, lattice.value)
+
+
+def _threshold(result: Result) -> float | None:
+    """The pruning threshold: the answer's value when its plan is feasible."""
+    feasible = result.feasibility is None or result.feasibility.feasible
+    if feasible and math.isfinite(result.objective):
+        return float(result.objective)
+    return None
+
+
+def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET) -> Result:
+    """``result`` with the smaller of its bound and a relaxed lattice of ``budget`` nodes."""
+    sc = result.scenario
+    if not lattice_applies(sc):
+        return result
+    lattice = objective_lattice_bound(sc, _threshold(result), total_nodes=budget)
+    if lattice is None:
+        return result
+    bound = _combined(result, lattice)
+    stats = {**result.stats, "bound": _bound_stats(result, result.upper_bound, lattice, bound)}
+    return dataclasses.replace(result, upper_bound=bound, stats=stats)
+
+
+def _gap(result: Result, bound: float | None) -> float | None:
+    if bound is None:
+        return None
+    return result.scenario.objective.gap(result.scenario, result.objective, bound)
+
+
+def _seed_from(result: Result, lattice: LatticeBound) -> Trajectory | None:
+    """The bound's relaxed path when it leaves the answer's path, as a plan to start from."""
+    path, times = lattice.path, lattice.path_times
+    if path.shape[0] < 3:
+        return None
+    plan = result.trajectory.sample(times)
+    far = float(np.max(np.linalg.norm(path - plan, axis=1)))
+    if far < SEED_DISTANCE * result.scenario.uav.altitude:
+        return None
+    return Trajectory(times, path)
+
+
+def certify(result: Result, tol: float, time_limit: float | None = None,
+            started: float | None = None) -> Result:
+    """Tighten ``result``'s bound (and maybe its plan) until the gap is at most ``tol``.
+
+    Parameters
+    ----------
+    result : Result
+        The answer of a solve (its bound already attached).
+    tol : float
+        Target relative gap.
+    time_limit : float, optional
+        Seconds from ``started`` (default :data:`DEFAULT_TIME_LIMIT`).
+    started : float, optional
+        ``time.perf_counter()`` when the solve began (default now).
+
+    Returns
+    -------
+    Result
+        With the tightest bound found and ``stats["certify"]``.
+    """
+    started = time.perf_counter() if started is None else started
+    limit = DEFAULT_TIME_LIMIT if time_limit is None else time_limit
+    sc = result.scenario
+    lens = result.upper_bound
+    record: dict[str, Any] = {"tol": tol, "time_limit": limit, "reseeds": []}
+    lattice: LatticeBound | None = None
+    best = result
+    if lattice_applies(sc):
+        nlp = get_method("nlp")
+        can_seed = nlp.accepts(sc) is None
+        for attempt in range(3):
+            bound = _combined(best, lattice) if lattice is not None else best.upper_bound
+            gap = _gap(best, bound)
+            if gap is not None and gap <= tol:
+                break
+            remaining = limit - (time.perf_counter() - started)
+            if remaining <= 0:
+                break
+            lattice_now = objective_lattice_bound(
+                sc, _threshold(best), rtol=tol, time_limit=remaining, max_levels=12)
+            if lattice_now is not None and (lattice is None or lattice_now.value < lattice.value
+                                            or attempt > 0):
+                lattice = lattice_now if lattice is None else min(
+                    (lattice, lattice_now), key=lambda b: b.value)
+            bound = _combined(best, lattice)
+            gap = _gap(best, bound)
+            if (gap is not None and gap <= tol) or not can_seed or lattice_now is None:
+                break
+            seed = _seed_from(best, lattice_now)
+            if seed is None or time.perf_counter() - started >= limit:
+                break
+            trial = nlp.solve(sc, nlp.parse_options({"n_intervals": best.n_intervals,
+                                                     "init": seed}))
+            improved = trial.success and trial.objective > best.objective
+            record["reseeds"].append({"objective": float(trial.objective),
+                                      "status": trial.status, "improved": bool(improved)})
+            if not improved:
+                break
+            best = dataclasses.replace(
+                trial, method=result.method, upper_bound=lens,
+                message=f"{result.message}; improved by the NLP from the bound's path",
+                stats={**result.stats, "reseed_nlp": dict(trial.stats)})
+    bound = _combined(best, lattice)
+    gap = _gap(best, bound)
+    record.update(gap=gap, met=gap is not None and gap <= tol,
+                  time_s=time.perf_counter() - started)
+    stats = {**best.stats, "bound": _bound_stats(best, lens, lattice, bound), "certify": record}
+    return dataclasses.replace(best, upper_bound=bound, stats=stats)
+
+
+def certify_line(result: Result) -> str | None:
+    """One line for the command line: ``certified gap 0.18 % <= 0.2 %: met (...)``."""
+    record = result.stats.get("certify")
+    if not record:
+        return None
+    gap, tol = record.get("gap"), record.get("tol")
+    bound = result.stats.get("bound", {})
+    where = bound.get("method", "lens")
+    res = bound.get("lattice_resolution")
+    if where == "relaxed lattice" and res:
+        where += f" g={res['grid_step']:.3g}, n={res['n_steps']}, {res['levels']} levels"
+    if gap is None:
+        return f"certify     no bound for this objective (tolerance {100 * tol:.3g} %)"
+    verdict = "met" if record.get("met") else "NOT met"
+    return (f"certify     gap {100 * gap:.3f} % {'<=' if record.get('met') else '>'} "
+            f"{100 * tol:.3g} %: {verdict} ({where}; {record.get('time_s', 0.0):.1f} s)")
+
+
+__all__ = ["DEFAULT_BUDGET", "certify", "certify_line", "check_certify", "with_lattice_bound"]
