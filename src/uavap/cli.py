@@ -168,7 +168,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
         scenario = scenario.with_horizon(args.horizon)
     if args.objective is not None:
         scenario = scenario.with_objective(args.objective)
-    result = solve(scenario, method=args.method, options=_method_options(args))
+    result = solve(scenario, method=args.method, options=_method_options(args),
+                   certify=args.certify, time_limit=args.time_limit)
     if args.out:
         write_result(args.out, result)
     if args.plot:
@@ -181,6 +182,11 @@ def cmd_solve(args: argparse.Namespace) -> int:
         sys.stdout.write(result_to_json(result))
     else:
         print(_summary(result))
+        from uavap.solvers.certify import certify_line
+
+        line = certify_line(result)
+        if line:
+            print(line)
         for label, path in (("result", args.out), ("figure", args.plot)):
             if path:
                 print(f"{label:<11} {path}")
@@ -496,6 +502,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: not drawn)")
     p.add_argument("--json", action="store_true",
                    help="print the result JSON instead of the summary")
+    p.add_argument("--certify", type=float, metavar="TOL",
+                   help="after the method, refine the relaxed-lattice bound (and re-start the "
+                        "NLP where it points) until the gap is <= TOL, e.g. 0.002 [additive "
+                        "objectives; default: off]; prints a 'certify' line: met or not")
+    p.add_argument("--time-limit", dest="time_limit", type=float, metavar="S",
+                   help="seconds for the whole solve with --certify (default 60)")
     p.set_defaults(handler=cmd_solve)
 
     p = sub.add_parser("new", help="write a commented scenario file to start from")

@@ -1,0 +1,213 @@
+"""The relaxed-lattice bound (analysis/cellbound.py) and ``solve(..., certify=TOL)``."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from uavap import solve
+from uavap.analysis.bounds import upper_bound
+from uavap.analysis.cellbound import (
+    _cell_bounds,
+    _max_filter,
+    _stencil_widths,
+    lattice_applies,
+    objective_lattice_bound,
+    relaxed_lattice_bound,
+)
+from uavap.errors import ValidationError
+from uavap.io import default_scenario
+from uavap.model.channel import sum_rate
+from uavap.model.scenario import Channel, Scenario, Uav, User
+
+
+def _scenario(users, start, end, horizon, alpha=2.0, gamma=1.0, weights=None) -> Scenario:
+    weights = weights or [1.0] * len(users)
+    return Scenario(
+        users=tuple(User(tuple(p), weight=w, power=gamma) for p, w in zip(users, weights,
+                                                                           strict=True)),
+        channel=Channel(noise_power=1.0, path_loss_exponent=alpha),
+        uav=Uav(tuple(start), tuple(end), altitude=1.0, max_speed=1.0),
+        horizon=horizon,
+    )
+
+
+def test_max_filter_is_the_max_over_the_stencil():
+    """The box-plus-disk filter equals the brute-force max over every allowed offset."""
+    rng = np.random.default_rng(1)
+    for ratio in (0.5, 1.0, 2.0, 2.7):
+        rows = _stencil_widths(ratio)
+        pad = max(w for _, w in rows) + 2
+        core = rng.normal(size=(9, 7))
+        core[rng.uniform(size=core.shape) < 0.3] = -np.inf
+        x = np.full((9 + 2 * pad, 7 + 2 * pad), -np.inf)
+        x[pad:-pad, pad:-pad] = core
+        got = _max_filter(x, rows)
+        want = np.full_like(x, -np.inf)
+        reach = math.ceil(ratio) + 1
+        for di in range(-reach, reach + 1):
+            for dk in range(-reach, reach + 1):
+                if math.hypot(max(abs(di) - 1, 0), max(abs(dk) - 1, 0)) > ratio:
+                    continue
+                shifted = np.full_like(x, -np.inf)
+                src = x[max(0, -di): x.shape[0] - max(0, di), max(0, -dk): x.shape[1] - max(0, dk)]
+                shifted[max(0, di): max(0, di) + src.shape[0],
+                        max(0, dk): max(0, dk) + src.shape[1]] = src
+                want = np.maximum(want, shifted)
+        np.testing.assert_array_equal(got, want)
+
+
+def test_cell_bounds_are_above_c_on_the_dilated_cells():
+    """B(cell, r) >= C at sampled points of the cell dilated by r (random cells and maps)."""
+    rng = np.random.default_rng(7)
+    for alpha in (2.0, 3.3):
+        sc = _scenario(rng.uniform(0, 6, (5, 2)), [0, 0], [6, 6], 20.0, alpha=alpha,
+                       gamma=float(rng.uniform(0.5, 20)),
+                       weights=list(rng.uniform(0.1, 1, 5)))
+        centres = rng.uniform(-1, 7, (40, 2))
+        half = 0.2
+        radii = np.array([0.0, 0.1, 0.4])
+        bounds = _cell_bounds(sc, centres, half, radii)
+        for i, radius in enumerate(radii):
+            pts = rng.uniform(-half - radius, half + radius, (40, 300, 2))
+            gap = np.maximum(np.abs(pts) - half, 0.0)
+            inside = np.hypot(gap[..., 0], gap[..., 1]) <= radius
+            values = sum_rate(sc, centres[:, None, :] + pts)
+            sampled = np.where(inside, values, -np.inf).max(axis=1)
+            assert np.all(bounds[:, i] >= sampled)
+        # Larger sets, larger bounds (the dilations are nested).
+        assert np.all(np.diff(bounds, axis=1) >= 0)
+
+
+@pytest.mark.parametrize("horizon", [12.0, 24.0])
+def test_bound_above_the_best_known_answers_on_the_default_scenario(horizon):
+    """The lattice bound is above auto's answer, a fine NLP's and the DP's."""
+    sc = default_scenario().with_horizon(horizon)
+    answers = [solve(sc).throughput, solve(sc, "nlp", {"n_intervals": 400}).throughput,
+               solve(sc, "dp", {"grid_step": 0.1, "stencil": "paper"}).throughput]
+    bound = relaxed_lattice_bound(sc, max_levels=3)
+    assert bound.value >= max(answers)
+    assert bound.value <= horizon * 2.0  # C* < 2 on this map
+
+
+def test_tiny_instance_near_the_shortest_horizon():
+    """At T = 1.02 T_min only plans near the straight line exist: the bound is above the
+    fine NLP optimum (brute force over the whole family) and within a few per cent of it."""
+    sc = _scenario([[2.0, 1.0]], [0, 0], [4, 0], 4.08)
+    best = max(solve(sc, "nlp", {"n_intervals": n}).throughput for n in (100, 300))
+    bound = relaxed_lattice_bound(sc, max_levels=5, threshold=best)
+    assert bound.value >= best
+    assert bound.value - best <= 0.05 * best
+
+
+def test_one_user_exhaustive_hover():
+    """One user on the segment, long T: the optimum flies there, hovers, flies on. The
+    bound sits between that plan's value (also the NLP's) and T C*."""
+    sc = _scenario([[3.0, 0.0]], [0, 0], [6, 0], 30.0)
+    plan = solve(sc, "flyhover")
+    nlp = solve(sc, "nlp", {"n_intervals": 300})
+    bound = relaxed_lattice_bound(sc, max_levels=5, threshold=nlp.throughput)
+    c_star = float(sum_rate(sc, np.array([3.0, 0.0])))
+    assert max(plan.throughput, nlp.throughput) <= bound.value <= 30.0 * c_star
+    assert bound.value - nlp.throughput <= 0.01 * nlp.throughput
+
+
+def test_refinement_decreases_and_converges_on_the_default_scenario():
+    """Nested grids (g and delta halved each level): the level values decrease, and the
+    distance to the best known answer shrinks by at least a third per level."""
+    sc = default_scenario()
+    best = solve(sc).throughput
+    bound = relaxed_lattice_bound(sc, threshold=best, max_levels=4)
+    values = [level.value for level in bound.levels]
+    assert all(b <= a for a, b in itertools.pairwise(values))
+    excess = [v - best for v in values]
+    assert all(e > 0 for e in excess)
+    assert all(b <= 0.67 * a for a, b in itertools.pairwise(excess))
+    assert bound.value == min(values)
+    assert [level.grid_step for level in bound.levels] == [
+        bound.levels[0].grid_step / 2**i for i in range(4)]
+
+
+def test_pruning_keeps_the_bound_valid_and_does_not_loosen_it():
+    """With the answer as threshold, level 0 is unchanged; a threshold above every plan is
+    returned as the bound (every relaxed plan was pruned), a valid bound all the same."""
+    sc = default_scenario().with_horizon(16.0)
+    best = solve(sc).throughput
+    free = relaxed_lattice_bound(sc, max_levels=3)
+    pruned = relaxed_lattice_bound(sc, max_levels=3, threshold=best)
+    assert pruned.levels[0].value == free.levels[0].value
+    assert best <= pruned.value <= free.value * (1 + 1e-12)
+    assert pruned.levels[-1].nodes < free.levels[-1].nodes
+    high = relaxed_lattice_bound(sc, max_levels=6, threshold=2.0 * free.value)
+    assert high.value == 2.0 * free.value
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), k=st.integers(1, 3), rho=st.floats(1.05, 4.0),
+       alpha=st.floats(2.0, 4.0), gamma=st.floats(0.3, 30.0))
+def test_bound_above_every_method_on_random_scenarios(seed, k, rho, alpha, gamma):
+    rng = np.random.default_rng(seed)
+    users = rng.uniform(0, 6, (k, 2))
+    start, end = rng.uniform(0, 6, (2, 2))
+    distance = max(float(np.linalg.norm(end - start)), 1.0)
+    end = start + (end - start) * distance / max(float(np.linalg.norm(end - start)), 1e-9)
+    sc = _scenario(users, start, end, rho * distance, alpha=alpha, gamma=gamma,
+                   weights=list(rng.uniform(0.1, 1, k)))
+    answers = [solve(sc, m, {"n_intervals": 60}).throughput for m in ("straight", "flyhover")]
+    answers.append(solve(sc, "nlp", {"n_intervals": 60}).throughput)
+    answers.append(solve(sc, "dp", {"grid_step": distance * rho / 40}).throughput)
+    best = max(answers)
+    for threshold in (None, best):
+        bound = relaxed_lattice_bound(sc, threshold=threshold, max_levels=3)
+        assert bound.value >= best * (1 - 1e-12)
+    assert bound.value <= upper_bound(sc).trivial * (1 + 1e-9) or bound.value <= 2 * best
+
+
+def test_other_additive_objectives_use_their_rate_weights():
+    sc = default_scenario().with_horizon(14.0)
+    weights = np.array([0.2, 1.0, 0.5, 0.0, 2.0])
+    direct = relaxed_lattice_bound(sc.with_weights(list(weights)), max_levels=2)
+    via = relaxed_lattice_bound(sc, weights=weights, max_levels=2)
+    assert via.value == pytest.approx(direct.value, rel=1e-12)
+    assert lattice_applies(sc)
+    assert not lattice_applies(sc.with_objective("max_min"))
+    assert objective_lattice_bound(sc.with_objective("max_min")) is None
+
+
+def test_solve_certify_reports_the_gap_and_whether_it_was_met():
+    sc = default_scenario().with_horizon(20.0)
+    loose = solve(sc, certify=0.05, time_limit=20)
+    record = loose.stats["certify"]
+    assert record["met"] and record["gap"] <= 0.05 and record["tol"] == 0.05
+    assert loose.gap == pytest.approx(record["gap"])
+    tight = solve(sc, certify=1e-6, time_limit=4)
+    record = tight.stats["certify"]
+    assert not record["met"] and record["gap"] > 1e-6
+    assert tight.stats["bound"]["method"] in ("lens", "relaxed lattice")
+    assert tight.upper_bound <= loose.upper_bound + 1e-12
+    assert tight.upper_bound >= tight.objective
+    assert record["time_s"] <= 4 + 6.0  # a level started in time may overrun a little
+
+
+def test_certify_arguments_are_checked():
+    sc = default_scenario()
+    for bad in (-0.1, 0.0, math.inf, "1%", True):
+        with pytest.raises(ValidationError, match="certify"):
+            solve(sc, "straight", certify=bad)
+    with pytest.raises(ValidationError, match="time_limit"):
+        solve(sc, "straight", time_limit=3)
+    with pytest.raises(ValidationError, match="time_limit"):
+        solve(sc, "straight", certify=0.01, time_limit=-1)
+
+
+def test_certify_other_objectives_keep_their_bound():
+    sc = default_scenario().with_horizon(16.0).with_objective("max_min")
+    plain = solve(sc, "nlp")
+    result = solve(sc, "nlp", certify=0.5, time_limit=5)
+    assert result.upper_bound == pytest.approx(plain.upper_bound)
+    assert result.stats["certify"]["met"] == (result.gap <= 0.5)
