@@ -315,9 +315,11 @@ class _Grid:
 
     def distance(self, win: _Window, point: np.ndarray) -> np.ndarray:
         """Distance from ``point`` to every cell of the window (shrunk for rounding)."""
-        c = self.centres(win)
-        gap = np.maximum(np.abs(c - point) - self.side / 2.0, 0.0)
-        return np.hypot(gap[..., 0], gap[..., 1]) * (1 - _SAFETY)
+        x = self.origin[0] + self.side * (win.i0 + np.arange(win.shape[0]) + 0.5)
+        y = self.origin[1] + self.side * (win.k0 + np.arange(win.shape[1]) + 0.5)
+        gx = np.maximum(np.abs(x - point[0]) - self.side / 2.0, 0.0)
+        gy = np.maximum(np.abs(y - point[1]) - self.side / 2.0, 0.0)
+        return np.sqrt(gx[:, None] ** 2 + gy[None, :] ** 2) * (1 - _SAFETY)
 
     def window_around(self, low: np.ndarray, high: np.ndarray) -> _Window:
         """The window of cells meeting the box ``[low, high]``."""
@@ -381,9 +383,23 @@ def _children(win: _Window) -> _Window:
 
 
 def _refined_windows(scenario: Scenario, coarse: _LevelState,
-                     kept: list[np.ndarray]) -> list[_Window] | None:
-    """Windows of the next level: children of kept nodes, and the cells between them."""
+                     kept: list[np.ndarray], halve_time: bool = True) -> list[_Window] | None:
+    """Windows of the next level: children of kept nodes, and the cells between them.
+
+    With ``halve_time`` False only the cells are halved (same times, ratio doubled).
+    """
     grid = _Grid(coarse.grid.origin, coarse.grid.side / 2.0)
+    if not halve_time:
+        out = []
+        for j, (win, keep) in enumerate(zip(coarse.windows, kept, strict=True)):
+            child = _children(_Window(win.i0, win.k0, keep))
+            child.mask &= _lens_mask(scenario, grid, child,
+                                     scenario.horizon * j / coarse.n_steps)
+            shrunk = _shrink(child)
+            if shrunk is None:
+                return None
+            out.append(shrunk)
+        return out
     n_fine = 2 * coarse.n_steps
     rows = _stencil_widths(scenario.uav.max_speed * scenario.horizon / n_fine / grid.side)
     pad = max(w for _, w in rows) + 2
@@ -433,8 +449,12 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
         keys.append(np.column_stack([ii + win.i0, kk + win.k0]))
         counts.append(ii.size)
     flat = np.vstack(keys)
-    unique, inverse = np.unique(flat, axis=0, return_inverse=True)
+    low = flat.min(axis=0)
+    span = int(flat[:, 1].max() - low[1]) + 1
+    linear = (flat[:, 0] - low[0]).astype(np.int64) * span + (flat[:, 1] - low[1])
+    unique_linear, inverse = np.unique(linear, return_inverse=True)
     inverse = inverse.reshape(-1)
+    unique = np.column_stack([unique_linear // span + low[0], unique_linear % span + low[1]])
     centres = grid.origin + grid.side * (unique + 0.5)
     radii = speed * delta * np.arange(1, substeps + 1) / (2 * substeps)
     data = _cell_data(scenario, centres, grid.side / 2.0, radii)
@@ -492,6 +512,7 @@ def relaxed_lattice_bound(
     substeps: int = DEFAULT_SUBSTEPS,
     max_nodes: int = MAX_NODES,
     total_nodes: int | None = None,
+    refine_time_every: int = 1,
     weights: np.ndarray | None = None,
 ) -> LatticeBound:
     """A rigorous upper bound of ``sum_k w_k b_k`` from the relaxed lattice (module docstring).
@@ -525,6 +546,10 @@ def relaxed_lattice_bound(
     total_nodes : int, optional
         A deterministic work budget: no level is started that would bring the nodes of all
         levels above it (the first level always runs).
+    refine_time_every : int
+        Halve delta at every level (1: ``V delta / g`` stays ``ratio``) or only at every
+        k-th (the ratio doubles at the others: it grows without bound, which convergence to
+        the optimum needs, docs/theory.md).
     weights : ndarray, optional
         Non-negative rate weights (default the scenario's).
 
@@ -589,11 +614,13 @@ def relaxed_lattice_bound(
             break
         if time_limit is not None and time.perf_counter() - started > time_limit:
             break
-        windows = _refined_windows(scenario, state, kept)
+        halve_time = refine_time_every <= 1 or len(levels) % refine_time_every != 0
+        windows = _refined_windows(scenario, state, kept, halve_time)
         if windows is None:  # some step keeps no cell: no relaxed plan reaches theta
             best = min(best, theta)
         state = None if windows is None else _LevelState(
-            _Grid(state.grid.origin, state.grid.side / 2.0), 2 * state.n_steps, windows)
+            _Grid(state.grid.origin, state.grid.side / 2.0),
+            2 * state.n_steps if halve_time else state.n_steps, windows)
     if not levels:  # nothing ran: no lattice bound
         best = math.inf
     return LatticeBound(best, theta, tuple(levels), path, times)
