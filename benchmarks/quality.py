@@ -52,6 +52,14 @@ Run: ``.venv/bin/python benchmarks/quality.py`` (about 10-15 minutes on 2 cores 
 ``--jobs 2``; ``--quick`` is a smoke run of 4 small cases). ``--json PATH`` also writes every
 case (scenario included) for later inspection.
 
+Certified gaps
+--------------
+``--certify TOL [--time-limit S]`` runs only ``auto`` per case and prints its gap with the lens
+bound alone (``lens_gap``), with the default solve's bound (``gap``: the smaller of the lens
+bound and a relaxed lattice within a fixed budget; ``bound`` says which) and after
+``certify(TOL)`` (``cgap``, ``met``, ``t_cert`` from the start of the solve, the finest
+lattice ``g``/``n``, NLP re-seeds, ``+`` when one improved the answer); then the medians.
+
 Other objectives
 ----------------
 ``--objectives max_min proportional_fair capped_sum min_time`` runs, for each case and
@@ -288,6 +296,58 @@ def print_sca_summary(rows: list[dict[str, Any]]) -> None:
               f"median per-case t_sca / t_flyhover = {statistics.median(t_ratio):.2f}")
 
 
+def run_certify_case(args: tuple[int, int, int, int, float, float]) -> dict[str, Any]:
+    """``auto`` and its certified gap (``--certify TOL --time-limit S``), in a worker."""
+    from uavap.solvers.base import scenario_upper_bound
+    from uavap.solvers.certify import certify
+
+    seed, index, n_cases, max_n, tol, limit = args
+    sc, width = make_scenario(seed, index, n_cases)
+    n = min(default_n_intervals(sc), max_n)
+    started = time.perf_counter()
+    r = solve(sc, "auto", {"n_intervals": n})
+    t_auto = time.perf_counter() - started
+    lens = scenario_upper_bound(sc)
+    c = certify(r, tol, limit, started)
+    record = c.stats["certify"]
+    bound = c.stats["bound"]
+    res = bound.get("lattice_resolution") or {}
+    return {"case": index, "K": sc.n_users, "W": width, "N": n,
+            "rho": sc.horizon / sc.min_horizon, "auto": r.throughput, "auto_ok": r.success,
+            "lens_gap": (lens - r.throughput) / lens, "gap": r.gap,
+            "bound_method": r.stats.get("bound", {}).get("method"), "t_auto": t_auto,
+            "cert": c.objective, "cgap": record["gap"], "met": record["met"],
+            "t_cert": record["time_s"], "cert_method": bound.get("method"),
+            "g": res.get("grid_step"), "n": res.get("n_steps"),
+            "reseeds": len(record["reseeds"]),
+            "improved": any(x["improved"] for x in record["reseeds"])}
+
+
+def print_certify_table(rows: list[dict[str, Any]], tol: float, limit: float) -> None:
+    """One line per case, then the medians of the gaps."""
+    head = (f"{'case':>4} {'K':>3} {'W':>6} {'rho':>5} {'N':>4} {'auto':>12} {'lens_gap':>8} "
+            f"{'gap':>8} {'bound':>8} {'t_auto':>6} {'cgap':>8} {'met':>4} {'t_cert':>6} "
+            f"{'g':>8} {'n':>5} reseed")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(f"{r['case']:>4} {r['K']:>3} {r['W']:>6.1f} {r['rho']:>5.2f} {r['N']:>4} "
+              f"{r['auto']:>12.7g} {r['lens_gap']:>8.4f} {r['gap']:>8.4f} "
+              f"{'lattice' if r['bound_method'] == 'relaxed lattice' else 'lens':>8} "
+              f"{r['t_auto']:>6.2f} {r['cgap']:>8.4f} {'yes' if r['met'] else 'no':>4} "
+              f"{r['t_cert']:>6.1f} {r['g'] if r['g'] is not None else math.nan:>8.3g} "
+              f"{r['n'] if r['n'] is not None else 0:>5} {r['reseeds']}"
+              f"{'+' if r['improved'] else ''}")
+    print()
+    for key, label in (("lens_gap", "lens bound only"), ("gap", "default solve"),
+                       ("cgap", f"--certify {tol:g} --time-limit {limit:g}")):
+        values = [r[key] for r in rows if r[key] is not None]
+        print(f"gap, {label}: median {statistics.median(values):.4f}, max {max(values):.4f}")
+    print(f"certify met in {sum(r['met'] for r in rows)}/{len(rows)} cases; median time "
+          f"{statistics.median(r['t_cert'] for r in rows):.1f} s; NLP re-seeds improved the "
+          f"answer in {sum(r['improved'] for r in rows)} cases")
+
+
 OBJECTIVE_COLUMNS = ("straight", "flyhover", "ts", "sca", "auto")
 
 
@@ -405,12 +465,33 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", help="also write every case to this JSON file")
     parser.add_argument("--objectives", nargs="*",
                         help="compare the methods on these objectives instead (module docstring)")
+    parser.add_argument("--certify", type=float, metavar="TOL",
+                        help="only auto: its gap with the default bound, and after "
+                             "certify(TOL) (the certified-gap columns)")
+    parser.add_argument("--time-limit", type=float, default=30.0,
+                        help="time limit of --certify per case (default 30 s)")
     args = parser.parse_args(argv)
     n_cases, max_n, n_multi = args.cases, args.max_n, args.multistart
     if args.quick:
         n_cases, max_n, n_multi = 4, min(max_n, 40), min(n_multi, 4)
     indices = args.only if args.only else list(range(n_cases))
     started = time.perf_counter()
+    if args.certify is not None:
+        tasks = [(args.seed, i, n_cases, max_n, args.certify, args.time_limit) for i in indices]
+        with ProcessPoolExecutor(max(1, args.jobs)) as pool:
+            rows = []
+            for row in pool.map(run_certify_case, tasks):
+                rows.append(row)
+                print(f"[{time.perf_counter() - started:7.1f} s] case {row['case']} done "
+                      f"({len(rows)}/{len(tasks)})", file=sys.stderr, flush=True)
+        print(f"seed {args.seed}, {len(rows)} cases, N <= {max_n}, certify {args.certify:g}, "
+              f"time limit {args.time_limit:g} s, {args.jobs} jobs")
+        print_certify_table(rows, args.certify, args.time_limit)
+        print(f"total wall time {time.perf_counter() - started:.1f} s")
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(rows, f, indent=1, default=float)
+        return 0
     if args.objectives:
         tasks = [(args.seed, i, n_cases, max_n, kind) for kind in args.objectives
                  for i in indices]
