@@ -34,6 +34,7 @@ from uavap.model.limits import check_memory
 from uavap.model.objective import objective_kinds
 from uavap.reproduce import reproduce
 from uavap.solvers import DEFAULT_METHOD, Result, methods, options_type, solve
+from uavap.solvers.certify import certify_line
 from uavap.util import format_si, jsonable
 
 if TYPE_CHECKING:  # the sweep subsystem loads when a sweep subcommand runs
@@ -182,8 +183,6 @@ def cmd_solve(args: argparse.Namespace) -> int:
         sys.stdout.write(result_to_json(result))
     else:
         print(_summary(result))
-        from uavap.solvers.certify import certify_line
-
         line = certify_line(result)
         if line:
             print(line)

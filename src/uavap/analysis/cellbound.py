@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -568,8 +568,6 @@ def relaxed_lattice_bound(
         zero = np.array([scenario.start, scenario.end])
         return LatticeBound(max(0.0, theta), theta, (), zero, np.array([0.0, horizon]))
     if not served.all():  # zero-weight users add nothing
-        from dataclasses import replace
-
         scenario = replace(scenario, users=tuple(u for u, s in zip(scenario.users, served,
                                                                       strict=True) if s))
     side = reach / cells

@@ -35,6 +35,8 @@ from uavap.solvers.base import (
     register,
     run,
 )
+from uavap.solvers.certify import certify as certify_result
+from uavap.solvers.certify import check_certify
 from uavap.solvers.mission import solve_min_time
 
 DEFAULT_METHOD = "auto"
@@ -78,9 +80,6 @@ def solve(
     A horizon-free objective (``min_time``) is solved by a bisection on the horizon over
     its fixed-horizon surrogate with ``method`` (:mod:`uavap.solvers.mission`).
     """
-    from uavap.solvers.certify import certify as certify_result
-    from uavap.solvers.certify import check_certify
-
     tol, limit = check_certify(certify, time_limit)
     started = time.perf_counter()
     if isinstance(scenario, Scenario) and scenario.objective.horizon_free:

@@ -25,6 +25,7 @@ from uavap.errors import UnsupportedProblemError, ValidationError
 from uavap.model.limits import check_intervals_size
 from uavap.model.scenario import Scenario
 from uavap.result import Result
+from uavap.solvers.lattice import with_lattice_bound
 from uavap.util import suggestion
 
 OptionsT = TypeVar("OptionsT")
@@ -182,8 +183,6 @@ def run(scenario: Scenario, method: str, options: Mapping[str, Any] | None) -> R
     result = entry.solve(scenario, parsed)
     result = finish(result, time.perf_counter() - started)
     if entry.name == "auto":  # the default solve: the relaxed lattice within a small budget
-        from uavap.solvers.certify import with_lattice_bound
-
         result = with_lattice_bound(result)
     return result
 

@@ -1,11 +1,7 @@
-"""Certified answers: the relaxed-lattice bound after a solve, and ``solve(..., certify=TOL)``.
+"""Certified answers: ``solve(..., certify=TOL)`` with the relaxed-lattice bound.
 
-Two uses of :mod:`uavap.analysis.cellbound`:
+(The default ``auto`` solve attaches a budgeted lattice: :mod:`uavap.solvers.lattice`.)
 
-* :func:`with_lattice_bound` (the default ``auto`` solve): a relaxed lattice within a fixed
-  work budget (:data:`DEFAULT_BUDGET` space-time nodes, about half a second, less than the
-  solve itself), pruned with the answer's own value; the result's bound becomes the smaller
-  of the lens bound and the lattice's. Deterministic: the budget counts nodes, not seconds.
 * :func:`certify` (``solve(..., certify=TOL, time_limit=S)``, ``uavap solve --certify``):
   refines the lattice around the plans that can still beat the answer until the gap is at
   most TOL or the time is up; where the bound's best relaxed path leaves the answer's
@@ -31,9 +27,8 @@ from uavap.errors import ValidationError
 from uavap.model.trajectory import Trajectory
 from uavap.result import Result
 from uavap.solvers.base import get_method
+from uavap.solvers.lattice import DEFAULT_BUDGET, bound_stats, combined, threshold_of
 
-#: Work budget of the default solve's lattice (space-time nodes over all levels).
-DEFAULT_BUDGET = 600_000
 #: Default time limit of ``certify`` in seconds.
 DEFAULT_TIME_LIMIT = 60.0
 #: A relaxed path farther than this (in altitudes) from the plan at some time seeds the NLP.
@@ -60,53 +55,6 @@ def check_certify(tol: Any, time_limit: Any) -> tuple[float | None, float | None
         raise ValidationError("time_limit", "is only used with certify (the tolerance)",
                               time_limit)
     return out[0], out[1]
-
-
-def _bound_stats(result: Result, lens: float | None, lattice: LatticeBound | None,
-                 bound: float | None) -> dict[str, Any]:
-    stats: dict[str, Any] = {"lens": lens, "value": bound}
-    method = "lens"
-    if lattice is not None and lattice.levels:
-        stats["lattice"] = lattice.value
-        stats["lattice_resolution"] = {
-            "grid_step": lattice.grid_step, "n_steps": lattice.n_steps,
-            "levels": len(lattice.levels),
-            "nodes": [level.nodes for level in lattice.levels],
-            "values": [level.value for level in lattice.levels],
-        }
-        if bound is not None and math.isfinite(lattice.value) and (
-                lens is None or lattice.value < lens):
-            method = "relaxed lattice"
-    stats["method"] = method
-    return stats
-
-
-def _combined(result: Result, lattice: LatticeBound | None) -> float | None:
-    lens = result.upper_bound
-    if lattice is None or not math.isfinite(lattice.value):
-        return lens
-    return lattice.value if lens is None else min(lens, lattice.value)
-
-
-def _threshold(result: Result) -> float | None:
-    """The pruning threshold: the answer's value when its plan is feasible."""
-    feasible = result.feasibility is None or result.feasibility.feasible
-    if feasible and math.isfinite(result.objective):
-        return float(result.objective)
-    return None
-
-
-def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET) -> Result:
-    """``result`` with the smaller of its bound and a relaxed lattice of ``budget`` nodes."""
-    sc = result.scenario
-    if not lattice_applies(sc):
-        return result
-    lattice = objective_lattice_bound(sc, _threshold(result), total_nodes=budget)
-    if lattice is None:
-        return result
-    bound = _combined(result, lattice)
-    stats = {**result.stats, "bound": _bound_stats(result, result.upper_bound, lattice, bound)}
-    return dataclasses.replace(result, upper_bound=bound, stats=stats)
 
 
 def _gap(result: Result, bound: float | None) -> float | None:
@@ -158,7 +106,7 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
         nlp = get_method("nlp")
         can_seed = nlp.accepts(sc) is None
         for attempt in range(3):
-            bound = _combined(best, lattice) if lattice is not None else best.upper_bound
+            bound = combined(best, lattice) if lattice is not None else best.upper_bound
             gap = _gap(best, bound)
             if gap is not None and gap <= tol:
                 break
@@ -166,12 +114,12 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
             if remaining <= 0:
                 break
             lattice_now = objective_lattice_bound(
-                sc, _threshold(best), rtol=tol, time_limit=remaining, max_levels=12)
+                sc, threshold_of(best), rtol=tol, time_limit=remaining, max_levels=12)
             if lattice_now is not None and (lattice is None or lattice_now.value < lattice.value
                                             or attempt > 0):
                 lattice = lattice_now if lattice is None else min(
                     (lattice, lattice_now), key=lambda b: b.value)
-            bound = _combined(best, lattice)
+            bound = combined(best, lattice)
             gap = _gap(best, bound)
             if (gap is not None and gap <= tol) or not can_seed or lattice_now is None:
                 break
@@ -189,11 +137,11 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
                 trial, method=result.method, upper_bound=lens,
                 message=f"{result.message}; improved by the NLP from the bound's path",
                 stats={**result.stats, "reseed_nlp": dict(trial.stats)})
-    bound = _combined(best, lattice)
+    bound = combined(best, lattice)
     gap = _gap(best, bound)
     record.update(gap=gap, met=gap is not None and gap <= tol,
                   time_s=time.perf_counter() - started)
-    stats = {**best.stats, "bound": _bound_stats(best, lens, lattice, bound), "certify": record}
+    stats = {**best.stats, "bound": bound_stats(best, lens, lattice, bound), "certify": record}
     return dataclasses.replace(best, upper_bound=bound, stats=stats)
 
 
@@ -215,4 +163,4 @@ def certify_line(result: Result) -> str | None:
             f"{100 * tol:.3g} %: {verdict} ({where}; {record.get('time_s', 0.0):.1f} s)")
 
 
-__all__ = ["DEFAULT_BUDGET", "certify", "certify_line", "check_certify", "with_lattice_bound"]
+__all__ = ["DEFAULT_BUDGET", "certify", "certify_line", "check_certify"]

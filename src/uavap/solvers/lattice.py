@@ -1,0 +1,73 @@
+"""The relaxed-lattice bound attached to an answer (the default ``auto`` solve).
+
+:func:`with_lattice_bound`: a relaxed lattice (:mod:`uavap.analysis.cellbound`) within a fixed
+work budget (:data:`DEFAULT_BUDGET` space-time nodes, a fraction of a second, less than the
+solve itself), pruned with the answer's own value; the result's bound becomes the smaller of
+the lens bound and the lattice's. Deterministic: the budget counts nodes, not seconds.
+``stats["bound"]`` records which bound is attached (``method``: ``"lens"`` or ``"relaxed
+lattice"``), both values and the lattice's resolution.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+from uavap.analysis.cellbound import LatticeBound, lattice_applies, objective_lattice_bound
+from uavap.result import Result
+
+#: Work budget of the default solve's lattice (space-time nodes over all levels).
+DEFAULT_BUDGET = 600_000
+
+
+def bound_stats(result: Result, lens: float | None, lattice: LatticeBound | None,
+                 bound: float | None) -> dict[str, Any]:
+    """``stats["bound"]``: both bounds, which one is attached, the lattice's resolution."""
+    stats: dict[str, Any] = {"lens": lens, "value": bound}
+    method = "lens"
+    if lattice is not None and lattice.levels:
+        stats["lattice"] = lattice.value
+        stats["lattice_resolution"] = {
+            "grid_step": lattice.grid_step, "n_steps": lattice.n_steps,
+            "levels": len(lattice.levels),
+            "nodes": [level.nodes for level in lattice.levels],
+            "values": [level.value for level in lattice.levels],
+        }
+        if bound is not None and math.isfinite(lattice.value) and (
+                lens is None or lattice.value < lens):
+            method = "relaxed lattice"
+    stats["method"] = method
+    return stats
+
+
+def combined(result: Result, lattice: LatticeBound | None) -> float | None:
+    """The smaller of ``result``'s bound and the lattice's."""
+    lens = result.upper_bound
+    if lattice is None or not math.isfinite(lattice.value):
+        return lens
+    return lattice.value if lens is None else min(lens, lattice.value)
+
+
+def threshold_of(result: Result) -> float | None:
+    """The pruning threshold: the answer's value when its plan is feasible."""
+    feasible = result.feasibility is None or result.feasibility.feasible
+    if feasible and math.isfinite(result.objective):
+        return float(result.objective)
+    return None
+
+
+def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET) -> Result:
+    """``result`` with the smaller of its bound and a relaxed lattice of ``budget`` nodes."""
+    sc = result.scenario
+    if not lattice_applies(sc):
+        return result
+    lattice = objective_lattice_bound(sc, threshold_of(result), total_nodes=budget)
+    if lattice is None:
+        return result
+    bound = combined(result, lattice)
+    stats = {**result.stats, "bound": bound_stats(result, result.upper_bound, lattice, bound)}
+    return dataclasses.replace(result, upper_bound=bound, stats=stats)
+
+
+__all__ = ["DEFAULT_BUDGET", "bound_stats", "combined", "threshold_of", "with_lattice_bound"]
