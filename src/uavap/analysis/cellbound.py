@@ -43,7 +43,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from uavap.model.channel import _CHUNK_ENTRIES, sum_rate, sum_rate_gradient, user_rate_profile
+from uavap.model.channel import _CHUNK_ENTRIES, user_rate_profile
 from uavap.model.limits import check_memory
 from uavap.model.scenario import Scenario
 
@@ -135,23 +135,24 @@ class LatticeBound:
 # ------------------------------------------------------------------ cell value bounds
 
 
-@dataclass(frozen=True)
-class _CellData:
-    """What the node bounds need of each distinct cell (independent of the tilt)."""
-
-    centres: np.ndarray  # (P, 2)
-    values: np.ndarray  # (P,) C at the centre
-    gradient: np.ndarray  # (P, 2) grad C at the centre
-    separable: np.ndarray  # (P, m) sum_k w_k f_k(dist(u_k, cell dilated by r_i))
-    curvature: np.ndarray  # (P, m) bound of the largest Hessian eigenvalue, clipped at 0
-    rho: np.ndarray  # (m,) radius of the dilated cell around its centre
-    radii: np.ndarray  # (m,) dilation radii
-    half: float
+#: Splits of the hybrid bound: users within ``kappa rho`` of the centre get the separable
+#: bound, the others the Taylor bound (0: all Taylor, inf: all separable). Intermediate
+#: splits (1, 2, 4) were measured: 0.002 % tighter on the default scenario at 3x the cost.
+_SPLITS = (0.0, np.inf)
 
 
-def _cell_data(scenario: Scenario, centres: np.ndarray, half: float,
-               radii: np.ndarray) -> _CellData:
-    """Per-cell ingredients of the node bounds (module docstring), rounded outward."""
+def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
+                 radii: np.ndarray) -> np.ndarray:
+    """Upper bounds of C over each square (centre, half-side) dilated by each radius: (P, m).
+
+    The set lies in the disk of radius ``rho = half sqrt 2 + r`` around the centre c. The
+    users split into near ones (within ``kappa rho`` of c), which contribute their separable
+    bound ``w_k f_k(dist(u_k, set))``, and far ones, whose sum ``C_F`` gets Taylor's bound
+    ``C_F(c) + |grad C_F(c)| rho + max(M_F, 0) rho^2 / 2`` with ``M_F = sum_F w_k M_k`` and
+    ``M_k = 4 r_max^2 phi''_max + 2 phi'(z_max)`` bounding the largest eigenvalue of user k's
+    Hessian over the disk. Each split is a bound; the smallest over :data:`_SPLITS` is
+    returned, rounded outward.
+    """
     users = scenario.user_positions
     weights = scenario.weights
     gamma = scenario.snr_gains
@@ -159,72 +160,51 @@ def _cell_data(scenario: Scenario, centres: np.ndarray, half: float,
     b = scenario.channel.path_loss_exponent / 2.0
     ln2 = math.log(2.0)
     n_cells, m = centres.shape[0], radii.size
-    separable = np.empty((n_cells, m))
-    curvature = np.empty((n_cells, m))
-    values = np.asarray(sum_rate(scenario, centres), dtype=float).reshape(n_cells)
-    gradient = np.asarray(sum_rate_gradient(scenario, centres), dtype=float).reshape(n_cells, 2)
-    step = max(1, _CHUNK_ENTRIES // max(scenario.n_users, 1))
-    rho = (half * math.sqrt(2.0) + radii) * (1 + _SAFETY)
+    out = np.empty((n_cells, m))
+    step = max(1, _CHUNK_ENTRIES // (4 * max(scenario.n_users, 1)))
+    rho_all = (half * math.sqrt(2.0) + radii) * (1 + _SAFETY)
     for lo in range(0, n_cells, step):
         block = centres[lo : lo + step]
-        offset = np.abs(block[:, None, :] - users[None])
+        diff = block[:, None, :] - users[None]
+        offset = np.abs(diff)
         gap = np.maximum(offset - half, 0.0)
         to_cell = np.hypot(gap[..., 0], gap[..., 1])
         to_centre = np.hypot(offset[..., 0], offset[..., 1])
+        z = h2 + to_centre**2
+        zb = z**b
+        value_k = np.log1p(gamma / zb) / ln2 * weights  # w_k R_k(c)
+        slope_k = -(b / ln2) * gamma / (z * (zb + gamma))  # phi'(z)
+        grad_k = (2.0 * slope_k * weights)[..., None] * diff  # w_k grad R_k(c)
         for i, radius in enumerate(radii):
+            rho = rho_all[i]
             dist = np.maximum(to_cell * (1 - _SAFETY) - radius * (1 + _SAFETY)
                               - _SAFETY * scenario.uav.altitude, 0.0)
-            separable[lo : lo + step, i] = (user_rate_profile(scenario, dist) @ weights
-                                            ) * (1 + _MARGIN)
-            r_min = np.maximum(to_centre * (1 - _SAFETY) - rho[i], 0.0)
-            r_max = (to_centre + rho[i]) * (1 + _SAFETY)
+            separable_k = user_rate_profile(scenario, dist) * weights * (1 + _MARGIN)
+            r_min = np.maximum(to_centre * (1 - _SAFETY) - rho, 0.0)
+            r_max = (to_centre + rho) * (1 + _SAFETY)
             z_min, z_max = h2 + r_min**2, h2 + r_max**2
             zb_max, zb_min = z_max**b, z_min**b
             second_max = (b / ln2) * gamma * ((b + 1.0) * zb_max + gamma) / (
                 z_min * (zb_min + gamma)) ** 2
             slope_max = -(b / ln2) * gamma / (z_max * (zb_max + gamma))
-            curvature[lo : lo + step, i] = np.maximum(
-                (4.0 * r_max**2 * second_max + 2.0 * slope_max) @ weights * (1 + _MARGIN), 0.0)
-    return _CellData(centres, values, gradient, separable, curvature, rho, radii, half)
-
-
-def _tilted_bounds(data: _CellData, index: np.ndarray, tilt: np.ndarray) -> np.ndarray:
-    """``sum_i max over cell index[p] dilated by r_i of C(x) + tilt[p] . x``: shape (P,).
-
-    The smaller of the separable bound plus the support function of the dilated square in
-    the tilt's direction, and the second-order Taylor bound of the tilted function.
-    """
-    centre = data.centres[index]
-    value = data.values[index]
-    grad = data.gradient[index] + tilt
-    linear = np.einsum("pj,pj->p", tilt, centre)
-    norm_tilt = np.hypot(tilt[:, 0], tilt[:, 1])
-    norm_grad = np.hypot(grad[:, 0], grad[:, 1])
-    box = data.half * (np.abs(tilt[:, 0]) + np.abs(tilt[:, 1]))
-    # Rounding of the tilted terms: a few ulps of the magnitudes involved.
-    slack = 1e-12 * (np.abs(linear) + np.abs(value) + norm_tilt * (np.abs(centre).sum(axis=1)
-                                                                   + data.half))
-    total = np.zeros(index.size)
-    for i, (radius, rho) in enumerate(zip(data.radii, data.rho, strict=True)):
-        first = data.separable[index, i] + linear + box + radius * norm_tilt
-        taylor = (value * (1 + np.sign(value) * _MARGIN) + linear + norm_grad * rho
-                  * (1 + _MARGIN) + data.curvature[index, i] * rho**2 / 2.0)
-        total += np.minimum(first, taylor) + slack
-    return total
-
-
-def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
-                 radii: np.ndarray) -> np.ndarray:
-    """Upper bounds of C over each square (centre, half-side) dilated by each radius: (P, m)."""
-    data = _cell_data(scenario, centres, half, radii)
-    index = np.arange(centres.shape[0])
-    zero = np.zeros((centres.shape[0], 2))
-    out = np.empty((centres.shape[0], radii.size))
-    for i in range(radii.size):
-        single = _CellData(data.centres, data.values, data.gradient, data.separable[:, i : i + 1],
-                           data.curvature[:, i : i + 1], data.rho[i : i + 1],
-                           data.radii[i : i + 1], half)
-        out[:, i] = _tilted_bounds(single, index, zero)
+            curvature_k = (4.0 * r_max**2 * second_max + 2.0 * slope_max) * weights
+            curvature_k = curvature_k + np.abs(curvature_k) * _MARGIN
+            best = np.full(block.shape[0], np.inf)
+            for kappa in _SPLITS:
+                near = to_centre <= kappa * rho
+                far = ~near
+                part_sep = np.where(near, separable_k, 0.0).sum(axis=1)
+                if not far.any():
+                    best = np.minimum(best, part_sep)
+                    continue
+                value_f = np.where(far, value_k, 0.0).sum(axis=1)
+                grad_f = np.where(far[..., None], grad_k, 0.0).sum(axis=1)
+                curv_f = np.where(far, curvature_k, 0.0).sum(axis=1)
+                taylor = (value_f * (1 + _MARGIN) + np.hypot(grad_f[:, 0], grad_f[:, 1])
+                          * (1 + _MARGIN) * rho + np.maximum(curv_f, 0.0) * rho**2 / 2.0)
+                best = np.minimum(best, part_sep + taylor * (1 + _MARGIN)
+                                  + 1e-12 * (np.abs(value_f) + part_sep))
+            out[lo : lo + step, i] = best
     return out
 
 
@@ -457,10 +437,9 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
     unique = np.column_stack([unique_linear // span + low[0], unique_linear % span + low[1]])
     centres = grid.origin + grid.side * (unique + 0.5)
     radii = speed * delta * np.arange(1, substeps + 1) / (2 * substeps)
-    data = _cell_data(scenario, centres, grid.side / 2.0, radii)
     weight = delta / substeps
-    zero = np.zeros((unique.shape[0], 2))
-    node_reward = weight * _tilted_bounds(data, np.arange(unique.shape[0]), zero)[inverse]
+    node_reward = weight * _cell_bounds(scenario, centres, grid.side / 2.0, radii).sum(
+        axis=1)[inverse]
     rewards: list[np.ndarray] = []
     offset = 0
     for j, win in enumerate(windows):
@@ -470,9 +449,8 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
         rewards.append(r)
     end_value = []
     for point in (scenario.start, scenario.end):
-        point_data = _cell_data(scenario, point[None, :], 0.0, radii)
-        end_value.append(weight / 2.0 * float(_tilted_bounds(
-            point_data, np.zeros(1, dtype=int), np.zeros((1, 2)))[0]))
+        end_value.append(weight / 2.0 * float(
+            _cell_bounds(scenario, point[None, :], 0.0, radii).sum()))
     rewards[0] = np.where(windows[0].mask, end_value[0], -np.inf)
     rewards[-1] = np.where(windows[-1].mask, end_value[1], -np.inf)
 
@@ -591,8 +569,9 @@ def relaxed_lattice_bound(
                 sum(level.nodes for level in levels) + nodes > total_nodes):
             break
         if levels and time_limit is not None:
-            # Cost grows with the nodes; predict from the last level.
-            predicted = last_time * nodes / max(levels[-1].nodes, 1)
+            # Cost grows with the nodes; predict from the last level (x2: it grows faster
+            # than linearly once the windows no longer fit the cache).
+            predicted = 2.0 * last_time * nodes / max(levels[-1].nodes, 1)
             if time.perf_counter() - started + predicted > time_limit:
                 break
         level_start = time.perf_counter()
