@@ -1,8 +1,8 @@
 """The relaxed-lattice bound attached to an answer (the default ``auto`` solve).
 
 :func:`with_lattice_bound`: a relaxed lattice (:mod:`uavap.analysis.cellbound`) within a fixed
-work budget (:data:`DEFAULT_BUDGET` space-time nodes, a fraction of a second, less than the
-solve itself), pruned with the answer's own value; the result's bound becomes the smaller of
+work budget (:data:`DEFAULT_BUDGET` space-time nodes for up to 10 users, proportionally fewer
+for more, at least 20,000: a fraction of a second, less than the solve itself), pruned with the answer's own value; the result's bound becomes the smaller of
 the lens bound and the lattice's. Deterministic: the budget counts nodes, not seconds.
 ``stats["bound"]`` records which bound is attached (``method``: ``"lens"`` or ``"relaxed
 lattice"``), both values and the lattice's resolution.
@@ -62,7 +62,9 @@ def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET) -> Result:
     sc = result.scenario
     if not lattice_applies(sc):
         return result
-    lattice = objective_lattice_bound(sc, threshold_of(result), total_nodes=budget)
+    # The rewards cost ~K per distinct cell: fewer nodes for many users.
+    nodes = max(20_000, int(budget * min(1.0, 10.0 / max(sc.n_users, 1))))
+    lattice = objective_lattice_bound(sc, threshold_of(result), total_nodes=nodes)
     if lattice is None:
         return result
     bound = combined(result, lattice)
