@@ -43,6 +43,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from uavap.analysis.bounds import max_over_ellipse
 from uavap.model.channel import _CHUNK_ENTRIES, user_rate_profile
 from uavap.model.limits import check_memory
 from uavap.model.scenario import Scenario
@@ -53,7 +54,7 @@ _FINAL = 1e-9
 #: Default ratio ``V delta / g`` (stencil radius in cells).
 DEFAULT_RATIO = 2.0
 #: Default sub-steps per half step in the node reward.
-DEFAULT_SUBSTEPS = 2
+DEFAULT_SUBSTEPS = 4
 #: Cells across the reachable region at the coarsest level.
 DEFAULT_CELLS = 48
 #: Most nodes a level may hold (memory: ~40 bytes each).
@@ -135,6 +136,8 @@ class LatticeBound:
 # ------------------------------------------------------------------ cell value bounds
 
 
+#: Sub-squares per side for the node bounds (the max over them bounds the cell).
+_SPLIT = 1
 #: Splits of the hybrid bound: users within ``kappa rho`` of the centre get the separable
 #: bound, the others the Taylor bound (0: all Taylor, inf: all separable). Intermediate
 #: splits (1, 2, 4) were measured: 0.002 % tighter on the default scenario at 3x the cost.
@@ -413,8 +416,23 @@ def _refined_windows(scenario: Scenario, coarse: _LevelState,
     return out
 
 
+def _split_bounds(scenario: Scenario, centres: np.ndarray, half: float, radii: np.ndarray,
+                  split: int) -> np.ndarray:
+    """:func:`_cell_bounds` as the max over ``split x split`` sub-squares (tighter)."""
+    if split <= 1:
+        return _cell_bounds(scenario, centres, half, radii)
+    sub = half / split
+    offsets = (np.arange(split) * 2 + 1 - split) * sub
+    ox, oy = np.meshgrid(offsets, offsets, indexing="ij")
+    shift = np.column_stack([ox.ravel(), oy.ravel()])
+    pts = (centres[:, None, :] + shift[None]).reshape(-1, 2)
+    # The sub-squares cover the square; a shade larger against rounding.
+    values = _cell_bounds(scenario, pts, sub * (1 + 1e-12), radii)
+    return values.reshape(centres.shape[0], shift.shape[0], radii.size).max(axis=1)
+
+
 def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
-                 threshold: float) -> tuple[float, list[np.ndarray], int, np.ndarray]:
+                 threshold: float, cap: float) -> tuple[float, list[np.ndarray], int, np.ndarray]:
     """Forward and backward DP over the windows: (value, kept masks, nodes, best path)."""
     grid, n = state.grid, state.n_steps
     horizon, speed = scenario.horizon, scenario.uav.max_speed
@@ -438,8 +456,8 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
     centres = grid.origin + grid.side * (unique + 0.5)
     radii = speed * delta * np.arange(1, substeps + 1) / (2 * substeps)
     weight = delta / substeps
-    node_reward = weight * _cell_bounds(scenario, centres, grid.side / 2.0, radii).sum(
-        axis=1)[inverse]
+    node_reward = weight * np.minimum(_split_bounds(scenario, centres, grid.side / 2.0, radii,
+                                                    _SPLIT), cap).sum(axis=1)[inverse]
     rewards: list[np.ndarray] = []
     offset = 0
     for j, win in enumerate(windows):
@@ -450,7 +468,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
     end_value = []
     for point in (scenario.start, scenario.end):
         end_value.append(weight / 2.0 * float(
-            _cell_bounds(scenario, point[None, :], 0.0, radii).sum()))
+            np.minimum(_cell_bounds(scenario, point[None, :], 0.0, radii), cap).sum()))
     rewards[0] = np.where(windows[0].mask, end_value[0], -np.inf)
     rewards[-1] = np.where(windows[-1].mask, end_value[1], -np.inf)
 
@@ -548,6 +566,9 @@ def relaxed_lattice_bound(
     if not served.all():  # zero-weight users add nothing
         scenario = replace(scenario, users=tuple(u for u, s in zip(scenario.users, served,
                                                                       strict=True) if s))
+    # A rigorous bound of max C over the reachable ellipse caps every node (branch and
+    # bound on cells with outward rounding): the hover at a maximum loses nothing then.
+    cap = max_over_ellipse(scenario, rtol=1e-9) * (1 + _MARGIN)
     side = reach / cells
     n_steps = max(1, math.ceil(reach / (ratio * side)))
     origin = (scenario.start + scenario.end) / 2.0 - reach / 2.0 - side / 3.0
@@ -575,7 +596,7 @@ def relaxed_lattice_bound(
             if time.perf_counter() - started + predicted > time_limit:
                 break
         level_start = time.perf_counter()
-        dp_value, kept, nodes, level_path = _solve_level(scenario, state, substeps, theta)
+        dp_value, kept, nodes, level_path = _solve_level(scenario, state, substeps, theta, cap)
         value = max(dp_value, theta)
         n_kept = int(sum(int(k.sum()) for k in kept))
         last_time = time.perf_counter() - level_start

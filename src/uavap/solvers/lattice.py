@@ -2,8 +2,9 @@
 
 :func:`with_lattice_bound`: a relaxed lattice (:mod:`uavap.analysis.cellbound`) within a fixed
 work budget (:data:`DEFAULT_BUDGET` space-time nodes for up to 10 users, proportionally fewer
-for more, at least 20,000: a fraction of a second, less than the solve itself), pruned with the answer's own value; the result's bound becomes the smaller of
-the lens bound and the lattice's. Deterministic: the budget counts nodes, not seconds.
+for more, at least 20,000: a fraction of a second, less than the solve itself), pruned with
+the answer's own value; the result's bound becomes the smaller of the lens bound and the
+lattice's. Deterministic: the budget counts nodes, not seconds.
 ``stats["bound"]`` records which bound is attached (``method``: ``"lens"`` or ``"relaxed
 lattice"``), both values and the lattice's resolution.
 """
