@@ -223,7 +223,10 @@ def _stencil_widths(ratio: float) -> list[tuple[int, int]]:
 
 
 def _max_filter(x: np.ndarray, rows: list[tuple[int, int]]) -> np.ndarray:
-    """Max over the stencil (3x3 box plus the integer disk) of a -inf padded array."""
+    """Max over the stencil (3x3 box plus the integer disk) of a -inf padded array.
+
+    A boolean array (False padded) gives the dilation of the set by the stencil.
+    """
     y = x.copy()
     np.maximum(y[1:], x[:-1], out=y[1:])
     np.maximum(y[:-1], x[1:], out=y[:-1])
@@ -239,7 +242,7 @@ def _max_filter(x: np.ndarray, rows: list[tuple[int, int]]) -> np.ndarray:
         np.maximum(nxt[:-w], z[w:], out=nxt[:-w])
         by_width.append(nxt)
         current = nxt
-    out = np.full_like(x, -np.inf)
+    out = np.zeros_like(x) if x.dtype == bool else np.full_like(x, -np.inf)
     for dk, w in rows:
         src = by_width[w]
         if dk > 0:
@@ -313,11 +316,18 @@ class _Grid:
 
 
 def _lens_mask(scenario: Scenario, grid: _Grid, win: _Window, t: float) -> np.ndarray:
+    """Cells of the window that meet the lens at time t (outward: a shade larger)."""
     speed, horizon = scenario.uav.max_speed, scenario.horizon
     slack = _SAFETY * (scenario.uav.altitude + speed * horizon)
-    near_start = grid.distance(win, scenario.start) <= speed * t * (1 + 1e-9) + slack
-    near_end = grid.distance(win, scenario.end) <= speed * (horizon - t) * (1 + 1e-9) + slack
-    return near_start & near_end
+    x = grid.origin[0] + grid.side * (win.i0 + np.arange(win.shape[0]) + 0.5)
+    y = grid.origin[1] + grid.side * (win.k0 + np.arange(win.shape[1]) + 0.5)
+    out = np.ones(win.shape, dtype=bool)
+    for point, radius in ((scenario.start, speed * t), (scenario.end, speed * (horizon - t))):
+        limit = (radius * (1 + 1e-9) + slack) / (1 - _SAFETY)
+        gx = np.maximum(np.abs(x - point[0]) - grid.side / 2.0, 0.0)
+        gy = np.maximum(np.abs(y - point[1]) - grid.side / 2.0, 0.0)
+        out &= (gx[:, None] ** 2 + gy[None, :] ** 2) <= limit * limit * (1 + 1e-12)
+    return out
 
 
 def _shrink(win: _Window) -> _Window | None:
@@ -394,20 +404,26 @@ def _refined_windows(scenario: Scenario, coarse: _LevelState,
         even.append(_shrink(child))
     if any(w is None for w in even):
         return None
+    # Each even window dilated once by the stencil (boolean), over its bbox + pad.
+    dilated = []
+    for win in even:
+        padded = np.zeros((win.shape[0] + 2 * pad, win.shape[1] + 2 * pad), dtype=bool)
+        padded[pad:-pad, pad:-pad] = win.mask
+        dilated.append((win.i0 - pad, win.k0 - pad, _max_filter(padded, rows)))
     out: list[_Window] = []
     for j in range(coarse.n_steps):
-        a, b = even[j], even[j + 1]
-        out.append(a)
+        out.append(even[j])
         # The cells within V delta of kept cells at both neighbouring even steps.
-        lo_i = min(a.i0, b.i0) - pad
-        lo_k = min(a.k0, b.k0) - pad
-        hi_i = max(a.i0 + a.shape[0], b.i0 + b.shape[0]) + pad
-        hi_k = max(a.k0 + a.shape[1], b.k0 + b.shape[1]) + pad
-        box = _Window(lo_i, lo_k, np.ones((hi_i - lo_i, hi_k - lo_k), dtype=bool))
-        near_a = _transfer(np.where(a.mask, 0.0, -np.inf), a, box, rows, pad) == 0.0
-        near_b = _transfer(np.where(b.mask, 0.0, -np.inf), b, box, rows, pad) == 0.0
+        (ai, ak, da), (bi, bk, db) = dilated[j], dilated[j + 1]
+        lo_i, lo_k = max(ai, bi), max(ak, bk)
+        hi_i = min(ai + da.shape[0], bi + db.shape[0])
+        hi_k = min(ak + da.shape[1], bk + db.shape[1])
+        if lo_i >= hi_i or lo_k >= hi_k:
+            return None
+        box = _Window(lo_i, lo_k, da[lo_i - ai : hi_i - ai, lo_k - ak : hi_k - ak]
+                      & db[lo_i - bi : hi_i - bi, lo_k - bk : hi_k - bk])
         t = scenario.horizon * (2 * j + 1) / n_fine
-        box.mask = near_a & near_b & _lens_mask(scenario, grid, box, t)
+        box.mask &= _lens_mask(scenario, grid, box, t)
         mid = _shrink(box)
         if mid is None:
             return None
