@@ -194,7 +194,8 @@ def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
             curvature_k = curvature_k + np.abs(curvature_k) * _MARGIN
             best = np.full(block.shape[0], np.inf)
             for kappa in _SPLITS:
-                near = to_centre <= kappa * rho
+                near = (np.ones(to_centre.shape, dtype=bool) if kappa == np.inf
+                        else to_centre <= kappa * rho)
                 far = ~near
                 part_sep = np.where(near, separable_k, 0.0).sum(axis=1)
                 if not far.any():
