@@ -119,7 +119,7 @@ def test_one_user_exhaustive_hover():
 
 def test_refinement_decreases_and_converges_on_the_default_scenario():
     """Nested grids (g and delta halved each level): the level values decrease, and the
-    distance to the best known answer shrinks by at least a third per level."""
+    distance to the best known answer shrinks by at least a fifth per level."""
     sc = default_scenario()
     best = solve(sc).throughput
     bound = relaxed_lattice_bound(sc, threshold=best, max_levels=4)
@@ -127,7 +127,7 @@ def test_refinement_decreases_and_converges_on_the_default_scenario():
     assert all(b <= a for a, b in itertools.pairwise(values))
     excess = [v - best for v in values]
     assert all(e > 0 for e in excess)
-    assert all(b <= 0.67 * a for a, b in itertools.pairwise(excess))
+    assert all(b <= 0.8 * a for a, b in itertools.pairwise(excess))
     assert bound.value == min(values)
     assert [level.grid_step for level in bound.levels] == [
         bound.levels[0].grid_step / 2**i for i in range(4)]

@@ -267,6 +267,30 @@ def upper_bound(
     return UpperBound(value=min(value, trivial), trivial=trivial, n_intervals=n_intervals)
 
 
+def lens_interval_bounds(
+    scenario: Scenario, t_a: np.ndarray, t_b: np.ndarray, *,
+    target_boxes: int = DEFAULT_BOXES, refine_rounds: int = DEFAULT_REFINE_ROUNDS,
+) -> np.ndarray:
+    """Rigorous bounds of max C over the UAV's possible positions during each [t_a, t_b].
+
+    The per-interval values of :func:`upper_bound` (the lens distances and the refined box
+    bound, without the C* cap) for any intervals; the relaxed lattice caps its nodes with
+    them (:mod:`uavap.analysis.cellbound`).
+    """
+    t_a, t_b = np.asarray(t_a, dtype=float), np.asarray(t_b, dtype=float)
+    horizon, speed = scenario.horizon, scenario.uav.max_speed
+    out = np.empty(t_a.size)
+    step = max(1, _CHUNK_ENTRIES // (4 * scenario.n_users))
+    for lo in range(0, t_a.size, step):
+        hi = min(lo + step, t_a.size)
+        dist = _distance_to_lens(scenario.user_positions, scenario.start, speed * t_b[lo:hi],
+                                 scenario.end, speed * (horizon - t_a[lo:hi]))
+        dist = np.maximum(dist * (1 - _SAFETY) - _SAFETY * scenario.uav.altitude, 0.0)
+        out[lo:hi] = (user_rate_profile(scenario, dist) @ scenario.weights) * (1 + _SAFETY)
+    box = _box_bound(scenario, t_a, t_b, target_boxes, refine_rounds)
+    return np.minimum(out, box)
+
+
 def per_user_bits_bound(scenario: Scenario, *, n_intervals: int = DEFAULT_INTERVALS) -> np.ndarray:
     """Rigorous upper bounds of every user's bits ``b_k`` over any feasible plan, shape (K,).
 

@@ -43,7 +43,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from uavap.analysis.bounds import max_over_ellipse
+from uavap.analysis.bounds import lens_interval_bounds, max_over_ellipse
 from uavap.model.channel import _CHUNK_ENTRIES, user_rate_profile
 from uavap.model.limits import check_memory
 from uavap.model.scenario import Scenario
@@ -448,8 +448,9 @@ def _split_bounds(scenario: Scenario, centres: np.ndarray, half: float, radii: n
     return values.reshape(centres.shape[0], shift.shape[0], radii.size).max(axis=1)
 
 
-def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
-                 threshold: float, cap: float) -> tuple[float, list[np.ndarray], int, np.ndarray]:
+def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshold: float,
+                 cap: float, lens_caps: bool = True,
+                 ) -> tuple[float, list[np.ndarray], int, np.ndarray]:
     """Forward and backward DP over the windows: (value, kept masks, nodes, best path)."""
     grid, n = state.grid, state.n_steps
     horizon, speed = scenario.horizon, scenario.uav.max_speed
@@ -472,22 +473,32 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
     unique = np.column_stack([unique_linear // span + low[0], unique_linear % span + low[1]])
     centres = grid.origin + grid.side * (unique + 0.5)
     radii = speed * delta * np.arange(1, substeps + 1) / (2 * substeps)
-    weight = delta / substeps
-    node_reward = weight * np.minimum(_split_bounds(scenario, centres, grid.side / 2.0, radii,
-                                                    _SPLIT), cap).sum(axis=1)[inverse]
+    piece = delta / (2 * substeps)
+    cell_bounds = np.minimum(_split_bounds(scenario, centres, grid.side / 2.0, radii, _SPLIT),
+                             cap)
+    # Every piece [p h, (p + 1) h] of time is also capped by the lens bound of that piece.
+    edges = np.linspace(0.0, horizon, 2 * substeps * n + 1)
+    lens = lens_interval_bounds(scenario, edges[:-1], edges[1:]) if lens_caps else None
+    offsets = np.arange(1, substeps + 1)
     rewards: list[np.ndarray] = []
     offset = 0
     for j, win in enumerate(windows):
-        r = np.full(win.shape, -np.inf)
-        r[win.mask] = node_reward[offset : offset + counts[j]]
+        b = cell_bounds[inverse[offset : offset + counts[j]]]
         offset += counts[j]
+        total = np.zeros(b.shape[0])
+        for side in ((2 * substeps * j + offsets - 1) if j < n else None,
+                     (2 * substeps * j - offsets) if j > 0 else None):
+            if side is None:
+                continue
+            total += (np.minimum(b, lens[side]) if lens is not None else b).sum(axis=1)
+        r = np.full(win.shape, -np.inf)
+        r[win.mask] = piece * total
         rewards.append(r)
-    end_value = []
-    for point in (scenario.start, scenario.end):
-        end_value.append(weight / 2.0 * float(
-            np.minimum(_cell_bounds(scenario, point[None, :], 0.0, radii), cap).sum()))
-    rewards[0] = np.where(windows[0].mask, end_value[0], -np.inf)
-    rewards[-1] = np.where(windows[-1].mask, end_value[1], -np.inf)
+    for j, point in ((0, scenario.start), (n, scenario.end)):
+        b = np.minimum(_cell_bounds(scenario, point[None, :], 0.0, radii), cap)[0]
+        side = 2 * substeps * j + offsets - 1 if j == 0 else 2 * substeps * j - offsets
+        value = piece * float((np.minimum(b, lens[side]) if lens is not None else b).sum())
+        rewards[j] = np.where(windows[j].mask, value, -np.inf)
 
     forward = [rewards[0]]
     for j in range(n):
@@ -607,9 +618,9 @@ def relaxed_lattice_bound(
                 sum(level.nodes for level in levels) + nodes > total_nodes):
             break
         if levels and time_limit is not None:
-            # Cost grows with the nodes; predict from the last level (x2: it grows faster
+            # Cost grows with the nodes; predict from the last level (x1.5: it grows faster
             # than linearly once the windows no longer fit the cache).
-            predicted = 2.0 * last_time * nodes / max(levels[-1].nodes, 1)
+            predicted = 1.5 * last_time * nodes / max(levels[-1].nodes, 1)
             if time.perf_counter() - started + predicted > time_limit:
                 break
         level_start = time.perf_counter()

@@ -98,7 +98,8 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
     started = time.perf_counter() if started is None else started
     limit = DEFAULT_TIME_LIMIT if time_limit is None else time_limit
     sc = result.scenario
-    lens = result.upper_bound
+    prior = result.stats.get("bound") or {}
+    lens = prior.get("lens", result.upper_bound)  # the lens bound, before any lattice
     record: dict[str, Any] = {"tol": tol, "time_limit": limit, "reseeds": []}
     lattice: LatticeBound | None = None
     best = result
@@ -134,14 +135,21 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
             if not improved:
                 break
             best = dataclasses.replace(
-                trial, method=result.method, upper_bound=lens,
+                trial, method=result.method, upper_bound=result.upper_bound,
                 message=f"{result.message}; improved by the NLP from the bound's path",
                 stats={**result.stats, "reseed_nlp": dict(trial.stats)})
     bound = combined(best, lattice)
     gap = _gap(best, bound)
     record.update(gap=gap, met=gap is not None and gap <= tol,
                   time_s=time.perf_counter() - started)
-    stats = {**best.stats, "bound": bound_stats(best, lens, lattice, bound), "certify": record}
+    if lattice is not None and (result.upper_bound is None
+                                or lattice.value < result.upper_bound):
+        stats_bound = bound_stats(best, lens, lattice, bound)
+    elif prior:  # the default solve's lattice (or the lens) is still the tightest
+        stats_bound = dict(prior, value=bound)
+    else:
+        stats_bound = bound_stats(best, lens, None, bound)
+    stats = {**best.stats, "bound": stats_bound, "certify": record}
     return dataclasses.replace(best, upper_bound=bound, stats=stats)
 
 
