@@ -449,7 +449,7 @@ def _split_bounds(scenario: Scenario, centres: np.ndarray, half: float, radii: n
 
 
 def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshold: float,
-                 cap: float, lens_caps: bool = True,
+                 cap: float, lens_caps: bool = True, lens_boxes: tuple[int, int] = (20_000, 8),
                  ) -> tuple[float, list[np.ndarray], int, np.ndarray]:
     """Forward and backward DP over the windows: (value, kept masks, nodes, best path)."""
     grid, n = state.grid, state.n_steps
@@ -478,7 +478,8 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshol
                              cap)
     # Every piece [p h, (p + 1) h] of time is also capped by the lens bound of that piece.
     edges = np.linspace(0.0, horizon, 2 * substeps * n + 1)
-    lens = lens_interval_bounds(scenario, edges[:-1], edges[1:]) if lens_caps else None
+    lens = (lens_interval_bounds(scenario, edges[:-1], edges[1:], target_boxes=lens_boxes[0],
+                                 refine_rounds=lens_boxes[1]) if lens_caps else None)
     offsets = np.arange(1, substeps + 1)
     rewards: list[np.ndarray] = []
     offset = 0
@@ -537,6 +538,8 @@ def relaxed_lattice_bound(
     max_nodes: int = MAX_NODES,
     total_nodes: int | None = None,
     refine_time_every: int = 1,
+    lens_caps: bool = True,
+    lens_boxes: tuple[int, int] = (20_000, 8),
     weights: np.ndarray | None = None,
 ) -> LatticeBound:
     """A rigorous upper bound of ``sum_k w_k b_k`` from the relaxed lattice (module docstring).
@@ -574,6 +577,12 @@ def relaxed_lattice_bound(
         Halve delta at every level (1: ``V delta / g`` stays ``ratio``) or only at every
         k-th (the ratio doubles at the others: it grows without bound, which convergence to
         the optimum needs, docs/theory.md).
+    lens_caps : bool
+        Cap every time piece of the node rewards by the lens bound of that piece
+        (:func:`uavap.analysis.bounds.lens_interval_bounds`; much tighter, about 0.1-0.3 s
+        per level).
+    lens_boxes : (int, int)
+        Boxes and refine rounds of those lens bounds.
     weights : ndarray, optional
         Non-negative rate weights (default the scenario's).
 
@@ -624,7 +633,8 @@ def relaxed_lattice_bound(
             if time.perf_counter() - started + predicted > time_limit:
                 break
         level_start = time.perf_counter()
-        dp_value, kept, nodes, level_path = _solve_level(scenario, state, substeps, theta, cap)
+        dp_value, kept, nodes, level_path = _solve_level(scenario, state, substeps, theta, cap,
+                                                              lens_caps, lens_boxes)
         value = max(dp_value, theta)
         n_kept = int(sum(int(k.sum()) for k in kept))
         last_time = time.perf_counter() - level_start
