@@ -211,3 +211,37 @@ def test_certify_other_objectives_keep_their_bound():
     result = solve(sc, "nlp", certify=0.5, time_limit=5)
     assert result.upper_bound == pytest.approx(plain.upper_bound)
     assert result.stats["certify"]["met"] == (result.gap <= 0.5)
+
+
+def test_default_auto_bound_includes_the_lattice():
+    """auto's bound: the smaller of the lens bound and the budgeted lattice (tighter here)."""
+    from uavap.solvers.base import scenario_upper_bound
+
+    sc = default_scenario().with_horizon(16.0)
+    result = solve(sc)
+    lens = scenario_upper_bound(sc)
+    record = result.stats["bound"]
+    assert record["lens"] == lens
+    assert result.objective <= result.upper_bound <= lens
+    assert result.upper_bound == min(lens, record["lattice"])
+    assert record["method"] == ("relaxed lattice" if record["lattice"] < lens else "lens")
+    assert sum(record["lattice_resolution"]["nodes"]) <= 600_000
+
+
+def test_cli_certify_line_and_json(tmp_path, capsys):
+    import json
+    from pathlib import Path
+
+    from uavap.cli import main
+
+    default = str(Path(__file__).resolve().parents[1] / "examples" / "scenarios" / "default.toml")
+    out = tmp_path / "r.json"
+    code = main(["solve", default, "--horizon", "16", "--certify",
+                 "0.5", "--time-limit", "30", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code == 0
+    assert "certify     gap" in text and ": met (" in text
+    data = json.loads(out.read_text())
+    assert data["stats"]["certify"]["met"] is True
+    assert data["stats"]["certify"]["tol"] == 0.5
+    assert main(["solve", default, "--time-limit", "3"]) == 2
