@@ -14,12 +14,11 @@ from uavap import solve
 from uavap.analysis.bounds import upper_bound
 from uavap.analysis.cellbound import (
     _cell_bounds,
-    _max_filter,
-    _stencil_widths,
     lattice_applies,
     objective_lattice_bound,
     relaxed_lattice_bound,
 )
+from uavap.analysis.cellgrid import _max_filter, _stencil_widths
 from uavap.errors import ValidationError
 from uavap.io import default_scenario
 from uavap.model.channel import sum_rate

@@ -13,14 +13,17 @@ plan p, let c_j be a cell holding p(t_j). Then
   ``c_j`` dilated by ``V tau``; over such a set ``C`` is at most ``B(c, V tau)``, the
   smaller of the separable bound ``sum_k w_k f_k(dist(u_k, set))`` and the second-order
   Taylor bound ``C(centre) + |grad C(centre)| rho + M+ rho^2 / 2`` (``rho`` the radius of the
-  set around the cell's centre, ``M`` a bound of the Hessian's largest eigenvalue over it).
+  set around the cell's centre, ``M`` a bound of the Hessian's largest eigenvalue over it),
+  and never more than ``C-bar`` (a rigorous maximum of C over the reachable ellipse) nor
+  than the lens bound of that piece of time.
 
 So the throughput of p is at most the sum over the nodes of the node rewards
-``r(c) = (delta / m) sum_{i=1..m} B(c, V i delta / (2 m))`` (half of it at the end nodes,
-computed at the start and end points themselves), and the best sum over all cell
-sequences obeying the three rules, a max-plus DP, bounds every plan. As g, delta -> 0 with
-``V delta / g`` fixed it converges to the optimum, first order in g where the plan flies and
-second order where it hovers (docs/theory.md, "The relaxed-lattice bound").
+``r(c) = h sum over the 2m pieces of length h = delta / (2m) around t_j of those bounds``
+(m pieces at the end nodes, around the start and end points themselves), and the best sum
+over all cell sequences obeying the three rules, a max-plus DP, bounds every plan. First
+order in g and delta where the plan flies, nothing lost where it hovers at a maximum; with
+``V delta / g`` fixed the levels converge to a problem with a relaxed speed (docs/theory.md,
+"The relaxed-lattice bound", also for what did not help).
 
 Refinement (branch and bound on nodes): with a forward pass F and a backward pass G, the
 best relaxed value through node (j, c) is ``F + G - r``. For any threshold theta (the
@@ -44,6 +47,14 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from uavap.analysis.bounds import lens_interval_bounds, max_over_ellipse
+from uavap.analysis.cellgrid import (
+    _first_windows,
+    _Grid,
+    _LevelState,
+    _refined_windows,
+    _stencil_widths,
+    _transfer,
+)
 from uavap.model.channel import _CHUNK_ENTRIES, user_rate_profile
 from uavap.model.limits import check_memory
 from uavap.model.scenario import Scenario
@@ -136,8 +147,6 @@ class LatticeBound:
 # ------------------------------------------------------------------ cell value bounds
 
 
-#: Sub-squares per side for the node bounds (the max over them bounds the cell).
-_SPLIT = 1
 #: Splits of the hybrid bound: users within ``kappa rho`` of the centre get the separable
 #: bound, the others the Taylor bound (0: all Taylor, inf: all separable). Intermediate
 #: splits (1, 2, 4) were measured: 0.002 % tighter on the default scenario at 3x the cost.
@@ -212,240 +221,7 @@ def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
     return out
 
 
-# ------------------------------------------------------------------ lattice geometry
-
-
-def _stencil_widths(ratio: float) -> list[tuple[int, int]]:
-    """Rows ``(dk, w)`` of the integer disk ``hypot(di, dk) <= ratio`` (w: half-width in di)."""
-    radius = ratio * (1 + 1e-9)
-    top = math.floor(radius)
-    return [(dk, math.floor(math.sqrt(max(radius * radius - dk * dk, 0.0))))
-            for dk in range(-top, top + 1)]
-
-
-def _max_filter(x: np.ndarray, rows: list[tuple[int, int]]) -> np.ndarray:
-    """Max over the stencil (3x3 box plus the integer disk) of a -inf padded array.
-
-    A boolean array (False padded) gives the dilation of the set by the stencil.
-    """
-    y = x.copy()
-    np.maximum(y[1:], x[:-1], out=y[1:])
-    np.maximum(y[:-1], x[1:], out=y[:-1])
-    z = y.copy()
-    np.maximum(z[:, 1:], y[:, :-1], out=z[:, 1:])
-    np.maximum(z[:, :-1], y[:, 1:], out=z[:, :-1])
-    widest = max(w for _, w in rows)
-    by_width = [z]
-    current = z
-    for w in range(1, widest + 1):
-        nxt = current.copy()
-        np.maximum(nxt[w:], z[:-w], out=nxt[w:])
-        np.maximum(nxt[:-w], z[w:], out=nxt[:-w])
-        by_width.append(nxt)
-        current = nxt
-    out = np.zeros_like(x) if x.dtype == bool else np.full_like(x, -np.inf)
-    for dk, w in rows:
-        src = by_width[w]
-        if dk > 0:
-            np.maximum(out[:, dk:], src[:, :-dk], out=out[:, dk:])
-        elif dk < 0:
-            np.maximum(out[:, :dk], src[:, -dk:], out=out[:, :dk])
-        else:
-            np.maximum(out, src, out=out)
-    return out
-
-
-@dataclass
-class _Window:
-    """A rectangle of cells ``[i0, i0 + ni) x [k0, k0 + nk)`` and a boolean mask over it."""
-
-    i0: int
-    k0: int
-    mask: np.ndarray
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return self.mask.shape
-
-
-def _transfer(values: np.ndarray, src: _Window, dst: _Window, rows: list[tuple[int, int]],
-              pad: int) -> np.ndarray:
-    """Max over the stencil of ``values`` (on ``src``) evaluated on the cells of ``dst``."""
-    ni, nk = values.shape
-    padded = np.full((ni + 2 * pad, nk + 2 * pad), -np.inf)
-    padded[pad : pad + ni, pad : pad + nk] = values
-    spread = _max_filter(padded, rows)
-    out = np.full(dst.shape, -np.inf)
-    # Padded array origin in global indices: (src.i0 - pad, src.k0 - pad).
-    gi0, gk0 = src.i0 - pad, src.k0 - pad
-    lo_i, hi_i = max(gi0, dst.i0), min(gi0 + spread.shape[0], dst.i0 + dst.shape[0])
-    lo_k, hi_k = max(gk0, dst.k0), min(gk0 + spread.shape[1], dst.k0 + dst.shape[1])
-    if lo_i < hi_i and lo_k < hi_k:
-        out[lo_i - dst.i0 : hi_i - dst.i0, lo_k - dst.k0 : hi_k - dst.k0] = spread[
-            lo_i - gi0 : hi_i - gi0, lo_k - gk0 : hi_k - gk0]
-    return out
-
-
-class _Grid:
-    """Cells of side g with a fixed origin; cell (i, k) is ``origin + g [i, i+1] x [k, k+1]``."""
-
-    def __init__(self, origin: np.ndarray, side: float) -> None:
-        self.origin = origin
-        self.side = side
-
-    def centres(self, win: _Window) -> np.ndarray:
-        i = win.i0 + np.arange(win.shape[0]) + 0.5
-        k = win.k0 + np.arange(win.shape[1]) + 0.5
-        x = self.origin[0] + self.side * i
-        y = self.origin[1] + self.side * k
-        return np.stack(np.meshgrid(x, y, indexing="ij"), axis=-1)
-
-    def distance(self, win: _Window, point: np.ndarray) -> np.ndarray:
-        """Distance from ``point`` to every cell of the window (shrunk for rounding)."""
-        x = self.origin[0] + self.side * (win.i0 + np.arange(win.shape[0]) + 0.5)
-        y = self.origin[1] + self.side * (win.k0 + np.arange(win.shape[1]) + 0.5)
-        gx = np.maximum(np.abs(x - point[0]) - self.side / 2.0, 0.0)
-        gy = np.maximum(np.abs(y - point[1]) - self.side / 2.0, 0.0)
-        return np.sqrt(gx[:, None] ** 2 + gy[None, :] ** 2) * (1 - _SAFETY)
-
-    def window_around(self, low: np.ndarray, high: np.ndarray) -> _Window:
-        """The window of cells meeting the box ``[low, high]``."""
-        lo = np.floor((low - self.origin) / self.side).astype(int) - 1
-        hi = np.floor((high - self.origin) / self.side).astype(int) + 1
-        return _Window(int(lo[0]), int(lo[1]),
-                       np.ones((int(hi[0] - lo[0] + 1), int(hi[1] - lo[1] + 1)), dtype=bool))
-
-
-def _lens_mask(scenario: Scenario, grid: _Grid, win: _Window, t: float) -> np.ndarray:
-    """Cells of the window that meet the lens at time t (outward: a shade larger)."""
-    speed, horizon = scenario.uav.max_speed, scenario.horizon
-    slack = _SAFETY * (scenario.uav.altitude + speed * horizon)
-    x = grid.origin[0] + grid.side * (win.i0 + np.arange(win.shape[0]) + 0.5)
-    y = grid.origin[1] + grid.side * (win.k0 + np.arange(win.shape[1]) + 0.5)
-    out = np.ones(win.shape, dtype=bool)
-    for point, radius in ((scenario.start, speed * t), (scenario.end, speed * (horizon - t))):
-        limit = (radius * (1 + 1e-9) + slack) / (1 - _SAFETY)
-        gx = np.maximum(np.abs(x - point[0]) - grid.side / 2.0, 0.0)
-        gy = np.maximum(np.abs(y - point[1]) - grid.side / 2.0, 0.0)
-        out &= (gx[:, None] ** 2 + gy[None, :] ** 2) <= limit * limit * (1 + 1e-12)
-    return out
-
-
-def _shrink(win: _Window) -> _Window | None:
-    """The window cropped to the bounding box of its mask (None when empty)."""
-    rows = np.flatnonzero(win.mask.any(axis=1))
-    cols = np.flatnonzero(win.mask.any(axis=0))
-    if rows.size == 0:
-        return None
-    return _Window(win.i0 + int(rows[0]), win.k0 + int(cols[0]),
-                   win.mask[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1].copy())
-
-
 # ------------------------------------------------------------------ one level
-
-
-@dataclass
-class _LevelState:
-    grid: _Grid
-    n_steps: int
-    windows: list[_Window]
-    through: list[np.ndarray] | None = None
-    dp_value: float = -np.inf
-
-
-def _first_windows(scenario: Scenario, grid: _Grid, n_steps: int) -> list[_Window] | None:
-    speed, horizon = scenario.uav.max_speed, scenario.horizon
-    start, end = scenario.start, scenario.end
-    out = []
-    for j in range(n_steps + 1):
-        t = horizon * j / n_steps
-        ra, rb = speed * t, speed * (horizon - t)
-        low = np.maximum(start - ra, end - rb)
-        high = np.minimum(start + ra, end + rb)
-        win = grid.window_around(np.minimum(low, high), np.maximum(low, high))
-        win.mask = _lens_mask(scenario, grid, win, t)
-        shrunk = _shrink(win)
-        if shrunk is None:
-            return None
-        out.append(shrunk)
-    return out
-
-
-def _children(win: _Window) -> _Window:
-    mask = np.repeat(np.repeat(win.mask, 2, axis=0), 2, axis=1)
-    return _Window(2 * win.i0, 2 * win.k0, mask)
-
-
-def _refined_windows(scenario: Scenario, coarse: _LevelState,
-                     kept: list[np.ndarray], halve_time: bool = True) -> list[_Window] | None:
-    """Windows of the next level: children of kept nodes, and the cells between them.
-
-    With ``halve_time`` False only the cells are halved (same times, ratio doubled).
-    """
-    grid = _Grid(coarse.grid.origin, coarse.grid.side / 2.0)
-    if not halve_time:
-        out = []
-        for j, (win, keep) in enumerate(zip(coarse.windows, kept, strict=True)):
-            child = _children(_Window(win.i0, win.k0, keep))
-            child.mask &= _lens_mask(scenario, grid, child,
-                                     scenario.horizon * j / coarse.n_steps)
-            shrunk = _shrink(child)
-            if shrunk is None:
-                return None
-            out.append(shrunk)
-        return out
-    n_fine = 2 * coarse.n_steps
-    rows = _stencil_widths(scenario.uav.max_speed * scenario.horizon / n_fine / grid.side)
-    pad = max(w for _, w in rows) + 2
-    even: list[_Window | None] = []
-    for win, keep in zip(coarse.windows, kept, strict=True):
-        child = _children(_Window(win.i0, win.k0, keep))
-        t = scenario.horizon * len(even) * 2 / n_fine
-        child.mask &= _lens_mask(scenario, grid, child, t)
-        even.append(_shrink(child))
-    if any(w is None for w in even):
-        return None
-    # Each even window dilated once by the stencil (boolean), over its bbox + pad.
-    dilated = []
-    for win in even:
-        padded = np.zeros((win.shape[0] + 2 * pad, win.shape[1] + 2 * pad), dtype=bool)
-        padded[pad:-pad, pad:-pad] = win.mask
-        dilated.append((win.i0 - pad, win.k0 - pad, _max_filter(padded, rows)))
-    out: list[_Window] = []
-    for j in range(coarse.n_steps):
-        out.append(even[j])
-        # The cells within V delta of kept cells at both neighbouring even steps.
-        (ai, ak, da), (bi, bk, db) = dilated[j], dilated[j + 1]
-        lo_i, lo_k = max(ai, bi), max(ak, bk)
-        hi_i = min(ai + da.shape[0], bi + db.shape[0])
-        hi_k = min(ak + da.shape[1], bk + db.shape[1])
-        if lo_i >= hi_i or lo_k >= hi_k:
-            return None
-        box = _Window(lo_i, lo_k, da[lo_i - ai : hi_i - ai, lo_k - ak : hi_k - ak]
-                      & db[lo_i - bi : hi_i - bi, lo_k - bk : hi_k - bk])
-        t = scenario.horizon * (2 * j + 1) / n_fine
-        box.mask &= _lens_mask(scenario, grid, box, t)
-        mid = _shrink(box)
-        if mid is None:
-            return None
-        out.append(mid)
-    out.append(even[-1])
-    return out
-
-
-def _split_bounds(scenario: Scenario, centres: np.ndarray, half: float, radii: np.ndarray,
-                  split: int) -> np.ndarray:
-    """:func:`_cell_bounds` as the max over ``split x split`` sub-squares (tighter)."""
-    if split <= 1:
-        return _cell_bounds(scenario, centres, half, radii)
-    sub = half / split
-    offsets = (np.arange(split) * 2 + 1 - split) * sub
-    ox, oy = np.meshgrid(offsets, offsets, indexing="ij")
-    shift = np.column_stack([ox.ravel(), oy.ravel()])
-    pts = (centres[:, None, :] + shift[None]).reshape(-1, 2)
-    # The sub-squares cover the square; a shade larger against rounding.
-    values = _cell_bounds(scenario, pts, sub * (1 + 1e-12), radii)
-    return values.reshape(centres.shape[0], shift.shape[0], radii.size).max(axis=1)
 
 
 def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshold: float,
@@ -474,8 +250,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshol
     centres = grid.origin + grid.side * (unique + 0.5)
     radii = speed * delta * np.arange(1, substeps + 1) / (2 * substeps)
     piece = delta / (2 * substeps)
-    cell_bounds = np.minimum(_split_bounds(scenario, centres, grid.side / 2.0, radii, _SPLIT),
-                             cap)
+    cell_bounds = np.minimum(_cell_bounds(scenario, centres, grid.side / 2.0, radii), cap)
     # Every piece [p h, (p + 1) h] of time is also capped by the lens bound of that piece.
     edges = np.linspace(0.0, horizon, 2 * substeps * n + 1)
     lens = (lens_interval_bounds(scenario, edges[:-1], edges[1:], target_boxes=lens_boxes[0],
