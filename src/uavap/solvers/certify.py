@@ -31,6 +31,8 @@ from uavap.solvers.lattice import DEFAULT_BUDGET, bound_stats, combined, thresho
 
 #: Default time limit of ``certify`` in seconds.
 DEFAULT_TIME_LIMIT = 60.0
+#: The refinement schedules certify tries in turn (options of relaxed_lattice_bound).
+SCHEDULES: tuple[dict[str, Any], ...] = ({}, {"refine_time_every": 2})
 #: A relaxed path farther than this (in altitudes) from the plan at some time seeds the NLP.
 SEED_DISTANCE = 0.5
 
@@ -106,38 +108,41 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
     if lattice_applies(sc):
         nlp = get_method("nlp")
         can_seed = nlp.accepts(sc) is None
-        for attempt in range(3):
-            bound = combined(best, lattice) if lattice is not None else best.upper_bound
-            gap = _gap(best, bound)
-            if gap is not None and gap <= tol:
-                break
+        # Two refinement schedules: cells and steps halved together (V delta / g fixed:
+        # best where the dilation of the cells decides) and steps halved every other level
+        # (the ratio grows: best where the relaxed speed decides, short horizons).
+        for index, schedule in enumerate(SCHEDULES):
+            gap = _gap(best, combined(best, lattice))
             remaining = limit - (time.perf_counter() - started)
-            if remaining <= 0:
+            if (gap is not None and gap <= tol) or remaining <= 0:
                 break
+            share = remaining / (len(SCHEDULES) - index)
             lattice_now = objective_lattice_bound(
-                sc, threshold_of(best), rtol=tol, time_limit=remaining, max_levels=12)
-            if lattice_now is not None and (lattice is None or lattice_now.value < lattice.value
-                                            or attempt > 0):
-                lattice = lattice_now if lattice is None else min(
-                    (lattice, lattice_now), key=lambda b: b.value)
-            bound = combined(best, lattice)
-            gap = _gap(best, bound)
-            if (gap is not None and gap <= tol) or not can_seed or lattice_now is None:
+                sc, threshold_of(best), rtol=tol, time_limit=share, max_levels=14, **schedule)
+            if lattice_now is None:
                 break
+            if lattice is None or lattice_now.value < lattice.value:
+                lattice = lattice_now
+            record.setdefault("schedules", []).append(
+                {**schedule, "value": lattice_now.value,
+                 "levels": len(lattice_now.levels),
+                 "grid_step": lattice_now.grid_step if lattice_now.levels else None})
+            gap = _gap(best, combined(best, lattice))
+            if (gap is not None and gap <= tol) or not can_seed:
+                continue
             seed = _seed_from(best, lattice_now)
             if seed is None or time.perf_counter() - started >= limit:
-                break
+                continue
             trial = nlp.solve(sc, nlp.parse_options({"n_intervals": best.n_intervals,
                                                      "init": seed}))
             improved = trial.success and trial.objective > best.objective
             record["reseeds"].append({"objective": float(trial.objective),
                                       "status": trial.status, "improved": bool(improved)})
-            if not improved:
-                break
-            best = dataclasses.replace(
-                trial, method=result.method, upper_bound=result.upper_bound,
-                message=f"{result.message}; improved by the NLP from the bound's path",
-                stats={**result.stats, "reseed_nlp": dict(trial.stats)})
+            if improved:
+                best = dataclasses.replace(
+                    trial, method=result.method, upper_bound=result.upper_bound,
+                    message=f"{result.message}; improved by the NLP from the bound's path",
+                    stats={**result.stats, "reseed_nlp": dict(trial.stats)})
     bound = combined(best, lattice)
     gap = _gap(best, bound)
     record.update(gap=gap, met=gap is not None and gap <= tol,
