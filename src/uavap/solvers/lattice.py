@@ -26,7 +26,8 @@ def bound_stats(result: Result, lens: float | None, lattice: LatticeBound | None
                  bound: float | None) -> dict[str, Any]:
     """``stats["bound"]``: both bounds, which one is attached, the lattice's resolution."""
     stats: dict[str, Any] = {"lens": lens, "value": bound}
-    method = "lens"
+    # Not additive (fair objectives, min_time): the objective's own bound (uavap.analysis).
+    method = "lens" if lattice_applies(result.scenario) else "objective bound"
     if lattice is not None and lattice.levels:
         stats["lattice"] = lattice.value
         stats["lattice_resolution"] = {
