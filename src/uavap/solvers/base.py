@@ -25,6 +25,7 @@ from uavap.errors import UnsupportedProblemError, ValidationError
 from uavap.model.limits import check_intervals_size
 from uavap.model.scenario import Scenario
 from uavap.result import Result
+from uavap.solvers.lattice import with_lattice_bound
 from uavap.util import suggestion
 
 OptionsT = TypeVar("OptionsT")
@@ -180,7 +181,10 @@ def run(scenario: Scenario, method: str, options: Mapping[str, Any] | None) -> R
         check_intervals_size(getattr(parsed, name, None), method)
     started = time.perf_counter()
     result = entry.solve(scenario, parsed)
-    return finish(result, time.perf_counter() - started)
+    result = finish(result, time.perf_counter() - started)
+    if entry.name == "auto":  # the default solve: the relaxed lattice within a small budget
+        result = with_lattice_bound(result)
+    return result
 
 
 def finish(result: Result, wall_time_s: float) -> Result:

@@ -1,0 +1,466 @@
+"""The relaxed-lattice upper bound: a DP over space-time cells that no feasible plan can beat.
+
+Cover the plane with square cells of side g (a nested family: cells of level L + 1 halve
+those of level L) and split [0, T] into n steps of length delta = T / n. For a feasible
+plan p, let c_j be a cell holding p(t_j). Then
+
+* ``c_0`` holds the start, ``c_n`` the end, and every ``c_j`` meets the lens
+  ``D(start, V t_j) ∩ D(end, V (T - t_j))``;
+* consecutive cells are within ``V delta`` of each other (the distance between the two
+  squares): a fixed stencil of index offsets (``g hypot(max(|di|-1, 0), max(|dk|-1, 0))
+  <= V delta``);
+* for ``t`` in ``[t_j, t_j + tau]`` (and in ``[t_j - tau, t_j]``), ``p(t)`` lies in the cell
+  ``c_j`` dilated by ``V tau``; over such a set ``C`` is at most ``B(c, V tau)``, the
+  smaller of the separable bound ``sum_k w_k f_k(dist(u_k, set))`` and the second-order
+  Taylor bound ``C(centre) + |grad C(centre)| rho + M+ rho^2 / 2`` (``rho`` the radius of the
+  set around the cell's centre, ``M`` a bound of the Hessian's largest eigenvalue over it),
+  and never more than ``C-bar`` (a rigorous maximum of C over the reachable ellipse) nor
+  than the lens bound of that piece of time.
+
+So the throughput of p is at most the sum over the nodes of the node rewards
+``r(c) = h sum over the 2m pieces of length h = delta / (2m) around t_j of those bounds``
+(m pieces at the end nodes, around the start and end points themselves), and the best sum
+over all cell sequences obeying the three rules, a max-plus DP, bounds every plan. First
+order in g and delta where the plan flies, nothing lost where it hovers at a maximum; with
+``V delta / g`` fixed the levels converge to a problem with a relaxed speed (docs/theory.md,
+"The relaxed-lattice bound", also for what did not help).
+
+Refinement (branch and bound on nodes): with a forward pass F and a backward pass G, the
+best relaxed value through node (j, c) is ``F + G - r``. For any threshold theta (the
+incumbent's value), a plan worth at least theta visits only nodes whose value through them is
+at least theta, so the DP restricted to those nodes, and on the next level to their
+children (and to the cells between them at the new half-steps), still bounds every plan
+worth at least theta: ``max(restricted DP, theta)`` bounds every plan. Each level halves g
+and delta; the surviving tube narrows as the gap closes.
+
+Rounding: distances shrink by a relative 1e-12, values and rewards grow by relative
+margins of 1e-10; the DP's sums of positive numbers lose at most n ulps, covered by a final
+relative margin of 1e-9.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from uavap.analysis.bounds import lens_interval_bounds, max_over_ellipse
+from uavap.analysis.cellgrid import (
+    _first_windows,
+    _Grid,
+    _LevelState,
+    _refined_windows,
+    _stencil_widths,
+    _transfer,
+)
+from uavap.model.channel import _CHUNK_ENTRIES, user_rate_profile
+from uavap.model.limits import check_memory
+from uavap.model.scenario import Scenario
+
+_SAFETY = 1e-12
+_MARGIN = 1e-10
+_FINAL = 1e-9
+#: Default ratio ``V delta / g`` (stencil radius in cells).
+DEFAULT_RATIO = 2.0
+#: Default sub-steps per half step in the node reward.
+DEFAULT_SUBSTEPS = 4
+#: Cells across the reachable region at the coarsest level.
+DEFAULT_CELLS = 48
+#: Most nodes a level may hold (memory: ~40 bytes each).
+MAX_NODES = 30_000_000
+
+
+@dataclass(frozen=True)
+class LatticeLevel:
+    """One level of the relaxed lattice.
+
+    Attributes
+    ----------
+    grid_step : float
+        Cell side g.
+    n_steps : int
+        Time steps n (delta = T / n).
+    value : float
+        The rigorous bound of this level: ``max(restricted DP, threshold)``.
+    dp_value : float
+        The DP's own value (``-inf`` when every node was pruned).
+    nodes : int
+        Space-time nodes the DP visited.
+    kept : int
+        Nodes whose value through them reaches the threshold (they seed the next level).
+    time_s : float
+        Wall time of the level.
+    """
+
+    grid_step: float
+    n_steps: int
+    value: float
+    dp_value: float
+    nodes: int
+    kept: int
+    time_s: float
+
+
+@dataclass(frozen=True)
+class LatticeBound:
+    """The relaxed-lattice bound and how it was reached.
+
+    Attributes
+    ----------
+    value : float
+        Rigorous upper bound of ``sum_k w_k b_k`` over every feasible plan (the smallest
+        over the levels).
+    threshold : float
+        The pruning threshold (``-inf``: none, every node kept).
+    levels : tuple of LatticeLevel
+        Coarse to fine.
+    path : ndarray, shape (n + 1, 2)
+        Cell centres of a best relaxed path of the finest level (where the bound "flies").
+    path_times : ndarray, shape (n + 1,)
+        Its times.
+    """
+
+    value: float
+    threshold: float
+    levels: tuple[LatticeLevel, ...]
+    path: np.ndarray = field(repr=False)
+    path_times: np.ndarray = field(repr=False)
+
+    @property
+    def grid_step(self) -> float:
+        """Cell side of the finest level."""
+        return self.levels[-1].grid_step
+
+    @property
+    def n_steps(self) -> int:
+        """Time steps of the finest level."""
+        return self.levels[-1].n_steps
+
+    @property
+    def resolution(self) -> str:
+        """``"g=0.0117 n=1024 (5 levels)"``."""
+        return f"g={self.grid_step:.3g} n={self.n_steps} ({len(self.levels)} levels)"
+
+
+# ------------------------------------------------------------------ cell value bounds
+
+
+#: Splits of the hybrid bound: users within ``kappa rho`` of the centre get the separable
+#: bound, the others the Taylor bound (0: all Taylor, inf: all separable). Intermediate
+#: splits (1, 2, 4) were measured: 0.002 % tighter on the default scenario at 3x the cost.
+_SPLITS = (0.0, np.inf)
+
+
+def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
+                 radii: np.ndarray) -> np.ndarray:
+    """Upper bounds of C over each square (centre, half-side) dilated by each radius: (P, m).
+
+    The set lies in the disk of radius ``rho = half sqrt 2 + r`` around the centre c. The
+    users split into near ones (within ``kappa rho`` of c), which contribute their separable
+    bound ``w_k f_k(dist(u_k, set))``, and far ones, whose sum ``C_F`` gets Taylor's bound
+    ``C_F(c) + |grad C_F(c)| rho + max(M_F, 0) rho^2 / 2`` with ``M_F = sum_F w_k M_k`` and
+    ``M_k = 4 r_max^2 phi''_max + 2 phi'(z_max)`` bounding the largest eigenvalue of user k's
+    Hessian over the disk. Each split is a bound; the smallest over :data:`_SPLITS` is
+    returned, rounded outward.
+    """
+    users = scenario.user_positions
+    weights = scenario.weights
+    gamma = scenario.snr_gains
+    h2 = scenario.uav.altitude**2
+    b = scenario.channel.path_loss_exponent / 2.0
+    ln2 = math.log(2.0)
+    n_cells, m = centres.shape[0], radii.size
+    out = np.empty((n_cells, m))
+    step = max(1, _CHUNK_ENTRIES // (4 * max(scenario.n_users, 1)))
+    rho_all = (half * math.sqrt(2.0) + radii) * (1 + _SAFETY)
+    for lo in range(0, n_cells, step):
+        block = centres[lo : lo + step]
+        diff = block[:, None, :] - users[None]
+        offset = np.abs(diff)
+        gap = np.maximum(offset - half, 0.0)
+        to_cell = np.hypot(gap[..., 0], gap[..., 1])
+        to_centre = np.hypot(offset[..., 0], offset[..., 1])
+        z = h2 + to_centre**2
+        zb = z**b
+        value_k = np.log1p(gamma / zb) / ln2 * weights  # w_k R_k(c)
+        slope_k = -(b / ln2) * gamma / (z * (zb + gamma))  # phi'(z)
+        grad_k = (2.0 * slope_k * weights)[..., None] * diff  # w_k grad R_k(c)
+        for i, radius in enumerate(radii):
+            rho = rho_all[i]
+            dist = np.maximum(to_cell * (1 - _SAFETY) - radius * (1 + _SAFETY)
+                              - _SAFETY * scenario.uav.altitude, 0.0)
+            separable_k = user_rate_profile(scenario, dist) * weights * (1 + _MARGIN)
+            r_min = np.maximum(to_centre * (1 - _SAFETY) - rho, 0.0)
+            r_max = (to_centre + rho) * (1 + _SAFETY)
+            z_min, z_max = h2 + r_min**2, h2 + r_max**2
+            zb_max, zb_min = z_max**b, z_min**b
+            second_max = (b / ln2) * gamma * ((b + 1.0) * zb_max + gamma) / (
+                z_min * (zb_min + gamma)) ** 2
+            slope_max = -(b / ln2) * gamma / (z_max * (zb_max + gamma))
+            curvature_k = (4.0 * r_max**2 * second_max + 2.0 * slope_max) * weights
+            curvature_k = curvature_k + np.abs(curvature_k) * _MARGIN
+            best = np.full(block.shape[0], np.inf)
+            for kappa in _SPLITS:
+                near = (np.ones(to_centre.shape, dtype=bool) if kappa == np.inf
+                        else to_centre <= kappa * rho)
+                far = ~near
+                part_sep = np.where(near, separable_k, 0.0).sum(axis=1)
+                if not far.any():
+                    best = np.minimum(best, part_sep)
+                    continue
+                value_f = np.where(far, value_k, 0.0).sum(axis=1)
+                grad_f = np.where(far[..., None], grad_k, 0.0).sum(axis=1)
+                curv_f = np.where(far, curvature_k, 0.0).sum(axis=1)
+                taylor = (value_f * (1 + _MARGIN) + np.hypot(grad_f[:, 0], grad_f[:, 1])
+                          * (1 + _MARGIN) * rho + np.maximum(curv_f, 0.0) * rho**2 / 2.0)
+                best = np.minimum(best, part_sep + taylor * (1 + _MARGIN)
+                                  + 1e-12 * (np.abs(value_f) + part_sep))
+            out[lo : lo + step, i] = best
+    return out
+
+
+# ------------------------------------------------------------------ one level
+
+
+def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshold: float,
+                 cap: float, lens_caps: bool = True, lens_boxes: tuple[int, int] = (20_000, 8),
+                 ) -> tuple[float, list[np.ndarray], int, np.ndarray]:
+    """Forward and backward DP over the windows: (value, kept masks, nodes, best path)."""
+    grid, n = state.grid, state.n_steps
+    horizon, speed = scenario.horizon, scenario.uav.max_speed
+    delta = horizon / n
+    rows = _stencil_widths(speed * delta / grid.side)
+    pad = max(w for _, w in rows) + 2
+    windows = state.windows
+    # Rewards: the tilt-free ingredients once per distinct cell, then per node.
+    keys, counts = [], []
+    for win in windows:
+        ii, kk = np.nonzero(win.mask)
+        keys.append(np.column_stack([ii + win.i0, kk + win.k0]))
+        counts.append(ii.size)
+    flat = np.vstack(keys)
+    low = flat.min(axis=0)
+    span = int(flat[:, 1].max() - low[1]) + 1
+    linear = (flat[:, 0] - low[0]).astype(np.int64) * span + (flat[:, 1] - low[1])
+    unique_linear, inverse = np.unique(linear, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    unique = np.column_stack([unique_linear // span + low[0], unique_linear % span + low[1]])
+    centres = grid.origin + grid.side * (unique + 0.5)
+    radii = speed * delta * np.arange(1, substeps + 1) / (2 * substeps)
+    piece = delta / (2 * substeps)
+    cell_bounds = np.minimum(_cell_bounds(scenario, centres, grid.side / 2.0, radii), cap)
+    # Every piece [p h, (p + 1) h] of time is also capped by the lens bound of that piece.
+    edges = np.linspace(0.0, horizon, 2 * substeps * n + 1)
+    lens = (lens_interval_bounds(scenario, edges[:-1], edges[1:], target_boxes=lens_boxes[0],
+                                 refine_rounds=lens_boxes[1]) if lens_caps else None)
+    offsets = np.arange(1, substeps + 1)
+    rewards: list[np.ndarray] = []
+    offset = 0
+    for j, win in enumerate(windows):
+        b = cell_bounds[inverse[offset : offset + counts[j]]]
+        offset += counts[j]
+        total = np.zeros(b.shape[0])
+        for side in ((2 * substeps * j + offsets - 1) if j < n else None,
+                     (2 * substeps * j - offsets) if j > 0 else None):
+            if side is None:
+                continue
+            total += (np.minimum(b, lens[side]) if lens is not None else b).sum(axis=1)
+        r = np.full(win.shape, -np.inf)
+        r[win.mask] = piece * total
+        rewards.append(r)
+    for j, point in ((0, scenario.start), (n, scenario.end)):
+        b = np.minimum(_cell_bounds(scenario, point[None, :], 0.0, radii), cap)[0]
+        side = 2 * substeps * j + offsets - 1 if j == 0 else 2 * substeps * j - offsets
+        value = piece * float((np.minimum(b, lens[side]) if lens is not None else b).sum())
+        rewards[j] = np.where(windows[j].mask, value, -np.inf)
+
+    forward = [rewards[0]]
+    for j in range(n):
+        spread = _transfer(forward[j], windows[j], windows[j + 1], rows, pad)
+        forward.append(spread + rewards[j + 1])
+    value = float(np.max(forward[-1]))
+    backward = rewards[-1]
+    through: list[np.ndarray] = [np.empty(0)] * (n + 1)
+    through[n] = forward[n]
+    for j in range(n - 1, -1, -1):
+        spread = _transfer(backward, windows[j + 1], windows[j], rows, pad)
+        backward = spread + rewards[j]
+        through[j] = forward[j] + spread
+    forward.clear()
+    kept, path = [], np.empty((n + 1, 2))
+    for j, win in enumerate(windows):
+        tj = through[j]
+        kept.append(win.mask & (tj * (1 + _FINAL) >= threshold) & np.isfinite(tj))
+        flat_index = int(np.argmax(tj))
+        i, k = np.unravel_index(flat_index, tj.shape)
+        path[j] = grid.origin + grid.side * (np.array([i + win.i0, k + win.k0]) + 0.5)
+    path[0], path[-1] = scenario.start, scenario.end
+    return value * (1 + _FINAL), kept, int(flat.shape[0]), path
+
+
+def relaxed_lattice_bound(
+    scenario: Scenario,
+    *,
+    threshold: float | None = None,
+    rtol: float | None = None,
+    time_limit: float | None = None,
+    max_levels: int = 6,
+    cells: int = DEFAULT_CELLS,
+    ratio: float = DEFAULT_RATIO,
+    substeps: int = DEFAULT_SUBSTEPS,
+    max_nodes: int = MAX_NODES,
+    total_nodes: int | None = None,
+    refine_time_every: int = 1,
+    lens_caps: bool = True,
+    lens_boxes: tuple[int, int] = (20_000, 8),
+    weights: np.ndarray | None = None,
+) -> LatticeBound:
+    """A rigorous upper bound of ``sum_k w_k b_k`` from the relaxed lattice (module docstring).
+
+    Level 0 has about ``cells`` cells across the reachable region (side g0 = V T / cells)
+    and ``n0 = ceil(V T / (ratio g0))`` steps; every further level halves both, keeping only
+    the nodes through which a relaxed plan can still reach ``threshold``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    threshold : float, optional
+        The value of a known plan (or any number): nodes that cannot reach it are pruned
+        and the bound of a level is ``max(DP value, threshold)``. Without it nothing is
+        pruned and every level covers the whole reachable region.
+    rtol : float, optional
+        Stop once ``(bound - threshold) / bound <= rtol``.
+    time_limit : float, optional
+        Start no new level after this many seconds (a level is predicted from the last one:
+        one that would end past the limit is not started).
+    max_levels : int
+        At most this many levels.
+    cells : int
+        Cells across the reachable region at level 0.
+    ratio : float
+        ``V delta / g``: the stencil's radius in cells (>= 1).
+    substeps : int
+        Sub-steps per half step in the node reward (more: tighter, slower).
+    max_nodes : int
+        A level that would hold more space-time nodes is not run.
+    total_nodes : int, optional
+        A deterministic work budget: no level is started that would bring the nodes of all
+        levels above it (the first level always runs).
+    refine_time_every : int
+        Halve delta at every level (1: ``V delta / g`` stays ``ratio``) or only at every
+        k-th (the ratio doubles at the others: it grows without bound, which convergence to
+        the optimum needs, docs/theory.md).
+    lens_caps : bool
+        Cap every time piece of the node rewards by the lens bound of that piece
+        (:func:`uavap.analysis.bounds.lens_interval_bounds`; much tighter, about 0.1-0.3 s
+        per level).
+    lens_boxes : (int, int)
+        Boxes and refine rounds of those lens bounds.
+    weights : ndarray, optional
+        Non-negative rate weights (default the scenario's).
+
+    Returns
+    -------
+    LatticeBound
+    """
+    started = time.perf_counter()
+    if weights is not None:
+        scenario = scenario.with_weights([float(w) for w in weights])
+    served = scenario.weights > 0
+    horizon, speed = scenario.horizon, scenario.uav.max_speed
+    reach = speed * horizon
+    theta = -np.inf if threshold is None else float(threshold)
+    if not served.any():
+        zero = np.array([scenario.start, scenario.end])
+        return LatticeBound(max(0.0, theta), theta, (), zero, np.array([0.0, horizon]))
+    if not served.all():  # zero-weight users add nothing
+        scenario = replace(scenario, users=tuple(u for u, s in zip(scenario.users, served,
+                                                                      strict=True) if s))
+    # A rigorous bound of max C over the reachable ellipse caps every node (branch and
+    # bound on cells with outward rounding): the hover at a maximum loses nothing then.
+    cap = max_over_ellipse(scenario, rtol=1e-9) * (1 + _MARGIN)
+    side = reach / cells
+    n_steps = max(1, math.ceil(reach / (ratio * side)))
+    origin = (scenario.start + scenario.end) / 2.0 - reach / 2.0 - side / 3.0
+    grid = _Grid(origin, side)
+    check_memory(40.0 * (cells + 4) ** 2 * (n_steps + 1), "cells", cells,
+                 f"the relaxed lattice ({cells} cells across, {n_steps} steps)",
+                 "use fewer cells")
+    windows = _first_windows(scenario, grid, n_steps)
+    levels: list[LatticeLevel] = []
+    best, path, times = math.inf, np.array([scenario.start, scenario.end]), np.array(
+        [0.0, horizon])
+    state = None if windows is None else _LevelState(grid, n_steps, windows)
+    last_time = 0.0
+    while state is not None and len(levels) < max_levels:
+        nodes = sum(int(w.mask.sum()) for w in state.windows)
+        if nodes > max_nodes:
+            break
+        if levels and total_nodes is not None and (
+                sum(level.nodes for level in levels) + nodes > total_nodes):
+            break
+        if levels and time_limit is not None:
+            # Cost grows with the nodes; predict from the last level (x1.5: it grows faster
+            # than linearly once the windows no longer fit the cache).
+            predicted = 1.5 * last_time * nodes / max(levels[-1].nodes, 1)
+            if time.perf_counter() - started + predicted > time_limit:
+                break
+        level_start = time.perf_counter()
+        dp_value, kept, nodes, level_path = _solve_level(scenario, state, substeps, theta, cap,
+                                                              lens_caps, lens_boxes)
+        value = max(dp_value, theta)
+        n_kept = int(sum(int(k.sum()) for k in kept))
+        last_time = time.perf_counter() - level_start
+        levels.append(LatticeLevel(state.grid.side, state.n_steps, value, dp_value, nodes,
+                                   n_kept, last_time))
+        if value < best:
+            best = value
+            path = level_path
+            times = np.linspace(0.0, horizon, state.n_steps + 1)
+        if rtol is not None and math.isfinite(theta) and best - theta <= rtol * abs(best):
+            break
+        if n_kept == 0:
+            break
+        if time_limit is not None and time.perf_counter() - started > time_limit:
+            break
+        halve_time = refine_time_every <= 1 or len(levels) % refine_time_every != 0
+        windows = _refined_windows(scenario, state, kept, halve_time)
+        if windows is None:  # some step keeps no cell: no relaxed plan reaches theta
+            best = min(best, theta)
+        state = None if windows is None else _LevelState(
+            _Grid(state.grid.origin, state.grid.side / 2.0),
+            2 * state.n_steps if halve_time else state.n_steps, windows)
+    if not levels:  # nothing ran: no lattice bound
+        best = math.inf
+    return LatticeBound(best, theta, tuple(levels), path, times)
+
+
+def lattice_applies(scenario: Scenario) -> bool:
+    """True when the scenario's objective is additive with non-negative rate weights."""
+    objective = scenario.objective
+    if not objective.additive or objective.horizon_free or objective.sense != "max":
+        return False
+    weights = objective.rate_weights(scenario)
+    return weights is not None and bool(np.all(np.asarray(weights) >= 0))
+
+
+def objective_lattice_bound(scenario: Scenario, threshold: float | None = None,
+                            **options: object) -> LatticeBound | None:
+    """:func:`relaxed_lattice_bound` of an additive objective ``sum_k c_k b_k`` (c >= 0).
+
+    The objective's rate weights replace the user weights; None for an objective that is
+    not additive (or has a negative rate weight). ``threshold`` is in the objective's
+    units (the value of a known plan).
+    """
+    if not lattice_applies(scenario):
+        return None
+    weights = scenario.objective.rate_weights(scenario)
+    return relaxed_lattice_bound(scenario, threshold=threshold, weights=np.asarray(weights),
+                                 **options)  # type: ignore[arg-type]
+
+
+__all__ = ["LatticeBound", "LatticeLevel", "lattice_applies", "objective_lattice_bound",
+           "relaxed_lattice_bound"]
+
