@@ -34,7 +34,7 @@ LAYERS: list[tuple[str, ...]] = [
 
 #: Libraries that may be imported inside a function (so that they load only when used).
 HEAVY = ("matplotlib", "cvxpy", "numba", "dask", "distributed", "scipy", "pyarrow", "PIL",
-         "pymap3d", "tqdm", "uavap.plotting", "uavap.display", "uavap.sweeps")
+         "pymap3d", "shapely", "tqdm", "uavap.plotting", "uavap.display", "uavap.sweeps")
 
 #: The upward imports, inside functions: ``Result.plot`` draws with uavap.plotting, and the
 #: Jupyter summaries (``Result._repr_html_``, ``Scenario._repr_html_``) with uavap.display.

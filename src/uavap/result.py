@@ -298,7 +298,11 @@ def make_result(
     bits = per_user_bits(scenario, trajectory)
     report = check_feasibility(scenario, trajectory)
     if status in SUCCESS_STATUSES and not report.feasible:
-        status = OPTIMAL_INACCURATE
+        # A plan through a no-fly zone (or out of the area) is no answer at all; rounding
+        # of the speed or the end points is the inaccurate kind.
+        implied = {c.name for c in scenario.all_constraints if c.implied}
+        status = (INFEASIBLE if any(not c.feasible and c.name not in implied
+                                    for c in report.checks) else OPTIMAL_INACCURATE)
         message = f"{message}; {report.summary()}" if message else report.summary()
     return Result(
         trajectory=trajectory,

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from uavap.analysis.airspace import best_reachable_free_point, free_maxima
+from uavap.model.airspace import has_airspace
 from uavap.model.channel import sum_rate
 from uavap.model.scenario import Scenario
 
@@ -271,6 +273,12 @@ def static_optimum(
         i = int(order[0])
         value = float(sum_rate(scenario, ends[i]))
         kept.append(LocalMaximum((float(ends[i, 0]), float(ends[i, 1])), value))
+    if has_airspace(scenario):
+        # Over the free space: the free local maxima and the peaks of C on the borders
+        # (uavap.analysis.airspace); x* may lie on a zone's border.
+        free = free_maxima(scenario, kept)
+        if free:
+            kept = [LocalMaximum((float(p[0]), float(p[1])), v) for p, v in free]
     tie = len(kept) > 1 and (kept[0].value - kept[1].value) <= tie_tol * abs(kept[0].value)
     return StaticOptimum(kept[0].point, kept[0].value, tuple(kept), tie)
 
@@ -284,6 +292,10 @@ def reachable_optimum(scenario: Scenario, optimum: StaticOptimum | None = None) 
     boundary (dense sampling in the eccentric angle, refined by a bounded scalar search).
     """
     optimum = static_optimum(scenario) if optimum is None else optimum
+    if has_airspace(scenario):  # over the free points within geodesic reach
+        point, value = best_reachable_free_point(
+            scenario, [(np.asarray(m.point), m.value) for m in optimum.local_maxima])
+        return LocalMaximum((float(point[0]), float(point[1])), value)
     start, end = scenario.start, scenario.end
     reach = scenario.uav.max_speed * scenario.horizon
     best: LocalMaximum | None = None

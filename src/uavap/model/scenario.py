@@ -15,7 +15,9 @@ from typing import Any
 import numpy as np
 
 from uavap.errors import MISSING, ValidationError
+from uavap.model.airspace import has_airspace
 from uavap.model.constraints import IMPLIED_CONSTRAINTS, Constraint, constraint_from_dict
+from uavap.model.geodesic import shortest_admissible_length
 from uavap.model.limits import check_scale
 from uavap.model.objective import Objective, WeightedSumRate, objective_from_dict
 from uavap.model.physical import (
@@ -401,6 +403,23 @@ class Scenario:
         self.objective.validate(self)
         for item in constraints:
             item.validate(self)
+        if has_airspace(self):
+            self._check_airspace_horizon()
+
+    def _check_airspace_horizon(self) -> None:
+        """Some plan must exist: the shortest admissible path start -> end fits in V T."""
+        length = shortest_admissible_length(self)
+        if not math.isfinite(length):
+            raise ValidationError("constraints", "leave no admissible path from uav.start to "
+                                  "uav.end (the zones and the area separate them)",
+                                  [list(self.uav.start), list(self.uav.end)])
+        if length > self.uav.max_speed * self.horizon * (1 + 1e-12):
+            raise ValidationError(
+                "horizon",
+                f"must be >= {length / self.uav.max_speed:.6g} (the shortest admissible path "
+                f"from start to end around the no-fly zones is {length:.6g} long, "
+                f"max_speed {self.uav.max_speed:.6g}): the shortest feasible horizon",
+                self.horizon)
 
     # Cached numpy views used by every evaluator; the dataclass is frozen so they never go stale.
     @cached_property
@@ -466,7 +485,10 @@ class Scenario:
 
     @property
     def min_horizon(self) -> float:
-        """Shortest feasible horizon |end - start| / max_speed."""
+        """Shortest feasible horizon: |end - start| / max_speed, or with no-fly zones or an
+        area the length of the shortest admissible path over max_speed."""
+        if has_airspace(self):
+            return shortest_admissible_length(self) / self.uav.max_speed
         return self.uav.travel_distance / self.uav.max_speed
 
     def _repr_html_(self) -> str:
