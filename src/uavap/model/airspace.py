@@ -93,7 +93,8 @@ class Circle:
 
     def describe(self) -> str:
         """One line for humans."""
-        return f"circle centre ({self.center[0]:.6g}, {self.center[1]:.6g}) radius {self.radius:.6g}"
+        x, y = self.center
+        return f"circle centre ({x:.6g}, {y:.6g}) radius {self.radius:.6g}"
 
     def to_dict(self) -> dict[str, Any]:
         """The table form."""

@@ -485,8 +485,10 @@ class Scenario:
 
     @property
     def min_horizon(self) -> float:
-        """Shortest feasible horizon: |end - start| / max_speed, or with no-fly zones or an
-        area the length of the shortest admissible path over max_speed."""
+        """Shortest feasible horizon (the shortest admissible path over max_speed).
+
+        ``|end - start| / max_speed`` without no-fly zones or an area.
+        """
         if has_airspace(self):
             return shortest_admissible_length(self) / self.uav.max_speed
         return self.uav.travel_distance / self.uav.max_speed

@@ -13,13 +13,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from uavap.analysis.airspace import reachable
 from uavap.analysis.static import StaticOptimum, reachable_optimum, static_optimum
 from uavap.errors import ValidationError
+from uavap.model.airspace import AIRSPACE_KINDS, has_airspace, plan_admissible
 from uavap.model.evaluation import per_user_bits
+from uavap.model.geodesic import exact_airspace, polyline_length
 from uavap.model.objective import MaxMin
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
 from uavap.result import HEURISTIC, Result, make_result
+from uavap.solvers.airspace_plans import exact_tour, grid_tour
 from uavap.solvers.base import problem_filter, register
 from uavap.solvers.tours import TourPlan, plan_time_sharing_tour
 
@@ -49,16 +53,49 @@ def check_intervals(n_intervals: int | None) -> int | None:
 
 
 def straight_trajectory(scenario: Scenario, n_intervals: int = 1) -> Trajectory:
-    """Constant speed along the segment start -> end on ``n_intervals`` uniform steps."""
+    """Constant speed along the segment start -> end on ``n_intervals`` uniform steps.
+
+    With no-fly zones or an area that the segment violates: constant speed along the
+    shortest admissible route (:mod:`uavap.solvers.airspace_plans`), on ``n_intervals``
+    uniform steps when ``n_intervals > 1`` and such a plan exists, else the exact route
+    (its own breakpoints). Should no admissible plan fit (a horizon at the shortest
+    admissible one, where arcs would have to be flown exactly), the segment is returned and
+    the evaluator reports it infeasible.
+    """
     fractions = np.linspace(0.0, 1.0, n_intervals + 1)[:, None]
     points = scenario.start + fractions * (scenario.end - scenario.start)
-    return Trajectory.uniform(points, scenario.horizon)
+    line = Trajectory.uniform(points, scenario.horizon)
+    if not has_airspace(scenario) or plan_admissible(scenario, points[[0, -1]]):
+        return line
+    plan = grid_tour(scenario, n_intervals, [], constant_speed=True) if n_intervals > 1 \
+        else None
+    if plan is None:
+        plan = exact_tour(scenario, [], speed=_route_speed(scenario))
+    return line if plan is None else plan
+
+
+def scenario_line(scenario: Scenario) -> np.ndarray:
+    """The segment start -> end as two waypoints."""
+    return np.array([scenario.start, scenario.end])
+
+
+def _route_speed(scenario: Scenario) -> float:
+    """Speed that flies the exact shortest admissible route's polyline in time T."""
+    route = exact_airspace(scenario).shortest_route(scenario.start, scenario.end)
+    if route is None:
+        return scenario.uav.max_speed
+    speed = polyline_length(route.polyline()) / scenario.horizon
+    return speed if speed <= scenario.uav.max_speed else scenario.uav.max_speed
 
 
 def default_hover_point(scenario: Scenario, optimum: StaticOptimum | None = None) -> np.ndarray:
     """x* if it can be visited within the horizon, else the best reachable point of C."""
     optimum = static_optimum(scenario) if optimum is None else optimum
     point = optimum.array
+    if has_airspace(scenario):  # x* over the free space, reached along admissible paths
+        if not reachable(scenario, point):
+            point = np.asarray(reachable_optimum(scenario, optimum).point)
+        return point
     detour = np.linalg.norm(point - scenario.start) + np.linalg.norm(scenario.end - point)
     if detour > scenario.uav.max_speed * scenario.horizon:
         point = np.asarray(reachable_optimum(scenario, optimum).point)
@@ -179,7 +216,25 @@ def tour_trajectory(
     times[-1] = horizon
     points[-1] = scenario.end
     exact = Trajectory(np.array(times), np.array(points))
-    return exact if n_intervals is None else exact.resample(n_intervals)
+    plan = exact if n_intervals is None else exact.resample(n_intervals)
+    if has_airspace(scenario) and not plan_admissible(scenario, plan.waypoints):
+        return _airspace_tour(scenario, stops, hover_times, n_intervals)
+    return plan
+
+
+def _airspace_tour(scenario: Scenario, stops: Sequence[np.ndarray],
+                   hover_times: Sequence[float] | None, n_intervals: int | None) -> Trajectory:
+    """The tour along shortest admissible routes (grid plan if asked and possible)."""
+    plan = None
+    if n_intervals is not None and n_intervals > 1:
+        plan = grid_tour(scenario, n_intervals, stops, hover_times)
+    if plan is None:
+        plan = exact_tour(scenario, stops, hover_times)
+    if plan is None:
+        raise ValidationError("stops", "must be reachable within the horizon along "
+                              "admissible paths (around the no-fly zones, inside the area)",
+                              [np.asarray(p).tolist() for p in stops])
+    return plan
 
 
 @dataclass(frozen=True)
@@ -201,25 +256,32 @@ class BaselineOptions:
 
 @register(
     "straight", BaselineOptions,
-    accepts=problem_filter(method="straight"),
+    accepts=problem_filter(constraints=AIRSPACE_KINDS, method="straight"),
     summary="constant speed along the segment start -> end",
 )
 def solve_straight(scenario: Scenario, options: BaselineOptions) -> Result:
     """Constant speed along the straight segment from start to end."""
     trajectory = straight_trajectory(scenario, options.n_intervals or 1)
+    message = "straight line at constant speed (not optimised)"
+    if has_airspace(scenario) and not plan_admissible(scenario, scenario_line(scenario)):
+        message = ("the shortest admissible route around the no-fly zones at constant speed "
+                   "(not optimised)")
     return make_result(
         scenario, trajectory, method="straight", status=HEURISTIC,
-        message="straight line at constant speed (not optimised)",
+        message=message,
         stats={"iterations": 0},
     )
 
 
-_additive_only = problem_filter(additive=True, method="flyhover")
+_additive_only = problem_filter(additive=True, constraints=AIRSPACE_KINDS, method="flyhover")
 
 
 def _flyhover_accepts(scenario: Scenario) -> str | None:
     """Additive objectives (through x*) and max-min fairness (through the time sharing)."""
     if isinstance(scenario.objective, MaxMin):
+        if has_airspace(scenario):
+            return ("flyhover's max_min tour through the time-sharing points does not honour "
+                    "no-fly zones or an area (its hover points may lie inside a zone)")
         return problem_filter(method="flyhover")(scenario)  # constraints only
     reason = _additive_only(scenario)
     if reason is not None and "additive" in reason:
