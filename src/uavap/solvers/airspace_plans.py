@@ -16,6 +16,7 @@ here returns None rather than an inadmissible plan.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 
@@ -38,7 +39,7 @@ _REFINEMENTS = 8
 def _legs(scenario: Scenario, nodes: Sequence[np.ndarray], step: float) -> list | None:
     space = exact_airspace(scenario) if step <= 0 else inflated_airspace(scenario, step)
     routes = []
-    for a, b in zip(nodes[:-1], nodes[1:], strict=True):
+    for a, b in itertools.pairwise(nodes):
         route = space.shortest_route(a, b)
         if route is None:
             return None
@@ -79,7 +80,7 @@ def exact_tour(scenario: Scenario, stops: Sequence[np.ndarray],
     times, points = [0.0], [np.asarray(scenario.start, dtype=float)]
     clock = 0.0
     for k, line in enumerate(lines):
-        for p, q in zip(line[:-1], line[1:], strict=True):
+        for p, q in itertools.pairwise(line):
             clock += float(np.linalg.norm(q - p)) / speed
             times.append(clock)
             points.append(q)
@@ -136,7 +137,7 @@ def _split(line: np.ndarray, count: int | None, step: float) -> np.ndarray:
     if count is not None:
         return walk(line, count)[1:]
     out = []
-    for p, q in zip(line[:-1], line[1:], strict=True):
+    for p, q in itertools.pairwise(line):
         k = max(1, math.ceil(float(np.linalg.norm(q - p)) / step * (1 - 1e-12)))
         out.append(walk(np.array([p, q]), k)[1:])
     return np.vstack(out) if out else np.empty((0, 2))
