@@ -113,6 +113,7 @@ import casadi as ca
 import numpy as np
 
 from uavap.errors import ValidationError
+from uavap.model.airspace import AIRSPACE_KINDS, has_airspace, plan_admissible
 from uavap.model.limits import check_intervals_size, check_memory, nlp_peak_bytes
 from uavap.model.objective import NUMPY_OPS as _NUMPY
 from uavap.model.scenario import Scenario
@@ -128,8 +129,10 @@ from uavap.result import (
     make_result,
 )
 from uavap.solvers._checks import check_bool, check_int, check_passthrough, check_positive
+from uavap.solvers.airspace_plans import blend_to_admissible, grid_tour
 from uavap.solvers.base import parse_options, problem_filter, register
-from uavap.solvers.baselines import default_n_intervals, straight_trajectory
+from uavap.solvers.baselines import default_hover_point, default_n_intervals, straight_trajectory
+from uavap.solvers.nlp_airspace import AirspaceRows
 from uavap.solvers.transcription import (
     SHORTEST_HORIZON_MESSAGE,
     check_init,
@@ -344,6 +347,8 @@ def structure_key(scenario: Scenario) -> tuple:
     )
     if not scenario.objective.additive:
         key += (repr(scenario.objective), scenario.users)
+    if has_airspace(scenario):  # zones and area are compiled in (and the step bound near them)
+        key += (scenario.constraints, scenario.uav.max_speed * scenario.horizon)
     return key
 
 
@@ -479,8 +484,11 @@ class DirectSolver:
         self.scenario = scenario
         self.options = opts
         self.n_intervals = int(opts.n_intervals)  # type: ignore[arg-type]
+        self.airspace = has_airspace(scenario)
+        # With zones the NLP carries separating multipliers per step: one level only.
         self.levels = (multilevel_sizes(self.n_intervals) if opts.multilevel
-                       else [self.n_intervals])
+                       and not self.airspace else [self.n_intervals])
+        self._rows: dict[int, AirspaceRows] = {}
         expanded = scenario.n_users * (2 * self.n_intervals + 1) <= EXPAND_LIMIT
         check_intervals_size(self.n_intervals, "nlp")
         check_memory(nlp_peak_bytes(scenario.n_users, self.levels, expanded), "n_intervals",
@@ -533,7 +541,9 @@ class DirectSolver:
         snr = ca.DM(gains) / z if half == 1.0 else ca.DM(gains) * z ** (-half)
         user_rates = ca.log1p(snr) / math.log(2.0)  # R_k(s), shape (K, 1)
 
-        x = ca.MX.sym("x", 2 * (n - 1) + self.n_aux)
+        zone_rows = AirspaceRows(sc, n, origin, self._length) if self.airspace else None
+        n_lambda = 0 if zone_rows is None else zone_rows.n_lambda
+        x = ca.MX.sym("x", 2 * (n - 1) + self.n_aux + n_lambda)
         inner = ca.reshape(x[: 2 * (n - 1)], 2, n - 1) * self._length
         start = ca.DM(sc.start - origin)
         end = ca.DM(sc.end - origin)
@@ -569,6 +579,10 @@ class DirectSolver:
             rows = self.form.constraints(bit_list, aux, ops)
             constraints = ca.vertcat(speed_rows, *[row / params[1] for row in rows])
             parameters = params
+        if zone_rows is not None:
+            self._rows[n] = zone_rows
+            lam = x[2 * (n - 1) + self.n_aux:]
+            constraints = ca.vertcat(constraints, zone_rows.rows(path / self._length, lam))
 
         expand = k * (2 * n + 1) <= EXPAND_LIMIT
         ipopt: dict[str, Any] = {
@@ -646,8 +660,8 @@ class DirectSolver:
             c_ref = objective_scale(rated, points)
             scale = delta * c_ref  # the objective is -J / (delta C_ref)
             parameters = weights / c_ref
-            lbg: Any = -np.inf
-            ubg: Any = limit**2 / length2
+            lbg: Any = np.full(n, -np.inf)
+            ubg: Any = np.full(n, limit**2 / length2)
         else:
             bits = simpson_bits(sc, points)
             if aux is None:
@@ -662,11 +676,21 @@ class DirectSolver:
             lbg = np.concatenate([np.full(n, -np.inf), np.zeros(n_extra)])
             ubg = np.concatenate([np.full(n, limit**2 / length2), np.full(n_extra, np.inf)])
             n_rows = n + n_extra
+        n_decide = x0.size
+        zone_rows = self._rows.get(n)
+        if zone_rows is not None:  # the separating multipliers (>= 0) and the zone rows
+            x0 = np.concatenate([x0, zone_rows.lambda_start(points)])
+            low = zone_rows.lbg
+            lbg = np.concatenate([lbg, low])
+            ubg = np.concatenate([ubg, np.full(low.size, np.inf)])
         inputs: dict[str, Any] = {"x0": x0, "p": parameters, "lbg": lbg, "ubg": ubg}
         if self.form is not None and math.isfinite(self.form.aux_lower):
-            inputs["lbx"] = np.concatenate([np.full(x0.size - self.n_aux, -np.inf),
+            inputs["lbx"] = np.concatenate([np.full(n_decide - self.n_aux, -np.inf),
                                             np.full(self.n_aux, self.form.aux_lower)])
-        if multipliers is not None:
+        if zone_rows is not None:
+            lower = inputs.get("lbx", np.full(n_decide, -np.inf))
+            inputs["lbx"] = np.concatenate([lower, np.zeros(zone_rows.n_lambda)])
+        if multipliers is not None and zone_rows is None:
             lam0 = np.zeros(n_rows)
             lam0[:n] = multipliers * length2 / scale  # to the scaled NLP's units
             if aux_multipliers is not None and aux_multipliers.size == n_rows - n:
@@ -689,7 +713,7 @@ class DirectSolver:
             ipopt_status = f"exception: {type(err).__name__}"
             iterations = 0
             x_opt = x0
-            lam_all = np.zeros(n_rows)
+            lam_all = np.zeros(len(inputs["lbg"]))
             f_opt = float("nan")
             message = f"IPOPT raised {type(err).__name__}: {err}; returning the initial guess"
         solve_time = time.perf_counter() - started
@@ -701,8 +725,8 @@ class DirectSolver:
                          sc.end])
         lam = lam_all[:n] * scale / length2
         objective = -f_opt * scale if math.isfinite(f_opt) else float("nan")
-        return _Run(out, lam, x_opt[m:], -lam_all[n:], objective, ipopt_status, iterations,
-                    solve_time, message)
+        return _Run(out, lam, x_opt[m:m + self.n_aux], -lam_all[n:n_rows], objective,
+                    ipopt_status, iterations, solve_time, message)
 
     def solve(
         self,
@@ -800,6 +824,20 @@ class DirectSolver:
         sq = np.sum(np.diff(run.points, axis=0) ** 2, axis=1)
         violation = float(max(0.0, (sq - limit**2).max()))
         plan_points, blend = project_to_feasible(run.points, sc.start, sc.end, limit)
+        airspace_blend = None
+        if self.airspace and not plan_admissible(sc, plan_points):
+            # The blend with the straight line may cross a zone: blend towards an admissible
+            # plan on the same grid instead (the initial guess, else a constructed one).
+            found = None
+            for seed in _admissible_seeds(sc, init, n):
+                found = blend_to_admissible(sc, run.points, seed)
+                if found is not None:
+                    break
+            if found is not None:
+                plan_points, airspace_blend = found
+                message += f"; blended by {airspace_blend:.3g} towards an admissible plan"
+            else:
+                message += "; no admissible plan on this grid to project onto"
         plan = Trajectory.uniform(plan_points, sc.horizon)
         objective = (run.objective if math.isfinite(run.objective)
                      else simpson_objective(sc, plan_points))
@@ -812,6 +850,7 @@ class DirectSolver:
             "objective": float(objective),
             "projection_blend": blend,
             "init_projection_blend": init_blend,
+            **({"airspace_blend": airspace_blend} if self.airspace else {}),
             "levels": [
                 {"n_intervals": m, "warm_start": warm, "iterations": r.iterations,
                  "ipopt_status": r.ipopt_status, "solve_time_s": r.solve_time_s}
@@ -821,6 +860,23 @@ class DirectSolver:
         extra = None if self.form is None else run.aux_multipliers
         return make_result(sc, plan, method="nlp", status=status, message=message,
                            stats=stats_out, multipliers=Multipliers(run.multipliers, extra))
+
+
+def _admissible_seeds(sc: Scenario, init: Any, n: int) -> Iterator[np.ndarray]:
+    """Admissible plans on the N-grid, within the speed limit: the guess, then built ones."""
+    limit = sc.uav.max_speed * sc.horizon / n
+    with contextlib.suppress(ValidationError):
+        raw = initial_waypoints(sc, init, n)
+        pts, _ = project_to_feasible(raw, sc.start, sc.end, limit)
+        if plan_admissible(sc, pts):
+            yield pts
+    with contextlib.suppress(ValidationError):
+        plan = grid_tour(sc, n, [default_hover_point(sc)])
+        if plan is not None:
+            yield plan.waypoints
+    plan = grid_tour(sc, n, [], constant_speed=True)
+    if plan is not None:
+        yield plan.waypoints
 
 
 def _prepare(scenario: Scenario, options: NlpOptions) -> DirectSolver:
@@ -834,14 +890,36 @@ def _key(scenario: Scenario, options: NlpOptions) -> tuple:
 
 @register(
     "nlp", NlpOptions,
-    accepts=problem_filter(smooth=True, method="nlp"),
+    accepts=problem_filter(smooth=True, constraints=AIRSPACE_KINDS, method="nlp"),
     prepare=_prepare,
     structure_key=_key,
     summary="the direct method: N waypoints, Simpson quadrature, CasADi + IPOPT",
 )
 def solve_nlp(scenario: Scenario, options: NlpOptions) -> Result:
     """The direct method: the discretised problem (11) solved by IPOPT (see module docstring)."""
+    if has_airspace(scenario):
+        return solve_with_airspace(scenario, lambda sc: DirectSolver(sc, options=options).solve())
     return DirectSolver(scenario, options=options).solve()
+
+
+def solve_with_airspace(scenario: Scenario, solve: Any) -> Result:
+    """Solve without the zones first; if that plan is admissible it is the answer.
+
+    The relaxed problem's optimum, when it meets the zones, is the constrained optimum, and
+    a zone that does not touch it changes nothing (the same numbers). Otherwise ``solve``
+    runs on the scenario with its zones.
+    """
+    relaxed = replace(scenario, constraints=tuple(
+        c for c in scenario.constraints if c.kind not in AIRSPACE_KINDS))
+    free = solve(relaxed)
+    if plan_admissible(scenario, free.trajectory.waypoints):
+        return make_result(scenario, free.trajectory, method=free.method, status=free.status,
+                           message=free.message + "; no zone or area constraint is active",
+                           stats={**free.stats, "airspace_active": False},
+                           multipliers=free.multipliers)
+    result = solve(scenario)
+    return replace(result, stats={**result.stats, "airspace_active": True,
+                                  "relaxed_objective": free.objective})
 
 
 __all__ = [

@@ -73,15 +73,23 @@ def initial_waypoints(
         fractions = np.linspace(0.0, 1.0, n + 1)
         return init.sample(fractions * init.horizon)
     if init == "straight":
-        return straight_trajectory(scenario, n).waypoints
+        return _on_grid(straight_trajectory(scenario, n), n)
     if hover_cache is None:
-        return flyhover_trajectory(scenario, n).waypoints
+        return _on_grid(flyhover_trajectory(scenario, n), n)
     key = (n, *scenario.weights.tolist(), scenario.horizon, scenario.uav.max_speed)
     if key not in hover_cache:
         if len(hover_cache) > 32:
             hover_cache.clear()
-        hover_cache[key] = flyhover_trajectory(scenario, n).waypoints
+        hover_cache[key] = _on_grid(flyhover_trajectory(scenario, n), n)
     return hover_cache[key]
+
+
+def _on_grid(trajectory: Trajectory, n: int) -> np.ndarray:
+    """Waypoints on the uniform N-grid (with no-fly zones a plan may come on its own grid)."""
+    if trajectory.n_segments == n and np.allclose(
+            np.diff(trajectory.times), trajectory.horizon / n, rtol=1e-9, atol=0.0):
+        return trajectory.waypoints
+    return trajectory.resample(n).waypoints
 
 
 def project_to_feasible(
