@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
 import sys
 import time
@@ -12,6 +13,7 @@ import numpy as np
 from tqdm import tqdm
 
 from uavap.errors import ValidationError
+from uavap.model.airspace import AIRSPACE_KINDS, has_airspace, plan_admissible
 from uavap.model.channel import sum_rate_grid
 from uavap.model.limits import check_memory
 from uavap.model.scenario import Scenario
@@ -23,6 +25,7 @@ from uavap.solvers.dp.kernels import decomposed_max, shifted_max
 from uavap.solvers.dp.lattice import LatticeProblem, build_problem
 from uavap.solvers.dp.options import DpOptions
 from uavap.solvers.dp.reconstruct import DpSolution, lattice_trajectory
+from uavap.solvers.dp.zones import solve_zone_lattice
 
 
 def _rate_box(problem: LatticeProblem, plan: _Plan) -> np.ndarray:
@@ -251,11 +254,13 @@ def solve_lattice(
 
 @register(
     "dp", DpOptions,
-    accepts=problem_filter(additive=True, method="dp"),
+    accepts=problem_filter(additive=True, constraints=AIRSPACE_KINDS, method="dp"),
     summary="dynamic programming on a lattice: the exact optimum of the lattice problem",
 )
 def solve_dp(scenario: Scenario, options: DpOptions) -> Result:
     """Exact DP on the lattice (see :mod:`uavap.solvers.dp`); the plan is the lattice path."""
+    if has_airspace(scenario):
+        return _solve_dp_airspace(scenario, options)
     solution = solve_lattice(scenario, options)
     trajectory = lattice_trajectory(solution.problem, solution.nodes, solution.hover_at_end)
     stats = dict(solution.stats)
@@ -270,3 +275,37 @@ def solve_dp(scenario: Scenario, options: DpOptions) -> Result:
         ),
         stats=stats,
     )
+
+
+def _solve_dp_airspace(scenario: Scenario, options: DpOptions) -> Result:
+    """The lattice problem with zones: the plain DP first (its path, if admissible, is the
+    optimum of the masked problem too), else the masked DP (:mod:`uavap.solvers.dp.zones`).
+    """
+    relaxed = dataclasses.replace(scenario, constraints=tuple(
+        c for c in scenario.constraints if c.kind not in AIRSPACE_KINDS))
+    solution = solve_lattice(relaxed, options)
+    plain = lattice_trajectory(solution.problem, solution.nodes, solution.hover_at_end)
+    if plan_admissible(scenario, plain.waypoints):
+        stats = {**solution.stats, "iterations": int(solution.problem.n_steps),
+                 "airspace_active": False}
+        return make_result(scenario, plain, method="dp", status=OPTIMAL,
+                           message=(f"optimal on the lattice (grid_step "
+                                    f"{solution.problem.grid_step:g}, stencil "
+                                    f"{solution.problem.stencil.label}); no zone or area "
+                                    "constraint is active"), stats=stats)
+    started = time.perf_counter()
+    problem, nodes, value, at_end = solve_zone_lattice(build_problem(scenario, options))
+    trajectory = lattice_trajectory(problem, nodes, at_end)
+    stats = {"lattice_value": value, "dp_time_s": time.perf_counter() - started,
+             "n_steps": int(problem.n_steps), "step_duration": problem.step_duration,
+             "leg_duration": problem.leg_duration, "grid_step": problem.grid_step,
+             "stencil": problem.stencil.label, "n_moves": problem.stencil.n_moves,
+             "kernel": "masked (airspace)", "quadrature": problem.quadrature,
+             "iterations": int(problem.n_steps), "airspace_active": True,
+             "n_terminal_nodes": int(problem.terminal_nodes.shape[0])}
+    return make_result(
+        scenario, trajectory, method="dp", status=OPTIMAL,
+        message=(f"optimal on the lattice without the nodes and moves the no-fly zones and "
+                 f"the area exclude (grid_step {problem.grid_step:g}, stencil "
+                 f"{problem.stencil.label}): {problem.n_steps} lattice steps and a final leg"),
+        stats=stats)
