@@ -18,11 +18,12 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import replace
 
 import numpy as np
 
-from uavap.model.airspace import plan_admissible
+from uavap.model.airspace import AIRSPACE_KINDS, plan_admissible
 from uavap.model.geodesic import (
     ARC_PIECE,
     exact_airspace,
@@ -32,6 +33,7 @@ from uavap.model.geodesic import (
 )
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
+from uavap.result import Result, make_result
 
 _REFINEMENTS = 8
 
@@ -211,4 +213,25 @@ def blend_to_admissible(scenario: Scenario, points: np.ndarray,
     return None
 
 
-__all__ = ["admissible_grid_points", "blend_to_admissible", "exact_tour", "grid_tour"]
+def solve_with_airspace(scenario: Scenario, solve: Callable[[Scenario], Result]) -> Result:
+    """Solve without the zones first; if that plan is admissible it is the answer.
+
+    The relaxed problem's optimum, when it meets the zones, is the constrained optimum, and
+    a zone that does not touch it changes nothing (the same numbers). Otherwise ``solve``
+    runs on the scenario with its zones.
+    """
+    relaxed = replace(scenario, constraints=tuple(
+        c for c in scenario.constraints if c.kind not in AIRSPACE_KINDS))
+    free = solve(relaxed)
+    if plan_admissible(scenario, free.trajectory.waypoints):
+        return make_result(scenario, free.trajectory, method=free.method, status=free.status,
+                           message=free.message + "; no zone or area constraint is active",
+                           stats={**free.stats, "airspace_active": False},
+                           multipliers=free.multipliers)
+    result = solve(scenario)
+    return replace(result, stats={**result.stats, "airspace_active": True,
+                                  "relaxed_objective": free.objective})
+
+
+__all__ = ["admissible_grid_points", "blend_to_admissible", "exact_tour", "grid_tour",
+           "solve_with_airspace"]

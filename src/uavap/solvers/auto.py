@@ -35,13 +35,16 @@ from typing import Any
 
 import numpy as np
 
+from uavap.analysis.airspace import reachable
 from uavap.analysis.static import StaticOptimum, static_optimum
 from uavap.errors import ValidationError
+from uavap.model.airspace import AIRSPACE_KINDS, has_airspace
 from uavap.model.limits import check_memory, nlp_peak_bytes
 from uavap.model.objective import MaxMin
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
 from uavap.result import ERROR, Result, make_result
+from uavap.solvers.airspace_plans import solve_with_airspace
 from uavap.solvers.base import get_method, problem_filter, register, run
 from uavap.solvers.baselines import (
     check_intervals,
@@ -167,6 +170,8 @@ def _check_seed_counts(options: AutoOptions) -> None:
 
 
 def _reachable(scenario: Scenario, point: np.ndarray) -> bool:
+    if has_airspace(scenario):  # free, and reachable around the zones
+        return reachable(scenario, point, 1e-9 * scenario.uav.max_speed * scenario.horizon)
     detour = np.linalg.norm(point - scenario.start) + np.linalg.norm(scenario.end - point)
     return bool(detour <= scenario.uav.max_speed * scenario.horizon * (1 - 1e-9))
 
@@ -226,12 +231,18 @@ def _dp_seed(scenario: Scenario, options: AutoOptions) -> Trajectory:
 
 @register(
     "auto", AutoOptions,
-    accepts=problem_filter(smooth=True, method="auto"),
+    accepts=problem_filter(smooth=True, constraints=AIRSPACE_KINDS, method="auto"),
     summary="near-global: many seeds polished by one coarse NLP, the best re-solved at full N",
     refine_with="nlp",
 )
 def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
     """Seeds polished by a coarse NLP; the best re-solved at full N (module docstring)."""
+    if has_airspace(scenario):  # without the zones first: if admissible, that is the answer
+        return solve_with_airspace(scenario, lambda sc: _solve_auto(sc, options))
+    return _solve_auto(scenario, options)
+
+
+def _solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
     n_full = options.n_intervals or default_n_intervals(scenario)
     # A coarse step longer than ~2 altitudes no longer sees the features of C and can polish
     # a seed into the wrong basin (seen at K = 50, 100 altitudes wide, T = 8 T_min).
@@ -326,8 +337,11 @@ def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
         "static_optimum": list(optimum.point),
     }
     if not finals:
-        fallback = tour_trajectory(scenario, [default_hover_point(scenario, optimum)],
-                                   n_intervals=n_full)
+        try:
+            fallback = tour_trajectory(scenario, [default_hover_point(scenario, optimum)],
+                                       n_intervals=n_full)
+        except ValidationError:  # no admissible fly-hover-fly plan fits (zones)
+            fallback = straight_trajectory(scenario, n_full)
         return make_result(scenario, fallback, method="auto", status=ERROR,
                            message="every candidate failed; returning the fly-hover-fly plan",
                            stats={**stats, "winner": None})

@@ -129,7 +129,7 @@ from uavap.result import (
     make_result,
 )
 from uavap.solvers._checks import check_bool, check_int, check_passthrough, check_positive
-from uavap.solvers.airspace_plans import blend_to_admissible, grid_tour
+from uavap.solvers.airspace_plans import blend_to_admissible, grid_tour, solve_with_airspace
 from uavap.solvers.base import parse_options, problem_filter, register
 from uavap.solvers.baselines import default_hover_point, default_n_intervals, straight_trajectory
 from uavap.solvers.nlp_airspace import AirspaceRows
@@ -900,26 +900,6 @@ def solve_nlp(scenario: Scenario, options: NlpOptions) -> Result:
     if has_airspace(scenario):
         return solve_with_airspace(scenario, lambda sc: DirectSolver(sc, options=options).solve())
     return DirectSolver(scenario, options=options).solve()
-
-
-def solve_with_airspace(scenario: Scenario, solve: Any) -> Result:
-    """Solve without the zones first; if that plan is admissible it is the answer.
-
-    The relaxed problem's optimum, when it meets the zones, is the constrained optimum, and
-    a zone that does not touch it changes nothing (the same numbers). Otherwise ``solve``
-    runs on the scenario with its zones.
-    """
-    relaxed = replace(scenario, constraints=tuple(
-        c for c in scenario.constraints if c.kind not in AIRSPACE_KINDS))
-    free = solve(relaxed)
-    if plan_admissible(scenario, free.trajectory.waypoints):
-        return make_result(scenario, free.trajectory, method=free.method, status=free.status,
-                           message=free.message + "; no zone or area constraint is active",
-                           stats={**free.stats, "airspace_active": False},
-                           multipliers=free.multipliers)
-    result = solve(scenario)
-    return replace(result, stats={**result.stats, "airspace_active": True,
-                                  "relaxed_objective": free.objective})
 
 
 __all__ = [

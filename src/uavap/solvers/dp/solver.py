@@ -278,8 +278,10 @@ def solve_dp(scenario: Scenario, options: DpOptions) -> Result:
 
 
 def _solve_dp_airspace(scenario: Scenario, options: DpOptions) -> Result:
-    """The lattice problem with zones: the plain DP first (its path, if admissible, is the
-    optimum of the masked problem too), else the masked DP (:mod:`uavap.solvers.dp.zones`).
+    """The lattice problem with zones: the plain DP first, else the masked DP.
+
+    The plain DP's path, if admissible, is the optimum of the masked problem too; else the
+    masked DP (:mod:`uavap.solvers.dp.zones`) solves it.
     """
     relaxed = dataclasses.replace(scenario, constraints=tuple(
         c for c in scenario.constraints if c.kind not in AIRSPACE_KINDS))
