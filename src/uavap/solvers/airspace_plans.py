@@ -51,28 +51,30 @@ def _legs(scenario: Scenario, nodes: Sequence[np.ndarray], step: float) -> list 
 
 def exact_tour(scenario: Scenario, stops: Sequence[np.ndarray],
                hover_times: Sequence[float] | None = None, *,
-               speed: float | None = None) -> Trajectory | None:
+               speed: float | str | None = None) -> Trajectory | None:
     """Fly the shortest admissible routes through ``stops`` at ``speed`` (default V), hovering.
 
     ``hover_times`` default: the spare time shared equally by the stops (at the end when
-    there are none). None when no admissible plan of this kind fits the horizon.
+    there are none). ``speed="fit"``: the constant speed that takes the whole horizon. None when no admissible plan of this kind fits the horizon.
     """
     nodes = [scenario.start, *[np.asarray(p, dtype=float) for p in stops], scenario.end]
     routes = _legs(scenario, nodes, 0.0)
     if routes is None:
         return None
     horizon = scenario.horizon
-    speed = scenario.uav.max_speed if speed is None else speed
+    top = scenario.uav.max_speed
     angle = ARC_PIECE
     for _ in range(_REFINEMENTS):
         lines = [route.polyline(angle) for route in routes]
         lengths = [polyline_length(line) for line in lines]
-        flight = sum(lengths) / speed
-        if flight <= horizon * (1 - 1e-12):
+        if sum(lengths) <= top * horizon * (1 - 1e-12):
             break
         angle /= 4.0
     else:
         return None
+    # ``speed`` "fit": the constant speed that fills the horizon (no hovers).
+    speed = top if speed is None else (sum(lengths) / horizon if speed == "fit" else speed)
+    flight = sum(lengths) / speed
     slack = horizon - flight
     if hover_times is None:
         hover_times = [slack / len(stops)] * len(stops) if stops else []
@@ -90,7 +92,7 @@ def exact_tour(scenario: Scenario, stops: Sequence[np.ndarray],
             clock += hovers[k]
             times.append(clock)
             points.append(line[-1])
-    if horizon > times[-1] * (1 + 1e-15):
+    if horizon - times[-1] > 1e-9 * horizon:
         times.append(horizon)
         points.append(np.asarray(scenario.end, dtype=float))
     times[-1] = horizon

@@ -18,7 +18,6 @@ from uavap.analysis.static import StaticOptimum, reachable_optimum, static_optim
 from uavap.errors import ValidationError
 from uavap.model.airspace import AIRSPACE_KINDS, has_airspace, plan_admissible
 from uavap.model.evaluation import per_user_bits
-from uavap.model.geodesic import exact_airspace, polyline_length
 from uavap.model.objective import MaxMin
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
@@ -70,22 +69,13 @@ def straight_trajectory(scenario: Scenario, n_intervals: int = 1) -> Trajectory:
     plan = grid_tour(scenario, n_intervals, [], constant_speed=True) if n_intervals > 1 \
         else None
     if plan is None:
-        plan = exact_tour(scenario, [], speed=_route_speed(scenario))
+        plan = exact_tour(scenario, [], speed="fit")
     return line if plan is None else plan
 
 
 def scenario_line(scenario: Scenario) -> np.ndarray:
     """The segment start -> end as two waypoints."""
     return np.array([scenario.start, scenario.end])
-
-
-def _route_speed(scenario: Scenario) -> float:
-    """Speed that flies the exact shortest admissible route's polyline in time T."""
-    route = exact_airspace(scenario).shortest_route(scenario.start, scenario.end)
-    if route is None:
-        return scenario.uav.max_speed
-    speed = polyline_length(route.polyline()) / scenario.horizon
-    return speed if speed <= scenario.uav.max_speed else scenario.uav.max_speed
 
 
 def default_hover_point(scenario: Scenario, optimum: StaticOptimum | None = None) -> np.ndarray:
