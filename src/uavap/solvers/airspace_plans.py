@@ -55,7 +55,8 @@ def exact_tour(scenario: Scenario, stops: Sequence[np.ndarray],
     """Fly the shortest admissible routes through ``stops`` at ``speed`` (default V), hovering.
 
     ``hover_times`` default: the spare time shared equally by the stops (at the end when
-    there are none). ``speed="fit"``: the constant speed that takes the whole horizon. None when no admissible plan of this kind fits the horizon.
+    there are none). ``speed="fit"``: the constant speed that takes the whole horizon.
+    None when no admissible plan of this kind fits the horizon.
     """
     nodes = [scenario.start, *[np.asarray(p, dtype=float) for p in stops], scenario.end]
     routes = _legs(scenario, nodes, 0.0)
