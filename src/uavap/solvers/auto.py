@@ -328,6 +328,24 @@ def _solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
             record["time_s"] = time.perf_counter() - started
             direct_records.append(record)
         candidates = direct_records + candidates
+    if has_airspace(scenario):
+        # The constructed plans on their own breakpoints (arcs as fine polygons) can beat
+        # the NLP's uniform grid near the zones: auto is never worse than they are.
+        for name in ("flyhover", "straight"):
+            if get_method(name).accepts(scenario) is not None:
+                continue
+            started = time.perf_counter()
+            record = {"seed": f"{name}:exact", "direct": True}
+            try:
+                final = run(scenario, name, None)
+                record.update(final_throughput=final.throughput, final_status=final.status,
+                              final_objective=final.objective)
+                if final.success:
+                    finals.append((final.objective, final, record))
+            except Exception as err:
+                record.update(final_error=f"{type(err).__name__}: {err}")
+            record["time_s"] = time.perf_counter() - started
+            candidates.append(record)
 
     stats: dict[str, Any] = {
         "n_intervals": n_full,

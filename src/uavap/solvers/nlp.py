@@ -595,6 +595,11 @@ class DirectSolver:
             "print_level": 5 if self.options.verbose else 0,
             "sb": "yes",
         }
+        if self.airspace:
+            # Seeds hover on zone borders: a large barrier parameter first pushes such a
+            # start far from its active rows (from 41.4 to a 34.7 optimum in a test where
+            # mu_init = 1e-4 reaches 42.3 in a third of the iterations).
+            ipopt["mu_init"] = 1e-4
         ipopt.update(self.options.ipopt_options or {})
         if warm:
             ipopt.update(WARM_START_OPTIONS)
@@ -791,6 +796,9 @@ class DirectSolver:
         def start_points(m: int, guess: str | Trajectory | Result) -> np.ndarray:
             nonlocal init_blend
             raw = initial_waypoints(sc, guess, m, self._hover_cache)
+            if self.airspace:  # start inside the circle rows (a seed may touch a border)
+                self._nlp(m, warm=False)
+                raw = self._rows[m].push_out(raw, step_limit(m))
             pts, blend = project_to_feasible(raw, sc.start, sc.end, step_limit(m))
             if m == self.levels[0] or m == n:
                 init_blend = blend

@@ -161,6 +161,22 @@ class AirspaceRows:
         """Lower bounds of the rows (upper bounds are +inf)."""
         return np.concatenate(self._lbg) if self._lbg else np.zeros(0)
 
+    def push_out(self, points: np.ndarray, step: float) -> np.ndarray:
+        """``points`` (absolute) with the free waypoints moved radially out of every circle
+        far enough for the circle rows (steps up to ``step`` long), so IPOPT starts inside.
+        """
+        out = np.array(points, dtype=float, copy=True)
+        scaled = (out - self.origin) / self.length
+        s = step / self.length
+        for c, r in self.circles:
+            need = np.sqrt(r * r + s * s / 4.0) * (1.0 + 1e-6)
+            offset = scaled[1:-1] - c
+            dist = np.hypot(offset[:, 0], offset[:, 1])
+            low = (dist < need) & (dist > 0)
+            offset[low] *= (need / dist[low])[:, None]
+            scaled[1:-1] = c + offset
+        return scaled * self.length + self.origin
+
     def lambda_start(self, points: np.ndarray) -> np.ndarray:
         """Multipliers for ``points`` (N+1, 2, absolute): the most separating edge per step."""
         scaled = (np.asarray(points, dtype=float) - self.origin) / self.length

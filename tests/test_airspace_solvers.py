@@ -1,0 +1,171 @@
+"""Every method with no-fly zones: exactly admissible answers, refusals, invariance, DP exactness."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from uavap import solve
+from uavap.analysis.static import static_optimum
+from uavap.errors import UnsupportedProblemError
+from uavap.model.airspace import airspace_margins, plan_admissible
+from uavap.model.channel import sum_rate
+from uavap.model.scenario import Scenario
+from uavap.solvers.dp import DpOptions, build_problem, path_value, solve_lattice
+from uavap.solvers.dp.zones import solve_zone_lattice
+
+USERS = ((1.5, 6.5), (2.0, 5.0), (3.0, 7.0), (6.5, 2.0), (5.0, 3.5))
+
+
+def _scenario(constraints: list[dict], horizon: float = 16.0, users=USERS,
+              start=(0.0, 0.0), end=(8.0, 8.0)) -> Scenario:
+    return Scenario.from_dict({
+        "horizon": horizon,
+        "uav": {"start": list(start), "end": list(end)},
+        "users": [{"position": list(u)} for u in users],
+        "constraints": constraints,
+    })
+
+
+FAR = [{"kind": "no_fly_zone", "circle": {"center": [14.0, -3.0], "radius": 0.5}},
+       {"kind": "no_fly_zone", "polygon": [[-6, 10], [-5, 10], [-5.5, 11]]},
+       {"kind": "area", "box": [[-9, -9], [18, 18]]}]
+
+FAST = {
+    "straight": {},
+    "flyhover": {},
+    "nlp": {"n_intervals": 48},
+    "dp": {"grid_step": 0.25},
+    "auto": {"n_intervals": 48, "max_tour_stops": 2, "max_hover_seeds": 3, "dp_cells": 40},
+}
+
+
+@pytest.mark.parametrize("method", sorted(FAST))
+def test_a_zone_away_from_the_answer_changes_nothing(method: str) -> None:
+    free = solve(_scenario([]), method, FAST[method])
+    zoned = solve(_scenario(FAR), method, FAST[method])
+    assert zoned.feasibility.feasible
+    assert zoned.objective == pytest.approx(free.objective, rel=1e-9)
+    assert np.allclose(zoned.trajectory.waypoints, free.trajectory.waypoints, rtol=0,
+                       atol=1e-9)
+
+
+def _covering_scenario(horizon: float = 30.0, radius: float = 0.6) -> tuple[Scenario, float]:
+    x_star = np.asarray(static_optimum(_scenario([], horizon)).point)
+    zone = {"kind": "no_fly_zone", "circle": {"center": x_star.tolist(), "radius": radius}}
+    return _scenario([zone], horizon), radius
+
+
+def test_a_zone_over_x_star_makes_flyhover_hover_at_the_best_border_point() -> None:
+    sc, radius = _covering_scenario()
+    centre = np.asarray(sc.constraints[0].shape.center)
+    result = solve(sc, "flyhover")
+    assert result.feasibility.feasible and result.success
+    hover = np.asarray(result.stats["hover_point"])
+    assert np.linalg.norm(hover - centre) == pytest.approx(radius, rel=1e-9)
+    theta = np.linspace(0.0, 2 * np.pi, 200001)
+    ring = centre + radius * np.column_stack([np.cos(theta), np.sin(theta)])
+    best = float(sum_rate(sc, ring).max())
+    assert float(sum_rate(sc, hover)) == pytest.approx(best, rel=1e-9)
+    assert result.stats["hover_time"] > 0.5 * sc.horizon
+
+
+def test_a_zone_over_x_star_makes_nlp_hover_on_the_border() -> None:
+    sc, radius = _covering_scenario()
+    centre = np.asarray(sc.constraints[0].shape.center)
+    hover = np.asarray(solve(sc, "flyhover").stats["hover_point"])
+    result = solve(sc, "nlp", {"n_intervals": 90})
+    assert result.feasibility.feasible and result.success
+    assert result.stats["airspace_active"]
+    # Most of the time is spent (nearly) at the best border point, just outside the zone.
+    points = result.trajectory.waypoints
+    near = np.linalg.norm(points - hover, axis=1) < 2e-3
+    assert near.mean() > 0.4
+    assert np.linalg.norm(points[near] - centre, axis=1).min() >= radius
+    flyhover = solve(sc, "flyhover", {"n_intervals": 90})
+    assert result.objective >= flyhover.objective * (1 - 1e-6)
+
+
+POLYGONS = [
+    {"kind": "no_fly_zone", "circle": {"center": [4.0, 4.0], "radius": 1.0}},
+    {"kind": "no_fly_zone", "polygon": [[1, 5], [2.5, 5.5], [2.2, 7.0], [1.9, 6.0],
+                                        [1.2, 7.2]]},  # non-convex
+    {"kind": "area", "polygon": [[-1, -1], [9, -1], [9, 9], [4.5, 9], [4.5, 6.5],
+                                 [3.5, 6.5], [3.5, 9], [-1, 9]]},  # non-convex
+]
+
+
+@pytest.mark.parametrize("method", ["straight", "flyhover", "nlp", "dp"])
+def test_every_method_is_admissible_with_polygons(method: str) -> None:
+    sc = _scenario(POLYGONS, horizon=20.0)
+    result = solve(sc, method, FAST[method])
+    assert result.success, result.message
+    assert result.feasibility.feasible
+    assert plan_admissible(sc, result.trajectory.waypoints)
+
+
+def test_auto_is_admissible_and_at_least_the_others() -> None:
+    sc = _scenario(POLYGONS, horizon=20.0)
+    auto = solve(sc, "auto", FAST["auto"])
+    assert auto.feasibility.feasible and auto.success
+    for method in ("straight", "flyhover", "nlp"):
+        other = solve(sc, method, FAST[method])
+        assert auto.objective >= other.objective * (1 - 1e-9), method
+
+
+def test_sca_refuses_zones_with_the_reason() -> None:
+    sc = _scenario(POLYGONS[:1])
+    with pytest.raises(UnsupportedProblemError) as info:
+        solve(sc, "sca")
+    assert "no_fly_zone" in str(info.value)
+    assert "nlp" in str(info.value)
+
+
+# ------------------------------------------------------------------ the DP against brute force
+
+
+def _admissible_path(sc: Scenario, problem, nodes: np.ndarray) -> bool:
+    pts = problem.points(nodes)
+    if not (airspace_margins(sc, pts, pts) >= -1e-9).all():
+        return False
+    return bool((airspace_margins(sc, pts[:-1], pts[1:]) >= -1e-9).all())
+
+
+TINY = [
+    [{"kind": "no_fly_zone", "circle": {"center": [0.5, 0.0], "radius": 0.3}}],
+    [{"kind": "no_fly_zone", "polygon": [[0.3, -0.4], [0.7, -0.4], [0.7, 0.6], [0.3, 0.6]]}],
+    [{"kind": "no_fly_zone", "circle": {"center": [0.5, 0.1], "radius": 0.25}},
+     {"kind": "area", "box": [[-0.6, -1.1], [1.6, 0.6]]}],
+]
+
+
+@pytest.mark.parametrize("constraints", TINY)
+@pytest.mark.parametrize("stencil", ["paper", "disk:1.5"])
+def test_masked_dp_equals_brute_force(constraints: list[dict], stencil: str) -> None:
+    sc = _scenario(constraints, horizon=3.0, users=((0.5, 1.0), (1.2, -0.8)),
+                   start=(0.0, 0.0), end=(1.0, 0.0))
+    options = DpOptions(grid_step=0.5, stencil=stencil)
+    problem, nodes, value, _ = solve_zone_lattice(build_problem(sc, options))
+    assert 1 <= problem.n_steps <= 4
+    moves = problem.stencil.moves
+    terminal = {tuple(t) for t in problem.terminal_nodes}
+    best = -np.inf
+    for sequence in itertools.product(range(len(moves)), repeat=problem.n_steps):
+        path = np.vstack([[0, 0], np.cumsum(moves[list(sequence)], axis=0)])
+        if tuple(path[-1]) not in terminal or not _admissible_path(sc, problem, path):
+            continue
+        best = max(best, path_value(problem, path))
+    assert value == pytest.approx(best, rel=1e-12)
+    assert path_value(problem, nodes) == pytest.approx(value, rel=1e-12)
+    assert _admissible_path(sc, problem, nodes)
+
+
+def test_masked_dp_equals_the_plain_dp_when_no_zone_is_in_the_way() -> None:
+    sc = _scenario(FAR, horizon=12.0)
+    options = DpOptions(grid_step=0.25)
+    plain = solve_lattice(_scenario([], horizon=12.0), options)
+    problem, _, value, _ = solve_zone_lattice(build_problem(sc, options))
+    assert problem.n_steps == plain.problem.n_steps
+    assert value == pytest.approx(plain.value, rel=1e-12)
