@@ -1,4 +1,4 @@
-"""Every method with no-fly zones: exactly admissible answers, refusals, invariance, DP exactness."""
+"""Every method with no-fly zones: admissible answers, refusals, invariance, DP exactness."""
 
 from __future__ import annotations
 

@@ -162,8 +162,9 @@ class AirspaceRows:
         return np.concatenate(self._lbg) if self._lbg else np.zeros(0)
 
     def push_out(self, points: np.ndarray, step: float) -> np.ndarray:
-        """``points`` (absolute) with the free waypoints moved radially out of every circle
-        far enough for the circle rows (steps up to ``step`` long), so IPOPT starts inside.
+        """``points`` (absolute), free waypoints moved radially out of every circle.
+
+        Far enough for the circle rows (steps up to ``step`` long): IPOPT starts inside.
         """
         out = np.array(points, dtype=float, copy=True)
         scaled = (out - self.origin) / self.length
