@@ -21,12 +21,15 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backend_bases import FigureCanvasBase
 from matplotlib.lines import Line2D
+from matplotlib.patches import Circle as CirclePatch
+from matplotlib.patches import Polygon as PolygonPatch
 
 from uavap.analysis.static import static_optimum
 from uavap.checks import DISTANCE_TOL_PER_ALTITUDE, time_within
 from uavap.errors import FileFormatError
 from uavap.io.atomic import atomic_path
 from uavap.model import units
+from uavap.model.airspace import Circle, area_of, zones_of
 from uavap.model.channel import rates, sum_rate
 from uavap.model.scenario import Scenario
 from uavap.result import Result
@@ -106,6 +109,24 @@ class TrajectoryPlot:
     colorbar: Any = None
     legend: Any = None
     groups: list[list[int]] = field(default_factory=list)
+    airspace: list[Any] = field(default_factory=list)
+
+
+def draw_airspace(ax: Axes, scenario: Scenario) -> list[Any]:
+    """Draw the no-fly zones (hatched red) and the area (dashed outline) of ``scenario``."""
+    out: list[Any] = []
+    for zone in zones_of(scenario):
+        shape = zone.shape
+        style = {"facecolor": (0.85, 0.1, 0.1, 0.35), "edgecolor": "darkred", "hatch": "//",
+                 "lw": 1.2, "zorder": 2}
+        patch = (CirclePatch(shape.center, shape.radius, **style) if isinstance(shape, Circle)
+                 else PolygonPatch(shape.array, closed=True, **style))
+        out.append(ax.add_patch(patch))
+    area = area_of(scenario)
+    if area is not None:
+        out.append(ax.add_patch(PolygonPatch(area.shape.array, closed=True, fill=False,
+                                             edgecolor="black", ls="--", lw=1.4, zorder=2)))
+    return out
 
 
 def _as_results(results: Result | Sequence[Result]) -> list[Result]:
@@ -401,6 +422,7 @@ def plot_trajectory(
         if colorbar:
             out.colorbar = side_colorbar(ax, out.rate_map,
                                          r"$C(s) = \sum_k w_k R_k(s)$  [bit/s/Hz]")
+    out.airspace = draw_airspace(ax, scenario)
     handles: list[Any] = [handle for handle, _ in _user_legend(scenario)]
     out.users = ax.scatter(*scenario.user_positions.T, s=_user_sizes(scenario.weights),
                            c="white", edgecolors="black", marker="o", zorder=4)

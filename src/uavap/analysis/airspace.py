@@ -87,10 +87,23 @@ def _border_candidates(scenario: Any) -> list[np.ndarray]:
     return out
 
 
+def _local_max_in_free_space(scenario: Any, point: np.ndarray) -> bool:
+    """No free point on a small ring around ``point`` has a larger C (to rounding)."""
+    radius = 1e-5 * scenario.uav.altitude
+    theta = np.linspace(0.0, 2 * math.pi, 48, endpoint=False)
+    ring = point + radius * np.column_stack([np.cos(theta), np.sin(theta)])
+    ring = ring[points_free(scenario, ring)]
+    if not ring.size:
+        return True
+    here = float(sum_rate(scenario, point))
+    return bool(sum_rate(scenario, ring).max() <= here * (1 + 1e-12))
+
+
 def free_maxima(scenario: Any, maxima: list[Any]) -> list[tuple[np.ndarray, float]]:
     """Free candidates for argmax C: free local maxima and border peaks, best first."""
     points = [np.asarray(m.point, dtype=float) for m in maxima]
-    points += _border_candidates(scenario)
+    border = [p for p in _border_candidates(scenario) if _local_max_in_free_space(scenario, p)]
+    points += border
     if not points:
         return []
     array = np.array(points)

@@ -41,6 +41,7 @@ from uavap.checks.props import (
     travel_time,
 )
 from uavap.model import units
+from uavap.model.airspace import airspace_margins, has_airspace
 from uavap.model.objective import MaxMin, WeightedSumRate
 from uavap.model.scenario import Scenario
 from uavap.result import Result, make_result
@@ -359,6 +360,12 @@ def check_result(
     ]
     if mult is not None:
         checks.extend(_costate_checks(mult, "multipliers", thresholds, abnormal=abnormal))
+    if _airspace_active(result):
+        reason = ("the plan runs along a no-fly zone or the area's border: the paper's "
+                  "conditions (no state constraints) do not apply there")
+        checks = [checks[0], *(dataclasses.replace(c, applicable=False, passed=True,
+                                                   detail=reason) for c in checks[1:])]
+        asymptotic = False
     passed = all(c.passed for c in checks)
     return OptimalityReport(
         method=result.method, status=result.status, horizon=scenario.horizon,
@@ -366,6 +373,15 @@ def check_result(
         asymptotic=asymptotic, prop1=p1, prop2=p2, prop3=p3, costate=costate,
         multipliers=mult, checks=tuple(checks), passed=passed, verdict=result.verdict,
     )
+
+
+def _airspace_active(result: Result) -> bool:
+    """True when the plan comes within 1e-6 altitudes of a zone or of the area's border."""
+    if not has_airspace(result.scenario):
+        return False
+    w = result.trajectory.waypoints
+    margins = airspace_margins(result.scenario, w[:-1], w[1:])
+    return bool(margins.min(initial=np.inf) <= 1e-6 * result.scenario.uav.altitude)
 
 
 def _feasible_check(result: Result) -> Check:
