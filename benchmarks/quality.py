@@ -64,6 +64,18 @@ users above, some below), ``min_time`` uses ``D_k = 0.8 min_j b_j`` of that line
 straight line meets them: the answer is at most T). Every answer is checked: feasible,
 demands met where the kind says so, objective on the right side of its bound; the summary
 counts the cases where ``auto`` is worse than the best other column.
+
+No-fly zones
+------------
+``--zones`` adds to each case 1-4 random no-fly zones (circles and star-shaped, often
+non-convex polygons with 5-7 vertices; radius 0.5 to max(1, W / 10)), a third of them
+centred on x*, a third on a random user, the rest anywhere on the map (none may contain
+the start or the end), and, in every other case, an operating area (the bounding box of
+users, start and end, widened by W / 10). T becomes at least 1.1 times the shortest
+admissible time. Columns ``straight``, ``flyhover``, ``nlp`` (default start), ``dp`` (grid
+step V T / 100) and ``auto`` are the methods' throughputs; each answer is checked exactly
+on every segment (``ok``: every success is feasible); ``d_auto`` is auto against the best
+other column (``*``: below it by more than 1e-6).
 """
 
 from __future__ import annotations
@@ -393,6 +405,138 @@ def print_objective_table(rows: list[dict[str, Any]]) -> None:
                   f"{r['best_other']:.7g} ({r['d_auto']:.2e})")
 
 
+ZONE_COLUMNS = ("straight", "flyhover", "nlp", "dp", "auto")
+
+
+def _zone_table(rng: np.random.Generator, centre: np.ndarray, radius: float) -> dict[str, Any]:
+    if rng.uniform() < 0.5:
+        return {"kind": "no_fly_zone",
+                "circle": {"center": [float(v) for v in centre], "radius": float(radius)}}
+    m = int(rng.integers(5, 8))
+    angles = np.sort(rng.uniform(0, 2 * np.pi, m))
+    radii = radius * rng.uniform(0.5, 1.0, m)
+    vertices = centre + np.column_stack([radii * np.cos(angles), radii * np.sin(angles)])
+    return {"kind": "no_fly_zone", "polygon": [[float(x), float(y)] for x, y in vertices]}
+
+
+def zone_scenario(sc: Scenario, width: float, seed: int, index: int) -> Scenario:
+    """``sc`` with 1-4 random zones and (every other case) an area (module docstring)."""
+    from dataclasses import replace
+
+    from uavap.errors import ValidationError
+    from uavap.model.airspace import points_free
+    from uavap.model.geodesic import shortest_admissible_length
+
+    rng = np.random.default_rng([seed, index, 7])
+    wide_horizon = min(50 * sc.horizon, 5000 * sc.uav.altitude / sc.uav.max_speed)
+    x_star = np.asarray(static_optimum(sc).point)
+    tables: list[dict[str, Any]] = []
+    if index % 2 == 0:
+        box = np.vstack([sc.user_positions, sc.start, sc.end])
+        pad = width / 10
+        tables.append({"kind": "area", "box": [[float(v) for v in box.min(axis=0) - pad],
+                                               [float(v) for v in box.max(axis=0) + pad]]})
+    wanted = int(rng.integers(1, 5))
+    for j in range(wanted):
+        for _ in range(50):
+            radius = float(rng.uniform(0.5, max(1.0, width / 10)))
+            pick = j % 3 if j < 3 else int(rng.integers(0, 3))
+            centre = (x_star if pick == 0 else sc.user_positions[rng.integers(sc.n_users)]
+                      if pick == 1 else rng.uniform(0, width, 2))
+            table = _zone_table(rng, np.asarray(centre, dtype=float), radius)
+            try:
+                trial = replace(sc, constraints=tuple(
+                    Scenario.from_dict({**sc.to_dict(), "constraints": [*tables, table],
+                                        "horizon": wide_horizon}).constraints),
+                                horizon=wide_horizon)
+            except ValidationError:
+                continue
+            if points_free(trial, np.array([sc.start, sc.end])).all():
+                tables.append(table)
+                break
+    data = {**sc.to_dict(), "constraints": tables, "horizon": wide_horizon}
+    wide = Scenario.from_dict(data)
+    shortest = shortest_admissible_length(wide) / sc.uav.max_speed
+    data["horizon"] = max(sc.horizon, 1.1 * shortest)
+    return Scenario.from_dict(data)
+
+
+def run_zones_case(args: tuple[int, int, int, int]) -> dict[str, Any]:
+    """Every method on one case with zones (runs in a worker)."""
+    seed, index, n_cases, max_n = args
+    base, width = make_scenario(seed, index, n_cases)
+    sc = zone_scenario(base, width, seed, index)
+    n = min(default_n_intervals(sc), max_n)
+    kinds = [c.to_dict() for c in sc.constraints]
+    label = "".join("c" if "circle" in k else "p" if k["kind"] == "no_fly_zone" else "A"
+                    for k in kinds)
+    row: dict[str, Any] = {"case": index, "K": sc.n_users, "W": width, "N": n,
+                           "rho": sc.horizon / sc.min_horizon, "zones": label,
+                           "scenario": sc.to_dict()}
+    reach = sc.uav.max_speed * sc.horizon
+    runs = {"straight": ("straight", {}), "flyhover": ("flyhover", {}),
+            "nlp": ("nlp", {"n_intervals": n}),
+            "dp": ("dp", {"grid_step": reach / 100, "progress": False}),
+            "auto": ("auto", {"n_intervals": n})}
+    for col, (method, options) in runs.items():
+        started = time.perf_counter()
+        try:
+            r = solve(sc, method, options)
+        except Exception as err:  # a benchmark row: record and go on
+            row.update({col: math.nan, f"{col}_ok": False, f"{col}_feasible": True,
+                        f"{col}_error": repr(err), f"t_{col}": time.perf_counter() - started})
+            continue
+        row.update({col: r.throughput, f"{col}_ok": bool(r.success),
+                    f"{col}_feasible": bool(r.feasibility.feasible),
+                    f"t_{col}": time.perf_counter() - started})
+        if col == "auto":
+            row.update(UB=r.upper_bound, gap=r.gap, winner=r.stats.get("winner"))
+    others = [row[c] for c in ZONE_COLUMNS if c != "auto" and row[f"{c}_ok"]]
+    row["best_other"] = max(others) if others else math.nan
+    row["d_auto"] = (row["auto"] / row["best_other"] - 1 if row["auto_ok"] and others
+                     else math.nan)
+    # A success must be feasible; a failure must say so (never an infeasible success).
+    row["checks"] = all(row[f"{c}_feasible"] or not row[f"{c}_ok"] for c in ZONE_COLUMNS)
+    return row
+
+
+def print_zones_table(rows: list[dict[str, Any]]) -> None:
+    """One line per case with zones, then the summary."""
+    head = (f"{'case':>4} {'K':>3} {'W':>6} {'rho':>5} {'zones':>6} {'N':>4} "
+            + " ".join(f"{c:>12}" for c in ZONE_COLUMNS)
+            + f" {'d_auto':>10} {'gap':>7} {'t_nlp':>6} {'t_dp':>6} {'t_auto':>6} {'ok':>4}"
+            "  winner")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        vals = " ".join(f"{(f'{r[c]:.7g}' + ('' if r[f'{c}_ok'] else '!')):>12}"
+                        for c in ZONE_COLUMNS)
+        miss = "*" if r["d_auto"] < -MISS_TOL else " "
+        gap = f"{r['gap']:.4f}" if r.get("gap") is not None else "-"
+        print(f"{r['case']:>4} {r['K']:>3} {r['W']:>6.1f} {r['rho']:>5.2f} {r['zones']:>6} "
+              f"{r['N']:>4} {vals} {r['d_auto']:>9.2e}{miss} {gap:>7} {r['t_nlp']:>6.2f} "
+              f"{r['t_dp']:>6.2f} {r['t_auto']:>6.2f} {'ok' if r['checks'] else 'FAIL':>4}  "
+              f"{r.get('winner')}")
+    print()
+    misses = [r for r in rows if not r["d_auto"] >= -MISS_TOL]
+    failed = [r for r in rows if not r["checks"]]
+    print(f"cases: {len(rows)}; answers that are successes but infeasible: {len(failed)}; "
+          f"auto below the best other column by more than {MISS_TOL:g}: {len(misses)}")
+    for col in ZONE_COLUMNS:
+        ok = sum(bool(r[f"{col}_ok"]) for r in rows)
+        feasible = sum(bool(r[f"{col}_ok"] and r[f"{col}_feasible"]) for r in rows)
+        errors = [r[f"{col}_error"] for r in rows if f"{col}_error" in r]
+        print(f"  {col:>8}: success {ok}/{len(rows)}, of them exactly feasible {feasible}"
+              + (f"; errors: {errors[:2]}" if errors else ""))
+    for r in misses:
+        print(f"  case {r['case']}: auto {r['auto']:.7g} vs best other {r['best_other']:.7g} "
+              f"({r['d_auto']:.2e})")
+    t_auto = [r["t_auto"] for r in rows]
+    print(f"median times [s]: nlp {statistics.median(r['t_nlp'] for r in rows):.2f}, dp "
+          f"{statistics.median(r['t_dp'] for r in rows):.2f}, auto "
+          f"{statistics.median(t_auto):.2f}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", type=int, default=30, help="number of cases (default 30)")
@@ -403,6 +547,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--only", type=int, nargs="*", help="run only these case indices")
     parser.add_argument("--json", help="also write every case to this JSON file")
+    parser.add_argument("--zones", action="store_true",
+                        help="add 1-4 random no-fly zones to every case (module docstring)")
     parser.add_argument("--objectives", nargs="*",
                         help="compare the methods on these objectives instead (module docstring)")
     args = parser.parse_args(argv)
@@ -411,6 +557,21 @@ def main(argv: list[str] | None = None) -> int:
         n_cases, max_n, n_multi = 4, min(max_n, 40), min(n_multi, 4)
     indices = args.only if args.only else list(range(n_cases))
     started = time.perf_counter()
+    if args.zones:
+        tasks = [(args.seed, i, n_cases, max_n) for i in indices]
+        with ProcessPoolExecutor(max(1, args.jobs)) as pool:
+            rows = []
+            for row in pool.map(run_zones_case, tasks):
+                rows.append(row)
+                print(f"[{time.perf_counter() - started:7.1f} s] zones case {row['case']} "
+                      f"done ({len(rows)}/{len(tasks)})", file=sys.stderr, flush=True)
+        print(f"seed {args.seed}, {len(rows)} cases with zones, N <= {max_n}, {args.jobs} jobs")
+        print_zones_table(rows)
+        print(f"total wall time {time.perf_counter() - started:.1f} s")
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(rows, f, indent=1, default=float)
+        return 0
     if args.objectives:
         tasks = [(args.seed, i, n_cases, max_n, kind) for kind in args.objectives
                  for i in indices]
