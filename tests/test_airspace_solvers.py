@@ -169,3 +169,47 @@ def test_masked_dp_equals_the_plain_dp_when_no_zone_is_in_the_way() -> None:
     problem, _, value, _ = solve_zone_lattice(build_problem(sc, options))
     assert problem.n_steps == plain.problem.n_steps
     assert value == pytest.approx(plain.value, rel=1e-12)
+
+
+# ------------------------------------------------------------------ the NLP rows are exact
+
+
+def test_circle_rows_keep_the_whole_chord_outside() -> None:
+    from uavap.model.airspace import Circle, zone_margins
+
+    rng = np.random.default_rng(3)
+    circle = Circle((0.0, 0.0), 1.0)
+    p, q = rng.uniform(-3, 3, (20000, 2)), rng.uniform(-3, 3, (20000, 2))
+    quarter = np.sum((q - p) ** 2, axis=1) / 4
+    rows_ok = (np.sum(p**2, axis=1) - quarter >= 1.0) & (np.sum(q**2, axis=1) - quarter >= 1.0)
+    assert rows_ok.sum() > 1000
+    assert (zone_margins(circle, p[rows_ok], q[rows_ok]) >= -1e-12).all()
+
+
+def test_separating_multipliers_keep_the_segment_outside_the_polygon() -> None:
+    from uavap.model.airspace import parse_polygon, zone_margins
+
+    poly = parse_polygon([[0, 0], [2, 0], [2.5, 1.5], [1, 2.5], [-0.5, 1]], "p")
+    a, b = poly.half_planes
+    rng = np.random.default_rng(4)
+    eps, found = 1e-3, 0
+    for _ in range(3000):
+        p, q = rng.uniform(-3, 5, 2), rng.uniform(-3, 5, 2)
+        lam = rng.exponential(1.0, a.shape[0]) * (rng.uniform(size=a.shape[0]) < 0.4)
+        norm = np.linalg.norm(a.T @ lam)
+        if norm == 0:
+            continue
+        lam /= max(norm, 1.0)
+        if lam @ (a @ p - b) >= eps and lam @ (a @ q - b) >= eps:
+            found += 1
+            assert zone_margins(poly, p[None], q[None])[0] >= eps - 1e-12
+    assert found > 50
+
+
+def test_figures_draw_the_zones_and_the_area() -> None:
+    from uavap import plotting
+
+    sc = _scenario(POLYGONS, horizon=20.0)
+    handles = plotting.plot_trajectory(solve(sc, "flyhover"))
+    assert len(handles.airspace) == 3
+    plotting.close(handles.ax.figure)
