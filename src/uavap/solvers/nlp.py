@@ -347,8 +347,8 @@ def structure_key(scenario: Scenario) -> tuple:
     )
     if not scenario.objective.additive:
         key += (repr(scenario.objective), scenario.users)
-    if has_airspace(scenario):  # zones and area are compiled in (and the step bound near them)
-        key += (scenario.constraints, scenario.uav.max_speed * scenario.horizon)
+    if has_airspace(scenario):  # zones and area are compiled in
+        key += (scenario.constraints,)
     return key
 
 

@@ -96,11 +96,12 @@ class AirspaceRows:
             self.hull = (a, (b - a @ self.origin) / scale)
         start = (scenario.start - self.origin) / scale
         end = (scenario.end - self.origin) / scale
-        step = scenario.uav.max_speed * scenario.horizon / self.n / scale
-        # Fixed ends near a circle take the half-plane row for their step.
-        self.near_start = [float(np.linalg.norm(start - c)) < r + 2 * step + EPS
+        # Fixed ends near a circle take the half-plane row for their step (the generic row
+        # would cap that step's length at 2 sqrt(d^2 - r'^2): below one altitude here).
+        # Independent of the horizon and the speed, which a built NLP may change.
+        self.near_start = [float(np.sum((start - c) ** 2)) - r * r < 0.25
                            for c, r in self.circles]
-        self.near_end = [float(np.linalg.norm(end - c)) < r + 2 * step + EPS
+        self.near_end = [float(np.sum((end - c) ** 2)) - r * r < 0.25
                          for c, r in self.circles]
         self.n_lambda = self.n * sum(a.shape[0] for a, _ in self.parts)
         self._lbg: list[np.ndarray] = []
