@@ -60,6 +60,10 @@ SQUARE = {"kind": "no_fly_zone", "polygon": [[-1, -1], [1, -1], [1, 1], [-1, 1]]
     ({"kind": "no_fly_zone", "circle": {"centre": [0, 0], "radius": 1}},
      "constraints[0].circle.centre", "not a known field"),
     ({"kind": "area", "box": [[1, 1], [0, 0]]}, "constraints[0].box", "xmin < xmax"),
+    ({"kind": "no_fly_zone", "circle": {"center": [1e15, 0], "radius": 1}},
+     "constraints[0].circle", "within 1e+10 altitudes"),
+    ({"kind": "no_fly_zone", "polygon": [[0, 0], [1e200, 0], [0, 1e200]]},
+     "constraints[0].polygon[1]", "at most 1e+100"),
 ])
 def test_bad_tables_name_the_field_and_the_rule(table, field, rule) -> None:
     with pytest.raises(ValidationError) as info:

@@ -41,6 +41,7 @@ import numpy as np
 
 from uavap.errors import ValidationError
 from uavap.model.constraints import Constraint, register_constraint
+from uavap.model.limits import COORDINATE_RANGE, MAGNITUDE_MAX
 
 Point = tuple[float, float]
 
@@ -223,6 +224,10 @@ def parse_polygon(data: Any, where: str) -> Polygon:
     if len(data) < 3:
         raise ValidationError(where, "must have at least 3 vertices", len(data))
     points = [_point(v, f"{where}[{i}]") for i, v in enumerate(data)]
+    for i, p in enumerate(points):
+        if max(abs(p[0]), abs(p[1])) > MAGNITUDE_MAX:
+            raise ValidationError(f"{where}[{i}]", f"must be at most {MAGNITUDE_MAX:g} in "
+                                  "magnitude", list(p))
     if len(points) > 3 and points[0] == points[-1]:
         points = points[:-1]  # a closing repeat of the first vertex is allowed
     if len(points) > 10_000:
@@ -350,6 +355,31 @@ def point_inside_zone(shape: Circle | Polygon, points: np.ndarray) -> np.ndarray
 # ------------------------------------------------------------------------ constraints
 
 
+def _where(item: Constraint, scenario: Any) -> str:
+    """``constraints[i]`` of ``item`` in the scenario."""
+    for index, other in enumerate(scenario.constraints):
+        if other is item:
+            return f"constraints[{index}]"
+    return item.kind
+
+
+def _check_range(shape: Circle | Polygon, name: str, scenario: Any) -> None:
+    """Every coordinate within ``COORDINATE_RANGE`` altitudes of the origin (as the points)."""
+    limit = COORDINATE_RANGE * scenario.uav.altitude
+    if isinstance(shape, Circle):
+        far = max(abs(shape.center[0]), abs(shape.center[1])) + shape.radius
+        if far > limit:
+            raise ValidationError(f"{name}.circle", f"must lie within {COORDINATE_RANGE:g} "
+                                  "altitudes of the origin", shape.to_dict())
+        if shape.radius < 1e-9 * scenario.uav.altitude:
+            raise ValidationError(f"{name}.circle.radius", "must be at least 1e-9 altitudes",
+                                  shape.radius)
+        return
+    if float(np.abs(shape.array).max()) > limit:
+        raise ValidationError(f"{name}.polygon", f"must lie within {COORDINATE_RANGE:g} "
+                              "altitudes of the origin", shape.to_dict())
+
+
 def _trajectory_ends(trajectory: Any) -> tuple[np.ndarray, np.ndarray]:
     w = np.asarray(trajectory.waypoints, dtype=float)
     return w[:-1], w[1:]
@@ -392,7 +422,8 @@ class NoFlyZone(Constraint):
         return cls(shape, label)
 
     def validate(self, scenario: Any) -> None:
-        """Start and end must be outside the zone."""
+        """Start and end must be outside the zone; coordinates within range."""
+        _check_range(self.shape, _where(self, scenario), scenario)
         for which in ("start", "end"):
             point = np.asarray(getattr(scenario.uav, which), dtype=float)
             if point_inside_zone(self.shape, point)[0]:
@@ -449,6 +480,7 @@ class Area(Constraint):
 
     def validate(self, scenario: Any) -> None:
         """Start and end must be inside; at most one area per scenario."""
+        _check_range(self.shape, _where(self, scenario), scenario)
         areas = [c for c in scenario.constraints if isinstance(c, Area)]
         if len(areas) > 1:
             raise ValidationError("constraints", "may hold at most one 'area'", len(areas))
