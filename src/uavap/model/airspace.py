@@ -509,6 +509,40 @@ class Area(Constraint):
         return out
 
 
+def convex_obstacles(scenario: Any) -> tuple[list[Circle], list[Polygon], Polygon | None]:
+    """Circles, convex polygon parts (zones and pockets of the area), the convex area.
+
+    A non-convex area is its convex hull with the pockets ``hull - area`` as zones: what the
+    convex transcriptions (the NLP's rows, SCA's half-planes) work with.
+    """
+    circles: list[Circle] = []
+    parts: list[Polygon] = []
+    for zone in zones_of(scenario):
+        if isinstance(zone.shape, Circle):
+            circles.append(zone.shape)
+        else:
+            parts.extend(zone.shape.convex_parts)
+    area = area_of(scenario)
+    hull: Polygon | None = None
+    if area is not None:
+        if area.shape.convex:
+            hull = area.shape
+        else:
+            import shapely  # heavy: loaded when a polygon is used
+
+            shape = shapely.orient_polygons(area.shape.shape.convex_hull)
+            coords = np.asarray(shape.exterior.coords)[:-1]
+            hull = Polygon(tuple((float(x), float(y)) for x, y in coords))
+            pockets = shapely.difference(shape, area.shape.shape)
+            for pocket in getattr(pockets, "geoms", [pockets]):
+                if pocket.is_empty or pocket.area <= 0:
+                    continue
+                ring = np.asarray(shapely.orient_polygons(pocket).exterior.coords)[:-1]
+                poly = Polygon(tuple((float(x), float(y)) for x, y in ring))
+                parts.extend(poly.convex_parts)
+    return circles, parts, hull
+
+
 AIRSPACE_KINDS = frozenset({NoFlyZone.kind, Area.kind})
 
 
@@ -564,6 +598,7 @@ __all__ = [
     "airspace_margins",
     "area_margins",
     "area_of",
+    "convex_obstacles",
     "has_airspace",
     "parse_box",
     "parse_circle",

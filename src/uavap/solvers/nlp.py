@@ -129,12 +129,13 @@ from uavap.result import (
     make_result,
 )
 from uavap.solvers._checks import check_bool, check_int, check_passthrough, check_positive
-from uavap.solvers.airspace_plans import blend_to_admissible, grid_tour, solve_with_airspace
+from uavap.solvers.airspace_plans import blend_to_admissible, solve_with_airspace
 from uavap.solvers.base import parse_options, problem_filter, register
-from uavap.solvers.baselines import default_hover_point, default_n_intervals, straight_trajectory
+from uavap.solvers.baselines import default_n_intervals, straight_trajectory
 from uavap.solvers.nlp_airspace import AirspaceRows
 from uavap.solvers.transcription import (
     SHORTEST_HORIZON_MESSAGE,
+    admissible_seeds,
     check_init,
     init_label,
     initial_waypoints,
@@ -837,7 +838,7 @@ class DirectSolver:
             # The blend with the straight line may cross a zone: blend towards an admissible
             # plan on the same grid instead (the initial guess, else a constructed one).
             found = None
-            for seed in _admissible_seeds(sc, init, n):
+            for seed in admissible_seeds(sc, init, n):
                 found = blend_to_admissible(sc, run.points, seed)
                 if found is not None:
                     break
@@ -868,23 +869,6 @@ class DirectSolver:
         extra = None if self.form is None else run.aux_multipliers
         return make_result(sc, plan, method="nlp", status=status, message=message,
                            stats=stats_out, multipliers=Multipliers(run.multipliers, extra))
-
-
-def _admissible_seeds(sc: Scenario, init: Any, n: int) -> Iterator[np.ndarray]:
-    """Admissible plans on the N-grid, within the speed limit: the guess, then built ones."""
-    limit = sc.uav.max_speed * sc.horizon / n
-    with contextlib.suppress(ValidationError):
-        raw = initial_waypoints(sc, init, n)
-        pts, _ = project_to_feasible(raw, sc.start, sc.end, limit)
-        if plan_admissible(sc, pts):
-            yield pts
-    with contextlib.suppress(ValidationError):
-        plan = grid_tour(sc, n, [default_hover_point(sc)])
-        if plan is not None:
-            yield plan.waypoints
-    plan = grid_tour(sc, n, [], constant_speed=True)
-    if plan is not None:
-        yield plan.waypoints
 
 
 def _prepare(scenario: Scenario, options: NlpOptions) -> DirectSolver:

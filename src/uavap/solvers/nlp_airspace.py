@@ -30,41 +30,11 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from uavap.model.airspace import Circle, Polygon, area_of, zones_of
+from uavap.model.airspace import convex_obstacles
 from uavap.model.scenario import Scenario
 
 #: Safety distance of the NLP's airspace rows, in altitudes.
 EPS = 1e-6
-
-
-def _parts(scenario: Scenario) -> tuple[list[Circle], list[Polygon], Polygon | None]:
-    """Circles, convex polygon parts (zones and pockets of the area), the convex area."""
-    circles: list[Circle] = []
-    parts: list[Polygon] = []
-    for zone in zones_of(scenario):
-        if isinstance(zone.shape, Circle):
-            circles.append(zone.shape)
-        else:
-            parts.extend(zone.shape.convex_parts)
-    area = area_of(scenario)
-    hull: Polygon | None = None
-    if area is not None:
-        if area.shape.convex:
-            hull = area.shape
-        else:
-            import shapely  # heavy: loaded when a polygon is used
-
-            shape = shapely.orient_polygons(area.shape.shape.convex_hull)
-            coords = np.asarray(shape.exterior.coords)[:-1]
-            hull = Polygon(tuple((float(x), float(y)) for x, y in coords))
-            pockets = shapely.difference(shape, area.shape.shape)
-            for pocket in getattr(pockets, "geoms", [pockets]):
-                if pocket.is_empty or pocket.area <= 0:
-                    continue
-                ring = np.asarray(shapely.orient_polygons(pocket).exterior.coords)[:-1]
-                poly = Polygon(tuple((float(x), float(y)) for x, y in ring))
-                parts.extend(poly.convex_parts)
-    return circles, parts, hull
 
 
 class AirspaceRows:
@@ -82,7 +52,7 @@ class AirspaceRows:
         self.n = int(n)
         self.origin = np.asarray(origin, dtype=float)
         self.length = float(length)
-        circles, parts, hull = _parts(scenario)
+        circles, parts, hull = convex_obstacles(scenario)
         scale = self.length
         self.circles = [((np.asarray(c.center) - self.origin) / scale, c.radius / scale + EPS)
                         for c in circles]

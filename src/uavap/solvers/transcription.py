@@ -14,17 +14,21 @@ T = |end - start| / V (the straight line is then the only plan).
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 
 from uavap.errors import ValidationError
+from uavap.model.airspace import plan_admissible
 from uavap.model.channel import rates, sum_rate
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
 from uavap.result import Result
-from uavap.solvers.baselines import flyhover_trajectory, straight_trajectory
+from uavap.solvers.airspace_plans import grid_tour
+from uavap.solvers.baselines import default_hover_point, flyhover_trajectory, straight_trajectory
 
 INIT_NAMES = ("straight", "flyhover")
 
@@ -134,6 +138,23 @@ def project_to_feasible(
     out = (1.0 - lam) * p + lam * line
     out[0], out[-1] = start, end
     return out, lam
+
+
+def admissible_seeds(sc: Scenario, init: Any, n: int) -> Iterator[np.ndarray]:
+    """Admissible plans on the N-grid, within the speed limit: the guess, then built ones."""
+    limit = sc.uav.max_speed * sc.horizon / n
+    with contextlib.suppress(ValidationError):
+        raw = initial_waypoints(sc, init, n)
+        pts, _ = project_to_feasible(raw, sc.start, sc.end, limit)
+        if plan_admissible(sc, pts):
+            yield pts
+    with contextlib.suppress(ValidationError):
+        plan = grid_tour(sc, n, [default_hover_point(sc)])
+        if plan is not None:
+            yield plan.waypoints
+    plan = grid_tour(sc, n, [], constant_speed=True)
+    if plan is not None:
+        yield plan.waypoints
 
 
 def rate_reference(scenario: Scenario, weights: np.ndarray | None = None) -> float:
