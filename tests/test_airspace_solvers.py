@@ -34,6 +34,7 @@ FAR = [{"kind": "no_fly_zone", "circle": {"center": [14.0, -3.0], "radius": 0.5}
        {"kind": "area", "box": [[-9, -9], [18, 18]]}]
 
 FAST = {
+    "sca": {"n_intervals": 48},
     "straight": {},
     "flyhover": {},
     "nlp": {"n_intervals": 48},
@@ -97,7 +98,7 @@ POLYGONS = [
 ]
 
 
-@pytest.mark.parametrize("method", ["straight", "flyhover", "nlp", "dp"])
+@pytest.mark.parametrize("method", ["straight", "flyhover", "nlp", "dp", "sca"])
 def test_every_method_is_admissible_with_polygons(method: str) -> None:
     sc = _scenario(POLYGONS, horizon=20.0)
     result = solve(sc, method, FAST[method])
@@ -115,11 +116,22 @@ def test_auto_is_admissible_and_at_least_the_others() -> None:
         assert auto.objective >= other.objective * (1 - 1e-9), method
 
 
-def test_sca_refuses_zones_with_the_reason() -> None:
-    sc = _scenario(POLYGONS[:1])
+def test_sca_keeps_every_iterate_admissible() -> None:
+    sc = _scenario(POLYGONS, horizon=20.0)
+    result = solve(sc, "sca", {"n_intervals": 48})
+    assert result.success and result.feasibility.feasible
+    assert result.stats["airspace_active"]
+    history = result.stats["objective_history"]
+    assert all(b >= a for a, b in itertools.pairwise(history))
+    nlp = solve(sc, "nlp", {"n_intervals": 48})
+    assert result.objective >= nlp.objective * (1 - 0.02)
+
+
+def test_flyhover_max_min_refuses_zones_with_the_reason() -> None:
+    sc = _scenario(POLYGONS[:1]).with_objective("max_min")
     with pytest.raises(UnsupportedProblemError) as info:
-        solve(sc, "sca")
-    assert "no_fly_zone" in str(info.value)
+        solve(sc, "flyhover")
+    assert "no-fly zones" in str(info.value)
     assert "nlp" in str(info.value)
 
 

@@ -37,16 +37,20 @@ from typing import Any
 
 import numpy as np
 
+from uavap.model.airspace import AIRSPACE_KINDS, has_airspace, plan_admissible
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
 from uavap.result import ERROR, MAX_ITERATIONS, OPTIMAL, OPTIMAL_INACCURATE, Result, make_result
+from uavap.solvers.airspace_plans import blend_to_admissible, solve_with_airspace
 from uavap.solvers.base import problem_filter, register
 from uavap.solvers.baselines import default_n_intervals, straight_trajectory
 from uavap.solvers.sca.fair import FairSurrogateProblem, concave_form
 from uavap.solvers.sca.options import ScaOptions
 from uavap.solvers.sca.surrogate import SurrogateProblem
+from uavap.solvers.sca.zones import ZoneRestriction
 from uavap.solvers.transcription import (
     SHORTEST_HORIZON_MESSAGE,
+    admissible_seeds,
     init_label,
     initial_waypoints,
     is_shortest_horizon,
@@ -55,8 +59,9 @@ from uavap.solvers.transcription import (
     simpson_objective,
 )
 
-_ADDITIVE_OR_CONSTRAINTS = problem_filter(additive=True, method="sca")
-_CONSTRAINTS = problem_filter(method="sca")
+_ADDITIVE_OR_CONSTRAINTS = problem_filter(additive=True, constraints=AIRSPACE_KINDS,
+                                          method="sca")
+_CONSTRAINTS = problem_filter(constraints=AIRSPACE_KINDS, method="sca")
 
 
 def is_additive(scenario: Scenario) -> bool:
@@ -90,6 +95,12 @@ def accepts(scenario: Scenario) -> str | None:
 )
 def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
     """Successive convex approximation with a tangent minoriser (see module docstring)."""
+    if has_airspace(scenario):  # without the zones first: if admissible, that is the answer
+        return solve_with_airspace(scenario, lambda sc: _solve_sca(sc, options))
+    return _solve_sca(scenario, options)
+
+
+def _solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
     import cvxpy as cp  # heavy: loaded only when sca is used
 
     form = None if is_additive(scenario) else concave_form(scenario)
@@ -122,6 +133,10 @@ def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
     current, init_blend = project_to_feasible(
         initial_waypoints(sc, init, n), sc.start, sc.end, limit
     )
+    airspace = has_airspace(sc)
+    if airspace and not plan_admissible(sc, current):
+        # Every iterate must be admissible: start from an admissible plan on the grid.
+        current = next(admissible_seeds(sc, init, n), current)
     value = simpson_objective(sc, current)
     started = time.perf_counter()
     sub: SurrogateProblem | FairSurrogateProblem
@@ -141,6 +156,11 @@ def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
             sub.set_expansion(sc, points, limit)
 
         gain_scale = form.gain_scale
+    zones = None
+    if airspace:  # the convex restriction: a half-plane per zone and step (sca.zones)
+        zones = ZoneRestriction(sc, n, sub.displacement)
+        sub.problem = cp.Problem(sub.problem.objective,
+                                 [*sub.problem.constraints, *zones.constraints])
     build_time = time.perf_counter() - started
     extra = dict(options.solver_options or {})
 
@@ -154,6 +174,8 @@ def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
     status, message = MAX_ITERATIONS, f"no convergence within max_iter = {options.max_iter}"
     for _ in range(options.max_iter):
         expand(current)
+        if zones is not None:
+            zones.set_expansion(current)
         tick = time.perf_counter()
         try:
             sub_status = sub.solve(options.solver, options.verbose, extra)
@@ -179,6 +201,10 @@ def solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
         raw = current.copy()
         raw[1:-1] += move
         candidate, blend = project_to_feasible(raw, sc.start, sc.end, limit)
+        if airspace and not plan_admissible(sc, candidate):
+            # Solver noise across a half-plane: pull back towards the admissible iterate.
+            found = blend_to_admissible(sc, candidate, current)
+            candidate = found[0] if found is not None else current
         blends.append(blend)
         new_value = simpson_objective(sc, candidate)
         candidates.append(new_value)

@@ -1,0 +1,135 @@
+"""The convex restriction of the airspace for SCA: one separating half-plane per zone and step.
+
+At the current (admissible) iterate, every step ``p_i -> p_{i+1}`` and every obstacle get a
+half-plane ``nu . x >= beta`` that contains the current step and none of the obstacle:
+
+* circle ``(c, r)``: ``x*`` the point of the current step closest to c,
+  ``nu = (x* - c) / |x* - c|``, ``beta = nu . c + r`` (the tangent half-plane there: the
+  whole step satisfies ``nu . x >= nu . x* >= beta``, the linearised outside-of-circle
+  constraint);
+* convex part P of a polygon (:func:`uavap.model.airspace.convex_obstacles`): the line
+  through the closest points of the step and P (``nu`` from P to the step), or, where the
+  step touches P, the edge line of P that separates best.
+
+The sub-problem then requires both new end points of every step in its half-planes (so the
+new steps are admissible, a half-plane being convex) and every free waypoint inside a
+convex area (linear rows). Every iterate stays admissible; the candidate is still checked
+exactly before it is accepted.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sparse
+
+from uavap.model.airspace import Circle, Polygon, convex_obstacles
+from uavap.model.scenario import Scenario
+
+
+def _selections(n: int, count: int) -> tuple[Any, Any]:
+    """Sparse maps from the (N-1, 2) displacement to the a / b end of each step, ``count`` x."""
+    rows_a = np.arange(1, n)
+    sel_a = sparse.csr_matrix((np.ones(n - 1), (rows_a, rows_a - 1)), shape=(n, n - 1))
+    rows_b = np.arange(0, n - 1)
+    sel_b = sparse.csr_matrix((np.ones(n - 1), (rows_b, rows_b)), shape=(n, n - 1))
+    stack_a = sparse.vstack([sel_a] * count).tocsr()
+    stack_b = sparse.vstack([sel_b] * count).tocsr()
+    return stack_a, stack_b
+
+
+def _circle_planes(circle: Circle, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, ...]:
+    c = np.asarray(circle.center)
+    d = b - a
+    sq = np.einsum("ij,ij->i", d, d)
+    t = np.clip(np.einsum("ij,ij->i", c - a, d) / np.where(sq > 0, sq, 1.0), 0.0, 1.0)
+    closest = a + t[:, None] * d
+    offset = closest - c
+    length = np.hypot(offset[:, 0], offset[:, 1])
+    nu = offset / np.where(length > 0, length, 1.0)[:, None]
+    beta = nu @ c + circle.radius
+    return nu, beta
+
+
+def _polygon_planes(part: Polygon, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, ...]:
+    import shapely  # heavy: loaded when a polygon is used
+
+    normals, offsets = part.half_planes
+    nu = np.empty_like(a)
+    beta = np.empty(a.shape[0])
+    # The best separating edge line: max over edges of the smaller end-point margin.
+    margin = np.minimum(a @ normals.T - offsets, b @ normals.T - offsets)  # (n, m)
+    best = np.argmax(margin, axis=1)
+    lines = shapely.linestrings(np.stack([a, b], axis=1))
+    distance = shapely.distance(lines, part.shape)
+    for i in range(a.shape[0]):
+        edge = best[i]
+        if margin[i, edge] >= 0 or not distance[i] > 0:
+            nu[i], beta[i] = normals[edge], offsets[edge]
+            continue
+        near_step, near_part = shapely.shortest_line(lines[i], part.shape).coords
+        direction = np.asarray(near_step) - np.asarray(near_part)
+        nu[i] = direction / np.linalg.norm(direction)
+        beta[i] = float(nu[i] @ np.asarray(near_part))
+    return nu, beta
+
+
+class ZoneRestriction:
+    """The zone constraints of one SCA sub-problem (built once, updated per expansion)."""
+
+    def __init__(self, scenario: Scenario, n_intervals: int, displacement: Any) -> None:
+        import cvxpy as cp  # heavy: loaded only when sca is used
+
+        self.n = int(n_intervals)
+        self.circles, self.parts, self.hull = convex_obstacles(scenario)
+        self.count = len(self.circles) + len(self.parts)
+        self.constraints: list[Any] = []
+        n = self.n
+        if self.count:
+            sel_a, sel_b = _selections(n, self.count)
+            ends_a = sel_a @ displacement
+            ends_b = sel_b @ displacement
+            size = n * self.count
+            self.nx = cp.Parameter(size, name="zone_nx")
+            self.ny = cp.Parameter(size, name="zone_ny")
+            self.rhs_a = cp.Parameter(size, name="zone_ra")
+            self.rhs_b = cp.Parameter(size, name="zone_rb")
+            self.constraints += [
+                cp.multiply(self.nx, ends_a[:, 0]) + cp.multiply(self.ny, ends_a[:, 1])
+                >= self.rhs_a,
+                cp.multiply(self.nx, ends_b[:, 0]) + cp.multiply(self.ny, ends_b[:, 1])
+                >= self.rhs_b,
+            ]
+        if self.hull is not None and n > 1:
+            normals, _ = self.hull.half_planes
+            self.area_rhs = cp.Parameter((n - 1, normals.shape[0]), name="area_rhs")
+            self.constraints.append(displacement @ normals.T <= self.area_rhs)
+
+    def set_expansion(self, waypoints: np.ndarray) -> None:
+        """The half-planes at the current (admissible) waypoints (N+1, 2)."""
+        p = np.asarray(waypoints, dtype=float)
+        a, b = p[:-1], p[1:]
+        if self.count:
+            planes = [_circle_planes(c, a, b) for c in self.circles]
+            planes += [_polygon_planes(part, a, b) for part in self.parts]
+            nu = np.vstack([plane[0] for plane in planes])
+            beta = np.concatenate([plane[1] for plane in planes])
+            ends_a = np.tile(a, (self.count, 1))
+            ends_b = np.tile(b, (self.count, 1))
+            rhs_a = beta - np.einsum("ij,ij->i", nu, ends_a)
+            rhs_b = beta - np.einsum("ij,ij->i", nu, ends_b)
+            # Fixed end points (the start, the end) do not move: their rows read 0 >= rhs,
+            # true at an admissible iterate; clip the rounding.
+            fixed_a = np.tile(np.arange(self.n) == 0, self.count)
+            fixed_b = np.tile(np.arange(self.n) == self.n - 1, self.count)
+            rhs_a[fixed_a] = np.minimum(rhs_a[fixed_a], 0.0)
+            rhs_b[fixed_b] = np.minimum(rhs_b[fixed_b], 0.0)
+            self.nx.value, self.ny.value = nu[:, 0], nu[:, 1]
+            self.rhs_a.value, self.rhs_b.value = rhs_a, rhs_b
+        if self.hull is not None and self.n > 1:
+            normals, offsets = self.hull.half_planes
+            self.area_rhs.value = offsets[None, :] - p[1:-1] @ normals.T
+
+
+__all__ = ["ZoneRestriction"]
