@@ -73,7 +73,7 @@ centred on x*, a third on a random user, the rest anywhere on the map (none may 
 the start or the end), and, in every other case, an operating area (the bounding box of
 users, start and end, widened by W / 10). T becomes at least 1.1 times the shortest
 admissible time. Columns ``straight``, ``flyhover``, ``nlp`` (default start), ``dp`` (grid
-step V T / 100) and ``auto`` are the methods' throughputs; each answer is checked exactly
+step V T / 100), ``sca`` and ``auto`` are the methods' throughputs; each answer is checked exactly
 on every segment (``ok``: every success is feasible); ``d_auto`` is auto against the best
 other column (``*``: below it by more than 1e-6).
 """
@@ -405,7 +405,7 @@ def print_objective_table(rows: list[dict[str, Any]]) -> None:
                   f"{r['best_other']:.7g} ({r['d_auto']:.2e})")
 
 
-ZONE_COLUMNS = ("straight", "flyhover", "nlp", "dp", "auto")
+ZONE_COLUMNS = ("straight", "flyhover", "nlp", "sca", "dp", "auto")
 
 
 def _zone_table(rng: np.random.Generator, centre: np.ndarray, radius: float) -> dict[str, Any]:
@@ -476,6 +476,7 @@ def run_zones_case(args: tuple[int, int, int, int]) -> dict[str, Any]:
     reach = sc.uav.max_speed * sc.horizon
     runs = {"straight": ("straight", {}), "flyhover": ("flyhover", {}),
             "nlp": ("nlp", {"n_intervals": n}),
+            "sca": ("sca", {"n_intervals": n}),
             "dp": ("dp", {"grid_step": reach / 100, "progress": False}),
             "auto": ("auto", {"n_intervals": n})}
     for col, (method, options) in runs.items():
@@ -504,7 +505,8 @@ def print_zones_table(rows: list[dict[str, Any]]) -> None:
     """One line per case with zones, then the summary."""
     head = (f"{'case':>4} {'K':>3} {'W':>6} {'rho':>5} {'zones':>6} {'N':>4} "
             + " ".join(f"{c:>12}" for c in ZONE_COLUMNS)
-            + f" {'d_auto':>10} {'gap':>7} {'t_nlp':>6} {'t_dp':>6} {'t_auto':>6} {'ok':>4}"
+            + f" {'d_auto':>10} {'gap':>7} {'t_nlp':>6} {'t_sca':>6} {'t_dp':>6} {'t_auto':>6}"
+            f" {'ok':>4}"
             "  winner")
     print(head)
     print("-" * len(head))
@@ -515,7 +517,7 @@ def print_zones_table(rows: list[dict[str, Any]]) -> None:
         gap = f"{r['gap']:.4f}" if r.get("gap") is not None else "-"
         print(f"{r['case']:>4} {r['K']:>3} {r['W']:>6.1f} {r['rho']:>5.2f} {r['zones']:>6} "
               f"{r['N']:>4} {vals} {r['d_auto']:>9.2e}{miss} {gap:>7} {r['t_nlp']:>6.2f} "
-              f"{r['t_dp']:>6.2f} {r['t_auto']:>6.2f} {'ok' if r['checks'] else 'FAIL':>4}  "
+              f"{r['t_sca']:>6.2f} {r['t_dp']:>6.2f} {r['t_auto']:>6.2f} {'ok' if r['checks'] else 'FAIL':>4}  "
               f"{r.get('winner')}")
     print()
     misses = [r for r in rows if not r["d_auto"] >= -MISS_TOL]
@@ -532,7 +534,8 @@ def print_zones_table(rows: list[dict[str, Any]]) -> None:
         print(f"  case {r['case']}: auto {r['auto']:.7g} vs best other {r['best_other']:.7g} "
               f"({r['d_auto']:.2e})")
     t_auto = [r["t_auto"] for r in rows]
-    print(f"median times [s]: nlp {statistics.median(r['t_nlp'] for r in rows):.2f}, dp "
+    print(f"median times [s]: nlp {statistics.median(r['t_nlp'] for r in rows):.2f}, sca "
+          f"{statistics.median(r['t_sca'] for r in rows):.2f}, dp "
           f"{statistics.median(r['t_dp'] for r in rows):.2f}, auto "
           f"{statistics.median(t_auto):.2f}")
 
