@@ -517,8 +517,8 @@ def print_zones_table(rows: list[dict[str, Any]]) -> None:
         gap = f"{r['gap']:.4f}" if r.get("gap") is not None else "-"
         print(f"{r['case']:>4} {r['K']:>3} {r['W']:>6.1f} {r['rho']:>5.2f} {r['zones']:>6} "
               f"{r['N']:>4} {vals} {r['d_auto']:>9.2e}{miss} {gap:>7} {r['t_nlp']:>6.2f} "
-              f"{r['t_sca']:>6.2f} {r['t_dp']:>6.2f} {r['t_auto']:>6.2f} {'ok' if r['checks'] else 'FAIL':>4}  "
-              f"{r.get('winner')}")
+              f"{r['t_sca']:>6.2f} {r['t_dp']:>6.2f} {r['t_auto']:>6.2f} "
+              f"{'ok' if r['checks'] else 'FAIL':>4}  {r.get('winner')}")
     print()
     misses = [r for r in rows if not r["d_auto"] >= -MISS_TOL]
     failed = [r for r in rows if not r["checks"]]
