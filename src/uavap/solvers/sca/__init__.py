@@ -24,6 +24,10 @@ the per-user bits, get that function of every user's own minoriser
 ``sca_form`` method). ``min_time`` (horizon-free) and objectives without a form are
 refused through ``accepts``.
 
+No-fly zones and an area get the convex restriction of :mod:`~uavap.solvers.sca.zones`
+(a separating half-plane per obstacle and step at the current iterate), so every iterate
+stays admissible.
+
 Modules
 -------
 :mod:`~uavap.solvers.sca.options` (the options, the usable conic solvers),
