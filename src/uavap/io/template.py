@@ -101,7 +101,11 @@ def _constraint_lines() -> list[str]:
         f"# Constraints beyond the implied ones ({implied}: from [uav] and the horizon),",
         f"# one table each; kinds: {listing}.",
         "# [[constraints]]",
-        '# kind = "..."',
+        '# kind = "no_fly_zone"                            # the track never enters it',
+        "# circle = { center = [4.0, 4.0], radius = 1.0 }  # or polygon = [[x, y], ...]",
+        "# [[constraints]]",
+        '# kind = "area"                                   # the track stays inside',
+        "# box = [[-1.0, -1.0], [9.0, 9.0]]                # or polygon = [[x, y], ...]",
     ]
 
 
