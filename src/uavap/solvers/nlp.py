@@ -128,6 +128,7 @@ import casadi as ca
 import numpy as np
 
 from uavap.errors import ValidationError
+from uavap.model.airspace import AIRSPACE_KINDS, has_airspace, plan_admissible
 from uavap.model.limits import check_intervals_size, check_memory, nlp_peak_bytes
 from uavap.model.objective import NUMPY_OPS as _NUMPY
 from uavap.model.scenario import Scenario
@@ -143,11 +144,14 @@ from uavap.result import (
     make_result,
 )
 from uavap.solvers._checks import check_bool, check_int, check_passthrough, check_positive
+from uavap.solvers.airspace_plans import blend_to_admissible, solve_with_airspace
 from uavap.solvers.base import parse_options, problem_filter, register
 from uavap.solvers.baselines import default_n_intervals, straight_trajectory
+from uavap.solvers.nlp_airspace import AirspaceRows
 from uavap.solvers.nlp_derivatives import weighted_sum_derivatives
 from uavap.solvers.transcription import (
     SHORTEST_HORIZON_MESSAGE,
+    admissible_seeds,
     check_init,
     init_label,
     initial_waypoints,
@@ -387,6 +391,8 @@ def structure_key(scenario: Scenario) -> tuple:
     )
     if not scenario.objective.additive:
         key += (repr(scenario.objective), scenario.users)
+    if has_airspace(scenario):  # zones and area are compiled in
+        key += (scenario.constraints,)
     return key
 
 
@@ -541,8 +547,11 @@ class DirectSolver:
         self.scenario = scenario
         self.options = opts
         self.n_intervals = int(opts.n_intervals)  # type: ignore[arg-type]
+        self.airspace = has_airspace(scenario)
+        # With zones the NLP carries separating multipliers per step: one level only.
         self.levels = (multilevel_sizes(self.n_intervals) if opts.multilevel
-                       else [self.n_intervals])
+                       and not self.airspace else [self.n_intervals])
+        self._rows: dict[int, AirspaceRows] = {}
         check_intervals_size(self.n_intervals, "nlp")
         check_memory(nlp_peak_bytes(scenario.n_users, self.levels, False), "n_intervals",
                      self.n_intervals, f"the NLP with {self.n_intervals:,} intervals and "
@@ -591,17 +600,20 @@ class DirectSolver:
                       options.max_iter, options.verbose,
                       repr(sorted((options.ipopt_options or {}).items())))
             with _SOLVER_CACHE_LOCK:
-                solver = _SOLVER_CACHE.get(shared)
-                if solver is not None:
+                entry = _SOLVER_CACHE.get(shared)
+                if entry is not None:
                     _SOLVER_CACHE.move_to_end(shared)
-            if solver is None:
-                solver = self._build(n, warm, weights)
+            if entry is None:
+                entry = (self._build(n, warm, weights), self._rows.get(n))
                 self.n_builds += 1
                 if self.scenario.n_users * (2 * n + 1) <= SOLVER_CACHE_MAX_SIZE:
                     with _SOLVER_CACHE_LOCK:
-                        _SOLVER_CACHE[shared] = solver
+                        _SOLVER_CACHE[shared] = entry
                         while len(_SOLVER_CACHE) > SOLVER_CACHE_SIZE:
                             _SOLVER_CACHE.popitem(last=False)
+            solver, zone_rows = entry
+            if zone_rows is not None:  # the zone rows the NLP was built with
+                self._rows[n] = zone_rows
             self._solvers[key] = solver
         return self._solvers[key]
 
@@ -633,7 +645,9 @@ class DirectSolver:
         snr = ca.DM(gains) / z if half == 1.0 else ca.DM(gains) * z ** (-half)
         user_rates = ca.log1p(snr) / math.log(2.0)  # R_k(s), shape (K, 1)
 
-        x = ca.MX.sym("x", 2 * (n - 1) + self.n_aux)
+        zone_rows = AirspaceRows(sc, n, origin, self._length) if self.airspace else None
+        n_lambda = 0 if zone_rows is None else zone_rows.n_lambda
+        x = ca.MX.sym("x", 2 * (n - 1) + self.n_aux + n_lambda)
         inner = ca.reshape(x[: 2 * (n - 1)], 2, n - 1) * self._length
         start = ca.DM(sc.start - origin)
         end = ca.DM(sc.end - origin)
@@ -674,6 +688,11 @@ class DirectSolver:
             rows = self.form.constraints(bit_list, aux, ops)
             constraints = ca.vertcat(speed_rows, *[row / params[1] for row in rows])
             parameters = params
+        if zone_rows is not None:
+            derivatives = {}  # the assembled ones know the speed rows only
+            self._rows[n] = zone_rows
+            lam = x[2 * (n - 1) + self.n_aux:]
+            constraints = ca.vertcat(constraints, zone_rows.rows(path / self._length, lam))
 
         ipopt: dict[str, Any] = {
             "linear_solver": "mumps",
@@ -685,6 +704,11 @@ class DirectSolver:
             "print_level": 5 if self.options.verbose else 0,
             "sb": "yes",
         }
+        if self.airspace:
+            # Seeds hover on zone borders: a large barrier parameter first pushes such a
+            # start far from its active rows (from 41.4 to a 34.7 optimum in a test where
+            # mu_init = 1e-4 reaches 42.3 in a third of the iterations).
+            ipopt["mu_init"] = 1e-4
         ipopt.update(self.options.ipopt_options or {})
         if warm:
             ipopt.update(WARM_START_OPTIONS)
@@ -751,8 +775,8 @@ class DirectSolver:
             c_ref = objective_scale(rated, points)
             scale = delta * c_ref  # the objective is -J / (delta C_ref)
             parameters = np.array([1.0 / c_ref])
-            lbg: Any = -np.inf
-            ubg: Any = limit**2 / length2
+            lbg: Any = np.full(n, -np.inf)
+            ubg: Any = np.full(n, limit**2 / length2)
         else:
             bits = simpson_bits(sc, points)
             if aux is None:
@@ -767,11 +791,21 @@ class DirectSolver:
             lbg = np.concatenate([np.full(n, -np.inf), np.zeros(n_extra)])
             ubg = np.concatenate([np.full(n, limit**2 / length2), np.full(n_extra, np.inf)])
             n_rows = n + n_extra
+        n_decide = x0.size
+        zone_rows = self._rows.get(n)
+        if zone_rows is not None:  # the separating multipliers (>= 0) and the zone rows
+            x0 = np.concatenate([x0, zone_rows.lambda_start(points)])
+            low = zone_rows.lbg
+            lbg = np.concatenate([lbg, low])
+            ubg = np.concatenate([ubg, np.full(low.size, np.inf)])
         inputs: dict[str, Any] = {"x0": x0, "p": parameters, "lbg": lbg, "ubg": ubg}
         if self.form is not None and math.isfinite(self.form.aux_lower):
-            inputs["lbx"] = np.concatenate([np.full(x0.size - self.n_aux, -np.inf),
+            inputs["lbx"] = np.concatenate([np.full(n_decide - self.n_aux, -np.inf),
                                             np.full(self.n_aux, self.form.aux_lower)])
-        if multipliers is not None:
+        if zone_rows is not None:
+            lower = inputs.get("lbx", np.full(n_decide, -np.inf))
+            inputs["lbx"] = np.concatenate([lower, np.zeros(zone_rows.n_lambda)])
+        if multipliers is not None and zone_rows is None:
             lam0 = np.zeros(n_rows)
             lam0[:n] = multipliers * length2 / scale  # to the scaled NLP's units
             if aux_multipliers is not None and aux_multipliers.size == n_rows - n:
@@ -794,7 +828,7 @@ class DirectSolver:
             ipopt_status = f"exception: {type(err).__name__}"
             iterations = 0
             x_opt = x0
-            lam_all = np.zeros(n_rows)
+            lam_all = np.zeros(len(inputs["lbg"]))
             f_opt = float("nan")
             message = f"IPOPT raised {type(err).__name__}: {err}; returning the initial guess"
         solve_time = time.perf_counter() - started
@@ -806,8 +840,8 @@ class DirectSolver:
                          sc.end])
         lam = lam_all[:n] * scale / length2
         objective = -f_opt * scale if math.isfinite(f_opt) else float("nan")
-        return _Run(out, lam, x_opt[m:], -lam_all[n:], objective, ipopt_status, iterations,
-                    solve_time, message)
+        return _Run(out, lam, x_opt[m:m + self.n_aux], -lam_all[n:n_rows], objective,
+                    ipopt_status, iterations, solve_time, message)
 
     def solve(
         self,
@@ -873,6 +907,9 @@ class DirectSolver:
         def start_points(m: int, guess: str | Trajectory | Result) -> np.ndarray:
             nonlocal init_blend
             raw = initial_waypoints(sc, guess, m, self._hover_cache)
+            if self.airspace:  # start inside the circle rows (a seed may touch a border)
+                self._nlp(m, warm=False, weights=self._rate_weights(sc))
+                raw = self._rows[m].push_out(raw, step_limit(m))
             pts, blend = project_to_feasible(raw, sc.start, sc.end, step_limit(m))
             if m == self.levels[0] or m == n:
                 init_blend = blend
@@ -906,6 +943,20 @@ class DirectSolver:
         sq = np.sum(np.diff(run.points, axis=0) ** 2, axis=1)
         violation = float(max(0.0, (sq - limit**2).max()))
         plan_points, blend = project_to_feasible(run.points, sc.start, sc.end, limit)
+        airspace_blend = None
+        if self.airspace and not plan_admissible(sc, plan_points):
+            # The blend with the straight line may cross a zone: blend towards an admissible
+            # plan on the same grid instead (the initial guess, else a constructed one).
+            found = None
+            for seed in admissible_seeds(sc, init, n):
+                found = blend_to_admissible(sc, run.points, seed)
+                if found is not None:
+                    break
+            if found is not None:
+                plan_points, airspace_blend = found
+                message += f"; blended by {airspace_blend:.3g} towards an admissible plan"
+            else:
+                message += "; no admissible plan on this grid to project onto"
         plan = Trajectory.uniform(plan_points, sc.horizon)
         objective = (run.objective if math.isfinite(run.objective)
                      else simpson_objective(sc, plan_points))
@@ -918,6 +969,7 @@ class DirectSolver:
             "objective": float(objective),
             "projection_blend": blend,
             "init_projection_blend": init_blend,
+            **({"airspace_blend": airspace_blend} if self.airspace else {}),
             "levels": [
                 {"n_intervals": m, "warm_start": warm, "iterations": r.iterations,
                  "ipopt_status": r.ipopt_status, "solve_time_s": r.solve_time_s}
@@ -940,13 +992,15 @@ def _key(scenario: Scenario, options: NlpOptions) -> tuple:
 
 @register(
     "nlp", NlpOptions,
-    accepts=problem_filter(smooth=True, method="nlp"),
+    accepts=problem_filter(smooth=True, constraints=AIRSPACE_KINDS, method="nlp"),
     prepare=_prepare,
     structure_key=_key,
     summary="the direct method: N waypoints, Simpson quadrature, CasADi + IPOPT",
 )
 def solve_nlp(scenario: Scenario, options: NlpOptions) -> Result:
     """The direct method: the discretised problem (11) solved by IPOPT (see module docstring)."""
+    if has_airspace(scenario):
+        return solve_with_airspace(scenario, lambda sc: DirectSolver(sc, options=options).solve())
     return DirectSolver(scenario, options=options).solve()
 
 
