@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from uavap.model.energy_problems import objective_value, plan_energy
 from uavap.model.evaluation import FeasibilityReport, check_feasibility, per_user_bits
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
@@ -131,6 +132,10 @@ class Result:
         paper's weighted sum).
     multipliers : Multipliers or None
         KKT multipliers, for methods that have them (the NLP).
+    energy_j : float or None
+        The plan's exact propulsion energy in J (each segment at constant speed,
+        :func:`uavap.model.energy.trajectory_energy`) when the scenario has a propulsion
+        model (``[uav.propulsion]``), else None. Computed when not given.
     """
 
     trajectory: Trajectory
@@ -145,12 +150,15 @@ class Result:
     feasibility: FeasibilityReport | None = field(default=None)
     objective: float = math.nan
     multipliers: Multipliers | None = None
+    energy_j: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.stats, ReadOnlyDict):
             object.__setattr__(self, "stats", ReadOnlyDict(self.stats))
+        if self.energy_j is None and self.scenario.propulsion is not None:
+            object.__setattr__(self, "energy_j", plan_energy(self.scenario, self.trajectory))
         if math.isnan(self.objective):
-            value = self.scenario.objective.value(self.scenario, self.per_user_bits)
+            value = objective_value(self.scenario, self.per_user_bits, self.trajectory)
             object.__setattr__(self, "objective", float(value))
 
     @property
@@ -310,8 +318,9 @@ def make_result(
         stats=dict(stats or {}),
         scenario=scenario,
         feasibility=report,
-        objective=float(scenario.objective.value(scenario, bits)),
+        objective=objective_value(scenario, bits, trajectory),
         multipliers=multipliers,
+        energy_j=plan_energy(scenario, trajectory),
     )
 
 

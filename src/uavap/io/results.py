@@ -4,7 +4,8 @@ Keys: ``format, method, status, message, success, guarantee, verdict, throughput
 objective ({kind, value}), upper_bound, gap, times, waypoints, per_user_bits, feasibility,
 stats, multipliers, scenario`` (the scenario in the same structure as a scenario file), and
 where the scenario's channel has a bandwidth ``throughput_bits, per_user_throughput_bits,
-average_rate_bit_s`` (:func:`bits_fields`).
+average_rate_bit_s`` (:func:`bits_fields`), and where it has a propulsion model
+``energy_j, average_power_w`` (and ``bits_per_joule`` with a bandwidth, :func:`energy_fields`).
 """
 
 from __future__ import annotations
@@ -54,8 +55,23 @@ def result_to_dict(result: Result) -> dict[str, Any]:
             "multipliers": None if result.multipliers is None else result.multipliers.to_dict(),
             "scenario": result.scenario.to_dict(),
             **bits_fields(result),
+            **energy_fields(result),
         }
     )
+
+
+def energy_fields(result: Result) -> dict[str, Any]:
+    """``energy_j`` (exact propulsion energy, J) and ``average_power_w``, with a propulsion model.
+
+    With a bandwidth also ``bits_per_joule`` (the weighted sum's bits per joule).
+    """
+    if result.energy_j is None:
+        return {}
+    out: dict[str, Any] = {"energy_j": result.energy_j,
+                           "average_power_w": result.energy_j / result.trajectory.horizon}
+    if result.throughput_bits is not None and result.energy_j > 0:
+        out["bits_per_joule"] = result.throughput_bits / result.energy_j
+    return out
 
 
 def bits_fields(result: Result) -> dict[str, Any]:

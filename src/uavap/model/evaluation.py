@@ -24,6 +24,7 @@ from uavap.model.constraints import (
     FixedEndpoints,
     SpeedLimit,
 )
+from uavap.model.energy_problems import objective_value, plan_energy
 from uavap.model.limits import check_memory, evaluation_peak_bytes
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
@@ -104,6 +105,8 @@ class Evaluation:
     per_user_bits: np.ndarray
     feasibility: FeasibilityReport
     objective: float
+    #: The exact propulsion energy in J (None without a propulsion model).
+    energy_j: float | None = None
 
 
 def quadrature_nodes(scenario: Scenario, trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
@@ -178,5 +181,6 @@ def evaluate(scenario: Scenario, trajectory: Trajectory) -> Evaluation:
         throughput=float(bits @ scenario.weights),
         per_user_bits=bits,
         feasibility=check_feasibility(scenario, trajectory),
-        objective=scenario.objective.value(scenario, bits),
+        objective=objective_value(scenario, bits, trajectory),
+        energy_j=plan_energy(scenario, trajectory),
     )

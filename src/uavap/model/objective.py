@@ -55,13 +55,22 @@ class SmoothForm:
     aux_lower : float
         A lower bound of every auxiliary variable (``0.0`` keeps a logarithm's argument
         positive in every trial step of an interior point method); default none.
+    uses_energy : bool
+        The objective and constraints read the plan's propulsion energy: they are called
+        ``(bits, aux, ops, energy)`` with ``energy`` in J (an expression in the NLP).
+    scale : callable or None
+        ``(bits, energy, delta) -> float``: the size of one time step's share of the
+        objective, by which a gradient method divides the objective and these constraints;
+        None: the method's default (from :meth:`Objective.bits_gradient`).
     """
 
     n_aux: int
-    objective: Callable[[Sequence[Any], Sequence[Any], Any], Any]
-    constraints: Callable[[Sequence[Any], Sequence[Any], Any], list[Any]]
-    aux_start: Callable[[np.ndarray], np.ndarray]
+    objective: Callable[..., Any]
+    constraints: Callable[..., list[Any]]
+    aux_start: Callable[..., np.ndarray]
     aux_lower: float = -math.inf
+    uses_energy: bool = False
+    scale: Callable[[np.ndarray, float, float], float] | None = None
 
 
 #: The numpy backend of :class:`SmoothForm` (the NLP passes CasADi's functions instead).
@@ -94,6 +103,16 @@ class Objective:
     horizon_free: ClassVar[bool] = False
     #: Unit of the value, for reports ("bit/Hz" for sums of bits, "" for logs, "s" for time).
     unit: ClassVar[str] = "bit/Hz"
+    #: The value depends on the plan's propulsion energy too (:meth:`plan_value`).
+    uses_energy: ClassVar[bool] = False
+
+    def plan_value(self, scenario: Any, bits: np.ndarray, energy: float | None) -> float:
+        """The value of a plan with per-user ``bits`` and propulsion ``energy`` (J or None).
+
+        :meth:`value` for objectives of the bits alone; the energy objectives
+        (:mod:`uavap.model.energy_problems`) override it.
+        """
+        return self.value(scenario, bits)
 
     def surrogate(self, scenario: Any) -> Objective:
         """The fixed-horizon objective a horizon-free objective is solved through."""

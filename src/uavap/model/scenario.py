@@ -16,6 +16,8 @@ import numpy as np
 
 from uavap.errors import MISSING, ValidationError
 from uavap.model.constraints import IMPLIED_CONSTRAINTS, Constraint, constraint_from_dict
+from uavap.model.energy import Propulsion, propulsion_from_dict
+from uavap.model.energy_problems import EnergyBudget  # noqa: F401  (registers the energy kinds)
 from uavap.model.limits import check_scale
 from uavap.model.objective import Objective, WeightedSumRate, objective_from_dict
 from uavap.model.physical import (
@@ -271,12 +273,17 @@ class Uav:
         Constant altitude h > 0.
     max_speed : float
         Maximum speed V > 0.
+    propulsion : Propulsion or mapping or None
+        The propulsion power model (``[uav.propulsion]``, :mod:`uavap.model.energy`), or
+        None (energy is not modelled). A mapping is parsed as that table. Needs a scenario
+        in physical units.
     """
 
     start: Point
     end: Point
     altitude: float = 1.0
     max_speed: float = 1.0
+    propulsion: Propulsion | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "start", _point(self.start, "uav.start"))
@@ -289,6 +296,8 @@ class Uav:
             raise ValidationError("uav.max_speed", "must be > 0", speed)
         object.__setattr__(self, "altitude", altitude)
         object.__setattr__(self, "max_speed", speed)
+        if self.propulsion is not None:
+            object.__setattr__(self, "propulsion", propulsion_from_dict(self.propulsion))
 
     @property
     def travel_distance(self) -> float:
@@ -305,12 +314,15 @@ class Uav:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form."""
-        return {
+        out: dict[str, Any] = {
             "start": list(self.start),
             "end": list(self.end),
             "altitude": self.altitude,
             "max_speed": self.max_speed,
         }
+        if self.propulsion is not None:
+            out["propulsion"] = self.propulsion.to_dict()
+        return out
 
 
 @dataclass(frozen=True)
@@ -370,6 +382,12 @@ class Scenario:
                         "(channel.noise_dbm and channel.reference_gain_db)", user.power_dbm)
         if not isinstance(self.uav, Uav):
             raise ValidationError("uav", "must be a Uav", self.uav)
+        if self.uav.propulsion is not None and self.channel.units != SI:
+            raise ValidationError(
+                "uav.propulsion", "needs a scenario in physical units (energy is in joules: "
+                "positions and altitude in metres, horizon in seconds, max_speed in m/s; give "
+                "channel.noise_dbm and channel.reference_gain_db, see docs/units.md), but the "
+                "scenario is normalised", self.uav.propulsion.model)
         horizon = _number(self.horizon, "horizon")
         if horizon <= 0:
             raise ValidationError("horizon", "must be > 0", horizon)
@@ -443,6 +461,11 @@ class Scenario:
     def all_constraints(self) -> tuple[Constraint, ...]:
         """The implied constraints (fixed end points, speed limit) and :attr:`constraints`."""
         return (*IMPLIED_CONSTRAINTS, *self.constraints)
+
+    @property
+    def propulsion(self) -> Propulsion | None:
+        """The UAV's propulsion power model (``[uav.propulsion]``), or None."""
+        return self.uav.propulsion
 
     @property
     def uavs(self) -> tuple[Uav, ...]:

@@ -258,6 +258,9 @@ def normalise(scenario: Scenario) -> Normalisation:
     if scenario.constraints:
         raise ValueError("normalise() handles the implied constraints only; this scenario has "
                          + ", ".join(c.kind for c in scenario.constraints))
+    if scenario.propulsion is not None:
+        raise ValueError("normalise() cannot keep the propulsion model: energy needs physical "
+                         "units (metres, seconds)")
     h = scenario.uav.altitude
     tau = h / scenario.uav.max_speed
     alpha = scenario.channel.path_loss_exponent

@@ -21,6 +21,7 @@ import numpy as np
 
 from uavap.errors import ValidationError
 from uavap.model.channel import rates, sum_rate
+from uavap.model.energy_problems import objective_value
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
 from uavap.result import Result
@@ -179,6 +180,9 @@ def simpson_objective(scenario: Scenario, waypoints: np.ndarray) -> float:
     C(p_{i+1}))`` computed from C directly; any other objective gets its value of
     :func:`simpson_bits`.
     """
+    if scenario.objective.uses_energy:
+        plan = Trajectory.uniform(waypoints, scenario.horizon)
+        return objective_value(scenario, simpson_bits(scenario, waypoints), plan)
     if scenario.objective.kind != "weighted_sum":
         return float(scenario.objective.value(scenario, simpson_bits(scenario, waypoints)))
     p = np.asarray(waypoints, dtype=float)
