@@ -151,6 +151,12 @@ def _summary(result: Result) -> str:
             f"length {units.format_length(sc, traj.length, 7)}, "
             f"horizon {units.format_time(sc, traj.horizon)}"
         )
+    if result.energy_j is not None:
+        text = (f"energy      {result.energy_j:.6g} J (mean power "
+                f"{result.energy_j / result.trajectory.horizon:.4g} W")
+        if result.throughput_bits is not None and result.energy_j > 0:
+            text += f", {format_si(result.throughput_bits / result.energy_j, 'bit/J')}"
+        lines.append(text + ")")
     wall = result.stats.get("wall_time_s")
     if wall is not None:
         lines.append(f"wall time   {wall:.3f} s")
@@ -230,6 +236,54 @@ def _print_time_sharing(scenario: Any, as_json: bool) -> int:
     return EXIT_OK
 
 
+def cmd_power_model(args: argparse.Namespace) -> int:
+    """Print the characteristic numbers of a scenario's propulsion model (and draw P(v))."""
+    from uavap.model.energy import power_model_summary
+
+    if args.plot:
+        from uavap import plotting
+
+        plotting.figure_format(args.plot)
+    scenario = load_scenario(args.scenario)
+    propulsion = scenario.propulsion
+    if propulsion is None:
+        raise UsageError(f"{args.scenario}: uav.propulsion is missing: the scenario has no "
+                         "propulsion model (add a [uav.propulsion] table, model = "
+                         "\"rotary_wing\")")
+    summary = power_model_summary(propulsion, scenario.uav.max_speed)
+    if args.plot:
+        from uavap import plotting
+
+        figure = plotting.plot_power_model(propulsion, scenario.uav.max_speed).figure
+        plotting.save_figure(figure, args.plot)
+        plotting.close(figure)
+    if args.json:
+        print(json.dumps(jsonable(summary), indent=2))
+        return EXIT_OK
+    rows = [("model", propulsion.model)]
+    if "P0_w" in summary:
+        rows += [("P0", f"{summary['P0_w']:.6g} W (blade profile power)"),
+                 ("Pi", f"{summary['Pi_w']:.6g} W (induced power in hover)")]
+    rows += [
+        ("hover", f"P(0) = {summary['hover_power_w']:.6g} W"),
+        ("min power", f"v = {summary['min_power_speed_m_s']:.6g} m/s, "
+                      f"P = {summary['min_power_w']:.6g} W (endurance)"),
+        ("max range", f"v = {summary['max_range_speed_m_s']:.6g} m/s, "
+                      f"{summary['max_range_energy_j_per_m']:.6g} J/m"),
+        ("max speed", f"V = {summary['max_speed_m_s']:.6g} m/s, "
+                      f"P(V) = {summary['power_at_max_speed_w']:.6g} W"),
+    ]
+    for speed, name in ((summary["min_power_speed_m_s"], "min-power"),
+                        (summary["max_range_speed_m_s"], "max-range")):
+        if speed > scenario.uav.max_speed:
+            rows.append(("note", f"the {name} speed is above V: the UAV flies at most V"))
+    for label, text in rows:
+        print(f"{label:<11} {text}")
+    if args.plot:
+        print(f"{'figure':<11} {args.plot}")
+    return EXIT_OK
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     """Check a scenario file."""
     scenario = load_scenario(args.scenario)
@@ -274,7 +328,7 @@ def _print_flush(line: str) -> None:
     print(line, flush=True)
 
 
-_PLOT_KINDS = ("trajectory", "speed", "rates")
+_PLOT_KINDS = ("trajectory", "speed", "rates", "power")
 MAX_FRAMES = 10_000
 
 
@@ -297,6 +351,11 @@ def cmd_plot(args: argparse.Namespace) -> int:
         figure = plotting.plot_trajectory(result).ax.figure
     elif args.kind == "speed":
         figure = plotting.plot_speed(result)[0].axes.figure
+    elif args.kind == "power":
+        if result.scenario.propulsion is None:
+            raise UsageError(f"{args.result}: --kind power needs a scenario with a "
+                             "propulsion model ([uav.propulsion])")
+        figure = plotting.plot_power(result)[0].figure
     else:
         figure = plotting.plot_user_rates(result).axes[0].figure
     plotting.save_figure(figure, out)
@@ -516,6 +575,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(handler=cmd_optimum)
 
+    p = sub.add_parser("power-model", help="the propulsion power model of a scenario: P0, "
+                       "Pi, hover power, speeds of minimum power and maximum range")
+    p.add_argument("scenario", help="scenario file with a [uav.propulsion] table")
+    p.add_argument("--json", action="store_true", help="print the numbers as JSON")
+    p.add_argument("--plot", metavar="FIG", help="write a figure of P(v) and P(v)/v here")
+    p.set_defaults(handler=cmd_power_model)
+
     p = sub.add_parser("validate", help="check a scenario file")
     p.add_argument("scenario")
     p.set_defaults(handler=cmd_validate)
@@ -535,7 +601,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plot", help="draw a figure of a result file")
     p.add_argument("result", help="result JSON (uavap solve --out, uavap reproduce)")
     p.add_argument("--kind", choices=_PLOT_KINDS, default="trajectory",
-                   help="trajectory on the rate map (default), speed, or per-user rates")
+                   help="trajectory on the rate map (default), speed, per-user rates, or "
+                        "power and cumulative energy (needs [uav.propulsion])")
     p.add_argument("--out", help="figure file (default RESULT-KIND.png next to the result)")
     p.set_defaults(handler=cmd_plot)
 

@@ -310,6 +310,38 @@ def propulsion_from_dict(data: Any, where: str = "uav.propulsion") -> Propulsion
                               err.value) from None
 
 
+def power_model_summary(propulsion: Propulsion, max_speed: float | None = None) -> dict[str, Any]:
+    """The characteristic numbers of a power model (``uavap power-model``).
+
+    Keys: ``model``, ``parameters`` (the table), ``P0_w`` and ``Pi_w`` (rotary wing),
+    ``hover_power_w`` (P(0)), ``min_power_speed_m_s`` and ``min_power_w`` (the endurance
+    speed and its power), ``max_range_speed_m_s`` and ``max_range_energy_j_per_m`` (minimum
+    energy per metre), and with ``max_speed``: ``max_speed_m_s``, ``power_at_max_speed_w``,
+    and the admissible speeds of minimum power and maximum range within [0, max_speed].
+    The speeds are found on [0, 100 m/s] by a grid of 4001 speeds refined by golden-section
+    search.
+    """
+    v_mp = propulsion.min_power_speed()
+    v_mr = propulsion.max_range_speed()
+    out: dict[str, Any] = {"model": propulsion.model, "parameters": propulsion.to_dict()}
+    if isinstance(propulsion, RotaryWing):
+        out["P0_w"] = propulsion.blade_profile_power
+        out["Pi_w"] = propulsion.induced_power
+    out.update({
+        "hover_power_w": float(propulsion.power(0.0)),
+        "min_power_speed_m_s": v_mp,
+        "min_power_w": float(propulsion.power(v_mp)),
+        "max_range_speed_m_s": v_mr,
+        "max_range_energy_j_per_m": float(propulsion.energy_per_metre(v_mr)),
+    })
+    if max_speed is not None:
+        out["max_speed_m_s"] = float(max_speed)
+        out["power_at_max_speed_w"] = float(propulsion.power(float(max_speed)))
+        out["admissible_min_power_speed_m_s"] = min(v_mp, float(max_speed))
+        out["admissible_max_range_speed_m_s"] = min(v_mr, float(max_speed))
+    return out
+
+
 # --------------------------------------------------------------------------- energy of plans
 
 
@@ -488,6 +520,7 @@ __all__ = [
     "cumulative_energy",
     "fly_path",
     "propulsion_from_dict",
+    "power_model_summary",
     "propulsion_models",
     "segment_energies",
     "segment_powers",
