@@ -30,6 +30,7 @@ from uavap.io.results import load_result, result_to_json, write_result
 from uavap.io.scenarios import load_scenario
 from uavap.io.template import UNITS, write_template
 from uavap.model import units
+from uavap.model.energy import power_model_summary
 from uavap.model.limits import check_memory
 from uavap.model.objective import objective_kinds
 from uavap.reproduce import reproduce
@@ -238,8 +239,6 @@ def _print_time_sharing(scenario: Any, as_json: bool) -> int:
 
 def cmd_power_model(args: argparse.Namespace) -> int:
     """Print the characteristic numbers of a scenario's propulsion model (and draw P(v))."""
-    from uavap.model.energy import power_model_summary
-
     if args.plot:
         from uavap import plotting
 

@@ -28,6 +28,8 @@ from uavap.errors import FileFormatError
 from uavap.io.atomic import atomic_path
 from uavap.model import units
 from uavap.model.channel import rates, sum_rate
+from uavap.model.energy import cumulative_energy, power_model_summary, segment_powers
+from uavap.model.energy_problems import energy_budgets
 from uavap.model.scenario import Scenario
 from uavap.result import Result
 from uavap.solvers.dp import stencil_moves
@@ -1076,8 +1078,6 @@ def plot_power_model(propulsion: Any, max_speed: float | None = None,
     line from the origin touches P(v). ``max_speed`` (V) is marked and bounds the drawn
     range at ``max(1.2 V, 1.3 v_mr)``.
     """
-    from uavap.model.energy import power_model_summary
-
     summary = power_model_summary(propulsion, max_speed)
     v_mp, v_mr = summary["min_power_speed_m_s"], summary["max_range_speed_m_s"]
     top = max(1.3 * v_mr, 1.2 * max_speed if max_speed else 0.0)
@@ -1125,14 +1125,11 @@ def plot_power(results: Result | Sequence[Result], axes: Sequence[Axes] | None =
     list of Axes
         ``[power axes, energy axes]``.
     """
-    from uavap.model.energy import cumulative_energy, segment_powers
-    from uavap.model.energy_problems import energy_budgets
-
     items = _as_results(results)
     if any(r.scenario.propulsion is None for r in items):
         raise ValueError("plot_power needs results whose scenario has a propulsion model")
     if axes is None:
-        figure, pair = plt.subplots(2, 1, figsize=(6.4, 5.2), sharex=True, layout="constrained")
+        _, pair = plt.subplots(2, 1, figsize=(6.4, 5.2), sharex=True, layout="constrained")
         axes = list(pair)
     top, bottom = axes[0], axes[1]
     for index, result in enumerate(items):

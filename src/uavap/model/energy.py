@@ -235,7 +235,7 @@ class RotaryWing(Propulsion):
 
     @property
     def parasite_coefficient(self) -> float:
-        """c = d0 rho s A / 2 in kg/m (the parasite power is c v^3)."""
+        """C = d0 rho s A / 2 in kg/m (the parasite power is c v^3)."""
         return 0.5 * self.fuselage_drag_ratio * self.air_density * self.rotor_solidity \
             * self.rotor_area
 
@@ -519,8 +519,8 @@ __all__ = [
     "cheapest_flight",
     "cumulative_energy",
     "fly_path",
-    "propulsion_from_dict",
     "power_model_summary",
+    "propulsion_from_dict",
     "propulsion_models",
     "segment_energies",
     "segment_powers",

@@ -30,8 +30,13 @@ import numpy as np
 from uavap.errors import MISSING, ValidationError
 from uavap.model.constraints import Constraint, register_constraint
 from uavap.model.energy import CheapestFlight, cheapest_flight, trajectory_energy
-from uavap.model.objective import Objective, SmoothForm, _require_demands, _served, \
-    register_objective
+from uavap.model.objective import (
+    Objective,
+    SmoothForm,
+    _require_demands,
+    _served,
+    register_objective,
+)
 
 
 def _require_propulsion(scenario: Any, what: str) -> None:
