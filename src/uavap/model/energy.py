@@ -72,6 +72,7 @@ DEFAULT_SMOOTHING = 0.01
 #: Grid of the speed searches and of the convex envelope (points on [0, V]).
 _GRID = 20_001
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+_NUMPY_SQRT = type("NumpySqrt", (), {"sqrt": staticmethod(np.sqrt)})()
 
 
 def _positive(value: Any, name: str) -> float:
@@ -140,6 +141,22 @@ class Propulsion:
     def smoothing_error_bound(self, speed: float, eps: float = DEFAULT_SMOOTHING) -> float:
         """An upper bound of ``smooth_power(v^2) - power(v)`` (>= 0) at speeds <= ``speed``."""
         raise NotImplementedError
+
+    def envelope_power(self, squared_speed: Any, ops: Any, where: Any, floor_speed: float,
+                       eps: float = DEFAULT_SMOOTHING) -> Any:
+        """The smooth power made convex in the step: constant below ``floor_speed``.
+
+        ``where(u < u_f, P_s(u_f), P_s(u))`` with ``P_s`` = :meth:`smooth_power` and
+        ``u_f = floor_speed^2``, ``floor_speed`` the min-power speed within the speed limit
+        (``min_power_speed(V)``). Above v_mp the rotary-wing P is convex, so this is the
+        lower convex envelope of P on [0, V] (with the smoothing of :meth:`smooth_power`),
+        continuously differentiable at v_mp (P'(v_mp) = 0). A segment slower than v_mp then
+        costs the min power: it is flown as a detour at v_mp
+        (:func:`realise_slow_segments`), which costs exactly that.
+        """
+        u_f = float(floor_speed) ** 2
+        floor = float(self.smooth_power(np.asarray(u_f), _NUMPY_SQRT, eps))
+        return where(squared_speed < u_f, floor, self.smooth_power(squared_speed, ops, eps))
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form, the ``[uav.propulsion]`` table."""
@@ -365,6 +382,41 @@ def cumulative_energy(propulsion: Propulsion, trajectory: Trajectory) -> np.ndar
     return np.concatenate([[0.0], np.cumsum(segment_energies(propulsion, trajectory))])
 
 
+def realise_slow_segments(trajectory: Trajectory, speed: float) -> Trajectory:
+    """Fly every segment slower than ``speed`` as a two-leg detour at exactly ``speed``.
+
+    A segment of length L < speed * dt (a hover, L = 0, included) gets an apex on its
+    perpendicular bisector (alternating sides; along +x for a hover) so that its two legs
+    total ``speed * dt``: same end points and times, constant speed ``speed``. For a
+    rotary wing with ``speed = v_mp`` this is cheaper than flying the segment slowly
+    (P(v) > P(v_mp) for v < v_mp: hovering costs 168 W at Table I, circling 126 W), and
+    each detour strays at most ``speed * dt / 2`` from the segment. Acceleration is not
+    modelled (as in Zeng, Xu, Zhang 2019), so the sharp turns cost nothing here.
+    """
+    times, points = trajectory.times, trajectory.waypoints
+    lengths = trajectory.step_lengths
+    durations = trajectory.durations
+    slow = lengths < speed * durations * (1 - 1e-9)
+    if not slow.any():
+        return trajectory
+    new_t = [times[0]]
+    new_p = [points[0]]
+    side = 1.0
+    for i in range(trajectory.n_segments):
+        a, b = points[i], points[i + 1]
+        if slow[i]:
+            d = lengths[i]
+            normal = (np.array([-(b - a)[1], (b - a)[0]]) / d if d > 0
+                      else np.array([1.0, 0.0]))
+            rise = math.sqrt(max((speed * durations[i] / 2.0) ** 2 - (d / 2.0) ** 2, 0.0))
+            new_t.append(times[i] + durations[i] / 2.0)
+            new_p.append(0.5 * (a + b) + side * rise * normal)
+            side = -side
+        new_t.append(times[i + 1])
+        new_p.append(b)
+    return Trajectory(np.array(new_t), np.array(new_p))
+
+
 # --------------------------------------------------------------------------- cheapest flight
 
 
@@ -522,6 +574,7 @@ __all__ = [
     "power_model_summary",
     "propulsion_from_dict",
     "propulsion_models",
+    "realise_slow_segments",
     "segment_energies",
     "segment_powers",
     "trajectory_energy",

@@ -113,6 +113,8 @@ import casadi as ca
 import numpy as np
 
 from uavap.errors import ValidationError
+from uavap.model.energy import DEFAULT_SMOOTHING, realise_slow_segments, trajectory_energy
+from uavap.model.energy_problems import energy_budgets
 from uavap.model.limits import check_intervals_size, check_memory, nlp_peak_bytes
 from uavap.model.objective import NUMPY_OPS as _NUMPY
 from uavap.model.scenario import Scenario
@@ -130,6 +132,7 @@ from uavap.result import (
 from uavap.solvers._checks import check_bool, check_int, check_passthrough, check_positive
 from uavap.solvers.base import parse_options, problem_filter, register
 from uavap.solvers.baselines import default_n_intervals, straight_trajectory
+from uavap.solvers.energy_plans import best_energy_seed
 from uavap.solvers.transcription import (
     SHORTEST_HORIZON_MESSAGE,
     check_init,
@@ -344,7 +347,20 @@ def structure_key(scenario: Scenario) -> tuple:
     )
     if not scenario.objective.additive:
         key += (repr(scenario.objective), scenario.users)
+    if uses_energy(scenario):  # the propulsion model and the budgets are compiled in
+        key += (scenario.uav.propulsion, tuple(energy_budgets(scenario)))
     return key
+
+
+def ENERGY_ROW_SCALE(scenario: Scenario, delta: float) -> float:  # noqa: N802
+    """The divisor of the energy budget rows ``joules - E``."""
+    return min(b.joules for b in energy_budgets(scenario)) if energy_budgets(scenario) else 1.0
+
+
+def uses_energy(scenario: Scenario) -> bool:
+    """The NLP transcribes the propulsion energy: an energy objective or an energy budget."""
+    return scenario.propulsion is not None and (scenario.objective.uses_energy
+                                                or bool(energy_budgets(scenario)))
 
 
 def _sensitivity(scenario: Scenario, bits: np.ndarray) -> np.ndarray:
@@ -493,8 +509,14 @@ class DirectSolver:
         self._length = float(scenario.uav.altitude)
         self._origin = np.array(scenario.start, dtype=float)  # the NLP's coordinate origin
         # The weighted-sum graph (weights as a parameter) unless the objective needs its form.
-        self.form = None if scenario.objective.additive else scenario.objective.smooth_form(
-            scenario)
+        # With energy in the problem the general path carries it (delta is a parameter).
+        self.energy = uses_energy(scenario)
+        self.budgets = [b.joules for b in energy_budgets(scenario)] if self.energy else []
+        # Slower segments cost P(v_mp) and are flown as detours at v_mp (realise_slow_segments).
+        self.floor_speed = (scenario.propulsion.min_power_speed(scenario.uav.max_speed)
+                            if self.energy else 0.0)
+        self.form = (None if scenario.objective.additive and not self.energy
+                     else scenario.objective.smooth_form(scenario))
         self.n_aux = 0 if self.form is None else self.form.n_aux
         self._hover_cache: dict = {}
         self.n_solves = 0
@@ -558,16 +580,31 @@ class DirectSolver:
         else:
             # Every user's Simpson bits, then the objective's smooth form of them.
             rate = ca.Function("rates", [s], [user_rates])
-            params = ca.MX.sym("p", 2)  # delta, objective scale
+            # delta, objective scale (and with energy: the scale of the budget rows)
+            params = ca.MX.sym("p", 3 if self.energy else 2)
             sum_inner = ca.sum2(rate.map(n - 1, "serial")(inner))
             sum_mids = ca.sum2(rate.map(n, "serial")(mids))
             bits = params[0] * (rate(start) + rate(end) + 2.0 * sum_inner + 4.0 * sum_mids) / 6.0
             bit_list = [bits[i] for i in range(k)]
             aux = [x[2 * (n - 1) + i] for i in range(self.n_aux)]
             ops = _casadi_ops()
-            objective = -self.form.objective(bit_list, aux, ops) / params[1]
-            rows = self.form.constraints(bit_list, aux, ops)
-            constraints = ca.vertcat(speed_rows, *[row / params[1] for row in rows])
+            extra: list[Any] = []
+            if self.energy:
+                # Energy per step from the squared step length (no square root of a speed
+                # that may be zero): delta * P_smooth(|d_i|^2 / delta^2), >= the exact one.
+                squared_speeds = ca.transpose(ca.sum1(steps**2)) / params[0] ** 2
+                # The lower convex envelope of P on [0, V] (slow segments are flown as
+                # detours at v_mp afterwards): the budget row is convex in the waypoints.
+                energy = params[0] * ca.sum1(sc.propulsion.envelope_power(
+                    squared_speeds, ops, lambda c, a, b: ca.if_else(c, a + 0 * b, b),
+                    self.floor_speed, DEFAULT_SMOOTHING))
+                extra = [energy] if self.form.uses_energy else []
+            objective = -self.form.objective(bit_list, aux, ops, *extra) / params[1]
+            rows = self.form.constraints(bit_list, aux, ops, *extra)
+            budget_rows = ([(joules - energy) / params[2] for joules in self.budgets]
+                           if self.energy else [])
+            constraints = ca.vertcat(speed_rows, *[row / params[1] for row in rows],
+                                     *budget_rows)
             parameters = params
 
         expand = k * (2 * n + 1) <= EXPAND_LIMIT
@@ -652,13 +689,25 @@ class DirectSolver:
             bits = simpson_bits(sc, points)
             if aux is None:
                 aux = self.form.aux_start(bits)
-            scale = delta * rate_reference(sc, _sensitivity(sc, bits))
+            energy_args: list[float] = []
+            if self.energy:
+                energy0 = trajectory_energy(sc.propulsion, Trajectory.uniform(points,
+                                                                              sc.horizon))
+                energy_args = [energy0] if self.form.uses_energy else []
+            if self.form.scale is not None:
+                scale = self.form.scale(bits, energy_args[0] if energy_args else math.nan,
+                                        delta)
+            else:
+                scale = delta * rate_reference(sc, _sensitivity(sc, bits))
             parameters = np.array([delta, scale])
+            if self.energy:  # budget rows: one step's share of the hover energy
+                parameters = np.append(parameters, ENERGY_ROW_SCALE(sc, delta))
             aux = np.asarray(aux, dtype=float)
             if math.isfinite(self.form.aux_lower):
                 aux = np.maximum(aux, self.form.aux_lower + 1e-12 * np.maximum(1.0, abs(aux)))
             x0 = np.concatenate([x0, aux])
-            n_extra = len(self.form.constraints(list(bits), list(aux), _NUMPY))
+            n_extra = len(self.form.constraints(list(bits), list(aux), _NUMPY, *energy_args))
+            n_extra += len(self.budgets)
             lbg = np.concatenate([np.full(n, -np.inf), np.zeros(n_extra)])
             ubg = np.concatenate([np.full(n, limit**2 / length2), np.full(n_extra, np.inf)])
             n_rows = n + n_extra
@@ -736,11 +785,22 @@ class DirectSolver:
         sc = self.scenario_for(scenario, horizon=horizon, weights=weights, max_speed=max_speed)
         init = self.options.init if init is None else init
         check_init(init, "init")
+        if self.energy and isinstance(init, str) and init == "flyhover":
+            # With energy in the problem the fly-hover start becomes the best energy-aware
+            # constructed plan (uavap.solvers.energy_plans: legs at V or v_mr, hover or
+            # circle at v_mp, the plan that spends a budget best, the cheapest flight).
+            key = ("energy", sc.horizon, sc.uav.max_speed, *sc.weights.tolist())
+            if key not in self._hover_cache:
+                self._hover_cache[key] = best_energy_seed(sc)
+            seed_name, seed = self._hover_cache[key]
+            init = seed.trajectory
+        else:
+            seed_name = None
         n = self.n_intervals
         limit = sc.uav.max_speed * sc.horizon / n
         base_stats: dict[str, Any] = {
             "n_intervals": n,
-            "init": init_label(init),
+            "init": f"energy seed {seed_name}" if seed_name else init_label(init),
             "build_time_s": self.build_time_s,
             "reused_build": self.n_solves > 0,
             "expanded": self.expanded,
@@ -801,6 +861,8 @@ class DirectSolver:
         violation = float(max(0.0, (sq - limit**2).max()))
         plan_points, blend = project_to_feasible(run.points, sc.start, sc.end, limit)
         plan = Trajectory.uniform(plan_points, sc.horizon)
+        if self.energy:
+            plan = realise_slow_segments(plan, min(self.floor_speed, sc.uav.max_speed))
         objective = (run.objective if math.isfinite(run.objective)
                      else simpson_objective(sc, plan_points))
         stats_out = {
@@ -819,6 +881,19 @@ class DirectSolver:
             ],
         }
         extra = None if self.form is None else run.aux_multipliers
+        if self.energy:
+            n_budgets = len(self.budgets)
+            if n_budgets:
+                stats_out["energy_budget_multipliers"] = [
+                    float(v) for v in extra[extra.size - n_budgets:]] if extra.size else []
+                extra = extra[: extra.size - n_budgets]
+            stats_out["energy_smoothing_eps_m_s"] = DEFAULT_SMOOTHING
+            stats_out["energy_smoothing_error_bound_j"] = (
+                sc.propulsion.smoothing_error_bound(sc.uav.max_speed, DEFAULT_SMOOTHING)
+                * sc.horizon)
+            if extra is not None and extra.size == 0 and self.form.n_aux == 0 \
+                    and sc.objective.additive:
+                extra = None
         return make_result(sc, plan, method="nlp", status=status, message=message,
                            stats=stats_out, multipliers=Multipliers(run.multipliers, extra))
 
@@ -834,7 +909,7 @@ def _key(scenario: Scenario, options: NlpOptions) -> tuple:
 
 @register(
     "nlp", NlpOptions,
-    accepts=problem_filter(smooth=True, method="nlp"),
+    accepts=problem_filter(smooth=True, constraints=("energy_budget",), method="nlp"),
     prepare=_prepare,
     structure_key=_key,
     summary="the direct method: N waypoints, Simpson quadrature, CasADi + IPOPT",
