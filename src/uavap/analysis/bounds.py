@@ -20,7 +20,7 @@ t = 0 and t = T, where the lens grows fastest.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -39,6 +39,7 @@ from uavap.model.channel import (
     sum_rate_gradient,
     user_rate_profile,
 )
+from uavap.model.energy_problems import scenario_cheapest_flight
 from uavap.model.limits import check_memory
 from uavap.model.objective import MaxMin, WeightedSumRate
 from uavap.model.scenario import Scenario
@@ -302,6 +303,8 @@ def objective_upper_bound(scenario: Scenario) -> float | None:
     objective = scenario.objective
     if isinstance(objective, MaxMin):
         return max_min_upper_bound(scenario).value
+    if objective.uses_energy:
+        return energy_objective_bound(scenario)
     weights = objective.rate_weights(scenario) if objective.additive else None
     if weights is not None and (weights >= 0).all():
         if weights is not scenario.weights and not np.array_equal(weights, scenario.weights):
@@ -309,6 +312,26 @@ def objective_upper_bound(scenario: Scenario) -> float | None:
         return upper_bound(scenario).value
     if not objective.monotone:
         return None
+    value = objective.bound(scenario, per_user_bits_bound(scenario))
+    return None if value is None else float(value)
+
+
+def energy_objective_bound(scenario: Scenario) -> float | None:
+    """The bound of an energy objective (``energy_efficiency``, ``min_energy``).
+
+    ``energy_efficiency``: the lens bound of the weighted sum over the least energy of any
+    admissible plan (:func:`uavap.model.energy.cheapest_flight`, rigorous), a bound of
+    bits per joule; ``min_energy``: that least energy, a lower bound (its demands are not
+    used, so the bound is loose when they force a detour). Another energy objective: its
+    own :meth:`Objective.bound` of the per-user bits bounds.
+    """
+    objective = scenario.objective
+    if objective.kind == "energy_efficiency":
+        least = scenario_cheapest_flight(scenario).lower_bound
+        if not least > 0:
+            return None
+        plain = replace(scenario, objective=WeightedSumRate())
+        return upper_bound(plain).value / least
     value = objective.bound(scenario, per_user_bits_bound(scenario))
     return None if value is None else float(value)
 

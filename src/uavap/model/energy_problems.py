@@ -152,18 +152,34 @@ class EnergyEfficiency(Objective):
         return float(np.asarray(bits, dtype=float) @ scenario.weights) / float(energy)
 
     def smooth_form(self, scenario: Any) -> SmoothForm:
-        """The ratio itself, ``sum_k w_k b_k / E``; one step's share ``delta C_ref / E``."""
+        """Maximise ``t / e`` with ``t <= sum_k w_k b_k`` and ``e >= E`` (lifted).
+
+        The ratio of the two sums themselves would couple every waypoint with every other
+        in the Hessian (dense); lifted into two auxiliary variables the ratio acts on them
+        alone and the rows stay sparse. The energy row is in bit/Hz (times
+        ``C_ref / P(0)``); one step's share of the objective is ``delta C_ref / E``.
+        """
         weights = [float(w) for w in scenario.weights]
         reference = float(scenario.weights @ peak_rates(scenario))
+        factor = reference / float(scenario.propulsion.power(0.0))
 
         def objective(bits: Sequence[Any], aux: Sequence[Any], ops: Any, energy: Any) -> Any:
-            return sum(w * b for w, b in zip(weights, bits, strict=True) if w != 0.0) / energy
+            return aux[0] / aux[1]
+
+        def constraints(bits: Sequence[Any], aux: Sequence[Any], ops: Any,
+                        energy: Any) -> list[Any]:
+            total = sum(w * b for w, b in zip(weights, bits, strict=True) if w != 0.0)
+            return [total - aux[0], (aux[1] - energy) * factor]
+
+        def aux_start(bits: np.ndarray, energy: float) -> np.ndarray:
+            total = float(np.asarray(bits, dtype=float) @ scenario.weights)
+            return np.array([total * (1 - 1e-6), energy * (1 + 1e-6)])
 
         def scale(bits: np.ndarray, energy: float, delta: float) -> float:
             return delta * reference / energy
 
-        return SmoothForm(0, objective, lambda bits, aux, ops, energy: [],
-                          lambda bits: np.zeros(0), uses_energy=True, scale=scale)
+        return SmoothForm(2, objective, constraints, aux_start, aux_lower=0.0,
+                          uses_energy=True, scale=scale)
 
     def bound(self, scenario: Any, bits_bound: np.ndarray) -> float | None:
         """``w . B / E_min``: the most bits over the least energy of any admissible plan."""
@@ -231,7 +247,7 @@ class MinEnergy(Objective):
         def scale(bits: np.ndarray, energy: float, delta: float) -> float:
             return delta * hover
 
-        return SmoothForm(0, objective, constraints, lambda bits: np.zeros(0),
+        return SmoothForm(0, objective, constraints, lambda bits, energy: np.zeros(0),
                           uses_energy=True, scale=scale)
 
     def bound(self, scenario: Any, bits_bound: np.ndarray) -> float | None:

@@ -51,7 +51,8 @@ class SmoothForm:
     constraints : callable
         ``(bits, aux, ops) -> list of scalars``, each ``>= 0`` at a feasible point.
     aux_start : callable
-        ``(bits: ndarray) -> ndarray (n_aux,)``: feasible auxiliary values for given bits.
+        ``(bits: ndarray) -> ndarray (n_aux,)``: feasible auxiliary values for given bits
+        (``(bits, energy)`` when ``uses_energy``).
     aux_lower : float
         A lower bound of every auxiliary variable (``0.0`` keeps a logarithm's argument
         positive in every trial step of an interior point method); default none.

@@ -37,6 +37,7 @@ import numpy as np
 
 from uavap.analysis.static import StaticOptimum, static_optimum
 from uavap.errors import ValidationError
+from uavap.model.energy_problems import energy_budgets
 from uavap.model.limits import check_memory, nlp_peak_bytes
 from uavap.model.objective import MaxMin
 from uavap.model.scenario import Scenario
@@ -51,6 +52,7 @@ from uavap.solvers.baselines import (
     time_sharing_tour,
     tour_trajectory,
 )
+from uavap.solvers.energy_plans import energy_seeds
 from uavap.util import with_progress
 
 
@@ -197,6 +199,12 @@ def _seeds(
         seeds.append(("timeshare", lambda: time_sharing_tour(scenario)[0]))
     if options.dp and get_method("dp").accepts(scenario) is None:
         seeds.append(("dp", lambda: _dp_seed(scenario, options)))
+    if scenario.propulsion is not None and (scenario.objective.uses_energy
+                                            or energy_budgets(scenario)):
+        # Energy in the problem: legs at V or v_mr, hover or circle at v_mp, the plan that
+        # spends the budget best, the cheapest flight (uavap.solvers.energy_plans).
+        for name, plan in energy_seeds(scenario):
+            seeds.append((f"energy:{name}", lambda p=plan: p))
     rng = np.random.default_rng(options.seed)
     for index in range(options.n_random):
         point = _random_reachable_point(scenario, rng)
@@ -226,7 +234,7 @@ def _dp_seed(scenario: Scenario, options: AutoOptions) -> Trajectory:
 
 @register(
     "auto", AutoOptions,
-    accepts=problem_filter(smooth=True, method="auto"),
+    accepts=problem_filter(smooth=True, constraints=("energy_budget",), method="auto"),
     summary="near-global: many seeds polished by one coarse NLP, the best re-solved at full N",
     refine_with="nlp",
 )
@@ -251,6 +259,8 @@ def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
     def prepared(n: int) -> Any:
         return nlp.prepare(scenario, nlp.parse_options({**nlp_options, "n_intervals": n}))
 
+    # The objective in the direction of better (min_energy is minimised).
+    sign = 1.0 if scenario.objective.sense == "max" else -1.0
     coarse = prepared(n_coarse)
     candidates: list[dict[str, Any]] = []
     polished: list[tuple[float, Result, dict[str, Any]]] = []
@@ -264,7 +274,7 @@ def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
             record.update(coarse_throughput=result.throughput, coarse_status=result.status,
                           coarse_objective=result.objective)
             if result.success:
-                polished.append((result.objective, result, record))
+                polished.append((sign * result.objective, result, record))
         except Exception as err:  # a failing seed is skipped, never fatal
             record.update(error=f"{type(err).__name__}: {err}")
         record["time_s"] = time.perf_counter() - started
@@ -289,7 +299,7 @@ def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
             record.update(final_throughput=final.throughput, final_status=final.status,
                           final_objective=final.objective)
             if final.success:
-                finals.append((final.objective, final, record))
+                finals.append((sign * final.objective, final, record))
         except Exception as err:
             record.update(final_error=f"{type(err).__name__}: {err}")
         record["time_s"] += time.perf_counter() - started
@@ -311,7 +321,7 @@ def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
                 record.update(final_throughput=final.throughput, final_status=final.status,
                               final_objective=final.objective)
                 if final.success:
-                    finals.append((final.objective, final, record))
+                    finals.append((sign * final.objective, final, record))
             except Exception as err:
                 record.update(final_error=f"{type(err).__name__}: {err}")
             record["time_s"] = time.perf_counter() - started

@@ -114,7 +114,7 @@ import numpy as np
 
 from uavap.errors import ValidationError
 from uavap.model.energy import DEFAULT_SMOOTHING, realise_slow_segments, trajectory_energy
-from uavap.model.energy_problems import energy_budgets
+from uavap.model.energy_problems import energy_budgets, scenario_cheapest_flight
 from uavap.model.limits import check_intervals_size, check_memory, nlp_peak_bytes
 from uavap.model.objective import NUMPY_OPS as _NUMPY
 from uavap.model.scenario import Scenario
@@ -636,6 +636,18 @@ class DirectSolver:
 
     # ------------------------------------------------------------------ solving
 
+    def _flyhover_fits(self, sc: Scenario) -> bool:
+        """An objective of the bits alone whose fly-hover start fits every budget."""
+        if sc.objective.uses_energy:
+            return False
+        plan = Trajectory.uniform(initial_waypoints(sc, "flyhover", self.n_intervals,
+                                                    self._hover_cache), sc.horizon)
+        return trajectory_energy(sc.propulsion, plan) <= min(self.budgets)
+
+    def _energy_plan(self, sc: Scenario, plan: Trajectory, seed: Result | None,
+                     status: str) -> tuple[Trajectory, str]:
+        return _energy_plan_choice(self, sc, plan, seed, status)
+
     def scenario_for(
         self,
         scenario: Scenario | None = None,
@@ -687,13 +699,13 @@ class DirectSolver:
             ubg: Any = limit**2 / length2
         else:
             bits = simpson_bits(sc, points)
-            if aux is None:
-                aux = self.form.aux_start(bits)
             energy_args: list[float] = []
             if self.energy:
                 energy0 = trajectory_energy(sc.propulsion, Trajectory.uniform(points,
                                                                               sc.horizon))
                 energy_args = [energy0] if self.form.uses_energy else []
+            if aux is None:
+                aux = self.form.aux_start(bits, *energy_args)
             if self.form.scale is not None:
                 scale = self.form.scale(bits, energy_args[0] if energy_args else math.nan,
                                         delta)
@@ -785,17 +797,18 @@ class DirectSolver:
         sc = self.scenario_for(scenario, horizon=horizon, weights=weights, max_speed=max_speed)
         init = self.options.init if init is None else init
         check_init(init, "init")
-        if self.energy and isinstance(init, str) and init == "flyhover":
+        seed_name, seed = None, None
+        if self.energy and isinstance(init, str) and init == "flyhover" \
+                and not self._flyhover_fits(sc):
             # With energy in the problem the fly-hover start becomes the best energy-aware
             # constructed plan (uavap.solvers.energy_plans: legs at V or v_mr, hover or
-            # circle at v_mp, the plan that spends a budget best, the cheapest flight).
+            # circle at v_mp, the plan that spends a budget best, the cheapest flight),
+            # unless the objective is of the bits alone and the fly-hover plan fits.
             key = ("energy", sc.horizon, sc.uav.max_speed, *sc.weights.tolist())
             if key not in self._hover_cache:
                 self._hover_cache[key] = best_energy_seed(sc)
             seed_name, seed = self._hover_cache[key]
             init = seed.trajectory
-        else:
-            seed_name = None
         n = self.n_intervals
         limit = sc.uav.max_speed * sc.horizon / n
         base_stats: dict[str, Any] = {
@@ -806,6 +819,16 @@ class DirectSolver:
             "expanded": self.expanded,
         }
         self.n_solves += 1
+        if self.energy and self.budgets and not is_shortest_horizon(sc):
+            cheapest = scenario_cheapest_flight(sc)
+            if min(self.budgets) < cheapest.lower_bound:
+                return make_result(
+                    sc, cheapest.trajectory(sc.start, sc.end), method="nlp", status=INFEASIBLE,
+                    message=(f"no plan fits the energy budget of {min(self.budgets):.6g} J: "
+                             f"the cheapest admissible flight of T = {sc.horizon:.6g} s needs "
+                             f"{cheapest.energy:.6g} J (returned)"),
+                    stats={**base_stats, "iterations": 0, "ipopt_status": "not_run",
+                           "minimum_energy_j": cheapest.energy, "levels": []})
         if is_shortest_horizon(sc):
             plan = straight_trajectory(sc, n)
             return make_result(
@@ -861,8 +884,6 @@ class DirectSolver:
         violation = float(max(0.0, (sq - limit**2).max()))
         plan_points, blend = project_to_feasible(run.points, sc.start, sc.end, limit)
         plan = Trajectory.uniform(plan_points, sc.horizon)
-        if self.energy:
-            plan = realise_slow_segments(plan, min(self.floor_speed, sc.uav.max_speed))
         objective = (run.objective if math.isfinite(run.objective)
                      else simpson_objective(sc, plan_points))
         stats_out = {
@@ -882,6 +903,8 @@ class DirectSolver:
         }
         extra = None if self.form is None else run.aux_multipliers
         if self.energy:
+            plan, choice = self._energy_plan(sc, plan, seed, status)
+            stats_out["energy_plan"] = choice
             n_budgets = len(self.budgets)
             if n_budgets:
                 stats_out["energy_budget_multipliers"] = [
@@ -896,6 +919,34 @@ class DirectSolver:
                 extra = None
         return make_result(sc, plan, method="nlp", status=status, message=message,
                            stats=stats_out, multipliers=Multipliers(run.multipliers, extra))
+
+
+def _energy_plan_choice(solver: DirectSolver, sc: Scenario, plan: Trajectory,
+                        seed: Result | None, status: str) -> tuple[Trajectory, str]:
+    """The NLP's plan as it is, or with its slow segments flown at v_mp, or the seed.
+
+    The NLP costs a segment slower than v_mp at P(v_mp) (the convex envelope); flown as a
+    detour at v_mp it costs exactly that, flown as it is more. Of the two the one with the
+    better exact objective among the feasible ones is kept (as it is when a budget is
+    generous: the answer of the problem without energy); should neither be feasible while
+    the energy seed is (IPOPT failed), the seed's plan is returned.
+    """
+    def rank(trajectory: Trajectory) -> tuple[bool, float]:
+        result = make_result(sc, trajectory, method="nlp", status=OPTIMAL)
+        sign = 1.0 if sc.objective.sense == "max" else -1.0
+        value = result.objective
+        return (bool(result.feasibility.feasible and math.isfinite(value)),
+                sign * value if math.isfinite(value) else -math.inf)
+
+    options = [("as solved", plan)]
+    realised = realise_slow_segments(plan, min(solver.floor_speed, sc.uav.max_speed))
+    if realised is not plan:
+        options.append(("slow segments flown at v_mp", realised))
+    ranked = [(rank(p), name, p) for name, p in options]
+    best = max(ranked, key=lambda item: item[0])
+    if not best[0][0] and seed is not None and seed.feasibility.feasible:
+        return seed.trajectory, "the energy seed (the NLP's plans are infeasible)"
+    return best[2], best[1]
 
 
 def _prepare(scenario: Scenario, options: NlpOptions) -> DirectSolver:

@@ -249,9 +249,21 @@ def solve_lattice(
     return DpSolution(problem, nodes, value, hover_at_end, stats)
 
 
+_DP_FILTER = problem_filter(additive=True, method="dp")
+
+
+def _dp_accepts(scenario: Scenario) -> str | None:
+    """Additive objectives without further constraints; an energy budget is refused."""
+    if any(c.kind == "energy_budget" for c in scenario.constraints):
+        return ("dp does not honour constraint 'energy_budget': the energy of a move would "
+                "need a resource dimension of the lattice or a Lagrangian price on it, "
+                "neither is implemented; nlp and auto honour it")
+    return _DP_FILTER(scenario)
+
+
 @register(
     "dp", DpOptions,
-    accepts=problem_filter(additive=True, method="dp"),
+    accepts=_dp_accepts,
     summary="dynamic programming on a lattice: the exact optimum of the lattice problem",
 )
 def solve_dp(scenario: Scenario, options: DpOptions) -> Result:
