@@ -38,7 +38,7 @@ most ~ 2 c / eps in u) and which is never below the exact term:
       <= c eps^2 v / 2.
 
 So the smooth energy of a plan is an upper bound of its exact energy, by at most
-``c eps^2 V T / 2`` (:meth:`RotaryWing.smoothing_error_bound`; 1.4e-5 J per 100 s at the
+``c eps^2 V T / 2`` (:meth:`RotaryWing.smoothing_error_bound`; 1.4e-3 J per 100 s at the
 Table I values, eps = 0.01 m/s, V = 30 m/s): a budget met by the smooth energy is met
 exactly.
 

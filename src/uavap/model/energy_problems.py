@@ -101,8 +101,22 @@ class EnergyBudget(Constraint):
             raise ValidationError(f"{where}.{err.field}", err.rule, err.value) from None
 
     def validate(self, scenario: Any) -> None:
-        """The scenario needs a propulsion model."""
+        """A propulsion model, and a budget that some admissible plan fits (the horizon check).
+
+        Like the horizon itself (``T >= |end - start| / V``): a budget below the least
+        energy of any admissible flight of the horizon (:func:`cheapest_flight`) is refused
+        with that minimum and how it is flown.
+        """
         _require_propulsion(scenario, "constraint 'energy_budget'")
+        cheapest = scenario_cheapest_flight(scenario)
+        if self.joules < cheapest.lower_bound:
+            speeds = " and ".join(f"{v:.4g} m/s" for v in cheapest.speeds)
+            index = next(i for i, c in enumerate(scenario.constraints) if c is self)
+            raise ValidationError(
+                f"constraints[{index}].joules", f"must be >= {cheapest.energy:.6g} J, the least energy of any "
+                f"admissible flight of T = {scenario.horizon:.6g} s (a path of "
+                f"{cheapest.path_length:.6g} m at {speeds}): no plan fits the budget",
+                self.joules)
 
     def margins(self, scenario: Any, trajectory: Any) -> np.ndarray:
         """``[1 - E / joules]`` with E the plan's exact energy."""

@@ -352,7 +352,7 @@ def structure_key(scenario: Scenario) -> tuple:
     return key
 
 
-def ENERGY_ROW_SCALE(scenario: Scenario, delta: float) -> float:  # noqa: N802
+def ENERGY_ROW_SCALE(scenario: Scenario, delta: float) -> float:
     """The divisor of the energy budget rows ``joules - E``."""
     return min(b.joules for b in energy_budgets(scenario)) if energy_budgets(scenario) else 1.0
 
