@@ -113,7 +113,8 @@ class EnergyBudget(Constraint):
             speeds = " and ".join(f"{v:.4g} m/s" for v in cheapest.speeds)
             index = next(i for i, c in enumerate(scenario.constraints) if c is self)
             raise ValidationError(
-                f"constraints[{index}].joules", f"must be >= {cheapest.energy:.6g} J, the least energy of any "
+                f"constraints[{index}].joules",
+                f"must be >= {cheapest.energy:.6g} J, the least energy of any "
                 f"admissible flight of T = {scenario.horizon:.6g} s (a path of "
                 f"{cheapest.path_length:.6g} m at {speeds}): no plan fits the budget",
                 self.joules)
