@@ -184,15 +184,24 @@ def best_energy_seed(scenario: Scenario) -> tuple[str, Result]:
 
 
 def plan_summary(scenario: Scenario, trajectory: Trajectory) -> dict[str, float]:
-    """Energy, mean power and the time-weighted mean speed of the moving legs of a plan."""
+    """Energy, mean power, and the cruise and loiter parts of a plan.
+
+    ``cruise_speed_m_s``: the time-weighted mean speed of the segments flown faster than
+    1.01 v_mp (the legs; NaN when there are none), ``cruise_time_s`` their duration;
+    ``loiter_time_s``: the time at most 1.01 v_mp (hover or circling).
+    """
+    prop = scenario.propulsion
+    v_mp = prop.min_power_speed(scenario.uav.max_speed)
     speeds = trajectory.speeds
-    moving = speeds > 1e-3 * scenario.uav.max_speed
     durations = trajectory.durations
-    mean = float((speeds * durations)[moving].sum() / durations[moving].sum()) if moving.any() \
-        else 0.0
-    energy = trajectory_energy(scenario.propulsion, trajectory)
+    cruise = speeds > 1.01 * v_mp
+    cruise_time = float(durations[cruise].sum())
+    energy = trajectory_energy(prop, trajectory)
     return {"energy_j": energy, "mean_power_w": energy / trajectory.horizon,
-            "mean_moving_speed_m_s": mean}
+            "cruise_speed_m_s": (float((speeds * durations)[cruise].sum() / cruise_time)
+                                 if cruise_time > 0 else math.nan),
+            "cruise_time_s": cruise_time,
+            "loiter_time_s": float(durations[~cruise].sum())}
 
 
 __all__ = [
