@@ -304,6 +304,12 @@ def check_result(
         weighted-sum plan with :func:`equivalent_weights` (Props. 1-3, the weighted sum's
         large-T theory, are then "n/a"); without such weights only feasibility is checked.
     """
+    energy = _energy_in_problem(result.scenario)
+    if energy:
+        return _unchecked_report(result, _feasible_check(result), reason=(
+            f"{energy}: Props. 1-3 and these Pontryagin conditions have no energy term "
+            "(the check with the energy in the Hamiltonian is not implemented); only "
+            "feasibility, the budget included, is checked"))
     if not result.scenario.objective.additive:
         kind = result.scenario.objective.kind
         weights = equivalent_weights(result)
@@ -375,15 +381,27 @@ def _feasible_check(result: Result) -> Check:
                  "" if result.feasibility is None else result.feasibility.summary())
 
 
-def _unchecked_report(result: Result, feasible: Check) -> OptimalityReport:
+def _energy_in_problem(scenario: Scenario) -> str:
+    """What puts the propulsion energy into the problem ("" when nothing does)."""
+    if scenario.propulsion is None:
+        return ""
+    if scenario.objective.uses_energy:
+        return f"objective {scenario.objective.kind!r} depends on the energy"
+    if any(c.kind == "energy_budget" for c in scenario.constraints):
+        return "an energy_budget constrains the plan"
+    return ""
+
+
+def _unchecked_report(result: Result, feasible: Check,
+                      reason: str | None = None) -> OptimalityReport:
     """Only feasibility: an objective whose plans have no weighted-sum view (no weights)."""
     scenario = result.scenario
     optimum = static_optimum(scenario)
     plan = result.trajectory
     x = optimum.array
     costate = integrated_costate(scenario, plan)  # reported (not checked) for the record
-    reason = (f"objective {scenario.objective.kind!r} without equivalent weights (a max-min "
-              "plan needs the NLP's epigraph multipliers)")
+    reason = reason or (f"objective {scenario.objective.kind!r} without equivalent weights "
+                        "(a max-min plan needs the NLP's epigraph multipliers)")
     checks = (feasible, Check("pontryagin", "Pontryagin's conditions", None, None, "", False,
                               True, reason))
     return OptimalityReport(

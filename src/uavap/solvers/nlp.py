@@ -917,8 +917,14 @@ class DirectSolver:
             if extra is not None and extra.size == 0 and self.form.n_aux == 0 \
                     and sc.objective.additive:
                 extra = None
+        multipliers: Multipliers | None = Multipliers(run.multipliers, extra)
+        if plan.n_segments != n:
+            # The plan is no longer the N-grid (slow segments flown as detours, or the
+            # seed): the grid's multipliers do not belong to it.
+            multipliers = None
+            message += f"; {stats_out['energy_plan']}"
         return make_result(sc, plan, method="nlp", status=status, message=message,
-                           stats=stats_out, multipliers=Multipliers(run.multipliers, extra))
+                           stats=stats_out, multipliers=multipliers)
 
 
 def _energy_plan_choice(solver: DirectSolver, sc: Scenario, plan: Trajectory,
