@@ -26,6 +26,7 @@ Run: ``.venv/bin/python benchmarks/energy.py [OUT_DIR] [--quick]`` (about two mi
 
 from __future__ import annotations
 
+import itertools
 import sys
 import tempfile
 import time
@@ -83,7 +84,7 @@ def main() -> None:
     generous = [r for b, r in sweep if b >= free.energy_j]
     within = all(r.energy_j <= b for b, r in sweep)
     values = [r.throughput for _, r in sweep]
-    monotone = all(b <= a * (1 + 1e-8) for a, b in zip(values, values[1:], strict=False))
+    monotone = all(b <= a * (1 + 1e-8) for a, b in itertools.pairwise(values))
     print(f"\ngenerous budget vs no budget: rel. diff "
           + ", ".join(f"{abs(r.throughput - free.throughput) / free.throughput:.1e}"
                       for r in generous))
