@@ -85,7 +85,7 @@ def main() -> None:
     within = all(r.energy_j <= b for b, r in sweep)
     values = [r.throughput for _, r in sweep]
     monotone = all(b <= a * (1 + 1e-8) for a, b in itertools.pairwise(values))
-    print(f"\ngenerous budget vs no budget: rel. diff "
+    print("\ngenerous budget vs no budget: rel. diff "
           + ", ".join(f"{abs(r.throughput - free.throughput) / free.throughput:.1e}"
                       for r in generous))
     print(f"every answer within its budget: {within}; every success: "
