@@ -144,3 +144,23 @@ def test_min_energy_meets_demands(scenario: Scenario) -> None:
     easy = replace(sc, users=tuple(replace(u, demand=100.0) for u in scenario.users))
     cheap = solve(easy, method="nlp", options=NLP)
     assert cheap.objective == pytest.approx(scenario_cheapest_flight(easy).energy, rel=1e-6)
+
+
+def test_auto_minimises_min_energy(scenario: Scenario) -> None:
+    """auto ranks a minimised objective the right way (never worse than plain nlp)."""
+    users = tuple(replace(u, demand=1050.0) for u in scenario.users)
+    sc = replace(scenario, users=users).with_objective("min_energy")
+    options = {"n_intervals": 80, "coarse_intervals": 40, "dp": False, "max_tour_stops": 0,
+               "max_hover_seeds": 1}
+    auto = solve(sc, method="auto", options=options)
+    plain = solve(sc, method="nlp", options={"n_intervals": 80})
+    assert auto.success and plain.success
+    assert auto.objective <= plain.objective * (1 + 1e-9)
+    assert any(c["seed"].startswith("energy:") for c in auto.stats["candidates"])
+
+
+def test_normalise_refuses_propulsion(scenario: Scenario) -> None:
+    from uavap.model.units import normalise
+
+    with pytest.raises(ValueError, match="propulsion"):
+        normalise(scenario)

@@ -157,6 +157,8 @@ def scenario_template(users: int = 5, *, name: str = "", units: str = "normalise
               f"h > 0, constant (default {_default(Uav, 'altitude')!r})"),
         _line("max_speed", uav.max_speed,
               f"V > 0, the speed limit (default {_default(Uav, 'max_speed')!r})"),
+        '# propulsion = { model = "rotary_wing" }  # energy model, physical units only '
+        "(see docs/scenario-format.md) (default none)",
         "",
         f"{'[channel]':<30}# the whole table is optional",
         _line("noise_power", base.channel.noise_power,
@@ -238,6 +240,8 @@ def _si_template(users: int, name: str) -> str:
               f"h [m] > 0, constant (default {_default(Uav, 'altitude')!r})"),
         _line("max_speed", _SI_SPEED,
               f"V [m/s] > 0, the speed limit (default {_default(Uav, 'max_speed')!r})"),
+        '# propulsion = { model = "rotary_wing" }  # rotary-wing energy model, Table I '
+        "defaults, see docs/scenario-format.md (default none)",
         "",
         "[channel]",
         *_physical_channel_lines(commented=False),
