@@ -229,3 +229,10 @@ def test_cli_plot_power(tmp_path, capsys) -> None:
     figure = tmp_path / "power.png"
     assert main(["plot", str(out), "--kind", "power", "--out", str(figure)]) == 0
     assert figure.stat().st_size > 0
+
+
+def test_cli_validate_reports_the_least_energy(capsys) -> None:
+    assert main(["validate", str(ENERGY_TOML)]) == 0
+    out = capsys.readouterr().out
+    least = cheapest_flight(RotaryWing(), math.hypot(1000.0, 1000.0), 200.0, 30.0).energy
+    assert f"needs {least:.6g} J" in out

@@ -31,6 +31,7 @@ from uavap.io.scenarios import load_scenario
 from uavap.io.template import UNITS, write_template
 from uavap.model import units
 from uavap.model.energy import power_model_summary
+from uavap.model.energy_problems import scenario_cheapest_flight
 from uavap.model.limits import check_memory
 from uavap.model.objective import objective_kinds
 from uavap.reproduce import reproduce
@@ -293,6 +294,12 @@ def cmd_validate(args: argparse.Namespace) -> int:
         f"{units.format_time(scenario, scenario.min_horizon)}), {scenario.units} units"
         + ("" if bandwidth is None else f", bandwidth {format_si(bandwidth, 'Hz')}")
     )
+    if scenario.propulsion is not None:
+        least = scenario_cheapest_flight(scenario)
+        speeds = " and ".join(f"{v:.4g} m/s" for v in least.speeds)
+        print(f"{args.scenario}: energy: {scenario.propulsion.model}, the cheapest admissible "
+              f"flight of the horizon needs {least.energy:.6g} J ({least.path_length:.6g} m "
+              f"at {speeds})")
     return EXIT_OK
 
 
