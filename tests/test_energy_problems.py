@@ -164,3 +164,30 @@ def test_normalise_refuses_propulsion(scenario: Scenario) -> None:
 
     with pytest.raises(ValueError, match="propulsion"):
         normalise(scenario)
+
+
+def test_auto_honours_a_budget(scenario: Scenario) -> None:
+    sc = with_budget(scenario, 30000.0)
+    options = {"n_intervals": 80, "coarse_intervals": 40, "dp": False, "max_tour_stops": 0,
+               "max_hover_seeds": 1}
+    result = solve(sc, method="auto", options=options)
+    assert result.success and result.energy_j <= 30000.0
+    plain = solve(sc, method="nlp", options={"n_intervals": 80})
+    assert result.throughput >= plain.throughput * (1 - 1e-9)
+
+
+def test_min_time_with_a_budget(scenario: Scenario) -> None:
+    """The bisection on T survives trial horizons whose cheapest flight exceeds the budget.
+
+    At T = 80 s the cheapest flight cruises near v_mr (about 12.6 kJ); near the shortest
+    horizon it must fly near V (16.8 kJ), so a 13 kJ budget makes those trials invalid.
+    """
+    users = tuple(replace(u, demand=150.0) for u in scenario.users)
+    sc = replace(scenario, users=users, horizon=80.0,
+                 constraints=(EnergyBudget(13000.0),)).with_objective("min_time")
+    result = solve(sc, method="nlp", options={"n_intervals": 40})
+    assert result.success, result.message
+    assert result.energy_j <= 13000.0
+    assert np.all(result.per_user_bits >= 150.0 * (1 - 1e-9))
+    assert any("energy" in str(s.get("status")) or not s["success"]
+               for s in result.stats["solves"])

@@ -660,6 +660,8 @@ def min_time_lower_bound(scenario: Scenario, *, rtol: float = 1e-3) -> float:
         If a served user has no demand.
     """
     problem = scenario.with_objective(MaxMin(shares="demand"))  # validates the demands
+    if problem.constraints:  # not used by the bound; some (energy budgets) tie to the horizon
+        problem = replace(problem, constraints=())
     served = np.flatnonzero(problem.weights > 0)
     peak = user_rate_profile(problem, np.zeros(problem.n_users))[served]
     low = max(problem.min_horizon, float(np.max(problem.demands[served] / peak)))

@@ -89,7 +89,15 @@ class _Trials:
         return f"1 {self.entry.name} solve, {count - 1} {self.entry.refine_with} polishes"
 
     def solve(self, horizon: float, init: Result | None) -> Result:
-        trial = self.scenario.with_horizon(horizon)
+        try:
+            trial = self.scenario.with_horizon(horizon)
+        except ValidationError as err:
+            # A constraint that no plan of this horizon meets (an energy budget below the
+            # cheapest flight of T): the trial fails, the bisection moves up.
+            plan = straight_trajectory(self.scenario, 1)
+            return make_result(self.scenario, plan, method=self.entry.name, status=INFEASIBLE,
+                               message=f"T = {horizon:.6g}: {err}",
+                               stats={"wall_time_s": 0.0})
         started = time.perf_counter()
         self.solved += 1
         if self.refiner is not None and init is not None:
