@@ -138,6 +138,9 @@ def result_rows(result: Result) -> list[tuple[str, str]]:
         else "INFEASIBLE"
     rows.append(("plan", f"{traj.n_segments} segments, length "
                          f"{units.format_length(sc, traj.length, 5)}, {feasible}"))
+    if result.energy_j is not None:
+        rows.append(("energy", f"{result.energy_j:.6g} J (mean power "
+                               f"{result.energy_j / traj.horizon:.4g} W)"))
     wall = result.stats.get("wall_time_s")
     if wall is not None:
         rows.append(("wall time", f"{wall:.3g} s"))

@@ -179,7 +179,8 @@ def format_speed(scenario: Scenario, value: float, digits: int = 6) -> str:
 
 #: How each objective kind's value is measured: an amount of data, a time, or a sum of logs.
 _OBJECTIVE_QUANTITY = {"weighted_sum": "data", "max_min": "data", "capped_sum": "data",
-                       "min_time": "time", "proportional_fair": "log"}
+                       "min_time": "time", "proportional_fair": "log",
+                       "min_energy": "energy", "energy_efficiency": "efficiency"}
 
 
 def format_objective(scenario: Scenario, value: float) -> str:
@@ -188,7 +189,9 @@ def format_objective(scenario: Scenario, value: float) -> str:
     An amount of data (``weighted_sum``, ``max_min``, ``capped_sum``) as
     :func:`format_throughput`, a time (``min_time``) as :func:`format_time`, and
     ``proportional_fair`` (a weighted sum of logarithms of bit/Hz) as a plain number marked
-    ``"(sum of w log bit/Hz)"``; another kind as a plain number.
+    ``"(sum of w log bit/Hz)"``, an energy (``min_energy``) in J, bits per joule
+    (``energy_efficiency``: ``"374 kbit/J (0.374 bit/Hz/J)"`` with a bandwidth); another
+    kind as a plain number.
     """
     quantity = _OBJECTIVE_QUANTITY.get(scenario.objective.kind)
     if quantity == "data":
@@ -197,6 +200,12 @@ def format_objective(scenario: Scenario, value: float) -> str:
         return format_time(scenario, value)
     if quantity == "log":
         return f"{value:.6g} (sum of w log {BIT_PER_HZ})"
+    if quantity == "energy":
+        return f"{value:.6g} J"
+    if quantity == "efficiency":
+        text = f"{value:.6g} {BIT_PER_HZ}/J"
+        b = bandwidth(scenario)
+        return text if b is None else f"{format_bits(value * b)}/J ({text})"
     return f"{value:.6g}"
 
 
