@@ -8,7 +8,8 @@
    The figure ``energy_budget_sweep.png`` (in OUT_DIR) plots throughput and bits per joule
    against the budget.
 2. ``energy_efficiency``: nlp and auto against every energy seed (the objective of each),
-   and the cruise speeds of the answers next to v_mp and v_mr.
+   and the cruise speeds of the answers next to v_mp and v_mr; then nlp at horizons 60, 80,
+   120 and 200 s (the cruise speed against D / T, v_mp and v_mr).
 
 Columns
 -------
@@ -130,6 +131,20 @@ def main() -> None:
         print(f"      cruise {s['cruise_speed_m_s']:.2f} m/s over {s['cruise_time_s']:.1f} s, "
               f"loiter {s['loiter_time_s']:.1f} s; v_mp = {v_mp:.2f}, v_mr = {v_mr:.2f} m/s; "
               f"energy {result.energy_j / 1e3:.3f} kJ (least {least / 1e3:.3f} kJ)")
+    print("\nenergy_efficiency against the horizon (nlp): the cruise speed is pushed towards "
+          "max(D / T, v_mp); v_mr is the answer only when the distance, not the time, binds")
+    print(f"{'T s':>6} {'D/T':>6} {'bit/J':>8} {'cruise':>7} {'cruise s':>8} {'loiter s':>8} "
+          f"{'E kJ':>7} {'E_min kJ':>8}")
+    horizons = (60.0, 80.0, 120.0, 200.0) if not quick else (80.0, 200.0)
+    for horizon in horizons:
+        sc_t = scenario.with_horizon(horizon).with_objective("energy_efficiency")
+        result = solve(sc_t, "nlp", options)
+        s = plan_summary(sc_t, result.trajectory)
+        print(f"{horizon:6.0f} {scenario.uav.travel_distance / horizon:6.2f} "
+              f"{result.throughput_bits / result.energy_j / 1e3:7.1f}k "
+              f"{s['cruise_speed_m_s']:7.2f} {s['cruise_time_s']:8.1f} {s['loiter_time_s']:8.1f} "
+              f"{result.energy_j / 1e3:7.3f} {scenario_cheapest_flight(sc_t).energy / 1e3:8.3f}"
+              f"{'' if result.success else '  ' + result.status}")
     print(f"wrote {out / 'energy_budget_sweep.png'}")
 
 
