@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from uavap.analysis.static import static_optimum
-from uavap.model.energy import trajectory_energy
+from uavap.model.energy import realise_slow_segments, trajectory_energy
 from uavap.model.energy_problems import energy_budgets, scenario_cheapest_flight
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
@@ -183,6 +183,46 @@ def best_energy_seed(scenario: Scenario) -> tuple[str, Result]:
     return max(scored, key=lambda item: _rank(item[1]))
 
 
+def uses_energy(scenario: Scenario) -> bool:
+    """The propulsion energy is in the problem: an energy objective or an energy budget."""
+    return scenario.propulsion is not None and (scenario.objective.uses_energy
+                                                or bool(energy_budgets(scenario)))
+
+
+def budget_row_scale(scenario: Scenario) -> float:
+    """The divisor of a gradient method's budget rows ``E_max - E``: the smallest budget."""
+    budgets = energy_budgets(scenario)
+    return min(b.joules for b in budgets) if budgets else 1.0
+
+
+def energy_plan_choice(sc: Scenario, plan: Trajectory, seed: Result | None,
+                       floor_speed: float) -> tuple[Trajectory, str]:
+    """A gradient method's plan as it is, or with its slow segments flown at v_mp, or the seed.
+
+    The NLP costs a segment slower than v_mp at P(v_mp) (the convex envelope); flown as a
+    detour at v_mp (``floor_speed``) it costs exactly that, flown as it is more. Of the two
+    the one with the better exact objective among the feasible ones is kept (as it is when
+    a budget is generous: the answer of the problem without energy); should neither be
+    feasible while the energy seed is (IPOPT failed), the seed's plan is returned.
+    """
+    def rank(trajectory: Trajectory) -> tuple[bool, float]:
+        result = make_result(sc, trajectory, method="nlp", status="optimal")
+        sign = 1.0 if sc.objective.sense == "max" else -1.0
+        value = result.objective
+        return (bool(result.feasibility.feasible and math.isfinite(value)),
+                sign * value if math.isfinite(value) else -math.inf)
+
+    options = [("as solved", plan)]
+    realised = realise_slow_segments(plan, floor_speed)
+    if realised is not plan:
+        options.append(("slow segments flown at v_mp", realised))
+    ranked = [(rank(p), name, p) for name, p in options]
+    best = max(ranked, key=lambda item: item[0])
+    if not best[0][0] and seed is not None and seed.feasibility.feasible:
+        return seed.trajectory, "the energy seed (the NLP's plans are infeasible)"
+    return best[2], best[1]
+
+
 def plan_summary(scenario: Scenario, trajectory: Trajectory) -> dict[str, float]:
     """Energy, mean power, and the cruise and loiter parts of a plan.
 
@@ -207,8 +247,11 @@ def plan_summary(scenario: Scenario, trajectory: Trajectory) -> dict[str, float]
 __all__ = [
     "LOITER_RADIUS",
     "best_energy_seed",
+    "budget_row_scale",
+    "energy_plan_choice",
     "energy_seeds",
     "fastest_affordable_speed",
     "loiter_plan",
     "plan_summary",
+    "uses_energy",
 ]

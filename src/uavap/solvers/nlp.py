@@ -91,6 +91,20 @@ by its magnitude at the initial guess, and ``Result.multipliers.objective`` hold
 multipliers of its constraints (for max-min, the weights at which the plan is a
 weighted-sum KKT point). The multilevel machinery carries the auxiliary variables and
 their multipliers from grid to grid.
+
+Energy
+------
+With a propulsion model and an ``energy_budget`` or an energy objective
+(:mod:`uavap.model.energy_problems`) the general path above carries the energy
+``E = delta sum_i P_env(|p_{i+1} - p_i|^2 / delta^2)``: a function of the squared step
+(no square root of a zero speed), the lower convex envelope of P (constant below v_mp)
+with the parasite term smoothed to ``c u sqrt(u + eps^2)`` (an upper bound, error at most
+``c eps^2 V T / 2``, ``stats["energy_smoothing_error_bound_j"]``). A budget is the row
+``(E_max - E) / E_max >= 0``. Segments slower than v_mp are flown as detours at v_mp when
+that is better (:func:`uavap.solvers.energy_plans.energy_plan_choice`; the grid's
+multipliers are then dropped), the default start is the best energy-aware plan, and a
+budget below the cheapest admissible flight returns ``infeasible`` at once. See
+docs/theory.md, "Energy".
 """
 
 from __future__ import annotations
@@ -113,7 +127,7 @@ import casadi as ca
 import numpy as np
 
 from uavap.errors import ValidationError
-from uavap.model.energy import DEFAULT_SMOOTHING, realise_slow_segments, trajectory_energy
+from uavap.model.energy import DEFAULT_SMOOTHING, trajectory_energy
 from uavap.model.energy_problems import energy_budgets, scenario_cheapest_flight
 from uavap.model.limits import check_intervals_size, check_memory, nlp_peak_bytes
 from uavap.model.objective import NUMPY_OPS as _NUMPY
@@ -132,7 +146,12 @@ from uavap.result import (
 from uavap.solvers._checks import check_bool, check_int, check_passthrough, check_positive
 from uavap.solvers.base import parse_options, problem_filter, register
 from uavap.solvers.baselines import default_n_intervals, straight_trajectory
-from uavap.solvers.energy_plans import best_energy_seed
+from uavap.solvers.energy_plans import (
+    best_energy_seed,
+    budget_row_scale,
+    energy_plan_choice,
+    uses_energy,
+)
 from uavap.solvers.transcription import (
     SHORTEST_HORIZON_MESSAGE,
     check_init,
@@ -350,17 +369,6 @@ def structure_key(scenario: Scenario) -> tuple:
     if uses_energy(scenario):  # the propulsion model and the budgets are compiled in
         key += (scenario.uav.propulsion, tuple(energy_budgets(scenario)))
     return key
-
-
-def ENERGY_ROW_SCALE(scenario: Scenario, delta: float) -> float:
-    """The divisor of the energy budget rows ``joules - E``."""
-    return min(b.joules for b in energy_budgets(scenario)) if energy_budgets(scenario) else 1.0
-
-
-def uses_energy(scenario: Scenario) -> bool:
-    """The NLP transcribes the propulsion energy: an energy objective or an energy budget."""
-    return scenario.propulsion is not None and (scenario.objective.uses_energy
-                                                or bool(energy_budgets(scenario)))
 
 
 def _sensitivity(scenario: Scenario, bits: np.ndarray) -> np.ndarray:
@@ -646,7 +654,7 @@ class DirectSolver:
 
     def _energy_plan(self, sc: Scenario, plan: Trajectory, seed: Result | None,
                      status: str) -> tuple[Trajectory, str]:
-        return _energy_plan_choice(self, sc, plan, seed, status)
+        return energy_plan_choice(sc, plan, seed, min(self.floor_speed, sc.uav.max_speed))
 
     def scenario_for(
         self,
@@ -712,8 +720,8 @@ class DirectSolver:
             else:
                 scale = delta * rate_reference(sc, _sensitivity(sc, bits))
             parameters = np.array([delta, scale])
-            if self.energy:  # budget rows: one step's share of the hover energy
-                parameters = np.append(parameters, ENERGY_ROW_SCALE(sc, delta))
+            if self.energy:  # the budget rows are divided by the smallest budget
+                parameters = np.append(parameters, budget_row_scale(sc))
             aux = np.asarray(aux, dtype=float)
             if math.isfinite(self.form.aux_lower):
                 aux = np.maximum(aux, self.form.aux_lower + 1e-12 * np.maximum(1.0, abs(aux)))
@@ -925,34 +933,6 @@ class DirectSolver:
             message += f"; {stats_out['energy_plan']}"
         return make_result(sc, plan, method="nlp", status=status, message=message,
                            stats=stats_out, multipliers=multipliers)
-
-
-def _energy_plan_choice(solver: DirectSolver, sc: Scenario, plan: Trajectory,
-                        seed: Result | None, status: str) -> tuple[Trajectory, str]:
-    """The NLP's plan as it is, or with its slow segments flown at v_mp, or the seed.
-
-    The NLP costs a segment slower than v_mp at P(v_mp) (the convex envelope); flown as a
-    detour at v_mp it costs exactly that, flown as it is more. Of the two the one with the
-    better exact objective among the feasible ones is kept (as it is when a budget is
-    generous: the answer of the problem without energy); should neither be feasible while
-    the energy seed is (IPOPT failed), the seed's plan is returned.
-    """
-    def rank(trajectory: Trajectory) -> tuple[bool, float]:
-        result = make_result(sc, trajectory, method="nlp", status=OPTIMAL)
-        sign = 1.0 if sc.objective.sense == "max" else -1.0
-        value = result.objective
-        return (bool(result.feasibility.feasible and math.isfinite(value)),
-                sign * value if math.isfinite(value) else -math.inf)
-
-    options = [("as solved", plan)]
-    realised = realise_slow_segments(plan, min(solver.floor_speed, sc.uav.max_speed))
-    if realised is not plan:
-        options.append(("slow segments flown at v_mp", realised))
-    ranked = [(rank(p), name, p) for name, p in options]
-    best = max(ranked, key=lambda item: item[0])
-    if not best[0][0] and seed is not None and seed.feasibility.feasible:
-        return seed.trajectory, "the energy seed (the NLP's plans are infeasible)"
-    return best[2], best[1]
 
 
 def _prepare(scenario: Scenario, options: NlpOptions) -> DirectSolver:
