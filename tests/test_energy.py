@@ -179,6 +179,13 @@ def test_propulsion_table_validation(energy_scenario: Scenario) -> None:
     with pytest.raises(ValidationError, match=r"uav.propulsion.model"):
         Scenario.from_dict(bad)
     assert propulsion_from_dict({"tip_speed": 100.0}).tip_speed == 100.0
+    for huge in ({"weight": 1e300}, {"blade_angular_velocity": 1e200}):
+        bad["uav"]["propulsion"] = {"model": "rotary_wing", **huge}
+        with pytest.raises(ValidationError, match=r"uav.propulsion gives a power"):
+            Scenario.from_dict(bad)
+    bad["uav"]["propulsion"] = "rotary_wing"
+    with pytest.raises(ValidationError, match=r"uav.propulsion must be a table"):
+        Scenario.from_dict(bad)
 
 
 def test_normalised_scenario_refuses_propulsion() -> None:

@@ -237,6 +237,15 @@ class RotaryWing(Propulsion):
         for f in fields(self):
             object.__setattr__(self, f.name, _positive(getattr(self, f.name),
                                                        f"uav.propulsion.{f.name}"))
+        try:
+            powers = (self.blade_profile_power, self.induced_power, self.parasite_coefficient)
+        except (OverflowError, ZeroDivisionError):
+            powers = (math.inf,)
+        if not all(math.isfinite(p) and p > 0 for p in powers):
+            raise ValidationError("uav.propulsion", "gives a power that is not a finite "
+                                  "positive number (P0, Pi or the parasite coefficient "
+                                  "overflows or underflows): check the parameters",
+                                  self.model)
 
     @property
     def blade_profile_power(self) -> float:

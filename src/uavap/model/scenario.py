@@ -388,6 +388,13 @@ class Scenario:
                 "positions and altitude in metres, horizon in seconds, max_speed in m/s; give "
                 "channel.noise_dbm and channel.reference_gain_db, see docs/units.md), but the "
                 "scenario is normalised", self.uav.propulsion.model)
+        if self.uav.propulsion is not None:
+            with np.errstate(over="ignore", invalid="ignore"):
+                top = float(self.uav.propulsion.power(self.uav.max_speed))
+            if not math.isfinite(top):
+                raise ValidationError("uav.propulsion", "gives an infinite power at "
+                                      "uav.max_speed: check the parameters and the speed",
+                                      self.uav.propulsion.model)
         horizon = _number(self.horizon, "horizon")
         if horizon <= 0:
             raise ValidationError("horizon", "must be > 0", horizon)
