@@ -41,6 +41,7 @@ from uavap.analysis.airspace import reachable
 from uavap.analysis.static import StaticOptimum, static_optimum
 from uavap.errors import ValidationError
 from uavap.model.airspace import AIRSPACE_KINDS, has_airspace
+from uavap.model.energy_problems import energy_budgets
 from uavap.model.limits import check_memory, memory_budget, nlp_peak_bytes
 from uavap.model.objective import MaxMin
 from uavap.model.scenario import Scenario
@@ -56,6 +57,7 @@ from uavap.solvers.baselines import (
     time_sharing_tour,
     tour_trajectory,
 )
+from uavap.solvers.energy_plans import energy_seeds
 from uavap.util import default_threads, progress_bar, with_progress
 
 
@@ -223,6 +225,12 @@ def _seeds(
         seeds.append(("timeshare", lambda: time_sharing_tour(scenario)[0]))
     if options.dp and get_method("dp").accepts(scenario) is None:
         seeds.append(("dp", lambda: _dp_seed(scenario, options)))
+    if scenario.propulsion is not None and (scenario.objective.uses_energy
+                                            or energy_budgets(scenario)):
+        # Energy in the problem: legs at V or v_mr, hover or circle at v_mp, the plan that
+        # spends the budget best, the cheapest flight (uavap.solvers.energy_plans).
+        for name, plan in energy_seeds(scenario):
+            seeds.append((f"energy:{name}", lambda p=plan: p))
     rng = np.random.default_rng(options.seed)
     for index in range(options.n_random):
         point = _random_reachable_point(scenario, rng)
@@ -279,7 +287,8 @@ def _dp_seed(scenario: Scenario, options: AutoOptions) -> Trajectory:
 
 @register(
     "auto", AutoOptions,
-    accepts=problem_filter(smooth=True, constraints=AIRSPACE_KINDS, method="auto"),
+    accepts=problem_filter(smooth=True, constraints=(*AIRSPACE_KINDS, "energy_budget"),
+                           method="auto"),
     summary="near-global: many seeds polished by one coarse NLP, the best re-solved at full N",
     refine_with="nlp",
 )
@@ -322,6 +331,8 @@ def _solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
                                                                   "n_intervals": n}))
         return solvers[n]
 
+    # The objective in the direction of better (min_energy is minimised).
+    sign = 1.0 if scenario.objective.sense == "max" else -1.0
     prepared(n_coarse)  # bad NLP options fail here, before any seed
 
     def polish(item: tuple[str, Any], n: int = n_coarse) -> tuple[dict[str, Any], Any]:
@@ -335,7 +346,7 @@ def _solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
             record.update(coarse_throughput=result.throughput, coarse_status=result.status,
                           coarse_objective=result.objective)
             if result.success:
-                found = (result.objective, result, record)
+                found = (sign * result.objective, result, record)
         except Exception as err:  # a failing seed is skipped, never fatal
             record.update(error=f"{type(err).__name__}: {err}")
         record["time_s"] = time.perf_counter() - started
@@ -417,7 +428,7 @@ def _solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
             record.update(final_throughput=final.throughput, final_status=final.status,
                           final_objective=final.objective)
             if final.success:
-                found = (final.objective, final, record)
+                found = (sign * final.objective, final, record)
         except Exception as err:
             record.update(final_error=f"{type(err).__name__}: {err}")
         record["time_s"] = record.get("time_s", 0.0) + time.perf_counter() - started
@@ -440,7 +451,7 @@ def _solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
                 record.update(final_throughput=final.throughput, final_status=final.status,
                               final_objective=final.objective)
                 if final.success:
-                    finals.append((final.objective, final, record))
+                    finals.append((sign * final.objective, final, record))
             except Exception as err:
                 record.update(final_error=f"{type(err).__name__}: {err}")
             record["time_s"] = time.perf_counter() - started

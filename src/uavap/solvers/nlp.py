@@ -105,6 +105,20 @@ by its magnitude at the initial guess, and ``Result.multipliers.objective`` hold
 multipliers of its constraints (for max-min, the weights at which the plan is a
 weighted-sum KKT point). The multilevel machinery carries the auxiliary variables and
 their multipliers from grid to grid.
+
+Energy
+------
+With a propulsion model and an ``energy_budget`` or an energy objective
+(:mod:`uavap.model.energy_problems`) the general path above carries the energy
+``E = delta sum_i P_env(|p_{i+1} - p_i|^2 / delta^2)``: a function of the squared step
+(no square root of a zero speed), the lower convex envelope of P (constant below v_mp)
+with the parasite term smoothed to ``c u sqrt(u + eps^2)`` (an upper bound, error at most
+``c eps^2 V T / 2``, ``stats["energy_smoothing_error_bound_j"]``). A budget is the row
+``(E_max - E) / E_max >= 0``. Segments slower than v_mp are flown as detours at v_mp when
+that is better (:func:`uavap.solvers.energy_plans.energy_plan_choice`; the grid's
+multipliers are then dropped), the default start is the best energy-aware plan, and a
+budget below the cheapest admissible flight returns ``infeasible`` at once. See
+docs/theory.md, "Energy".
 """
 
 from __future__ import annotations
@@ -129,6 +143,8 @@ import numpy as np
 
 from uavap.errors import ValidationError
 from uavap.model.airspace import AIRSPACE_KINDS, has_airspace, plan_admissible
+from uavap.model.energy import DEFAULT_SMOOTHING, trajectory_energy
+from uavap.model.energy_problems import energy_budgets, scenario_cheapest_flight
 from uavap.model.limits import check_intervals_size, check_memory, nlp_peak_bytes
 from uavap.model.objective import NUMPY_OPS as _NUMPY
 from uavap.model.scenario import Scenario
@@ -147,6 +163,12 @@ from uavap.solvers._checks import check_bool, check_int, check_passthrough, chec
 from uavap.solvers.airspace_plans import blend_to_admissible, solve_with_airspace
 from uavap.solvers.base import parse_options, problem_filter, register
 from uavap.solvers.baselines import default_n_intervals, straight_trajectory
+from uavap.solvers.energy_plans import (
+    best_energy_seed,
+    budget_row_scale,
+    energy_plan_choice,
+    uses_energy,
+)
 from uavap.solvers.nlp_airspace import AirspaceRows
 from uavap.solvers.nlp_derivatives import weighted_sum_derivatives
 from uavap.solvers.transcription import (
@@ -393,6 +415,8 @@ def structure_key(scenario: Scenario) -> tuple:
         key += (repr(scenario.objective), scenario.users)
     if has_airspace(scenario):  # zones and area are compiled in
         key += (scenario.constraints,)
+    if uses_energy(scenario):  # the propulsion model and the budgets are compiled in
+        key += (scenario.uav.propulsion, tuple(energy_budgets(scenario)))
     return key
 
 
@@ -563,8 +587,14 @@ class DirectSolver:
         self._length = float(scenario.uav.altitude)
         self._origin = np.array(scenario.start, dtype=float)  # the NLP's coordinate origin
         # The weighted-sum graph (weights as a parameter) unless the objective needs its form.
-        self.form = None if scenario.objective.additive else scenario.objective.smooth_form(
-            scenario)
+        # With energy in the problem the general path carries it (delta is a parameter).
+        self.energy = uses_energy(scenario)
+        self.budgets = [b.joules for b in energy_budgets(scenario)] if self.energy else []
+        # Slower segments cost P(v_mp) and are flown as detours at v_mp (realise_slow_segments).
+        self.floor_speed = (scenario.propulsion.min_power_speed(scenario.uav.max_speed)
+                            if self.energy else 0.0)
+        self.form = (None if scenario.objective.additive and not self.energy
+                     else scenario.objective.smooth_form(scenario))
         self.n_aux = 0 if self.form is None else self.form.n_aux
         self._hover_cache: dict = {}
         self.n_solves = 0
@@ -677,16 +707,31 @@ class DirectSolver:
             derivatives = {}
             # Every user's Simpson bits, then the objective's smooth form of them.
             rate = ca.Function("rates", [s], [user_rates])
-            params = ca.MX.sym("p", 2)  # delta, objective scale
+            # delta, objective scale (and with energy: the scale of the budget rows)
+            params = ca.MX.sym("p", 3 if self.energy else 2)
             sum_inner = ca.sum2(self._map(rate, n, n - 1)(inner))
             sum_mids = ca.sum2(self._map(rate, n, n)(mids))
             bits = params[0] * (rate(start) + rate(end) + 2.0 * sum_inner + 4.0 * sum_mids) / 6.0
             bit_list = [bits[i] for i in range(sc.n_users)]
             aux = [x[2 * (n - 1) + i] for i in range(self.n_aux)]
             ops = _casadi_ops()
-            objective = -self.form.objective(bit_list, aux, ops) / params[1]
-            rows = self.form.constraints(bit_list, aux, ops)
-            constraints = ca.vertcat(speed_rows, *[row / params[1] for row in rows])
+            extra: list[Any] = []
+            if self.energy:
+                # Energy per step from the squared step length (no square root of a speed
+                # that may be zero): delta * P_smooth(|d_i|^2 / delta^2), >= the exact one.
+                squared_speeds = ca.transpose(ca.sum1(steps**2)) / params[0] ** 2
+                # The lower convex envelope of P on [0, V] (slow segments are flown as
+                # detours at v_mp afterwards): the budget row is convex in the waypoints.
+                energy = params[0] * ca.sum1(sc.propulsion.envelope_power(
+                    squared_speeds, ops, lambda c, a, b: ca.if_else(c, a + 0 * b, b),
+                    self.floor_speed, DEFAULT_SMOOTHING))
+                extra = [energy] if self.form.uses_energy else []
+            objective = -self.form.objective(bit_list, aux, ops, *extra) / params[1]
+            rows = self.form.constraints(bit_list, aux, ops, *extra)
+            budget_rows = ([(joules - energy) / params[2] for joules in self.budgets]
+                           if self.energy else [])
+            constraints = ca.vertcat(speed_rows, *[row / params[1] for row in rows],
+                                     *budget_rows)
             parameters = params
         if zone_rows is not None:
             derivatives = {}  # the assembled ones know the speed rows only
@@ -727,6 +772,18 @@ class DirectSolver:
         )
 
     # ------------------------------------------------------------------ solving
+
+    def _flyhover_fits(self, sc: Scenario) -> bool:
+        """An objective of the bits alone whose fly-hover start fits every budget."""
+        if sc.objective.uses_energy:
+            return False
+        plan = Trajectory.uniform(initial_waypoints(sc, "flyhover", self.n_intervals,
+                                                    self._hover_cache), sc.horizon)
+        return trajectory_energy(sc.propulsion, plan) <= min(self.budgets)
+
+    def _energy_plan(self, sc: Scenario, plan: Trajectory, seed: Result | None,
+                     status: str) -> tuple[Trajectory, str]:
+        return energy_plan_choice(sc, plan, seed, min(self.floor_speed, sc.uav.max_speed))
 
     def scenario_for(
         self,
@@ -779,15 +836,27 @@ class DirectSolver:
             ubg: Any = np.full(n, limit**2 / length2)
         else:
             bits = simpson_bits(sc, points)
+            energy_args: list[float] = []
+            if self.energy:
+                energy0 = trajectory_energy(sc.propulsion, Trajectory.uniform(points,
+                                                                              sc.horizon))
+                energy_args = [energy0] if self.form.uses_energy else []
             if aux is None:
-                aux = self.form.aux_start(bits)
-            scale = delta * _general_scale(sc, bits)
+                aux = self.form.aux_start(bits, *energy_args)
+            if self.form.scale is not None:
+                scale = self.form.scale(bits, energy_args[0] if energy_args else math.nan,
+                                        delta)
+            else:
+                scale = delta * _general_scale(sc, bits)
             parameters = np.array([delta, scale])
+            if self.energy:  # the budget rows are divided by the smallest budget
+                parameters = np.append(parameters, budget_row_scale(sc))
             aux = np.asarray(aux, dtype=float)
             if math.isfinite(self.form.aux_lower):
                 aux = np.maximum(aux, self.form.aux_lower + 1e-12 * np.maximum(1.0, abs(aux)))
             x0 = np.concatenate([x0, aux])
-            n_extra = len(self.form.constraints(list(bits), list(aux), _NUMPY))
+            n_extra = len(self.form.constraints(list(bits), list(aux), _NUMPY, *energy_args))
+            n_extra += len(self.budgets)
             lbg = np.concatenate([np.full(n, -np.inf), np.zeros(n_extra)])
             ubg = np.concatenate([np.full(n, limit**2 / length2), np.full(n_extra, np.inf)])
             n_rows = n + n_extra
@@ -875,17 +944,39 @@ class DirectSolver:
         sc = self.scenario_for(scenario, horizon=horizon, weights=weights, max_speed=max_speed)
         init = self.options.init if init is None else init
         check_init(init, "init")
+        seed_name, seed = None, None
+        if self.energy and isinstance(init, str) and init == "flyhover" \
+                and not self._flyhover_fits(sc):
+            # With energy in the problem the fly-hover start becomes the best energy-aware
+            # constructed plan (uavap.solvers.energy_plans: legs at V or v_mr, hover or
+            # circle at v_mp, the plan that spends a budget best, the cheapest flight),
+            # unless the objective is of the bits alone and the fly-hover plan fits.
+            key = ("energy", sc.horizon, sc.uav.max_speed, *sc.weights.tolist())
+            if key not in self._hover_cache:
+                self._hover_cache[key] = best_energy_seed(sc)
+            seed_name, seed = self._hover_cache[key]
+            init = seed.trajectory
         n = self.n_intervals
         limit = sc.uav.max_speed * sc.horizon / n
         base_stats: dict[str, Any] = {
             "n_intervals": n,
-            "init": init_label(init),
+            "init": f"energy seed {seed_name}" if seed_name else init_label(init),
             "build_time_s": self.build_time_s,
             "reused_build": self.n_solves > 0 or self.n_builds == 0,
             "expanded": False,
             "threads": self._threads(n),
         }
         self.n_solves += 1
+        if self.energy and self.budgets and not is_shortest_horizon(sc):
+            cheapest = scenario_cheapest_flight(sc)
+            if min(self.budgets) < cheapest.lower_bound:
+                return make_result(
+                    sc, cheapest.trajectory(sc.start, sc.end), method="nlp", status=INFEASIBLE,
+                    message=(f"no plan fits the energy budget of {min(self.budgets):.6g} J: "
+                             f"the cheapest admissible flight of T = {sc.horizon:.6g} s needs "
+                             f"{cheapest.energy:.6g} J (returned)"),
+                    stats={**base_stats, "iterations": 0, "ipopt_status": "not_run",
+                           "minimum_energy_j": cheapest.energy, "levels": []})
         if is_shortest_horizon(sc):
             plan = straight_trajectory(sc, n)
             return make_result(
@@ -977,8 +1068,29 @@ class DirectSolver:
             ],
         }
         extra = None if self.form is None else run.aux_multipliers
+        if self.energy:
+            plan, choice = self._energy_plan(sc, plan, seed, status)
+            stats_out["energy_plan"] = choice
+            n_budgets = len(self.budgets)
+            if n_budgets:
+                stats_out["energy_budget_multipliers"] = [
+                    float(v) for v in extra[extra.size - n_budgets:]] if extra.size else []
+                extra = extra[: extra.size - n_budgets]
+            stats_out["energy_smoothing_eps_m_s"] = DEFAULT_SMOOTHING
+            stats_out["energy_smoothing_error_bound_j"] = (
+                sc.propulsion.smoothing_error_bound(sc.uav.max_speed, DEFAULT_SMOOTHING)
+                * sc.horizon)
+            if extra is not None and extra.size == 0 and self.form.n_aux == 0 \
+                    and sc.objective.additive:
+                extra = None
+        multipliers: Multipliers | None = Multipliers(run.multipliers, extra)
+        if plan.n_segments != n:
+            # The plan is no longer the N-grid (slow segments flown as detours, or the
+            # seed): the grid's multipliers do not belong to it.
+            multipliers = None
+            message += f"; {stats_out['energy_plan']}"
         return make_result(sc, plan, method="nlp", status=status, message=message,
-                           stats=stats_out, multipliers=Multipliers(run.multipliers, extra))
+                           stats=stats_out, multipliers=multipliers)
 
 
 def _prepare(scenario: Scenario, options: NlpOptions) -> DirectSolver:
@@ -992,7 +1104,8 @@ def _key(scenario: Scenario, options: NlpOptions) -> tuple:
 
 @register(
     "nlp", NlpOptions,
-    accepts=problem_filter(smooth=True, constraints=AIRSPACE_KINDS, method="nlp"),
+    accepts=problem_filter(smooth=True, constraints=(*AIRSPACE_KINDS, "energy_budget"),
+                           method="nlp"),
     prepare=_prepare,
     structure_key=_key,
     summary="the direct method: N waypoints, Simpson quadrature, CasADi + IPOPT",
