@@ -258,3 +258,37 @@ def test_a_plan_through_a_zone_is_no_success() -> None:
     plan = Trajectory.uniform(np.array([sc.start, sc.end]), sc.horizon)
     result = make_result(sc, plan, method="straight", status=HEURISTIC)
     assert result.status == INFEASIBLE and not result.success
+
+
+# ------------------------------------------------------------------ sizes (issue 20)
+
+
+def test_too_many_zones_are_refused_quickly():
+    import time
+
+    zones = [{"kind": "no_fly_zone", "circle": {"center": [-3.0 + 0.09 * i, 3.0],
+                                                 "radius": 0.03}} for i in range(65)]
+    started = time.perf_counter()
+    with pytest.raises(ValidationError, match="at most 64 no-fly zones"):
+        _scenario(zones)
+    assert time.perf_counter() - started < 2.0
+
+
+def test_too_many_polygon_vertices_are_refused():
+    ring = [[0.5 * math.cos(2 * math.pi * i / 501), 3 + 0.5 * math.sin(2 * math.pi * i / 501)]
+            for i in range(501)]
+    with pytest.raises(ValidationError, match="at most 500 polygon vertices"):
+        _scenario([{"kind": "no_fly_zone", "polygon": ring}])
+
+
+def test_the_fast_segment_test_agrees_with_the_margins():
+    # Airspace.segments_free answers without measuring depths; it must agree with the
+    # margins on random segments around a circle, a square and a non-convex polygon.
+    sc = _scenario([CIRCLE, {"kind": "no_fly_zone",
+                             "polygon": [[2, 1], [3, 1], [3, 3], [2.5, 2], [2, 3]]}])
+    space = exact_airspace(sc)
+    rng = np.random.default_rng(5)
+    a, b = rng.uniform(-3, 4, (4000, 2)), rng.uniform(-3, 4, (4000, 2))
+    fast = space.segments_free(a, b)
+    slow = space.segment_margins(a, b) >= -space.tol
+    assert np.array_equal(fast, slow) and 100 < fast.sum() < 3900

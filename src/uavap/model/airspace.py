@@ -134,6 +134,16 @@ class Polygon:
         return geometry
 
     @cached_property
+    def eroded(self) -> Any:
+        """The polygon shrunk by the margin tolerance: a segment that meets it is inside."""
+        import shapely
+
+        geometry = self.shape.buffer(-AIRSPACE_TOLERANCE * self.scale, join_style="mitre")
+        if not geometry.is_empty:
+            shapely.prepare(geometry)
+        return geometry
+
+    @cached_property
     def convex(self) -> bool:
         """True when every turn is to the left (or straight)."""
         v = self.array
@@ -308,7 +318,7 @@ def zone_margins(shape: Circle | Polygon, a: np.ndarray, b: np.ndarray) -> np.nd
     out = shapely.distance(lines, shape.shape)
     touching = np.flatnonzero(~(out > 0))
     if touching.size:
-        eroded = shape.shape.buffer(-tol, join_style="mitre")
+        eroded = shape.eroded
         inside = (shapely.intersects(lines[touching], eroded) if not eroded.is_empty
                   else np.zeros(touching.size, dtype=bool))
         for index, bad in zip(touching, inside, strict=True):
@@ -318,6 +328,50 @@ def zone_margins(shape: Circle | Polygon, a: np.ndarray, b: np.ndarray) -> np.nd
             else:
                 out[index] = 0.0
     return out
+
+
+#: Most no-fly zones, and most polygon vertices over all zones and the area: the shortest
+#: admissible paths (the visibility graph over the vertices and the circles' tangent and
+#: bitangent points) cost about the cube of these; at the limits a scenario validated in
+#: 8 s (64 circles) and 4 s (496 vertices) on a loaded 2-core machine (100 circles: 24 s).
+MAX_ZONES = 64
+MAX_AIRSPACE_VERTICES = 500
+
+
+def _check_airspace_size(scenario: Any) -> None:
+    """Refuse airspaces whose shortest paths would take minutes to compute."""
+    zones = [c for c in scenario.constraints if isinstance(c, NoFlyZone)]
+    if len(zones) > MAX_ZONES:
+        raise ValidationError("constraints", f"may hold at most {MAX_ZONES} no-fly zones (the "
+                              "shortest admissible paths cost about the cube of their "
+                              "number); merge zones into polygons", len(zones))
+    vertices = sum(len(c.shape.vertices) for c in scenario.constraints
+                   if isinstance(getattr(c, "shape", None), Polygon))
+    if vertices > MAX_AIRSPACE_VERTICES:
+        raise ValidationError("constraints", f"may have at most {MAX_AIRSPACE_VERTICES:,} "
+                              "polygon vertices in all (the shortest admissible paths cost "
+                              "about the cube of their number); simplify the polygons",
+                              vertices)
+
+
+def zone_free(shape: Circle | Polygon, a: np.ndarray, b: np.ndarray, tol: float) -> np.ndarray:
+    """``zone_margins(shape, a, b) >= -tol``, without measuring how deep a segment goes.
+
+    The visibility graph asks this of every pair of its nodes; the depth of each segment
+    through a polygon (sampled, one shapely call per segment) made 200 vertices take 9 s.
+    A polygon's segment is free when it misses the polygon shrunk by its own tolerance
+    (``zone_margins`` gives the others at most ``-2`` of that tolerance: the same answer
+    unless ``tol`` exceeds it, where this is the stricter one).
+    """
+    a = np.asarray(a, dtype=float).reshape(-1, 2)
+    b = np.asarray(b, dtype=float).reshape(-1, 2)
+    if isinstance(shape, Circle):
+        return _segment_point_distance(a, b, np.asarray(shape.center)) - shape.radius >= -tol
+    import shapely
+
+    if shape.eroded.is_empty:
+        return np.ones(a.shape[0], dtype=bool)
+    return ~shapely.intersects(_lines(a, b), shape.eroded)
 
 
 def area_margins(shape: Polygon, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -422,8 +476,9 @@ class NoFlyZone(Constraint):
         return cls(shape, label)
 
     def validate(self, scenario: Any) -> None:
-        """Start and end must be outside the zone; coordinates within range."""
+        """Start and end must be outside the zone; coordinates within range; sizes limited."""
         _check_range(self.shape, _where(self, scenario), scenario)
+        _check_airspace_size(scenario)
         for which in ("start", "end"):
             point = np.asarray(getattr(scenario.uav, which), dtype=float)
             if point_inside_zone(self.shape, point)[0]:
@@ -481,6 +536,7 @@ class Area(Constraint):
     def validate(self, scenario: Any) -> None:
         """Start and end must be inside; at most one area per scenario."""
         _check_range(self.shape, _where(self, scenario), scenario)
+        _check_airspace_size(scenario)
         areas = [c for c in scenario.constraints if isinstance(c, Area)]
         if len(areas) > 1:
             raise ValidationError("constraints", "may hold at most one 'area'", len(areas))

@@ -39,6 +39,7 @@ from uavap.model.airspace import (
     Polygon,
     area_margins,
     area_of,
+    zone_free,
     zone_margins,
     zones_of,
 )
@@ -222,7 +223,18 @@ class Airspace:
 
     def segments_free(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """True where the segment is admissible."""
-        return self.segment_margins(a, b) >= -self.tol
+        a = np.asarray(a, dtype=float).reshape(-1, 2)
+        b = np.asarray(b, dtype=float).reshape(-1, 2)
+        free = np.ones(a.shape[0], dtype=bool)
+        for shape in (*self.circles, *self.polygons):
+            rest = np.flatnonzero(free)
+            if rest.size == 0:
+                break
+            free[rest] = zone_free(shape, a[rest], b[rest], self.tol)
+        if self.area is not None:
+            rest = np.flatnonzero(free)
+            free[rest] = area_margins(self.area, a[rest], b[rest]) >= -self.tol
+        return free
 
     def points_free(self, points: np.ndarray) -> np.ndarray:
         """True where the point is admissible."""
@@ -305,6 +317,10 @@ class Airspace:
 
     def _add_arcs(self, nodes: list[np.ndarray], on_circle: list[list[tuple[int, float]]],
                   adjacency: dict[int, list[tuple[int, float, Any]]]) -> None:
+        # Every candidate arc first, then one vectorised check of all their sample points
+        # (a call per arc made 25 circles take 3 s).
+        candidates: list[tuple[int, int, int, float, float]] = []
+        samples: list[np.ndarray] = []
         for j, members in enumerate(on_circle):
             if len(members) < 2:
                 continue
@@ -316,15 +332,21 @@ class Airspace:
                 sweep = (nxt_angle - angle) % (2 * math.pi)
                 if nxt == node or sweep <= 0:
                     continue
-                samples = angle + sweep * (np.arange(1, _ARC_SAMPLES + 1) / (_ARC_SAMPLES + 1))
-                points = np.asarray(c.center) + c.radius * np.column_stack(
-                    [np.cos(samples), np.sin(samples)])
-                if not self.points_free(points).all():
-                    continue
-                arc = Arc(c.center, c.radius, angle, sweep)
-                back = Arc(c.center, c.radius, angle + sweep, -sweep)
-                adjacency.setdefault(node, []).append((nxt, arc.length, arc))
-                adjacency.setdefault(nxt, []).append((node, arc.length, back))
+                where = angle + sweep * (np.arange(1, _ARC_SAMPLES + 1) / (_ARC_SAMPLES + 1))
+                samples.append(np.asarray(c.center) + c.radius * np.column_stack(
+                    [np.cos(where), np.sin(where)]))
+                candidates.append((j, node, nxt, angle, sweep))
+        if not candidates:
+            return
+        free = self.points_free(np.vstack(samples)).reshape(len(candidates), -1).all(axis=1)
+        for (j, node, nxt, angle, sweep), ok in zip(candidates, free, strict=True):
+            if not ok:
+                continue
+            c = self.circles[j]
+            arc = Arc(c.center, c.radius, angle, sweep)
+            back = Arc(c.center, c.radius, angle + sweep, -sweep)
+            adjacency.setdefault(node, []).append((nxt, arc.length, arc))
+            adjacency.setdefault(nxt, []).append((node, arc.length, back))
 
     def shortest_route(self, a: np.ndarray, b: np.ndarray) -> Route | None:
         """The shortest admissible path from ``a`` to ``b`` (None when there is none)."""
