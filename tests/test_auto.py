@@ -112,3 +112,16 @@ def test_workers_give_the_same_answer(default_scenario):
     assert two.throughput == one.throughput
     assert [c["seed"] for c in two.stats["candidates"]] == [
         c["seed"] for c in one.stats["candidates"]]
+
+
+def test_auto_computes_its_bound_beside_the_last_solves(default_scenario):
+    # The lens bound and the relaxed lattice (pruned by the best coarse value) are computed
+    # while the full-N solves run; the attached bound is valid and no weaker than the lens.
+    from uavap.solvers.lattice import default_lattice
+
+    result = solve(default_scenario, "auto")
+    assert result.stats["bound"]["method"] == "relaxed lattice"
+    assert result.throughput <= result.upper_bound <= result.stats["bound"]["lens"]
+    assert "bound" not in {c["seed"] for c in result.stats["candidates"]}
+    unpruned = default_lattice(default_scenario, None)
+    assert result.upper_bound <= unpruned.value * (1 + 1e-12)

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from uavap.analysis.airspace import reachable
+from uavap.analysis.cellbound import lattice_applies
 from uavap.analysis.static import StaticOptimum, static_optimum
 from uavap.errors import ValidationError
 from uavap.model.airspace import AIRSPACE_KINDS, has_airspace
@@ -48,7 +49,14 @@ from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
 from uavap.result import ERROR, Result, make_result
 from uavap.solvers.airspace_plans import solve_with_airspace
-from uavap.solvers.base import get_method, problem_filter, register, run
+from uavap.solvers.base import (
+    get_method,
+    problem_filter,
+    register,
+    run,
+    scenario_upper_bound,
+    with_upper_bound,
+)
 from uavap.solvers.baselines import (
     check_intervals,
     default_hover_point,
@@ -58,6 +66,7 @@ from uavap.solvers.baselines import (
     tour_trajectory,
 )
 from uavap.solvers.energy_plans import energy_seeds
+from uavap.solvers.lattice import default_lattice, with_lattice_bound
 from uavap.util import default_threads, progress_bar, with_progress
 
 
@@ -296,10 +305,15 @@ def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
     """Seeds polished by a coarse NLP; the best re-solved at full N (module docstring)."""
     if has_airspace(scenario):  # without the zones first: if admissible, that is the answer
         return solve_with_airspace(scenario, lambda sc: _solve_auto(sc, options))
-    return _solve_auto(scenario, options)
+    return _solve_auto(scenario, options, bound=True)
 
 
-def _solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
+def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False) -> Result:
+    """The seeds and solves of ``auto``.
+
+    ``bound``: also the default solve's upper bound (the lens bound and the relaxed
+    lattice), computed while the full-N solves run.
+    """
     n_full = options.n_intervals or default_n_intervals(scenario)
     # A coarse step longer than ~2 altitudes no longer sees the features of C and can polish
     # a seed into the wrong basin (seen at K = 50, 100 altitudes wide, T = 8 T_min).
@@ -434,7 +448,24 @@ def _solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
         record["time_s"] = record.get("time_s", 0.0) + time.perf_counter() - started
         return found
 
-    finals = [found for found in _in_parallel(final_solve, jobs, workers, "", "solve")
+    lattice: list[Any] = []
+    if bound and polished and lattice_applies(scenario):
+        # Any feasible plan's value may prune the lattice: the best coarse one will do.
+        threshold = max(polished, key=lambda item: item[0])[1].objective
+
+        def bound_job() -> None:
+            scenario_upper_bound(scenario)  # the lens bound (cached for the result)
+            lattice.append(default_lattice(scenario, threshold))
+
+        jobs.append(({"seed": "bound"}, bound_job))
+
+    def final_or_bound(job: tuple[dict[str, Any], Any]) -> Any:
+        if job[0].get("seed") == "bound" and callable(job[1]):
+            job[1]()
+            return None
+        return final_solve(job)
+
+    finals = [found for found in _in_parallel(final_or_bound, jobs, workers, "", "solve")
               if found is not None]
     # Their records come first in stats["candidates"] (the seeds' keep their order).
     candidates = direct_records + candidates
@@ -480,7 +511,10 @@ def _solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
         iterations=sum(int(r.stats.get("iterations", 0)) for _, r, _ in finals),
         final_nlp_stats=dict(best.stats),
     )
-    return replace(
+    result = replace(
         best, method="auto", stats=stats,
         message=f"best of {len(candidates)} seeds: {record['seed']} ({best.message})",
     )
+    if lattice and lattice[0] is not None:
+        result = with_lattice_bound(with_upper_bound(result), lattice=lattice[0])
+    return result

@@ -182,7 +182,9 @@ def run(scenario: Scenario, method: str, options: Mapping[str, Any] | None) -> R
     started = time.perf_counter()
     result = entry.solve(scenario, parsed)
     result = finish(result, time.perf_counter() - started)
-    if entry.name == "auto":  # the default solve: the relaxed lattice within a small budget
+    if entry.name == "auto" and "bound" not in result.stats:
+        # The default solve: the relaxed lattice within a small budget (auto usually
+        # computes it itself, side by side with its last NLP solves).
         result = with_lattice_bound(result)
     return result
 

@@ -59,14 +59,35 @@ def threshold_of(result: Result) -> float | None:
     return None
 
 
-def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET) -> Result:
-    """``result`` with the smaller of its bound and a relaxed lattice of ``budget`` nodes."""
+def budget_nodes(scenario: Any, budget: int = DEFAULT_BUDGET) -> int:
+    """The lattice's nodes for ``scenario``: the rewards cost ~K per cell, fewer for many users."""
+    return max(20_000, int(budget * min(1.0, 10.0 / max(scenario.n_users, 1))))
+
+
+def default_lattice(scenario: Any, threshold: float | None) -> LatticeBound | None:
+    """The default solve's lattice of ``scenario`` pruned at ``threshold`` (None: no pruning).
+
+    ``threshold`` may be the value of any feasible plan: ``auto`` computes this with its
+    best coarse plan's value while its full-N solves run (the bound then costs no wall time).
+    """
+    if not lattice_applies(scenario):
+        return None
+    return objective_lattice_bound(scenario, threshold, total_nodes=budget_nodes(scenario))
+
+
+def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, *,
+                       lattice: LatticeBound | None = None) -> Result:
+    """``result`` with the smaller of its bound and a relaxed lattice of ``budget`` nodes.
+
+    ``lattice``: one computed already (:func:`default_lattice`); else it is computed here,
+    pruned with the answer's value.
+    """
     sc = result.scenario
     if not lattice_applies(sc):
         return result
-    # The rewards cost ~K per distinct cell: fewer nodes for many users.
-    nodes = max(20_000, int(budget * min(1.0, 10.0 / max(sc.n_users, 1))))
-    lattice = objective_lattice_bound(sc, threshold_of(result), total_nodes=nodes)
+    if lattice is None:
+        lattice = objective_lattice_bound(sc, threshold_of(result),
+                                          total_nodes=budget_nodes(sc, budget))
     if lattice is None:
         return result
     bound = combined(result, lattice)
@@ -74,4 +95,5 @@ def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET) -> Result:
     return dataclasses.replace(result, upper_bound=bound, stats=stats)
 
 
-__all__ = ["DEFAULT_BUDGET", "bound_stats", "combined", "threshold_of", "with_lattice_bound"]
+__all__ = ["DEFAULT_BUDGET", "bound_stats", "budget_nodes", "combined", "default_lattice",
+           "threshold_of", "with_lattice_bound"]
