@@ -31,7 +31,6 @@ The polygon work is done by shapely (imported when a polygon is used).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -41,33 +40,13 @@ import numpy as np
 
 from uavap.errors import ValidationError
 from uavap.model.constraints import Constraint, register_constraint
+from uavap.model.fields import Point
+from uavap.model.fields import number as _number
+from uavap.model.fields import point as _point
 from uavap.model.limits import COORDINATE_RANGE, MAGNITUDE_MAX
-
-Point = tuple[float, float]
 
 #: Tolerance of the airspace margins (relative to the zone's scale, see the module docstring).
 AIRSPACE_TOLERANCE = 1e-9
-
-
-def _number(value: Any, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValidationError(name, "must be a number", value)
-    try:
-        out = float(value)
-    except OverflowError:
-        raise ValidationError(name, "must be a finite number (too large for a float)",
-                              value) from None
-    if not math.isfinite(out):
-        raise ValidationError(name, "must be finite", out)
-    return out
-
-
-def _point(value: Any, name: str) -> Point:
-    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
-        raise ValidationError(name, "must be a pair of numbers [x, y]", value)
-    if len(value) != 2:
-        raise ValidationError(name, "must have exactly 2 coordinates", value)
-    return (_number(value[0], f"{name}[0]"), _number(value[1], f"{name}[1]"))
 
 
 def _check_keys(data: Mapping[str, Any], allowed: Sequence[str], where: str) -> None:

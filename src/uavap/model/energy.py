@@ -64,6 +64,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from uavap.errors import ValidationError
+from uavap.model.fields import positive as _positive
 from uavap.model.trajectory import Trajectory
 from uavap.util import suggestion
 
@@ -73,21 +74,6 @@ DEFAULT_SMOOTHING = 0.01
 _GRID = 20_001
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 _NUMPY_SQRT = type("NumpySqrt", (), {"sqrt": staticmethod(np.sqrt)})()
-
-
-def _positive(value: Any, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValidationError(name, "must be a number", value)
-    try:
-        out = float(value)
-    except OverflowError:
-        raise ValidationError(name, "must be a finite number (too large for a float)",
-                              value) from None
-    if not math.isfinite(out):
-        raise ValidationError(name, "must be finite", out)
-    if out <= 0:
-        raise ValidationError(name, "must be > 0", out)
-    return out
 
 
 def _golden_min(f: Any, lo: float, hi: float, iterations: int = 80) -> float:

@@ -19,6 +19,9 @@ from uavap.model.airspace import has_airspace
 from uavap.model.constraints import IMPLIED_CONSTRAINTS, Constraint, constraint_from_dict
 from uavap.model.energy import Propulsion, propulsion_from_dict
 from uavap.model.energy_problems import EnergyBudget  # noqa: F401  (registers the energy kinds)
+from uavap.model.fields import Point
+from uavap.model.fields import number as _number
+from uavap.model.fields import point as _point
 from uavap.model.geodesic import shortest_admissible_length
 from uavap.model.limits import check_scale
 from uavap.model.objective import Objective, WeightedSumRate, objective_from_dict
@@ -35,31 +38,6 @@ from uavap.model.physical import (
     prepare_scenario_data,
 )
 from uavap.util import suggestion
-
-Point = tuple[float, float]
-
-
-def _number(value: Any, name: str) -> float:
-    """Coerce to a finite float or raise naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValidationError(name, "must be a number", value)
-    try:
-        out = float(value)
-    except OverflowError:  # an integer literal too large for a float
-        raise ValidationError(name, "must be a finite number (too large for a float)",
-                              value) from None
-    if not math.isfinite(out):
-        raise ValidationError(name, "must be finite", out)
-    return out
-
-
-def _point(value: Any, name: str) -> Point:
-    """Coerce to a finite 2-D point or raise naming ``name``."""
-    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
-        raise ValidationError(name, "must be a pair of numbers [x, y]", value)
-    if len(value) != 2:
-        raise ValidationError(name, "must have exactly 2 coordinates", value)
-    return (_number(value[0], f"{name}[0]"), _number(value[1], f"{name}[1]"))
 
 
 def _check_keys(data: Mapping[str, Any], allowed: Iterable[str], where: str,
