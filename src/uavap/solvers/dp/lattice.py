@@ -146,6 +146,18 @@ def _leg_values(
     return value, hover_at_end
 
 
+
+def terminal_candidates(end_index: np.ndarray, radius: float, stencil: _Stencil,
+                        n: int) -> np.ndarray:
+    """Lattice nodes within ``radius`` steps of the end that ``n`` moves can reach, (M, 2)."""
+    lo = np.floor(end_index - radius).astype(np.int64)
+    hi = np.ceil(end_index + radius).astype(np.int64)
+    gx, gy = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1))
+    cand = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    near = np.hypot(*(cand - end_index).T) <= radius
+    reach = np.all(cand @ stencil.normals.T <= n * stencil.offsets, axis=1)
+    return cand[near & reach]
+
 def build_problem(scenario: Scenario, options: DpOptions | None = None) -> LatticeProblem:
     """Set up the lattice problem: delta, N, the terminal nodes and their values.
 
@@ -173,13 +185,7 @@ def build_problem(scenario: Scenario, options: DpOptions | None = None) -> Latti
     while True:
         tau = max(horizon - n * delta, 0.0)
         radius = speed * tau / g * (1 + _REACH_RTOL) + _SLACK
-        lo = np.floor(end_index - radius).astype(np.int64)
-        hi = np.ceil(end_index + radius).astype(np.int64)
-        gx, gy = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1))
-        cand = np.stack([gx.ravel(), gy.ravel()], axis=1)
-        near = np.hypot(*(cand - end_index).T) <= radius
-        reach = np.all(cand @ st.normals.T <= n * st.offsets, axis=1)
-        nodes = cand[near & reach]
+        nodes = terminal_candidates(end_index, radius, st, n)
         if nodes.size or n == 0:
             break
         n -= 1

@@ -26,7 +26,13 @@ from uavap.errors import ValidationError
 from uavap.model.airspace import airspace_margins
 from uavap.model.channel import sum_rate, sum_rate_grid
 from uavap.model.limits import check_memory
-from uavap.solvers.dp.lattice import _REACH_RTOL, _SLACK, LatticeProblem, _leg_values
+from uavap.solvers.dp.lattice import (
+    _REACH_RTOL,
+    _SLACK,
+    LatticeProblem,
+    _leg_values,
+    terminal_candidates,
+)
 
 _TOL = 1e-9
 
@@ -40,13 +46,7 @@ def _terminal(problem: LatticeProblem, n: int) -> LatticeProblem:
     tau = max(sc.horizon - n * delta, 0.0)
     radius = speed * tau / g * (1 + _REACH_RTOL) + _SLACK
     end_index = problem.end_index
-    lo = np.floor(end_index - radius).astype(np.int64)
-    hi = np.ceil(end_index + radius).astype(np.int64)
-    gx, gy = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1))
-    cand = np.stack([gx.ravel(), gy.ravel()], axis=1)
-    near = np.hypot(*(cand - end_index).T) <= radius
-    reach = np.all(cand @ st.normals.T <= n * st.offsets, axis=1)
-    nodes = cand[near & reach]
+    nodes = terminal_candidates(end_index, radius, st, n)
     pts = sc.start + g * nodes.astype(float)
     if nodes.size:
         ends = np.repeat(sc.end[None, :], pts.shape[0], axis=0)
