@@ -91,7 +91,7 @@ def test_bad_options_name_the_field(default_scenario, options, field):
 
 
 def test_screening_many_seeds_keeps_the_answer(default_scenario):
-    # Forced on the default scenario (T = 24: 18 seeds in two coarse optima, 32.0087 and
+    # Forced on the default scenario (T = 24: 5 seeds in two coarse optima, 32.0087 and
     # 25.6632): every seed screened on a grid 4x coarser, two go on, the same answer.
     full = solve(default_scenario, "auto", {"workers": 1})
     screened = solve(default_scenario, "auto", {"workers": 1, "screen_size": 1,
@@ -110,13 +110,16 @@ def test_workers_give_the_same_answer(default_scenario):
     two = solve(default_scenario.with_horizon(16.0), "auto", {"workers": 2})
     assert two.stats["workers"] == 2 and one.stats["workers"] == 1
     assert two.throughput == one.throughput
+    # The bound's thread starts from the polished fly-hover seed's value either way.
+    assert two.upper_bound == one.upper_bound
     assert [c["seed"] for c in two.stats["candidates"]] == [
         c["seed"] for c in one.stats["candidates"]]
 
 
 def test_auto_computes_its_bound_beside_the_last_solves(default_scenario):
-    # The lens bound and the relaxed lattice (pruned by the best coarse value) are computed
-    # while the full-N solves run; the attached bound is valid and no weaker than the lens.
+    # The lens bound and the relaxed lattice (pruned by the polished fly-hover seed's value)
+    # are computed beside the seeds and the full-N solves; the attached bound is valid and
+    # no weaker than the lens.
     from uavap.solvers.lattice import default_lattice
 
     result = solve(default_scenario, "auto")
@@ -125,3 +128,17 @@ def test_auto_computes_its_bound_beside_the_last_solves(default_scenario):
     assert "bound" not in {c["seed"] for c in result.stats["candidates"]}
     unpruned = default_lattice(default_scenario, None)
     assert result.upper_bound <= unpruned.value * (1 + 1e-12)
+
+
+def test_tours_only_where_the_dp_seed_does_not_contain_them(default_scenario):
+    # Weighted sum with the DP seed: the lattice optimum contains every tour, so none is
+    # polished; without the DP seed, and for max-min (time sharing), tours are seeds.
+    def seeds(scenario, **options):
+        result = solve(scenario, "auto", {"n_intervals": 60, **options})
+        return {c["seed"] for c in result.stats["candidates"]}
+
+    tours = {"tour:max0-max1", "tour:max0-max1-max2"}
+    assert "dp" in seeds(default_scenario) and not any(
+        name.startswith("tour:") for name in seeds(default_scenario))
+    assert tours <= seeds(default_scenario, dp=False)
+    assert tours <= seeds(default_scenario.with_objective("max_min"))

@@ -6,7 +6,8 @@ loses 11-20 % for T = 12..24). ``auto`` therefore
 
 1. builds seeds: ``straight``; ``flyhover`` through x* and through every other significant
    local maximum of C that can be visited; tours through two or three of the best local
-   maxima where the horizon allows; a DP solution on a coarse lattice sized to the
+   maxima where the horizon allows (not for an additive objective whose DP seed already
+   contains them); a DP solution on a coarse lattice sized to the
    reachable region (about ``dp_cells`` cells across, disk stencil of radius
    ``dp_radius``); and ``n_random`` random fly-hover-fly plans through random reachable
    points;
@@ -90,7 +91,9 @@ class AutoOptions:
         At most this many of the best such maxima seed fly-hover-fly plans (many-user maps
         can have hundreds of local maxima; each seed costs one coarse NLP solve).
     max_tour_stops : int
-        Tours visit 2..max_tour_stops of the best local maxima (0 or 1: no tours).
+        Tours visit 2..max_tour_stops of the best local maxima (0 or 1: no tours). An
+        additive objective without zones or budgets skips them when the DP seed is
+        included: the lattice optimum already contains every tour.
     tour_candidates : int
         How many of the best local maxima tours are drawn from.
     dp : bool
@@ -222,7 +225,9 @@ def _seeds(
         if _reachable(scenario, point):
             seeds.append((f"flyhover:max{index}", lambda p=point: tour_trajectory(scenario, [p])))
     best = maxima[: options.tour_candidates]
-    for stops in range(2, options.max_tour_stops + 1):
+    dp_seed = options.dp and get_method("dp").accepts(scenario) is None
+    most_stops = 1 if _tours_redundant(scenario, dp_seed) else options.max_tour_stops
+    for stops in range(2, most_stops + 1):
         for order in itertools.permutations(range(len(best)), stops):
             points = [best[i] for i in order]
             nodes = [scenario.start, *points, scenario.end]
@@ -232,7 +237,7 @@ def _seeds(
                 seeds.append((label, lambda p=points: tour_trajectory(scenario, p)))
     if isinstance(scenario.objective, MaxMin):
         seeds.append(("timeshare", lambda: time_sharing_tour(scenario)[0]))
-    if options.dp and get_method("dp").accepts(scenario) is None:
+    if dp_seed:
         seeds.append(("dp", lambda: _dp_seed(scenario, options)))
     if scenario.propulsion is not None and (scenario.objective.uses_energy
                                             or energy_budgets(scenario)):
@@ -245,6 +250,19 @@ def _seeds(
         point = _random_reachable_point(scenario, rng)
         seeds.append((f"random{index}", lambda p=point: tour_trajectory(scenario, [p])))
     return seeds
+
+
+def _tours_redundant(scenario: Scenario, dp_seed: bool) -> bool:
+    """True when the DP seed makes the tours of local maxima redundant.
+
+    For an additive objective (the weighted sum) the lattice DP is the exact optimum over
+    every lattice path, tours through the maxima included; on the 30 random scenarios of
+    benchmarks/quality.py no tour reached a coarse optimum that a fly-hover or DP seed did
+    not also reach, and on the default scenario they were 12 of 17 seeds. Fair objectives
+    need tours (time sharing); zones and energy keep them too.
+    """
+    return (dp_seed and lattice_applies(scenario) and not has_airspace(scenario)
+            and not energy_budgets(scenario))
 
 
 def _random_reachable_point(scenario: Scenario, rng: np.random.Generator) -> np.ndarray:
@@ -349,6 +367,29 @@ def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False
     sign = 1.0 if scenario.objective.sense == "max" else -1.0
     prepared(n_coarse)  # bad NLP options fail here, before any seed
 
+    # The default solve's bound (the lens bound and the relaxed lattice, pruned by the
+    # polished fly-hover seed's value) runs on its own thread from the moment that value
+    # is known, beside the other seeds and the full-N solves.
+    lattice: list[Any] = []
+    bound_runs: list[Any] = []
+    bound_wanted = bound and lattice_applies(scenario)
+
+    def bound_job(threshold: float) -> None:
+        try:
+            scenario_upper_bound(scenario)  # the lens bound (cached for the result)
+            lattice.append(default_lattice(scenario, threshold))
+        except BaseException as err:  # re-raised by the caller's join
+            lattice.append(err)
+
+    def start_bound(threshold: float) -> None:
+        if workers > 1:
+            thread = threading.Thread(target=bound_job, args=(threshold,), daemon=True,
+                                      name="uavap-auto-bound")
+            thread.start()
+            bound_runs.append(thread)
+        else:  # one worker: after the full-N solves, with the same threshold
+            bound_runs.append(threshold)
+
     def polish(item: tuple[str, Any], n: int = n_coarse) -> tuple[dict[str, Any], Any]:
         name, factory = item
         started = time.perf_counter()
@@ -361,6 +402,8 @@ def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False
                           coarse_objective=result.objective)
             if result.success:
                 found = (sign * result.objective, result, record)
+                if bound_wanted and name == "flyhover" and n == n_coarse:
+                    start_bound(result.objective)
         except Exception as err:  # a failing seed is skipped, never fatal
             record.update(error=f"{type(err).__name__}: {err}")
         record["time_s"] = time.perf_counter() - started
@@ -448,25 +491,18 @@ def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False
         record["time_s"] = record.get("time_s", 0.0) + time.perf_counter() - started
         return found
 
-    lattice: list[Any] = []
-    if bound and polished and lattice_applies(scenario):
-        # Any feasible plan's value may prune the lattice: the best coarse one will do.
-        threshold = max(polished, key=lambda item: item[0])[1].objective
-
-        def bound_job() -> None:
-            scenario_upper_bound(scenario)  # the lens bound (cached for the result)
-            lattice.append(default_lattice(scenario, threshold))
-
-        jobs.append(({"seed": "bound"}, bound_job))
-
-    def final_or_bound(job: tuple[dict[str, Any], Any]) -> Any:
-        if job[0].get("seed") == "bound" and callable(job[1]):
-            job[1]()
-            return None
-        return final_solve(job)
-
-    finals = [found for found in _in_parallel(final_or_bound, jobs, workers, "", "solve")
+    if bound_wanted and not bound_runs and polished:
+        # No polished fly-hover seed: any feasible plan's value may prune the lattice.
+        start_bound(max(polished, key=lambda item: item[0])[1].objective)
+    finals = [found for found in _in_parallel(final_solve, jobs, workers, "", "solve")
               if found is not None]
+    for run_or_threshold in bound_runs:
+        if isinstance(run_or_threshold, threading.Thread):
+            run_or_threshold.join()
+        else:
+            bound_job(run_or_threshold)
+    if lattice and isinstance(lattice[0], BaseException):
+        raise lattice[0]
     # Their records come first in stats["candidates"] (the seeds' keep their order).
     candidates = direct_records + candidates
     if has_airspace(scenario):
