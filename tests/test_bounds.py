@@ -120,3 +120,31 @@ def test_bound_dominates_every_method(scenario):
     for method, options in cheap.items():
         result = solve(scenario, method, options)
         assert result.throughput <= result.upper_bound * (1 + 1e-12), method
+
+
+def test_lens_caps_from_a_refined_tiling_are_tighter_and_still_valid(default_scenario):
+    # The relaxed lattice passes the lens caps' boxes from level to level: a tiling refined
+    # for coarse intervals, refined again for finer ones, bounds them at least as tightly
+    # as a fresh uniform start, and never below C at any position reachable in the interval.
+    from uavap.analysis.bounds import lens_interval_bounds, lens_interval_bounds_from
+
+    sc = default_scenario.with_horizon(12.0)
+    coarse = np.linspace(0.0, sc.horizon, 25)
+    _, tiling = lens_interval_bounds_from(sc, coarse[:-1], coarse[1:], target_boxes=2000,
+                                          refine_rounds=4)
+    fine = np.linspace(0.0, sc.horizon, 97)
+    fresh = lens_interval_bounds(sc, fine[:-1], fine[1:], target_boxes=2000, refine_rounds=2)
+    reused, _ = lens_interval_bounds_from(sc, fine[:-1], fine[1:], target_boxes=2000,
+                                          refine_rounds=2, boxes=tiling)
+    assert np.all(reused <= fresh * (1 + 1e-12)) and np.any(reused < fresh * (1 - 1e-4))
+    # Sampled reachable positions: within V t of the start and V (T - t) of the end.
+    rng = np.random.default_rng(3)
+    speed = sc.uav.max_speed
+    for index in range(fine.size - 1):
+        t = rng.uniform(fine[index], fine[index + 1], 400)
+        angle = rng.uniform(0, 2 * np.pi, 400)
+        points = sc.start + (speed * t * np.sqrt(rng.uniform(size=400)))[:, None] * np.column_stack(
+            [np.cos(angle), np.sin(angle)])
+        ok = np.linalg.norm(points - sc.end, axis=1) <= speed * (sc.horizon - t)
+        if ok.any():
+            assert sum_rate(sc, points[ok]).max() <= reused[index]

@@ -115,16 +115,33 @@ def _distance_to_lens(
     return np.where(inside, 0.0, best)
 
 
+@dataclass(frozen=True)
+class LensBoxes:
+    """Boxes tiling the reachable ellipse with their bounds of C (:func:`_box_bound`).
+
+    Any such tiling bounds any intervals; one refined for some intervals is a good start
+    for finer ones (the relaxed lattice's levels pass it on).
+    """
+
+    centres: np.ndarray
+    sides: np.ndarray
+    values: np.ndarray
+    to_start: np.ndarray
+    to_end: np.ndarray
+
+
 def _box_bound(
-    scenario: Scenario, t_a: np.ndarray, t_b: np.ndarray, target_boxes: int, rounds: int
-) -> np.ndarray:
+    scenario: Scenario, t_a: np.ndarray, t_b: np.ndarray, target_boxes: int, rounds: int,
+    boxes: LensBoxes | None = None,
+) -> tuple[np.ndarray, LensBoxes]:
     """Per-interval bound from boxes tiling the reachable ellipse, refined where it matters.
 
     A box can hold the UAV during [t_a, t_b] only if it comes within V t_b of the start and
     within V (T - t_a) of the end; over a box, C <= sum_k w_k f_k(dist(u_k, box)). An
     interval's bound is the largest bound among the boxes that pass. Each round splits the
     boxes that set some interval's bound into four, which tightens exactly where the bound
-    is decided.
+    is decided. ``boxes``: start from this tiling (of the same scenario) instead of a
+    uniform one; the refined tiling is returned with the bounds.
     """
     horizon, speed = scenario.horizon, scenario.uav.max_speed
     reach = speed * horizon
@@ -151,12 +168,16 @@ def _box_bound(
             values[lo : lo + step] = user_rate_profile(scenario, dist) @ scenario.weights
         return values, box_distance(scenario.start), box_distance(scenario.end)
 
-    centres = np.column_stack([cx.ravel(), cy.ravel()])
-    sides = np.full(centres.shape[0], side0)
-    values, to_start, to_end = describe(centres, sides)
-    keep = to_start + to_end <= reach * (1 + 1e-12)
-    centres, sides, values = centres[keep], sides[keep], values[keep]
-    to_start, to_end = to_start[keep], to_end[keep]
+    if boxes is None:
+        centres = np.column_stack([cx.ravel(), cy.ravel()])
+        sides = np.full(centres.shape[0], side0)
+        values, to_start, to_end = describe(centres, sides)
+        keep = to_start + to_end <= reach * (1 + 1e-12)
+        centres, sides, values = centres[keep], sides[keep], values[keep]
+        to_start, to_end = to_start[keep], to_end[keep]
+    else:
+        centres, sides, values = boxes.centres, boxes.sides, boxes.values
+        to_start, to_end = boxes.to_start, boxes.to_end
     limit_start = speed * t_b * (1 + 1e-12)
     limit_end = speed * (horizon - t_a) * (1 + 1e-12)
     offsets = np.array([[-1, -1], [-1, 1], [1, -1], [1, 1]], dtype=float) / 4.0
@@ -195,7 +216,7 @@ def _box_bound(
         to_start = np.concatenate([to_start[rest], child_start])
         to_end = np.concatenate([to_end[rest], child_end])
     result = np.where(chosen >= 0, values[np.maximum(chosen, 0)], np.inf)
-    return result * (1 + _SAFETY)
+    return result * (1 + _SAFETY), LensBoxes(centres, sides, values, to_start, to_end)
 
 
 def _time_grid(horizon: float, n_intervals: int) -> np.ndarray:
@@ -260,7 +281,7 @@ def upper_bound(
             bound = (user_rate_profile(scenario, dist) @ scenario.weights) * (1 + _SAFETY)
             per_interval[lo:hi] = np.minimum(bound, c_star)
             bar.update(hi - lo)
-        box = _box_bound(scenario, t_a, t_b, target_boxes, refine_rounds)
+        box, _ = _box_bound(scenario, t_a, t_b, target_boxes, refine_rounds)
         bar.update(n_intervals)
     per_interval = np.minimum(per_interval, box)
     value = float(np.sum((t_b - t_a) * per_interval)) * (1 + _SAFETY)
@@ -278,6 +299,20 @@ def lens_interval_bounds(
     bound, without the C* cap) for any intervals; the relaxed lattice caps its nodes with
     them (:mod:`uavap.analysis.cellbound`).
     """
+    return lens_interval_bounds_from(scenario, t_a, t_b, target_boxes=target_boxes,
+                                     refine_rounds=refine_rounds)[0]
+
+
+def lens_interval_bounds_from(
+    scenario: Scenario, t_a: np.ndarray, t_b: np.ndarray, *,
+    target_boxes: int = DEFAULT_BOXES, refine_rounds: int = DEFAULT_REFINE_ROUNDS,
+    boxes: LensBoxes | None = None,
+) -> tuple[np.ndarray, LensBoxes]:
+    """:func:`lens_interval_bounds` from the tiling ``boxes`` (None: a uniform one).
+
+    Also returns the tiling refined for these intervals: passed to the next, finer call
+    it saves the uniform start and keeps the refinement (the bound can only tighten).
+    """
     t_a, t_b = np.asarray(t_a, dtype=float), np.asarray(t_b, dtype=float)
     horizon, speed = scenario.horizon, scenario.uav.max_speed
     out = np.empty(t_a.size)
@@ -288,8 +323,8 @@ def lens_interval_bounds(
                                  scenario.end, speed * (horizon - t_a[lo:hi]))
         dist = np.maximum(dist * (1 - _SAFETY) - _SAFETY * scenario.uav.altitude, 0.0)
         out[lo:hi] = (user_rate_profile(scenario, dist) @ scenario.weights) * (1 + _SAFETY)
-    box = _box_bound(scenario, t_a, t_b, target_boxes, refine_rounds)
-    return np.minimum(out, box)
+    box, refined = _box_bound(scenario, t_a, t_b, target_boxes, refine_rounds, boxes)
+    return np.minimum(out, box), refined
 
 
 def per_user_bits_bound(scenario: Scenario, *, n_intervals: int = DEFAULT_INTERVALS) -> np.ndarray:

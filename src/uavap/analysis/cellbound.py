@@ -46,7 +46,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from uavap.analysis.bounds import lens_interval_bounds, max_over_ellipse
+from uavap.analysis.bounds import LensBoxes, lens_interval_bounds_from, max_over_ellipse
 from uavap.analysis.cellgrid import (
     _first_windows,
     _Grid,
@@ -226,8 +226,13 @@ def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
 
 def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshold: float,
                  cap: float, lens_caps: bool = True, lens_boxes: tuple[int, int] = (20_000, 8),
+                 tiling: list[LensBoxes] | None = None,
                  ) -> tuple[float, list[np.ndarray], int, np.ndarray]:
-    """Forward and backward DP over the windows: (value, kept masks, nodes, best path)."""
+    """Forward and backward DP over the windows: (value, kept masks, nodes, best path).
+
+    ``tiling``: the lens caps' box tiling of the previous level (refined further here and
+    left in its place for the next level); empty or None: start uniform.
+    """
     grid, n = state.grid, state.n_steps
     horizon, speed = scenario.horizon, scenario.uav.max_speed
     delta = horizon / n
@@ -253,8 +258,14 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshol
     cell_bounds = np.minimum(_cell_bounds(scenario, centres, grid.side / 2.0, radii), cap)
     # Every piece [p h, (p + 1) h] of time is also capped by the lens bound of that piece.
     edges = np.linspace(0.0, horizon, 2 * substeps * n + 1)
-    lens = (lens_interval_bounds(scenario, edges[:-1], edges[1:], target_boxes=lens_boxes[0],
-                                 refine_rounds=lens_boxes[1]) if lens_caps else None)
+    lens = None
+    if lens_caps:
+        lens, refined = lens_interval_bounds_from(
+            scenario, edges[:-1], edges[1:], target_boxes=lens_boxes[0],
+            refine_rounds=lens_boxes[1] if not tiling else (lens_boxes[1] + 1) // 2,
+            boxes=tiling[0] if tiling else None)
+        if tiling is not None:
+            tiling[:] = [refined]
     offsets = np.arange(1, substeps + 1)
     rewards: list[np.ndarray] = []
     offset = 0
@@ -394,6 +405,7 @@ def relaxed_lattice_bound(
         [0.0, horizon])
     state = None if windows is None else _LevelState(grid, n_steps, windows)
     last_time = 0.0
+    tiling: list[LensBoxes] = []  # the lens caps' boxes, refined level after level
     while state is not None and len(levels) < max_levels:
         nodes = sum(int(w.mask.sum()) for w in state.windows)
         if nodes > max_nodes:
@@ -409,7 +421,7 @@ def relaxed_lattice_bound(
                 break
         level_start = time.perf_counter()
         dp_value, kept, nodes, level_path = _solve_level(scenario, state, substeps, theta, cap,
-                                                              lens_caps, lens_boxes)
+                                                              lens_caps, lens_boxes, tiling)
         value = max(dp_value, theta)
         n_kept = int(sum(int(k.sum()) for k in kept))
         last_time = time.perf_counter() - level_start
