@@ -23,7 +23,6 @@ import numpy as np
 from uavap import __version__
 from uavap.analysis.static import static_optimum
 from uavap.analysis.timesharing import time_sharing
-from uavap.checks import check_result, format_report
 from uavap.errors import SweepError, UavapError
 from uavap.io import exports
 from uavap.io.results import load_result, result_to_json, write_result
@@ -34,7 +33,6 @@ from uavap.model.energy import power_model_summary
 from uavap.model.energy_problems import scenario_cheapest_flight
 from uavap.model.limits import check_memory
 from uavap.model.objective import objective_kinds
-from uavap.reproduce import reproduce
 from uavap.solvers import DEFAULT_METHOD, Result, methods, options_type, solve
 from uavap.solvers.certify import certify_line
 from uavap.util import format_si, jsonable
@@ -319,6 +317,8 @@ def cmd_new(args: argparse.Namespace) -> int:
 
 def cmd_check(args: argparse.Namespace) -> int:
     """Check a result file against Props. 1-3 and Pontryagin's conditions (exit 1 on a FAIL)."""
+    from uavap.checks import check_result, format_report  # only this command needs them
+
     result = load_result(args.result)
     report = check_result(result)
     if args.json:
@@ -330,6 +330,8 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Reproduce the paper's Figs. 3-6, the large-T properties and a summary (exit 1: a FAIL)."""
+    from uavap.reproduce import reproduce  # only this command needs it
+
     report = reproduce(args.out, quick=args.quick, scenario=args.scenario,
                        log=None if args.quiet else _print_flush)
     return EXIT_OK if report.passed else EXIT_FAILURE

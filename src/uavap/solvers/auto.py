@@ -305,8 +305,11 @@ def _in_parallel(function: Any, items: list[Any], workers: int, desc: str,
 def _dp_seed(scenario: Scenario, options: AutoOptions) -> Trajectory:
     reach = scenario.uav.max_speed * scenario.horizon
     grid_step = reach / options.dp_cells
-    result = run(scenario, "dp", {"grid_step": grid_step, "stencil": ("disk", options.dp_radius),
-                                  "progress": False})
+    # The method itself, not run(): a seed needs no upper bound (the lens bound would be
+    # computed here, beside the bound's own thread).
+    dp = get_method("dp")
+    result = dp.solve(scenario, dp.parse_options(
+        {"grid_step": grid_step, "stencil": ("disk", options.dp_radius), "progress": False}))
     if not result.success:
         raise RuntimeError(f"DP seed failed: {result.status}: {result.message}")
     return result.trajectory
