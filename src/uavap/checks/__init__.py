@@ -32,6 +32,10 @@ Modules
     Pontryagin's conditions on the integrated costate and on the NLP multipliers
     (:func:`integrated_costate`, :func:`multiplier_costate`); how the costates are built and
     the Pontryagin thresholds.
+:mod:`uavap.checks.energy_costate`
+    The same conditions with the propulsion energy priced in the Hamiltonian (energy
+    budgets, bits per joule, min_energy): the price nu, the optimal speed
+    ``argmax |lambda| v - nu P(v)`` and loiter arcs at v_mp.
 :mod:`uavap.checks.report`
     :func:`check_result` (every check of one plan, each threshold overridable) and
     :func:`format_report`.

@@ -108,6 +108,14 @@ class CostateReport:
         Mean of H, weighted by duration.
     kkt_residual : float or None
         Multipliers only: ``max |lambda_i - lambda_{i-1} + dJ_S/dp_i| / max |lambda|``.
+    energy_price : float or None
+        With the energy in the Hamiltonian (:mod:`uavap.checks.energy_costate`): nu, and
+        then ``max_speed_deficit`` is ``max |v - v*(|lambda|)| / V``, the hover arcs are the
+        loiter arcs (speed <= v_mp) and H is ``C + max_v (|lambda| v - nu P(v))``.
+    price_source : str or None
+        Where nu came from: ``"multiplier"``, ``"dinkelbach"`` or ``"fit"``.
+    fitted_weights : tuple of float or None
+        ``min_energy`` without multipliers: the fitted demand multipliers mu_k.
     """
 
     source: str
@@ -122,6 +130,9 @@ class CostateReport:
     hamiltonian_spread: float
     hamiltonian_mean: float
     kkt_residual: float | None = None
+    energy_price: float | None = None
+    price_source: str | None = None
+    fitted_weights: tuple[float, ...] | None = None
 
 
 # --------------------------------------------------------------------------- costates

@@ -2,9 +2,11 @@
 
 :func:`check_result` runs Props. 1-3 (:mod:`uavap.checks.props`) and Pontryagin's
 conditions (:mod:`uavap.checks.costate`, on the integrated costate and, for NLP results, on
-the multipliers) and turns each measured number into a :class:`Check` against its
-threshold; :func:`format_report` prints the table. Props. 1-3 are statements about large T:
-they are "n/a" unless x* is unique and reachable within the horizon.
+the multipliers; with the propulsion energy in the problem those of
+:mod:`uavap.checks.energy_costate`, the energy priced in the Hamiltonian) and turns each
+measured number into a :class:`Check` against its threshold; :func:`format_report` prints
+the table. Props. 1-3 are statements about large T: they are "n/a" unless x* is unique and
+reachable within the horizon.
 """
 
 from __future__ import annotations
@@ -28,6 +30,12 @@ from uavap.checks.costate import (
     CostateReport,
     integrated_costate,
     multiplier_costate,
+)
+from uavap.checks.energy_costate import (
+    PRICE_RTOL,
+    energy_costate,
+    energy_multiplier_costate,
+    energy_price,
 )
 from uavap.checks.props import (
     LOSS_RTOL,
@@ -194,7 +202,8 @@ class OptimalityReport:
 
 
 def _costate_checks(
-    rep: CostateReport, prefix: str, thresholds: Mapping[str, float], *, abnormal: bool = False
+    rep: CostateReport, prefix: str, thresholds: Mapping[str, float], *, abnormal: bool = False,
+    energy: bool = False,
 ) -> list[Check]:
     moving = not math.isnan(rep.max_angle_deg)
     hovering = not math.isnan(rep.hover_costate_ratio)
@@ -213,15 +222,19 @@ def _costate_checks(
                rep.rms_angle_deg, thresholds["rms_angle_deg"], "<=",
                applicable=moving and not abnormal,
                detail=detail(moving, "no moving piece with |lambda| > 0")),
-        _check(f"{prefix}_speed", "max 1 - speed/V where |lambda| > 0",
+        _check(f"{prefix}_speed", "max |speed - v*(|lambda|)| / V where |lambda| > 0 "
+               "(v* maximises |lambda| v - nu P(v))" if energy else
+               "max 1 - speed/V where |lambda| > 0",
                rep.max_speed_deficit, thresholds["speed_tol"], "<=",
                applicable=speed_known and not abnormal,
                detail=detail(speed_known, "no piece with |lambda| > 0")),
-        _check(f"{prefix}_hover_costate", "max |lambda| / lambda_ref on hover arcs",
+        _check(f"{prefix}_hover_costate", "max |lambda| / lambda_ref on loiter arcs "
+               "(speed <= v_mp)" if energy else "max |lambda| / lambda_ref on hover arcs",
                rep.hover_costate_ratio, thresholds["hover_costate_rtol"], "<=",
                applicable=hovering and not abnormal,
                detail=detail(hovering, "the plan never hovers")),
-        _check(f"{prefix}_hamiltonian", "spread of H = C + V|lambda| / range of C",
+        _check(f"{prefix}_hamiltonian", "spread of H = C + max_v (|lambda| v - nu P(v)) / "
+               "range of C" if energy else "spread of H = C + V|lambda| / range of C",
                rep.hamiltonian_spread, thresholds["hamiltonian_rtol"], "<=",
                applicable=not abnormal, detail=detail(True, "")),
     ]
@@ -305,12 +318,18 @@ def check_result(
         weighted-sum plan with :func:`equivalent_weights` (Props. 1-3, the weighted sum's
         large-T theory, are then "n/a"); without such weights only feasibility is checked.
     """
+    thresholds = {
+        "max_angle_deg": max_angle_deg, "rms_angle_deg": rms_angle_deg, "speed_tol": speed_tol,
+        "hover_costate_rtol": hover_costate_rtol, "hamiltonian_rtol": hamiltonian_rtol,
+        "kkt_rtol": kkt_rtol,
+    }
     energy = _energy_in_problem(result.scenario)
     if energy:
-        return _unchecked_report(result, _feasible_check(result), reason=(
-            f"{energy}: Props. 1-3 and these Pontryagin conditions have no energy term "
-            "(the check with the energy in the Hamiltonian is not implemented); only "
-            "feasibility, the budget included, is checked"))
+        return _energy_report(result, energy, thresholds, costate_floor, {
+            "distance_tol": distance_tol, "speed_tol": speed_tol, "loss_rtol": loss_rtol,
+            "costate_floor": costate_floor, "max_angle_deg": max_angle_deg,
+            "rms_angle_deg": rms_angle_deg, "hover_costate_rtol": hover_costate_rtol,
+            "hamiltonian_rtol": hamiltonian_rtol, "kkt_rtol": kkt_rtol})
     if not result.scenario.objective.additive:
         kind = result.scenario.objective.kind
         weights = equivalent_weights(result)
@@ -345,11 +364,6 @@ def check_result(
     p1 = prop1_report(scenario, plan, x, distance_tol)
     p2 = prop2_report(scenario, plan, x, speed_tol, distance_tol)
     p3 = prop3_report(scenario, plan, optimum)
-    thresholds = {
-        "max_angle_deg": max_angle_deg, "rms_angle_deg": rms_angle_deg, "speed_tol": speed_tol,
-        "hover_costate_rtol": hover_costate_rtol, "hamiltonian_rtol": hamiltonian_rtol,
-        "kkt_rtol": kkt_rtol,
-    }
     costate = integrated_costate(scenario, plan, speed_tol=speed_tol, floor=costate_floor)
     mult = multiplier_costate(result, speed_tol=speed_tol, floor=costate_floor)
     checks = [
@@ -379,6 +393,78 @@ def check_result(
         asymptotic=asymptotic, prop1=p1, prop2=p2, prop3=p3, costate=costate,
         multipliers=mult, checks=tuple(checks), passed=passed, verdict=result.verdict,
     )
+
+
+def _energy_report(result: Result, why: str, thresholds: Mapping[str, float], floor: float,
+                   options: Mapping[str, Any]) -> OptimalityReport:
+    """Pontryagin's conditions with the energy in the Hamiltonian (:mod:`.energy_costate`).
+
+    A slack budget (price 0) is checked as the problem without it; Props. 1-3 (the large-T
+    theory without energy) are "n/a" otherwise.
+    """
+    sc = result.scenario
+    feasible = _feasible_check(result)
+    weights = None
+    if not sc.objective.uses_energy:
+        weights = (sc.objective.rate_weights(sc) if sc.objective.additive
+                   else equivalent_weights(result))
+    price = energy_price(result, None if weights is None else np.asarray(weights, float))
+    if price is None or (price.weights is not None and not np.any(price.weights > 0)):
+        return _unchecked_report(result, feasible, reason=(
+            f"{why}, and no weights or energy price to check it with"))
+    if price.zero:  # nu = 0: the energy is not in the Hamiltonian
+        free = dataclasses.replace(sc, constraints=tuple(
+            c for c in sc.constraints if c.kind != "energy_budget"))
+        view = make_result(free, result.trajectory, method=result.method,
+                           status=result.status, message=result.message, stats=result.stats,
+                           multipliers=result.multipliers)
+        report = check_result(view, **options)
+        checks = (feasible, *report.checks[1:])
+        return dataclasses.replace(report, checks=checks, passed=all(c.passed for c in checks),
+                                   verdict=result.verdict)
+    plan = result.trajectory
+    costate, used = energy_costate(sc, plan, price, speed_tol=thresholds["speed_tol"],
+                                   floor=floor)
+    mult = energy_multiplier_costate(result, price, used, speed_tol=thresholds["speed_tol"],
+                                     floor=floor)
+    weighted = sc.with_weights(used) if np.any(used > 0) else sc
+    optimum = static_optimum(weighted)
+    abnormal = sc.uav.max_speed * sc.horizon <= sc.uav.travel_distance * (1.0 + 1e-9)
+    reason = f"{why}: Props. 1-3 are the large-T theory without energy"
+    props = [Check(name, text, None, None, "", False, True, reason) for name, text in (
+        ("prop1_distance", "min distance of the path to x*"),
+        ("prop2_slow_time", "time at intermediate speed away from x*"),
+        ("prop3_loss", "J_flyhover - J (loss beyond the bounded fly-hover loss)"))]
+    checks = [feasible, *props,
+              *_costate_checks(costate, "pontryagin", thresholds, abnormal=abnormal,
+                               energy=True)]
+    if mult is not None:
+        checks.extend(_costate_checks(mult, "multipliers", thresholds, abnormal=abnormal,
+                                      energy=True))
+    fitted = ([costate.energy_price] if price.price is None
+              else list(costate.fitted_weights or ()))
+    if fitted:
+        size = max(abs(v) for v in fitted)
+        checks.append(_check(
+            "pontryagin_price", "fitted price(s) >= 0: min / max |.| (nu, or mu_k of "
+            "min_energy)", min(fitted) / size if size > 0 else 0.0, -PRICE_RTOL, ">="))
+    if _airspace_active(result):
+        checks = [checks[0], *(dataclasses.replace(
+            c, applicable=False, passed=True, detail="the plan runs along a no-fly zone or "
+            "the area's border") for c in checks[1:])]
+    x = optimum.array
+    return OptimalityReport(
+        method=result.method, status=result.status, horizon=sc.horizon,
+        n_segments=plan.n_segments, static_point=optimum.point, static_value=optimum.value,
+        asymptotic=False, prop1=prop1_report(weighted, plan, x, None),
+        prop2=prop2_report(weighted, plan, x, SPEED_TOL, None),
+        prop3=prop3_report(weighted, plan, optimum), costate=costate, multipliers=mult,
+        checks=tuple(checks), passed=all(c.passed for c in checks),
+        objective=sc.objective.kind,
+        weights=(tuple(float(w) for w in used)
+                 if sc.objective.kind == "min_energy" or not (
+                     sc.objective.additive or sc.objective.uses_energy) else None),
+        verdict=result.verdict)
 
 
 def _airspace_active(result: Result) -> bool:
@@ -466,7 +552,8 @@ def format_report(report: OptimalityReport, scenario: Scenario | None = None) ->
         f"{report.n_segments} segment{'' if report.n_segments == 1 else 's'}",
         *([] if report.weights is None else [
             f"objective {report.objective}: checked as the weighted sum with the equivalent "
-            f"weights ({', '.join(f'{w:.4g}' for w in report.weights)})"]),
+            f"weights ({', '.join(f'{w:.4g}' for w in report.weights)})"
+            + ("" if report.costate.energy_price is None else " minus nu times the energy")]),
         f"x* = ({report.static_point[0]:.6f}, {report.static_point[1]:.6f}){m}, "
         f"C* = {report.static_value:.6f}{rate}",
         f"Prop. 1: distance to x* {p1.distance:.3g}{m}; {p1.time_within:.4g}{s} within "
@@ -483,7 +570,9 @@ def format_report(report: OptimalityReport, scenario: Scenario | None = None) ->
             continue
         head.append(
             f"costate ({rep.source}, anchor {rep.anchor}): lambda_ref {rep.lambda_ref:.4g}, "
-            f"H mean {rep.hamiltonian_mean:.6f}"
+            f"H mean {rep.hamiltonian_mean:.6f}" + ("" if rep.energy_price is None else
+                                                    f", energy price nu {rep.energy_price:.6g} "
+                                                    f"per J ({rep.price_source})")
         )
     rows = [("check", "verdict", "value", "threshold", "description")]
     for c in report.checks:

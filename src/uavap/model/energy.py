@@ -128,6 +128,23 @@ class Propulsion:
         """An upper bound of ``smooth_power(v^2) - power(v)`` (>= 0) at speeds <= ``speed``."""
         raise NotImplementedError
 
+    def power_slope(self, speed: Any, eps: float = 0.0) -> np.ndarray:
+        """dP/dv in W s/m at the speeds ``speed`` (vectorised), of P smoothed by ``eps``.
+
+        ``eps = 0`` gives the exact P (``smooth_power`` with ``eps = 0`` is P itself), a
+        positive ``eps`` the gradient methods' smooth form. By a complex step in the squared
+        speed u (``dP/dv = 2 v dP/du``; exact to rounding, no difference quotient).
+        """
+        v = np.abs(np.asarray(speed, dtype=float))
+        h = 1e-30 * np.maximum(1.0, v * v)
+        value = self.smooth_power(v * v + 1j * h, _NUMPY_SQRT, eps)
+        return 2.0 * v * np.imag(value) / h
+
+    def envelope_slope(self, speed: Any, floor_speed: float, eps: float = 0.0) -> np.ndarray:
+        """dP_env/dv: 0 below ``floor_speed`` (v_mp), :meth:`power_slope` above."""
+        v = np.abs(np.asarray(speed, dtype=float))
+        return np.where(v < float(floor_speed), 0.0, self.power_slope(v, eps))
+
     def envelope_power(self, squared_speed: Any, ops: Any, where: Any, floor_speed: float,
                        eps: float = DEFAULT_SMOOTHING) -> Any:
         """The smooth power made convex in the step: constant below ``floor_speed``.
@@ -381,7 +398,8 @@ def realise_slow_segments(trajectory: Trajectory, speed: float) -> Trajectory:
     """Fly every segment slower than ``speed`` as a two-leg detour at exactly ``speed``.
 
     A segment of length L < speed * dt (a hover, L = 0, included) gets an apex on its
-    perpendicular bisector (alternating sides; along +x for a hover) so that its two legs
+    perpendicular bisector (each on the other side of the previous one; along +x for a
+    first hover) so that its two legs
     total ``speed * dt``: same end points and times, constant speed ``speed``. For a
     rotary wing with ``speed = v_mp`` this is cheaper than flying the segment slowly
     (P(v) > P(v_mp) for v < v_mp: hovering costs 168 W at Table I, circling 126 W), and
@@ -396,17 +414,22 @@ def realise_slow_segments(trajectory: Trajectory, speed: float) -> Trajectory:
         return trajectory
     new_t = [times[0]]
     new_p = [points[0]]
-    side = 1.0
+    last = np.array([-1.0, 0.0])
     for i in range(trajectory.n_segments):
         a, b = points[i], points[i + 1]
         if slow[i]:
             d = lengths[i]
             normal = (np.array([-(b - a)[1], (b - a)[0]]) / d if d > 0
                       else np.array([1.0, 0.0]))
+            # Each apex on the other side of the previous one: on a loiter the detours
+            # then average out around the grid's path (the side by the segments' own
+            # normals drifts when they turn back and forth).
+            if normal @ last > 0:
+                normal = -normal
+            last = normal
             rise = math.sqrt(max((speed * durations[i] / 2.0) ** 2 - (d / 2.0) ** 2, 0.0))
             new_t.append(times[i] + durations[i] / 2.0)
-            new_p.append(0.5 * (a + b) + side * rise * normal)
-            side = -side
+            new_p.append(0.5 * (a + b) + rise * normal)
         new_t.append(times[i + 1])
         new_p.append(b)
     return Trajectory(np.array(new_t), np.array(new_p))

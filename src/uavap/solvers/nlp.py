@@ -114,7 +114,8 @@ With a propulsion model and an ``energy_budget`` or an energy objective
 (no square root of a zero speed), the lower convex envelope of P (constant below v_mp)
 with the parasite term smoothed to ``c u sqrt(u + eps^2)`` (an upper bound, error at most
 ``c eps^2 V T / 2``, ``stats["energy_smoothing_error_bound_j"]``). A budget is the row
-``(E_max - E) / E_max >= 0``. Segments slower than v_mp are flown as detours at v_mp when
+``(E_max - E) / E_max >= 0``; its multiplier unscaled, dJ/dE_max (the price of the energy
+Hamiltonian, :mod:`uavap.checks.energy_costate`), is ``stats["energy_budget_prices"]``. Segments slower than v_mp are flown as detours at v_mp when
 that is better (:func:`uavap.solvers.energy_plans.energy_plan_choice`; the grid's
 multipliers are then dropped), the default start is the best energy-aware plan, and a
 budget below the cheapest admissible flight returns ``infeasible`` at once. See
@@ -478,6 +479,7 @@ class _Run:
     iterations: int
     solve_time_s: float
     message: str
+    scale: float = 1.0  # the objective's divisor: scaled multipliers times it are unscaled
 
 
 def multilevel_sizes(n_intervals: int) -> list[int]:
@@ -910,7 +912,7 @@ class DirectSolver:
         lam = lam_all[:n] * scale / length2
         objective = -f_opt * scale if math.isfinite(f_opt) else float("nan")
         return _Run(out, lam, x_opt[m:m + self.n_aux], -lam_all[n:n_rows], objective,
-                    ipopt_status, iterations, solve_time, message)
+                    ipopt_status, iterations, solve_time, message, scale)
 
     def solve(
         self,
@@ -1075,6 +1077,11 @@ class DirectSolver:
             if n_budgets:
                 stats_out["energy_budget_multipliers"] = [
                     float(v) for v in extra[extra.size - n_budgets:]] if extra.size else []
+                # The same unscaled: d(objective)/d(joule) at the KKT point (the price nu
+                # of the energy Hamiltonian, uavap.checks.energy_costate).
+                stats_out["energy_budget_prices"] = [
+                    v * run.scale / budget_row_scale(sc)
+                    for v in stats_out["energy_budget_multipliers"]]
                 extra = extra[: extra.size - n_budgets]
             stats_out["energy_smoothing_eps_m_s"] = DEFAULT_SMOOTHING
             stats_out["energy_smoothing_error_bound_j"] = (
