@@ -72,12 +72,12 @@ def test_budget_margin_is_exact(scenario: Scenario) -> None:
 
 def test_methods_that_cannot_honour_a_budget_refuse(scenario: Scenario) -> None:
     sc = with_budget(scenario, 30000.0)
-    for method in ("dp", "flyhover", "straight", "sca"):
+    for method in ("flyhover", "straight", "sca"):
         reason = get_method(method).accepts(sc)
         assert reason is not None and "energy_budget" in reason
-    assert "resource dimension" in get_method("dp").accepts(sc)
     with pytest.raises(UnsupportedProblemError):
-        solve(sc, method="dp")
+        solve(sc, method="sca")
+    assert get_method("dp").accepts(sc) is None  # the priced DP (tests/test_dp_energy.py)
     assert get_method("nlp").accepts(sc) is None
     assert get_method("auto").accepts(sc) is None
 

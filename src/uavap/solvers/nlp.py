@@ -115,10 +115,11 @@ With a propulsion model and an ``energy_budget`` or an energy objective
 with the parasite term smoothed to ``c u sqrt(u + eps^2)`` (an upper bound, error at most
 ``c eps^2 V T / 2``, ``stats["energy_smoothing_error_bound_j"]``). A budget is the row
 ``(E_max - E) / E_max >= 0``; its multiplier unscaled, dJ/dE_max (the price of the energy
-Hamiltonian, :mod:`uavap.checks.energy_costate`), is ``stats["energy_budget_prices"]``. Segments slower than v_mp are flown as detours at v_mp when
-that is better (:func:`uavap.solvers.energy_plans.energy_plan_choice`; the grid's
-multipliers are then dropped), the default start is the best energy-aware plan, and a
-budget below the cheapest admissible flight returns ``infeasible`` at once. See
+Hamiltonian, :mod:`uavap.checks.energy_costate`), is ``stats["energy_budget_prices"]``.
+Segments slower than v_mp are flown as detours at v_mp when that is better
+(:func:`uavap.solvers.energy_plans.energy_plan_choice`; the grid's multipliers are then
+dropped), the default start is the best energy-aware plan, and a budget below the
+cheapest admissible flight returns ``infeasible`` at once. See
 docs/theory.md, "Energy".
 """
 

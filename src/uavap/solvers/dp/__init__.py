@@ -72,7 +72,12 @@ Modules
 :mod:`~uavap.solvers.dp.reconstruct`
     :class:`DpSolution`, :func:`path_value`, :func:`lattice_trajectory`.
 :mod:`~uavap.solvers.dp.solver`
-    :func:`solve_lattice` and the registered ``method="dp"`` (:func:`solve_dp`).
+    :func:`solve_lattice` (and its parts :func:`plan_lattice`, :func:`run_lattice`).
+:mod:`~uavap.solvers.dp.method`
+    The registered ``method="dp"`` (:func:`solve_dp`).
+:mod:`~uavap.solvers.dp.priced`
+    The propulsion energy priced on the moves: an ``energy_budget`` by bisection on the
+    price (a feasible plan and a dual bound), ``energy_efficiency`` by Dinkelbach.
 
 The public names are re-exported here: ``from uavap.solvers.dp import solve_lattice``.
 """
@@ -81,9 +86,10 @@ from __future__ import annotations
 
 from uavap.solvers.dp.kernels import decomposed_max, shifted_max
 from uavap.solvers.dp.lattice import LatticeProblem, build_problem, default_grid_step
+from uavap.solvers.dp.method import solve_dp
 from uavap.solvers.dp.options import QUADRATURES, DpOptions
 from uavap.solvers.dp.reconstruct import DpSolution, lattice_trajectory, path_value
-from uavap.solvers.dp.solver import solve_dp, solve_lattice
+from uavap.solvers.dp.solver import solve_lattice
 from uavap.solvers.dp.stencil import MAX_DISK_RADIUS, stencil_moves
 
 __all__ = [

@@ -83,6 +83,7 @@ def _backward_steps(
     span_hi: np.ndarray,
     cell_ptr: np.ndarray,
     moves: np.ndarray,
+    costs: np.ndarray,
     reach_x: int,
     reach_y: int,
     term_rows: np.ndarray,
@@ -98,6 +99,8 @@ def _backward_steps(
 
     ``best`` (float64) and ``arg`` are scratch rows as wide as the box; ``codes`` is
     ``arange(M)`` in the back-pointer dtype (uint8, or uint16 beyond 256 moves).
+    ``costs`` (M,) are subtracted from the values of the moves (zeros: the plain DP, the
+    same bits; the priced DP of :mod:`uavap.solvers.dp.priced` otherwise).
     Buffer ``i % 2`` holds step i + 2 (or, for i = N - 2, the terminal values) on entry; its
     band is cleared to -inf before step i is written, so every cell outside the current
     band reads -inf.
@@ -123,16 +126,18 @@ def _backward_steps(
             w = span_hi[t] - c0 + 1
             row = src[r + ry + moves[0, 1]]
             off = c0 + rx + moves[0, 0]
+            cost = costs[0]
             for c in range(w):
-                best[c] = row[off + c]
+                best[c] = row[off + c] - cost
                 arg[c] = 0
             for k in range(1, m):
                 row = src[r + ry + moves[k, 1]]
                 off = c0 + rx + moves[k, 0]
                 code = codes[k]
+                cost = costs[k]
                 for c in range(w):
                     # Branch-free, so that the compiler vectorises the row.
-                    v = row[off + c]
+                    v = row[off + c] - cost
                     g = v > best[c]
                     best[c] = v if g else best[c]
                     arg[c] = code if g else arg[c]

@@ -19,7 +19,8 @@ _CALL_OVERHEAD_S = 1.5e-6  # rough cost of one numpy call
 
 
 def shifted_max(
-    source: np.ndarray, moves: np.ndarray, reach_x: int, reach_y: int
+    source: np.ndarray, moves: np.ndarray, reach_x: int, reach_y: int,
+    costs: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Plain reference kernel: max and argmax over all moves, one shifted view at a time.
 
@@ -31,11 +32,13 @@ def shifted_max(
         Displacements (dx, dy), |dx| <= reach_x, |dy| <= reach_y.
     reach_x, reach_y : int
         Halo widths.
+    costs : ndarray, shape (M,), optional
+        A cost per move, subtracted from its shifted values (the priced DP's energy).
 
     Returns
     -------
     best : ndarray, shape (h, w)
-        ``max_k source[y + reach_y + dy_k, x + reach_x + dx_k]``.
+        ``max_k source[y + reach_y + dy_k, x + reach_x + dx_k] - costs[k]``.
     arg : ndarray, shape (h, w)
         The smallest k attaining it (uint8, or uint16 beyond 256 moves).
     """
@@ -45,7 +48,8 @@ def shifted_max(
 
     def view(k: int) -> np.ndarray:
         dx, dy = moves[k]
-        return source[reach_y + dy : reach_y + dy + h, reach_x + dx : reach_x + dx + w]
+        out = source[reach_y + dy : reach_y + dy + h, reach_x + dx : reach_x + dx + w]
+        return out if costs is None or costs[k] == 0 else out - costs[k]
 
     best = view(0).copy()
     arg = np.zeros((h, w), dtype=dtype)

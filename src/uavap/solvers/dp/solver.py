@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import bisect
-import dataclasses
 import math
 import sys
 import time
@@ -13,19 +12,15 @@ import numpy as np
 from tqdm import tqdm
 
 from uavap.errors import ValidationError
-from uavap.model.airspace import AIRSPACE_KINDS, has_airspace, plan_admissible
 from uavap.model.channel import sum_rate_grid
 from uavap.model.limits import check_memory
 from uavap.model.scenario import Scenario
-from uavap.result import OPTIMAL, Result, make_result
-from uavap.solvers.base import problem_filter, register
 from uavap.solvers.dp import compiled as compiled_kernel
 from uavap.solvers.dp.bands import _estimate_peak_bytes, _format_bytes, _Plan, _plan, _Strip
 from uavap.solvers.dp.kernels import decomposed_max, shifted_max
 from uavap.solvers.dp.lattice import LatticeProblem, build_problem
 from uavap.solvers.dp.options import DpOptions
-from uavap.solvers.dp.reconstruct import DpSolution, lattice_trajectory
-from uavap.solvers.dp.zones import solve_zone_lattice
+from uavap.solvers.dp.reconstruct import DpSolution
 
 
 def _rate_box(problem: LatticeProblem, plan: _Plan) -> np.ndarray:
@@ -73,7 +68,7 @@ def _band_layout(problem: LatticeProblem, plan: _Plan) -> dict[str, np.ndarray]:
 
 def _backward_compiled(
     problem: LatticeProblem, plan: _Plan, rate: np.ndarray, buffers: list[np.ndarray],
-    bar: Any,
+    bar: Any, move_costs: np.ndarray | None = None,
 ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """The backward pass with the numba kernel (steps in chunks of ~0.2 s for the bar)."""
     st = problem.stencil
@@ -86,6 +81,8 @@ def _backward_compiled(
     scratch = (np.empty(width), np.empty(width, dtype=st.index_dtype),
                np.arange(st.n_moves).astype(st.index_dtype))
     moves = np.ascontiguousarray(st.moves, dtype=np.int64)
+    costs = (np.zeros(st.n_moves) if move_costs is None
+             else np.ascontiguousarray(move_costs, dtype=np.float64))
     term_rows = (term[:, 1] - plan.origin[1]).astype(np.int64)
     term_cols = (term[:, 0] - plan.origin[0]).astype(np.int64)
     # Chunks of ~0.2 s: the bar moves, and Ctrl-C is seen between chunks (numba cannot).
@@ -94,7 +91,7 @@ def _backward_compiled(
         first = max(0, stop - chunk)
         compiled_kernel.backward_steps(
             buffers[0], buffers[1], rate, factors, layout["row_start"], layout["row_ptr"],
-            layout["span_lo"], layout["span_hi"], layout["cell_ptr"], moves, st.reach_x,
+            layout["span_lo"], layout["span_hi"], layout["cell_ptr"], moves, costs, st.reach_x,
             st.reach_y, term_rows, term_cols, first, stop, *scratch, back,
         )
         if bar is not None:
@@ -149,6 +146,13 @@ def solve_lattice(
     if kernel not in ("auto", "generic", "decomposed", "compiled"):
         raise ValueError(f"unknown kernel {kernel!r}")
     started = time.perf_counter()
+    problem, plan = plan_lattice(scenario, options, kernel)
+    return run_lattice(problem, plan, options, started=started)
+
+
+def plan_lattice(scenario: Scenario, options: DpOptions,
+                 kernel: str = "auto") -> tuple[LatticeProblem, _Plan]:
+    """The lattice problem and the plan of its run (bands, kernel), memory checked."""
     problem = build_problem(scenario, options)
     _check_memory_before_planning(problem, options)
     plan = _plan(problem, kernel)
@@ -161,6 +165,21 @@ def solve_lattice(
             "grid_step or a smaller stencil",
             options.memory_limit_bytes,
         )
+    return problem, plan
+
+
+def run_lattice(problem: LatticeProblem, plan: _Plan, options: DpOptions, *,
+                move_costs: np.ndarray | None = None,
+                started: float | None = None) -> DpSolution:
+    """The backward DP of a planned lattice problem and its path.
+
+    ``move_costs`` (one per stencil move, subtracted from the value of taking it: a price on
+    the moves' energy) needs the compiled or the plain numpy kernel (a plan made with
+    ``kernel = "compiled"`` or ``"generic"``); the terminal values are the problem's own.
+    """
+    started = time.perf_counter() if started is None else started
+    if move_costs is not None and plan.decomposed:
+        raise ValueError("move costs need the compiled or the generic kernel")
     st = problem.stencil
     decomposed = plan.decomposed
     setup_s = time.perf_counter() - started
@@ -184,7 +203,8 @@ def solve_lattice(
     if _show_progress(options.progress, plan.est_seconds):
         bar = tqdm(total=n, desc=f"dp {st.label} g={problem.grid_step:g}", unit="step",
                    leave=False)
-    compiled = _backward_compiled(problem, plan, rate, buffers, bar) if plan.compiled else None
+    compiled = (_backward_compiled(problem, plan, rate, buffers, bar, move_costs)
+                if plan.compiled else None)
     for i in range(n - 1, -1, -1) if compiled is None else ():
         src = buffers[(i + 1) % 2]
         cur = buffers[i % 2]
@@ -196,7 +216,7 @@ def solve_lattice(
             if decomposed:
                 best, arg = decomposed_max(window, st)
             else:
-                best, arg = shifted_max(window, st.moves, rx, ry)
+                best, arg = shifted_max(window, st.moves, rx, ry, move_costs)
             reward = rate[s.row0 : s.row1, s.col0 : s.col1]
             out = cur[s.row0 + ry : s.row1 + ry, s.col0 + rx : s.col1 + rx]
             np.add(best, 0.5 * reward if half else reward, out=out)
@@ -250,76 +270,3 @@ def solve_lattice(
         "estimated_time_s": float(plan.est_seconds),
     }
     return DpSolution(problem, nodes, value, hover_at_end, stats)
-
-
-_DP_FILTER = problem_filter(additive=True, constraints=AIRSPACE_KINDS, method="dp")
-
-
-def _dp_accepts(scenario: Scenario) -> str | None:
-    """Additive objectives without further constraints; an energy budget is refused."""
-    if any(c.kind == "energy_budget" for c in scenario.constraints):
-        return ("dp does not honour constraint 'energy_budget': the energy of a move would "
-                "need a resource dimension of the lattice or a Lagrangian price on it, "
-                "neither is implemented; nlp and auto honour it")
-    return _DP_FILTER(scenario)
-
-
-@register(
-    "dp", DpOptions,
-    accepts=_dp_accepts,
-    summary="dynamic programming on a lattice: the exact optimum of the lattice problem",
-)
-def solve_dp(scenario: Scenario, options: DpOptions) -> Result:
-    """Exact DP on the lattice (see :mod:`uavap.solvers.dp`); the plan is the lattice path."""
-    if has_airspace(scenario):
-        return _solve_dp_airspace(scenario, options)
-    solution = solve_lattice(scenario, options)
-    trajectory = lattice_trajectory(solution.problem, solution.nodes, solution.hover_at_end)
-    stats = dict(solution.stats)
-    stats["iterations"] = int(solution.problem.n_steps)
-    return make_result(
-        scenario, trajectory, method="dp", status=OPTIMAL,
-        message=(  # lattice steps count moves and hovers; the plan merges the hovers
-            f"optimal on the lattice (grid_step {solution.problem.grid_step:g}, "
-            f"stencil {solution.problem.stencil.label}): {solution.problem.n_steps} lattice "
-            f"steps of {solution.problem.step_duration:.4g} and a final leg, consecutive "
-            f"hovers merged into {trajectory.n_segments} segments"
-        ),
-        stats=stats,
-    )
-
-
-def _solve_dp_airspace(scenario: Scenario, options: DpOptions) -> Result:
-    """The lattice problem with zones: the plain DP first, else the masked DP.
-
-    The plain DP's path, if admissible, is the optimum of the masked problem too; else the
-    masked DP (:mod:`uavap.solvers.dp.zones`) solves it.
-    """
-    relaxed = dataclasses.replace(scenario, constraints=tuple(
-        c for c in scenario.constraints if c.kind not in AIRSPACE_KINDS))
-    solution = solve_lattice(relaxed, options)
-    plain = lattice_trajectory(solution.problem, solution.nodes, solution.hover_at_end)
-    if plan_admissible(scenario, plain.waypoints):
-        stats = {**solution.stats, "iterations": int(solution.problem.n_steps),
-                 "airspace_active": False}
-        return make_result(scenario, plain, method="dp", status=OPTIMAL,
-                           message=(f"optimal on the lattice (grid_step "
-                                    f"{solution.problem.grid_step:g}, stencil "
-                                    f"{solution.problem.stencil.label}); no zone or area "
-                                    "constraint is active"), stats=stats)
-    started = time.perf_counter()
-    problem, nodes, value, at_end = solve_zone_lattice(build_problem(scenario, options))
-    trajectory = lattice_trajectory(problem, nodes, at_end)
-    stats = {"lattice_value": value, "dp_time_s": time.perf_counter() - started,
-             "n_steps": int(problem.n_steps), "step_duration": problem.step_duration,
-             "leg_duration": problem.leg_duration, "grid_step": problem.grid_step,
-             "stencil": problem.stencil.label, "n_moves": problem.stencil.n_moves,
-             "kernel": "masked (airspace)", "quadrature": problem.quadrature,
-             "iterations": int(problem.n_steps), "airspace_active": True,
-             "n_terminal_nodes": int(problem.terminal_nodes.shape[0])}
-    return make_result(
-        scenario, trajectory, method="dp", status=OPTIMAL,
-        message=(f"optimal on the lattice without the nodes and moves the no-fly zones and "
-                 f"the area exclude (grid_step {problem.grid_step:g}, stencil "
-                 f"{problem.stencil.label}): {problem.n_steps} lattice steps and a final leg"),
-        stats=stats)
