@@ -15,8 +15,7 @@ from uavap.model.channel import sum_rate
 from uavap.model.energy_problems import EnergyBudget
 from uavap.model.scenario import Scenario
 from uavap.solvers import get_method
-from uavap.solvers.dp import DpOptions, build_problem, path_value
-from uavap.solvers.dp import compiled
+from uavap.solvers.dp import DpOptions, build_problem, compiled, path_value
 from uavap.solvers.dp.priced import leg_energies, move_energies, path_energy
 from uavap.solvers.dp.solver import plan_lattice, run_lattice
 
