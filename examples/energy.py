@@ -62,6 +62,18 @@ print(f"\ncruise speeds above; speed of maximum range v_mr = {v_mr:.2f} m/s, of 
       f"P(v_mp), so the loiter circles at v_mp and the legs speed up only as far as the "
       f"budget allows.")
 
+# The speed of maximum range is the answer when the distance, not the time, is what costs:
+# at T = 200 s every second costs at least P(v_mp), so bits per joule cruises slowly; at a
+# horizon near the one the straight flight at v_mr needs, the legs fly near v_mr.
+short = replace(scenario, horizon=80.0).with_objective("energy_efficiency")
+tight = solve(short, "nlp")
+cruise = plan_summary(short, tight.trajectory)["cruise_speed_m_s"]
+print(f"bits per joule at T = {short.horizon:g} s (the straight line at v_mr takes "
+      f"{scenario.uav.travel_distance / v_mr:.0f} s): cruise {cruise:.2f} m/s against "
+      f"v_mr = {v_mr:.2f} m/s; at T = {scenario.horizon:g} s it cruises at "
+      f"{plan_summary(cases[-1][1], results[-1][1].trajectory)['cruise_speed_m_s']:.2f} m/s: "
+      "with time to spare, flying slowly costs less than loitering.")
+
 labels = [f"{label}: {format_bits(r.throughput_bits)}, {r.energy_j / 1e3:.1f} kJ"
           for label, r in results]
 handles = plotting.plot_trajectory([r for _, r in results], labels=labels,
