@@ -32,9 +32,11 @@ LAYERS: list[tuple[str, ...]] = [
     ("uavap.cli", "uavap._launch"),
 ]
 
-#: Libraries that may be imported inside a function (so that they load only when used).
+#: Libraries that may be imported inside a function (so that they load only when used),
+#: and the packages only one CLI command needs (``uavap solve`` starts without them).
 HEAVY = ("matplotlib", "cvxpy", "numba", "dask", "distributed", "scipy", "pyarrow", "PIL",
-         "pymap3d", "shapely", "tqdm", "uavap.plotting", "uavap.display", "uavap.sweeps")
+         "pymap3d", "shapely", "tqdm", "uavap.plotting", "uavap.display", "uavap.sweeps",
+         "uavap.reproduce", "uavap.checks")
 
 #: The upward imports, inside functions: ``Result.plot`` draws with uavap.plotting, and the
 #: Jupyter summaries (``Result._repr_html_``, ``Scenario._repr_html_``) with uavap.display.

@@ -153,8 +153,9 @@ def test_objective_never_decreases(two_users):
     assert history.size >= 4
     assert np.all(np.diff(history) > 0)
     # The minoriser itself (not only the acceptance test): every candidate is no worse than
-    # its expansion point, up to the conic solver's noise.
-    assert np.all(candidates >= history[: candidates.size] * (1 - 1e-10))
+    # its expansion point, up to the conic solver's noise (its tolerance is 1e-8; clarabel
+    # 0.11 leaves 1.5e-10 at the last step, earlier versions less).
+    assert np.all(candidates >= history[: candidates.size] * (1 - 1e-8))
     assert r.stats["objective"] == history[-1]
     expected = simpson_objective(two_users, r.trajectory.waypoints)
     assert r.stats["objective"] == pytest.approx(expected)
