@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from uavap import solve
+from uavap.errors import ValidationError
 from uavap.io import load_scenario
 from uavap.model.channel import sum_rate
 from uavap.model.energy_problems import EnergyBudget
@@ -161,3 +162,17 @@ def test_auto_seeds_budgets_with_the_priced_dp(tiny: Scenario) -> None:
     result = solve(sc, "auto")
     assert "dp" in {c["seed"] for c in result.stats["candidates"]}
     assert result.feasibility.feasible and result.energy_j <= 0.9 * plain.energy_j
+
+
+def test_a_looser_duality_gap_stops_the_bisection_sooner(tiny: Scenario) -> None:
+    # auto's seed takes duality_gap = 1e-3: fewer priced runs, still within the budget
+    # and with its gap reported; a gap outside [0, 1) is refused by name.
+    plain = solve(tiny, "dp", TINY)
+    joules = 0.8 * plain.energy_j
+    strict = solve(budgeted(tiny, joules), "dp", TINY)
+    loose = solve(budgeted(tiny, joules), "dp", {**TINY, "duality_gap": 0.2})
+    assert loose.energy_j <= joules and loose.stats["duality_gap"] <= 0.2
+    assert loose.stats["n_priced_runs"] < strict.stats["n_priced_runs"]
+    assert loose.stats["lattice_value"] <= strict.stats["dual_bound"] * (1 + 1e-12)
+    with pytest.raises(ValidationError, match="duality_gap"):
+        DpOptions(duality_gap=1.5)

@@ -309,7 +309,8 @@ def _dp_seed(scenario: Scenario, options: AutoOptions) -> Trajectory:
     # computed here, beside the bound's own thread).
     dp = get_method("dp")
     result = dp.solve(scenario, dp.parse_options(
-        {"grid_step": grid_step, "stencil": ("disk", options.dp_radius), "progress": False}))
+        {"grid_step": grid_step, "stencil": ("disk", options.dp_radius), "progress": False,
+         "duality_gap": 1e-3}))  # a budget's price: a seed needs no tighter lattice optimum
     if not result.success:
         raise RuntimeError(f"DP seed failed: {result.status}: {result.message}")
     return result.trajectory

@@ -125,8 +125,19 @@ def _bands(problem: LatticeProblem) -> _Bands:
                   min(n + 1, chunk) * rows.size)
 
 
+#: Runs a priced plan is costed for (kernel ``"priced"``: the bisection on an energy price
+#: solves the same lattice about this many times; the compiled kernel's load is paid once).
+PRICED_RUNS = 10
+
+
 def _plan(problem: LatticeProblem, kernel: str = "auto") -> _Plan:
-    """Bands, lattice box, strips, kernel choice, cost and peak-memory estimate of the run."""
+    """Bands, lattice box, strips, kernel choice, cost and peak-memory estimate of the run.
+
+    ``kernel``: ``"auto"`` (the cheapest, the compiled kernel's load included until it is
+    loaded), ``"compiled"``, ``"generic"``, ``"decomposed"``, or ``"priced"``: the compiled
+    or the generic kernel (both take move costs), whichever is cheaper over
+    :data:`PRICED_RUNS` runs.
+    """
     st = problem.stencil
     n = problem.n_steps
     band_info = _bands(problem)
@@ -152,6 +163,7 @@ def _plan(problem: LatticeProblem, kernel: str = "auto") -> _Plan:
         raise ValueError("kernel 'compiled' needs numba, which is not installed or does not "
                          "import")
     options = [False, True] if kernel == "auto" else [kernel == "decomposed"]
+    runs = PRICED_RUNS if kernel == "priced" else 1
     sample = sorted(set(np.linspace(0, n - 1, 9).astype(int).tolist())) if n else []
     costs = []
     for decomposed in options:
@@ -171,7 +183,8 @@ def _plan(problem: LatticeProblem, kernel: str = "auto") -> _Plan:
                   + band_rows * compiled_kernel.ROW_OVERHEAD_S)
     numpy_s = min(costs) * n / len(sample) if sample else 0.0
     loading_s = 0.0 if compiled_kernel.loaded() else compiled_kernel.LOAD_S
-    if kernel == "compiled" or (kernel == "auto" and compiled_s + loading_s < numpy_s
+    if kernel == "compiled" or (kernel in ("auto", "priced")
+                                and runs * compiled_s + loading_s < runs * numpy_s
                                 and compiled_kernel.available()):
         _, last_lo, last_hi = bands[n]
         plan = _Plan(  # cells: back-pointers, one per band state of steps 0 .. N-1

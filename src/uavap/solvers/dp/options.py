@@ -32,6 +32,10 @@ class DpOptions:
     quadrature : str
         Reward rule: ``"trapezoid"`` (default, second-order) or ``"left"`` (the paper's
         eq. 14, delta C at the node left of each step).
+    duality_gap : float
+        With an energy budget: the bisection on the price stops once the relative gap
+        between the best plan within the budget and the dual bound is at most this
+        (default 1e-6; ``auto``'s seed takes 1e-3).
     """
 
     grid_step: float | None = None
@@ -39,6 +43,7 @@ class DpOptions:
     memory_limit_bytes: int = 4 * 2**30
     progress: bool | None = None
     quadrature: str = "trapezoid"
+    duality_gap: float = 1e-6
 
     def __post_init__(self) -> None:
         step = self.grid_step
@@ -63,3 +68,8 @@ class DpOptions:
             raise ValidationError("progress", "must be True, False or None", self.progress)
         if self.quadrature not in QUADRATURES:
             raise ValidationError("quadrature", f"must be one of {QUADRATURES}", self.quadrature)
+        gap = self.duality_gap
+        if (isinstance(gap, bool) or not isinstance(gap, (int, float, np.integer, np.floating))
+                or not 0 <= float(gap) < 1):
+            raise ValidationError("duality_gap", "must be a number in [0, 1)", gap)
+        object.__setattr__(self, "duality_gap", float(gap))

@@ -45,14 +45,13 @@ import numpy as np
 from uavap.model.energy_problems import energy_budgets, scenario_cheapest_flight
 from uavap.model.scenario import Scenario
 from uavap.result import HEURISTIC, INFEASIBLE, OPTIMAL, Result, make_result
-from uavap.solvers.dp import compiled as compiled_kernel
 from uavap.solvers.dp.lattice import LatticeProblem
 from uavap.solvers.dp.options import DpOptions
 from uavap.solvers.dp.reconstruct import DpSolution, lattice_trajectory, path_value
 from uavap.solvers.dp.solver import plan_lattice, run_lattice
 
 #: Bisection stops when the bracket of the price is this narrow (relative), or when the
-#: duality gap is at most GAP_RTOL.
+#: duality gap is at most the ``duality_gap`` option (default GAP_RTOL).
 PRICE_RTOL = 1e-4
 GAP_RTOL = 1e-6
 #: At most this many doublings of the price to find a plan within the budget.
@@ -106,8 +105,8 @@ class _PricedLattice:
 
     def __init__(self, scenario: Scenario, options: DpOptions) -> None:
         self.options = options
-        kernel = "compiled" if compiled_kernel.available() else "generic"
-        self.problem, self.plan = plan_lattice(scenario, options, kernel)
+        # The compiled kernel where its load pays over the bisection's runs, else numpy.
+        self.problem, self.plan = plan_lattice(scenario, options, "priced")
         self.moves = move_energies(self.problem)
         self.legs = leg_energies(self.problem)
         self.runs: list[_Priced] = []
@@ -171,7 +170,7 @@ def solve_budget(scenario: Scenario, options: DpOptions) -> Result:
         return best, dual, (dual - best.value) / abs(dual) if dual else 0.0
 
     best, dual, gap = bounds()
-    while hi - lo > PRICE_RTOL * hi and gap > GAP_RTOL:
+    while hi - lo > PRICE_RTOL * hi and gap > options.duality_gap:
         mid = 0.5 * (lo + hi)
         run = lattice.at(mid)
         if run.energy <= budget:
