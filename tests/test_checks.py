@@ -116,7 +116,7 @@ def test_multipliers_match_integrated_costate(nlp_results, optimum):
     a, b = report.multipliers.costates, report.costate.costates
     assert a.shape == b.shape == (240, 2)
     assert np.max(np.linalg.norm(a - b, axis=1)) < 1e-4 * report.costate.lambda_ref
-    # The discrete costate equation with nlp.py's Simpson weights, by hand.
+    # The discrete costate equation with the NLP's Simpson weights, by hand.
     p, delta = result.trajectory.waypoints, 24.0 / 240
     mu = result.multipliers.speed
     lam = 2.0 * mu[:, None] * np.diff(p, axis=0)

@@ -22,10 +22,10 @@ from uavap.solvers.nlp import (
     IPOPT_STATUS,
     DirectSolver,
     NlpOptions,
-    _status_word,
     interpolate_multipliers,
     multilevel_sizes,
 )
+from uavap.solvers.nlp.options import _status_word
 from uavap.solvers.transcription import project_to_feasible
 
 DEFAULT_TOML = Path(__file__).resolve().parents[1] / "examples" / "scenarios" / "default.toml"
@@ -449,11 +449,11 @@ def test_threads_are_validated(default_scenario, bad):
 
 @pytest.mark.parametrize("n", [2, 3, 9])
 def test_assembled_derivatives_equal_casadis_own(n):
-    # The hand-assembled gradient and Hessian of the Lagrangian (nlp_derivatives) against
+    # The hand-assembled gradient and Hessian of the Lagrangian (nlp.derivatives) against
     # CasADi's automatic ones on the same NLP: alpha = 3, unit length 2.5, random point.
     import casadi as ca
 
-    from uavap.solvers.nlp_derivatives import weighted_sum_derivatives
+    from uavap.solvers.nlp.derivatives import weighted_sum_derivatives
 
     rng = np.random.default_rng(n)
     users, weights, gains = rng.uniform(-3, 3, (4, 2)), rng.uniform(0.1, 2, 4), rng.uniform(1, 9, 4)

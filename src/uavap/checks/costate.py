@@ -30,7 +30,7 @@ headings are parallel the free component along them is set so that the smallest
 ``mu_i >= 0`` of ``|p_{i+1} - p_i|^2 <= (V delta)^2`` already unscaled for maximising J
 itself (``grad J = sum_i mu_i grad |p_{i+1} - p_i|^2``; its objective
 ``-J / (delta C_ref)`` is undone there). Then ``lambda_i = 2 mu_i (p_{i+1} - p_i)`` and
-``lambda_i - lambda_{i-1} = -dJ_S/dp_i`` with the Simpson objective of nlp.py,
+``lambda_i - lambda_{i-1} = -dJ_S/dp_i`` with the Simpson objective of the NLP (uavap.solvers.nlp),
 ``dJ_S/dp_i = delta / 3 (grad C(p_i) + grad C(m_{i-1}) + grad C(m_i))``, ``m_i`` the segment
 midpoints. The residual of that relation is reported (``kkt_costate``).
 
@@ -294,7 +294,7 @@ def multiplier_costate(
 
     Returns None when ``result.multipliers`` is None or their number is not
     the number of segments of a uniform plan. ``kkt_residual`` is the relative residual of
-    the discrete costate equation with nlp.py's Simpson weights (see module docstring).
+    the discrete costate equation with the NLP's Simpson weights (see module docstring).
     """
     raw = None if result.multipliers is None else result.multipliers.speed
     plan = result.trajectory

@@ -384,7 +384,7 @@ def energy_multiplier_costate(
     ``mu`` of the speed rows are for maximising the NLP's own objective: for
     ``energy_efficiency`` (J / E) they are multiplied by E (``grad (J / E) =
     (grad J - q* grad E) / E``); ``P_env'`` is the NLP's smoothed envelope slope. The KKT
-    residual uses nlp.py's Simpson weights, C weighted by ``weights``.
+    residual uses the NLP's Simpson weights, C weighted by ``weights``.
     """
     raw = None if result.multipliers is None else result.multipliers.speed
     plan = result.trajectory

@@ -1,150 +1,25 @@
-"""The direct method (paper Sec. V-A, eq. 11): the discretised trajectory as one NLP for IPOPT.
+""":class:`DirectSolver`: the NLP (11) built once for a structure and N, solved many times.
 
-Discretisation
---------------
-``[0, T]`` is split into ``N`` intervals of length ``delta = T / N``. The waypoints
-``p_0 = start`` and ``p_N = end`` are fixed; ``p_1 .. p_{N-1}`` are the ``2 (N - 1)``
-decision variables. Between waypoints the UAV flies straight at constant speed, exactly the
-plan :class:`~uavap.model.trajectory.Trajectory` describes, and the speed limit becomes the
-``N`` convex constraints, written in the squared, unscaled form
-
-    |p_{i+1} - p_i|^2 <= (V delta)^2,        i = 0, ..., N - 1.
-
-(The scaled form ``|d|^2 / (V delta)^2 <= 1`` was seen to make IPOPT fail at large N.)
-
-Quadrature
-----------
-The objective is the **composite Simpson rule along each straight segment**: with the
-midpoint ``m_i = (p_i + p_{i+1}) / 2``,
-
-    J = sum_i delta / 6 * (C(p_i) + 4 C(m_i) + C(p_{i+1})),
-
-which integrates C along the piecewise-linear path with error O(delta^4) (the paper's
-eq. 11a is the left rectangle rule, O(delta)). So the NLP maximises, up to O(delta^4), the
-very quantity the evaluator reports, and the evaluator's throughput of the optimum converges
-to the continuous optimum at the rate of the path discretisation alone.
-
-Scaling
--------
-IPOPT minimises ``f = -J / (delta * C_ref)`` where ``C_ref = sum_k w_k log2(1 + g_k h^-alpha)``
-bounds C from above, or, when the rates along the initial guess are below 1 % of that bound,
-their mean (:func:`objective_scale`). Each waypoint's share of ``f`` is then O(1) whatever
-the horizon, N, the powers or the weights, so IPOPT's absolute tolerances mean the same in
-every scenario. ``delta`` does not appear in ``f``, only in the constraint bound
-``(V delta)^2``, which is a solve-time input of ``nlpsol``.
-
-Derivatives are exact (CasADi algorithmic differentiation, exact Hessian of the Lagrangian,
-block-tridiagonal); the linear solver is IPOPT's bundled MUMPS.
-
-Build once, solve many
-----------------------
-:class:`DirectSolver` builds the NLP once for the *structure*: user positions and powers,
-the number of users, altitude, path-loss exponent, noise, start, end and N. Without a
-rebuild one may change the **horizon**, the **maximum speed** (both enter only through the
-bound ``(V T / N)^2``) and the **initial guess**; new **user weights** build a new NLP (the
-weights are constants of the rate function, see below), kept for the next solve.
-
-How the graph is built
-----------------------
-The rate of one point is a CasADi SX function with the weights as constants, mapped
-(``map(n, "serial")``, or ``"thread"`` on the cores available, :class:`NlpOptions`) over
-the interior waypoints and the midpoints, and the NLP is not
-expanded: the build costs ~0.02 s at N = 240 and grows slowly with N and K. (Weights as a
-parameter vector inside the mapped function made the build ~6x and every IPOPT iteration
-~2x slower at K = 50, N = 240; expanding the graph to scalar expressions saved ~35 % per
-iteration but cost 0.8 s to build at K = 5, N = 240, paid back only after ~300
-iterations.) Built solvers are kept in a small per-process cache keyed by the structure,
-the weights, N and the IPOPT options (:func:`clear_solver_cache`), so repeated solves of
-one structure (``auto``'s seeds, horizon sweeps, bisections) build once.
-
-Multilevel solves
------------------
-From N = 480 on, a solve runs on grids 4x coarser first (:func:`multilevel_sizes`:
-2000 -> 125, 500, 2000): the initial guess goes to the coarsest grid, and each finer grid
-starts from the coarser solution resampled in time together with its speed multipliers
-(the costate ``2 mu_i (p_{i+1} - p_i)`` does not depend on N, so it is interpolated and
-turned back into multipliers, :func:`interpolate_multipliers`), warm-started with a
-barrier parameter of 1e-9. Cold starts took 15 IPOPT iterations at N = 240 from the
-fly-hover plan and 46 at N = 2000 (the waypoints near the hover arc must slide by ~50
-steps, which an interior point method does in many short steps); the warm-started finest
-grid takes ~6. Switch it off with ``multilevel=False``.
-
-Feasibility
------------
-IPOPT's default ``bound_relax_factor = 1e-8`` lets ``|d|^2`` exceed ``(V delta)^2`` by
-~1e-8 absolute, i.e. a relative speed excess far above the evaluator's 1e-9 at large N;
-we set it to 0 (``honor_original_bounds`` only concerns variable bounds, of which there are
-none, and is set for safety). IPOPT then ends strictly inside (max speed ratio ~1 - 1e-8 at
-N = 2000, a throughput loss ~ T * mu * C_ref ~ 1e-7). Any residual excess (from the slack
-equations, or from a non-converged iterate) is removed by a final projection
-(:func:`project_to_feasible`): the plan is blended with the straight line at constant speed
-by the smallest factor that brings every step within the limit (a factor of ~1e-10 moves
-waypoints by ~1e-9); ``stats["projection_blend"]`` records it. The returned plan, success or
-not, is therefore always feasible, and it is re-checked by the evaluator (``make_result``).
-
-Failures
---------
-A failed solve never raises: the status word says what happened (IPOPT return_status ->
-optimal / optimal_inaccurate / max_iterations / infeasible / error) and the trajectory is
-IPOPT's last iterate, projected. Should ``nlpsol`` itself raise, or return a non-finite
-iterate, the (projected) initial guess is returned with status ``error``.
-
-Multipliers
------------
-``Result.multipliers.speed`` holds the N multipliers ``lambda_i >= 0`` of the constraints
-``|p_{i+1} - p_i|^2 <= (V delta)^2`` for *maximising J itself* (unscaled, in bits per
-squared length): ``grad J = sum_i lambda_i grad |p_{i+1} - p_i|^2`` at a KKT point.
-
-Other objectives
-----------------
-An objective that is not additive over time is transcribed through its smooth form
-(:class:`~uavap.model.objective.SmoothForm`): every user's Simpson bits (a K-vector of
-expressions in the waypoints), the objective's auxiliary (epigraph) variables appended to
-the decision vector, its constraints appended to ``g`` (``>= 0``). The objective is divided
-by its magnitude at the initial guess, and ``Result.multipliers.objective`` holds the
-multipliers of its constraints (for max-min, the weights at which the plan is a
-weighted-sum KKT point). The multilevel machinery carries the auxiliary variables and
-their multipliers from grid to grid.
-
-Energy
-------
-With a propulsion model and an ``energy_budget`` or an energy objective
-(:mod:`uavap.model.energy_problems`) the general path above carries the energy
-``E = delta sum_i P_env(|p_{i+1} - p_i|^2 / delta^2)``: a function of the squared step
-(no square root of a zero speed), the lower convex envelope of P (constant below v_mp)
-with the parasite term smoothed to ``c u sqrt(u + eps^2)`` (an upper bound, error at most
-``c eps^2 V T / 2``, ``stats["energy_smoothing_error_bound_j"]``). A budget is the row
-``(E_max - E) / E_max >= 0``; its multiplier unscaled, dJ/dE_max (the price of the energy
-Hamiltonian, :mod:`uavap.checks.energy_costate`), is ``stats["energy_budget_prices"]``.
-Segments slower than v_mp are flown as detours at v_mp when that is better
-(:func:`uavap.solvers.energy_plans.energy_plan_choice`; the grid's multipliers are then
-dropped), the default start is the best energy-aware plan, and a budget below the
-cheapest admissible flight returns ``infeasible`` at once. See
-docs/theory.md, "Energy".
+The transcription, its scaling, the multilevel solves, feasibility and the multipliers are
+described in :mod:`uavap.solvers.nlp`. Built solvers are kept in a per-process cache
+(:func:`clear_solver_cache`).
 """
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
-import io
 import math
-import os
-import signal
-import sys
-import tempfile
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from uavap.errors import ValidationError
-from uavap.model.airspace import AIRSPACE_KINDS, has_airspace, plan_admissible
+from uavap.model.airspace import has_airspace, plan_admissible
 from uavap.model.energy import DEFAULT_SMOOTHING, trajectory_energy
 from uavap.model.energy_problems import energy_budgets, scenario_cheapest_flight
 from uavap.model.limits import check_intervals_size, check_memory, nlp_peak_bytes
@@ -152,18 +27,15 @@ from uavap.model.objective import NUMPY_OPS as _NUMPY
 from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
 from uavap.result import (
-    ERROR,
     INFEASIBLE,
-    MAX_ITERATIONS,
     OPTIMAL,
     OPTIMAL_INACCURATE,
     Multipliers,
     Result,
     make_result,
 )
-from uavap.solvers._checks import check_bool, check_int, check_passthrough, check_positive
-from uavap.solvers.airspace_plans import blend_to_admissible, solve_with_airspace
-from uavap.solvers.base import parse_options, problem_filter, register
+from uavap.solvers.airspace_plans import blend_to_admissible
+from uavap.solvers.base import parse_options
 from uavap.solvers.baselines import default_n_intervals, straight_trajectory
 from uavap.solvers.energy_plans import (
     best_energy_seed,
@@ -171,8 +43,23 @@ from uavap.solvers.energy_plans import (
     energy_plan_choice,
     uses_energy,
 )
-from uavap.solvers.nlp_airspace import AirspaceRows
-from uavap.solvers.nlp_derivatives import weighted_sum_derivatives
+from uavap.solvers.nlp.airspace import AirspaceRows
+from uavap.solvers.nlp.derivatives import weighted_sum_derivatives
+from uavap.solvers.nlp.levels import (
+    _casadi_ops,
+    _general_scale,
+    _Run,
+    interpolate_multipliers,
+    multilevel_sizes,
+    structure_key,
+)
+from uavap.solvers.nlp.options import (
+    THREADS_MIN_SIZE,
+    WARM_START_OPTIONS,
+    NlpOptions,
+    _interrupts,
+    _status_word,
+)
 from uavap.solvers.transcription import (
     SHORTEST_HORIZON_MESSAGE,
     admissible_seeds,
@@ -182,25 +69,10 @@ from uavap.solvers.transcription import (
     is_shortest_horizon,
     objective_scale,
     project_to_feasible,
-    rate_reference,
     simpson_bits,
     simpson_objective,
 )
 from uavap.util import default_threads
-
-#: IPOPT return_status -> uavap status word.
-IPOPT_STATUS = {
-    "Solve_Succeeded": OPTIMAL,
-    "Solved_To_Acceptable_Level": OPTIMAL_INACCURATE,
-    "Maximum_Iterations_Exceeded": MAX_ITERATIONS,
-    "Infeasible_Problem_Detected": INFEASIBLE,
-}
-
-#: Options uavap sets itself; ``ipopt_options`` may not override them.
-_RESERVED_IPOPT = frozenset(
-    {"linear_solver", "hessian_approximation", "bound_relax_factor", "max_iter", "tol",
-     "print_level"}
-)
 
 #: Built nlpsol objects kept per process (see the module docstring), and the largest
 #: NLP cached, in units of K (2N + 1) (bigger ones are rebuilt: they are rare and large).
@@ -214,311 +86,6 @@ def clear_solver_cache() -> None:
     """Forget every built NLP of this process (each is rebuilt on its next use)."""
     with _SOLVER_CACHE_LOCK:
         _SOLVER_CACHE.clear()
-
-#: Multilevel solves (see :class:`DirectSolver`): each grid this many times coarser than
-#: the next, none coarser than ``MULTILEVEL_MIN`` intervals.
-MULTILEVEL_FACTOR = 4
-MULTILEVEL_MIN = 120
-
-#: IPOPT options of the warm-started finer levels: start from the given primal-dual point
-#: with a barrier parameter near the end of the barrier path (the point is within
-#: O(coarse delta^2) of the optimum) and keep it where it is.
-WARM_START_OPTIONS: dict[str, Any] = {
-    "warm_start_init_point": "yes",
-    "mu_init": 1e-9,
-    "warm_start_bound_push": 1e-9,
-    "warm_start_slack_bound_push": 1e-9,
-    "warm_start_mult_bound_push": 1e-9,
-}
-
-
-@contextlib.contextmanager
-def _interrupts() -> Iterator[Any]:
-    """Note Ctrl-C (SIGINT) during a block; yields a function that says whether it came.
-
-    IPOPT runs inside CasADi, which catches the KeyboardInterrupt raised by Python's
-    handler and reports a failed solve (``NonIpopt_Exception_Thrown``); callers that loop
-    over solves (``auto``'s seeds) would go on. The block's caller re-raises instead.
-    Outside the main thread, or where SIGINT is ignored (pool workers), nothing changes.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield lambda: False
-        return
-    previous = signal.getsignal(signal.SIGINT)
-    if not callable(previous):  # SIG_IGN or SIG_DFL: leave it alone
-        yield lambda: False
-        return
-    hits: list[bool] = []
-
-    def handler(signum: int, frame: Any) -> None:
-        hits.append(True)
-        previous(signum, frame)
-
-    signal.signal(signal.SIGINT, handler)
-    try:
-        yield lambda: bool(hits)
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
-@contextlib.contextmanager
-def _captured_stdout() -> Iterator[list[str]]:
-    """Capture what IPOPT prints (its option messages) instead of letting it reach stdout.
-
-    CasADi sends its output to Python's ``sys.stdout``; anything printed by C code goes to
-    file descriptor 1. Both are redirected for the block; the lines go into the yielded list.
-    """
-    lines: list[str] = []
-    text = io.StringIO()
-    with contextlib.suppress(Exception):
-        sys.stdout.flush()
-    try:
-        saved = os.dup(1)
-    except OSError:  # no file descriptor 1 at all
-        saved = None
-    with tempfile.TemporaryFile() as sink, contextlib.redirect_stdout(text):
-        if saved is not None:
-            os.dup2(sink.fileno(), 1)
-        try:
-            yield lines
-        finally:
-            with contextlib.suppress(Exception):
-                ctypes.CDLL(None).fflush(None)
-            if saved is not None:
-                os.dup2(saved, 1)
-                os.close(saved)
-        sink.seek(0)
-        lines.extend(sink.read().decode("utf-8", "replace").splitlines())
-    lines.extend(text.getvalue().splitlines())
-
-
-def _check_ipopt_option(key: str, value: Any) -> None:
-    """Refuse an IPOPT option IPOPT does not know or whose value it refuses.
-
-    IPOPT checks options when the solver is created, so a one-variable NLP is built with
-    the option alone (a few milliseconds); its complaint becomes the ValidationError.
-    """
-    x = ca.SX.sym("x")
-    with _captured_stdout() as printed:
-        try:
-            ca.nlpsol("uavap_option_probe", "ipopt", {"x": x, "f": x * x},
-                      {"ipopt": {key: value, "print_level": 0, "sb": "yes"},
-                       "print_time": False})
-            problem = None
-        except (RuntimeError, NotImplementedError, TypeError) as err:
-            problem = str(err)
-    if problem is None:
-        return
-    if "No such IPOPT option" in problem:
-        raise ValidationError(f"ipopt_options.{key}", "is not an IPOPT option (see IPOPT's "
-                              "option reference)", key)
-    if "type mismatch" in problem or "is_" in problem:
-        raise ValidationError(f"ipopt_options.{key}", "has the wrong type for this IPOPT "
-                              "option", value)
-    detail = next((line.strip() for line in printed if "not a valid setting" in line), "")
-    raise ValidationError(f"ipopt_options.{key}", "is not a valid setting"
-                          + (f" ({detail})" if detail else " for this IPOPT option"), value)
-
-
-def _status_word(ipopt_status: str) -> str:
-    return IPOPT_STATUS.get(ipopt_status, ERROR)
-
-
-@dataclass(frozen=True)
-class NlpOptions:
-    """Options of ``method="nlp"``.
-
-    Attributes
-    ----------
-    n_intervals : int or None
-        Number N >= 2 of uniform time intervals; default ``default_n_intervals(scenario)``
-        (smallest N with ``V T / N <= h / 10``, within [20, 5000]).
-    init : {"straight", "flyhover"} or Trajectory or Result
-        Initial guess. A trajectory (or a Result's trajectory) is rescaled in time to the
-        horizon, resampled onto the N-grid (:meth:`Trajectory.resample`), pinned to start
-        and end and projected to feasibility if needed.
-    max_iter : int
-        IPOPT iteration limit (>= 0).
-    tol : float
-        IPOPT's convergence tolerance ``tol`` (> 0) on the scaled NLP (see module docstring).
-    verbose : bool
-        Print IPOPT's iteration log.
-    ipopt_options : mapping or None
-        Extra IPOPT options (e.g. ``{"mu_strategy": "adaptive"}``). The linear solver
-        (MUMPS), the exact Hessian, ``bound_relax_factor``, ``max_iter``, ``tol`` and
-        ``print_level`` are set by uavap and may not appear here. They apply to every
-        level; the warm-start options of the finer levels override them there.
-    multilevel : bool
-        Solve on coarser grids first (nested iteration, see :class:`DirectSolver`) when
-        N >= ``MULTILEVEL_FACTOR * MULTILEVEL_MIN`` (480). ``max_iter`` and ``tol`` apply
-        to each level.
-    threads : int or None
-        CPU threads that evaluate the rate function over the waypoints (CasADi's
-        ``map(n, "thread", threads)``; the answer is the same). Default (None): the
-        environment variable ``UAVAP_THREADS``, else the cores this process may use (at most
-        4); NLPs with ``K (2N + 1)`` below :data:`THREADS_MIN_SIZE` stay on one thread, where
-        starting threads costs more than it saves. Sweep workers run with one thread.
-    """
-
-    n_intervals: int | None = None
-    init: str | Trajectory | Result = "flyhover"
-    max_iter: int = 3000
-    tol: float = 1e-9
-    verbose: bool = False
-    ipopt_options: Mapping[str, Any] | None = field(default=None, compare=False)
-    multilevel: bool = True
-    threads: int | None = None
-
-    def __post_init__(self) -> None:
-        n = check_int(self.n_intervals, "n_intervals", 2, allow_none=True)
-        object.__setattr__(self, "n_intervals", n)
-        check_init(self.init, "init")
-        object.__setattr__(self, "max_iter", check_int(self.max_iter, "max_iter", 0))
-        object.__setattr__(self, "tol", check_positive(self.tol, "tol"))
-        object.__setattr__(self, "verbose", check_bool(self.verbose, "verbose"))
-        extra = check_passthrough(self.ipopt_options, "ipopt_options", _RESERVED_IPOPT)
-        for key, value in (extra or {}).items():
-            _check_ipopt_option(key, value)
-        object.__setattr__(self, "ipopt_options", extra)
-        object.__setattr__(self, "multilevel", check_bool(self.multilevel, "multilevel"))
-        threads = check_int(self.threads, "threads", 1, allow_none=True)
-        if threads is not None and threads > MAX_THREADS:
-            raise ValidationError("threads", f"must be an integer in [1, {MAX_THREADS}]",
-                                  threads)
-        object.__setattr__(self, "threads", threads)
-
-
-#: Most evaluation threads, and the smallest NLP (K (2N + 1)) that uses more than one.
-MAX_THREADS = 64
-THREADS_MIN_SIZE = 4000
-
-
-
-
-# --------------------------------------------------------------------------- the solver
-
-
-def structure_key(scenario: Scenario) -> tuple:
-    """What fixes the compiled NLP: everything but horizon, speed and (weighted-sum) weights.
-
-    An additive objective enters only through its rate weights, an NLP parameter; any other
-    objective's smooth form is compiled in, with the users it reads (weights, demands).
-    """
-    key: tuple = (
-        tuple(u.position for u in scenario.users),
-        tuple(u.power for u in scenario.users),
-        scenario.channel.noise_power,
-        scenario.channel.path_loss_exponent,
-        scenario.uav.altitude,
-        scenario.uav.start,
-        scenario.uav.end,
-    )
-    if not scenario.objective.additive:
-        key += (repr(scenario.objective), scenario.users)
-    if has_airspace(scenario):  # zones and area are compiled in
-        key += (scenario.constraints,)
-    if uses_energy(scenario):  # the propulsion model and the budgets are compiled in
-        key += (scenario.uav.propulsion, tuple(energy_budgets(scenario)))
-    return key
-
-
-def _sensitivity(scenario: Scenario, bits: np.ndarray) -> np.ndarray:
-    """|d objective / d b_k| at ``bits``, the weights of the general path's scale.
-
-    The objective is divided by ``delta * C_ref`` with these weights, as the weighted sum is
-    by ``delta * C_ref``: each waypoint's share of the scaled objective is O(1) whatever N
-    (dividing by the objective's total made it O(1/N): at N = 500 IPOPT then stopped at a
-    KKT point 20 % below the optimum). Max-min has no gradient at a kink: the average of
-    the subgradients ``e_k / s_k`` of the users within a factor 2 of the minimum (the mean of
-    1 / share over every served user let the near users set the scale: on wide maps the
-    scaled objective was then 10^3 too small and IPOPT stopped 1.5e-3 short).
-    """
-    objective = scenario.objective
-    gradient = objective.bits_gradient(scenario, bits)
-    served = scenario.weights > 0
-    if gradient is None or not np.all(np.isfinite(gradient)) or not np.any(gradient):
-        shares = getattr(objective, "share_vector", None)
-        values = shares(scenario) if shares is not None else scenario.weights
-        inverse = np.where(served, 1.0 / np.where(served, values, 1.0), 0.0)
-        ratio = np.where(served, np.asarray(bits, dtype=float) * inverse, np.inf)
-        low = float(np.min(ratio)) if np.any(served) else 0.0
-        active = served & (ratio <= 2.0 * low) if low > 0 else served
-        gradient = np.where(active, inverse / max(int(active.sum()), 1), 0.0)
-    return np.abs(np.asarray(gradient, dtype=float))
-
-
-def _general_scale(scenario: Scenario, bits: np.ndarray) -> float:
-    """The rate scale of a general objective, as :func:`objective_scale` for the sum.
-
-    ``rate_reference`` with the sensitivities as weights, unless the sensitivity-weighted
-    mean rate of the initial plan is below 1 % of it: then that mean, floored at 1e-9 of it.
-    """
-    sensitivity = _sensitivity(scenario, bits)
-    bound = rate_reference(scenario, sensitivity)
-    mean = float(sensitivity @ np.asarray(bits, dtype=float)) / scenario.horizon
-    if not math.isfinite(mean):
-        return bound
-    return bound if mean >= 0.01 * bound else max(mean, 1e-9 * bound)
-
-
-def _casadi_ops() -> Any:
-    """The ``ops`` namespace of :class:`~uavap.model.objective.SmoothForm` for CasADi."""
-    return type("CasadiOps", (), {"log": staticmethod(ca.log), "sqrt": staticmethod(ca.sqrt),
-                                  "exp": staticmethod(ca.exp)})()
-
-
-@dataclass
-class _Run:
-    """What one IPOPT run on one level returned (before projection)."""
-
-    points: np.ndarray  # (N+1, 2), start and end pinned
-    multipliers: np.ndarray  # (N,), unscaled (see module docstring)
-    aux: np.ndarray  # the objective's auxiliary variables (empty for the weighted sum)
-    aux_multipliers: np.ndarray  # multipliers of the objective's own constraints
-    objective: float  # J, or nan if IPOPT raised
-    ipopt_status: str
-    iterations: int
-    solve_time_s: float
-    message: str
-    scale: float = 1.0  # the objective's divisor: scaled multipliers times it are unscaled
-
-
-def multilevel_sizes(n_intervals: int) -> list[int]:
-    """The grids of a multilevel solve, coarsest first, ending with ``n_intervals``.
-
-    A grid of at least ``MULTILEVEL_FACTOR * MULTILEVEL_MIN`` intervals gets a coarser one
-    of ``ceil(N / MULTILEVEL_FACTOR)``, recursively: ``240 -> [240]``, ``500 -> [125, 500]``,
-    ``2000 -> [125, 500, 2000]``.
-    """
-    sizes = [int(n_intervals)]
-    while sizes[0] >= MULTILEVEL_FACTOR * MULTILEVEL_MIN:
-        sizes.insert(0, math.ceil(sizes[0] / MULTILEVEL_FACTOR))
-    return sizes
-
-
-def interpolate_multipliers(
-    coarse_points: np.ndarray, coarse_multipliers: np.ndarray, fine_points: np.ndarray
-) -> np.ndarray:
-    """Speed multipliers for a finer grid from those of a coarser solution.
-
-    The costate ``Lambda_i = 2 mu_i (p_{i+1} - p_i)`` (bits per length) does not depend on
-    N: it is interpolated linearly in time (at the step midpoints) onto the fine steps
-    ``d``, and ``mu = max(0, Lambda . d) / (2 |d|^2)`` there (0 on steps shorter than
-    1e-3 of the longest: hover arcs carry no multiplier).
-    """
-    coarse_steps = np.diff(coarse_points, axis=0)
-    costate = 2.0 * np.asarray(coarse_multipliers, dtype=float)[:, None] * coarse_steps
-    n_coarse, n_fine = coarse_steps.shape[0], fine_points.shape[0] - 1
-    t_coarse = (np.arange(n_coarse) + 0.5) / n_coarse
-    t_fine = (np.arange(n_fine) + 0.5) / n_fine
-    fine_costate = np.column_stack(
-        [np.interp(t_fine, t_coarse, costate[:, j]) for j in range(2)]
-    )
-    steps = np.diff(fine_points, axis=0)
-    sq = np.sum(steps * steps, axis=1)
-    moving = sq > (1e-3 * np.sqrt(sq.max(initial=0.0))) ** 2
-    along = np.maximum(0.0, np.sum(fine_costate * steps, axis=1))
-    return np.where(moving, along / (2.0 * np.where(moving, sq, 1.0)), 0.0)
 
 
 class DirectSolver:
@@ -1099,38 +666,3 @@ class DirectSolver:
             message += f"; {stats_out['energy_plan']}"
         return make_result(sc, plan, method="nlp", status=status, message=message,
                            stats=stats_out, multipliers=multipliers)
-
-
-def _prepare(scenario: Scenario, options: NlpOptions) -> DirectSolver:
-    return DirectSolver(scenario, options=options)
-
-
-def _key(scenario: Scenario, options: NlpOptions) -> tuple:
-    n = options.n_intervals or default_n_intervals(scenario)
-    return (structure_key(scenario), n)
-
-
-@register(
-    "nlp", NlpOptions,
-    accepts=problem_filter(smooth=True, constraints=(*AIRSPACE_KINDS, "energy_budget"),
-                           method="nlp"),
-    prepare=_prepare,
-    structure_key=_key,
-    summary="the direct method: N waypoints, Simpson quadrature, CasADi + IPOPT",
-)
-def solve_nlp(scenario: Scenario, options: NlpOptions) -> Result:
-    """The direct method: the discretised problem (11) solved by IPOPT (see module docstring)."""
-    if has_airspace(scenario):
-        return solve_with_airspace(scenario, lambda sc: DirectSolver(sc, options=options).solve())
-    return DirectSolver(scenario, options=options).solve()
-
-
-__all__ = [
-    "IPOPT_STATUS",
-    "DirectSolver",
-    "NlpOptions",
-    "interpolate_multipliers",
-    "multilevel_sizes",
-    "solve_nlp",
-    "structure_key",
-]
