@@ -116,6 +116,30 @@ def test_auto_is_admissible_and_at_least_the_others() -> None:
         assert auto.objective >= other.objective * (1 - 1e-9), method
 
 
+ONE_USER = ((2.0, 6.0),)
+BLOCK = [{"kind": "no_fly_zone", "circle": {"center": [1.0, 3.0], "radius": 0.8}}]
+
+
+@pytest.mark.parametrize("zones", [[], FAR, BLOCK], ids=["none", "far", "in-the-way"])
+def test_auto_is_never_below_the_exact_flyhover_plan(zones: list[dict]) -> None:
+    # One peaked user, 20 intervals: the NLP's uniform grid misses the exact arrival at the
+    # hover point (0.25 % below flyhover's exact plan). Cases 20 and 27 of quality.py
+    # --zones were the same with an inactive zone: the relaxed answer returned before the
+    # exact plans were compared.
+    sc = _scenario(zones, horizon=20.0, users=ONE_USER)
+    options = {"n_intervals": 20, "max_tour_stops": 0, "max_hover_seeds": 1, "dp": False}
+    auto = solve(sc, "auto", options)
+    flyhover = solve(sc, "flyhover")
+    nlp = next(c for c in auto.stats["candidates"] if c["seed"] == "nlp")
+    assert nlp["final_objective"] < flyhover.objective * (1 - 1e-3)  # the grid's loss
+    assert auto.success and auto.feasibility.feasible
+    assert auto.objective >= flyhover.objective * (1 - 1e-12)
+    assert auto.upper_bound is not None and auto.upper_bound >= auto.objective
+    if zones is FAR:
+        free = solve(_scenario([], horizon=20.0, users=ONE_USER), "auto", options)
+        assert auto.objective == pytest.approx(free.objective, rel=1e-12)
+
+
 def test_sca_keeps_every_iterate_admissible() -> None:
     sc = _scenario(POLYGONS, horizon=20.0)
     result = solve(sc, "sca", {"n_intervals": 48})

@@ -98,7 +98,8 @@ def test_screening_many_seeds_keeps_the_answer(default_scenario):
                                                 "screen_keep": 2})
     assert screened.throughput == pytest.approx(full.throughput, rel=1e-9)
     records = [c for c in screened.stats["candidates"] if not c.get("direct")]
-    assert len(records) == full.stats["n_seeds"] - 1  # every seed, minus the direct "nlp"
+    # Every seed, minus the direct ones ("nlp", "flyhover:exact", "straight:exact").
+    assert len(records) == full.stats["n_seeds"] - 3
     assert all("screen_objective" in c or "screen_error" in c for c in records)
     polished = [c for c in records if "coarse_objective" in c]
     assert len(polished) == 2

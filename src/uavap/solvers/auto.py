@@ -17,7 +17,9 @@ loses 11-20 % for T = 12..24). ``auto`` therefore
    the NLP's own default start (so ``auto`` is at least plain ``nlp``; on the default
    scenario's proportional fairness the coarse stage had led elsewhere, 8.3432 against
    nlp's 8.3978 at T = 24) and, for max-min, the time-sharing tour (so ``auto`` is at least
-   the NLP polish of the large-T plan); and returns the best feasible answer.
+   the NLP polish of the large-T plan); and returns the best feasible answer, or the exact
+   ``flyhover`` or ``straight`` plan (its own breakpoints, off the NLP's grid) when that is
+   better.
 
 For max-min fairness the seeds also include the fly-hover tour through the time-sharing
 hover points (:func:`uavap.solvers.baselines.time_sharing_tour`).
@@ -304,8 +306,50 @@ def _dp_seed(scenario: Scenario, options: AutoOptions) -> Trajectory:
 def solve_auto(scenario: Scenario, options: AutoOptions) -> Result:
     """Seeds polished by a coarse NLP; the best re-solved at full N (module docstring)."""
     if has_airspace(scenario):  # without the zones first: if admissible, that is the answer
-        return solve_with_airspace(scenario, lambda sc: _solve_auto(sc, options))
-    return _solve_auto(scenario, options, bound=True)
+        result = solve_with_airspace(scenario, lambda sc: _solve_auto(sc, options))
+    else:
+        result = _solve_auto(scenario, options, bound=True)
+    return _with_exact_plans(scenario, result)
+
+
+def _with_exact_plans(scenario: Scenario, result: Result) -> Result:
+    """``result``, or the exact ``flyhover`` or ``straight`` plan if that is better.
+
+    The constructed plans on their own breakpoints (the arrival at the hover point exact;
+    with zones, arcs as fine polygons) can beat the NLP's uniform grid by ~1e-5 (cases 20
+    and 27 of ``benchmarks/quality.py --zones``): auto is never worse than they are. With
+    zones this runs after :func:`solve_with_airspace`, whose relaxed answer, when
+    admissible, is returned as it is; and it runs without zones too, so that a zone away
+    from the answer still changes nothing.
+    """
+    sign = 1.0 if scenario.objective.sense == "max" else -1.0
+    best, winner = result, None
+    records = []
+    for name in ("flyhover", "straight"):
+        if get_method(name).accepts(scenario) is not None:
+            continue
+        started = time.perf_counter()
+        record: dict[str, Any] = {"seed": f"{name}:exact", "direct": True}
+        try:
+            final = run(scenario, name, None)
+            record.update(final_throughput=final.throughput, final_status=final.status,
+                          final_objective=final.objective)
+            if final.success and final.feasibility.feasible and (
+                    not best.success or sign * final.objective > sign * best.objective):
+                best, winner = final, record["seed"]
+        except Exception as err:  # a failing construction is skipped, never fatal
+            record.update(final_error=f"{type(err).__name__}: {err}")
+        record["time_s"] = time.perf_counter() - started
+        records.append(record)
+    # Direct solves come first in stats["candidates"], the seeds keep their order.
+    candidates = [*records, *result.stats.get("candidates", [])]
+    stats = {**result.stats, "candidates": candidates, "n_seeds": len(candidates)}
+    if winner is None:
+        return replace(result, stats=stats)
+    stats.update(winner=winner, iterations=result.stats.get("iterations", 0))
+    # The bound (lens and lattice) of ``result`` holds for every plan of the scenario.
+    return replace(best, method="auto", upper_bound=result.upper_bound, stats=stats,
+                   message=f"best of {len(candidates)} seeds: {winner} ({best.message})")
 
 
 def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False) -> Result:
@@ -469,25 +513,6 @@ def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False
               if found is not None]
     # Their records come first in stats["candidates"] (the seeds' keep their order).
     candidates = direct_records + candidates
-    if has_airspace(scenario):
-        # The constructed plans on their own breakpoints (arcs as fine polygons) can beat
-        # the NLP's uniform grid near the zones: auto is never worse than they are.
-        for name in ("flyhover", "straight"):
-            if get_method(name).accepts(scenario) is not None:
-                continue
-            started = time.perf_counter()
-            record = {"seed": f"{name}:exact", "direct": True}
-            try:
-                final = run(scenario, name, None)
-                record.update(final_throughput=final.throughput, final_status=final.status,
-                              final_objective=final.objective)
-                if final.success:
-                    finals.append((sign * final.objective, final, record))
-            except Exception as err:
-                record.update(final_error=f"{type(err).__name__}: {err}")
-            record["time_s"] = time.perf_counter() - started
-            candidates.append(record)
-
     stats: dict[str, Any] = {
         "workers": workers,
         "n_intervals": n_full,
