@@ -9,7 +9,6 @@ import pytest
 
 from uavap import solve
 from uavap.analysis.static import static_optimum
-from uavap.errors import UnsupportedProblemError
 from uavap.model.airspace import airspace_margins, plan_admissible
 from uavap.model.channel import sum_rate
 from uavap.model.scenario import Scenario
@@ -149,14 +148,6 @@ def test_sca_keeps_every_iterate_admissible() -> None:
     assert all(b >= a for a, b in itertools.pairwise(history))
     nlp = solve(sc, "nlp", {"n_intervals": 48})
     assert result.objective >= nlp.objective * (1 - 0.02)
-
-
-def test_flyhover_max_min_refuses_zones_with_the_reason() -> None:
-    sc = _scenario(POLYGONS[:1]).with_objective("max_min")
-    with pytest.raises(UnsupportedProblemError) as info:
-        solve(sc, "flyhover")
-    assert "no-fly zones" in str(info.value)
-    assert "nlp" in str(info.value)
 
 
 # ------------------------------------------------------------------ the DP against brute force

@@ -25,6 +25,11 @@ the candidates (found by :func:`uavap.analysis.static.static_optimum` on those w
 until no point beats the LP's value by more than ``tol`` (relative). The points of the
 support are then exact local maxima of C_lambda, not grid points.
 
+With no-fly zones or an area every candidate is a free point (the grid is filtered; the
+local maxima of C and of C_lambda are those over the free space, borders included, see
+:mod:`uavap.analysis.airspace`): the time sharing over the free space, the large-T limit
+of max-min with zones.
+
 With ``reachable=True`` the points are restricted to the reachable ellipse
 ``|p - start| + |p - end| <= V T`` (candidates inside, its boundary, and the best point of
 C_lambda on the ellipse by :func:`uavap.analysis.static.reachable_optimum`): the best time
@@ -42,6 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavap.analysis.static import reachable_optimum, static_optimum
+from uavap.model.airspace import has_airspace, points_free
 from uavap.model.channel import rates
 from uavap.model.objective import MaxMin, WeightedSumRate
 from uavap.model.scenario import Scenario
@@ -312,6 +318,8 @@ def candidate_points(
     if reachable:  # the start and the end are reachable whatever the rounding
         points = np.vstack([points[in_ellipse(scenario, points)], scenario.start[None],
                             scenario.end[None]])
+    if has_airspace(scenario):  # only free points (the start and the end are)
+        points = points[points_free(scenario, points)]
     return points
 
 
@@ -439,6 +447,8 @@ def _merge_close(
         total = fractions[i] + fractions[j]
         centre = (fractions[i] * points[i] + fractions[j] * points[j]) / total
         rest = [r for r in range(points.shape[0]) if r not in (i, j)]
+        if has_airspace(scenario) and not points_free(scenario, centre)[0]:
+            break  # two points on a zone's border: their middle may be inside it
         trial_p = np.vstack([points[rest], centre[None]])
         trial_f = np.concatenate([fractions[rest], [total]])
         trial = value_of(trial_p, trial_f)

@@ -25,6 +25,7 @@ from uavap.result import HEURISTIC, Result, make_result
 from uavap.solvers.airspace_plans import exact_tour, grid_tour
 from uavap.solvers.base import problem_filter, register
 from uavap.solvers.tours import TourPlan, plan_time_sharing_tour
+from uavap.solvers.zone_tours import plan_zone_tour, zone_tour_trajectory
 
 MIN_INTERVALS = 20
 MAX_INTERVALS = 5000
@@ -268,11 +269,8 @@ _additive_only = problem_filter(additive=True, constraints=AIRSPACE_KINDS, metho
 
 def _flyhover_accepts(scenario: Scenario) -> str | None:
     """Additive objectives (through x*) and max-min fairness (through the time sharing)."""
-    if isinstance(scenario.objective, MaxMin):
-        if has_airspace(scenario):
-            return ("flyhover's max_min tour through the time-sharing points does not honour "
-                    "no-fly zones or an area (its hover points may lie inside a zone)")
-        return problem_filter(method="flyhover")(scenario)  # constraints only
+    if isinstance(scenario.objective, MaxMin):  # with zones: uavap.solvers.zone_tours
+        return problem_filter(constraints=AIRSPACE_KINDS, method="flyhover")(scenario)
     reason = _additive_only(scenario)
     if reason is not None and "additive" in reason:
         return (f"flyhover needs an objective that is additive over time or max_min; "
@@ -283,7 +281,18 @@ def _flyhover_accepts(scenario: Scenario) -> str | None:
 def time_sharing_tour(
     scenario: Scenario, n_intervals: int | None = None
 ) -> tuple[Trajectory, TourPlan]:
-    """The fly-hover tour through the time-sharing hover points (max-min's large-T plan)."""
+    """The fly-hover tour through the time-sharing hover points (max-min's large-T plan).
+
+    With no-fly zones or an area: the tour of :mod:`uavap.solvers.zone_tours` (hover points
+    of the time sharing over the free space, shortest admissible routes between them), or
+    the straight plan when no such tour fits.
+    """
+    if has_airspace(scenario):
+        plan = plan_zone_tour(scenario)
+        found = None if not plan.stops.size and not np.isfinite(plan.value) else \
+            zone_tour_trajectory(scenario, plan, n_intervals)
+        return (found if found is not None
+                else straight_trajectory(scenario, n_intervals or 1)), plan
     plan = plan_time_sharing_tour(scenario)
     return tour_trajectory(scenario, plan.stops, plan.hover_times,
                            n_intervals=n_intervals), plan
@@ -305,7 +314,9 @@ def _solve_flyhover_max_min(scenario: Scenario, options: BaselineOptions) -> Res
     line = straight_trajectory(scenario, options.n_intervals or 1)
     line_value = scenario.objective.value(scenario, per_user_bits(scenario, line))
     source = plan.source
-    if line_value > plan.value:
+    # The plan's own value (on a grid, or around zones, it can differ from the prediction).
+    tour_value = scenario.objective.value(scenario, per_user_bits(scenario, trajectory))
+    if line_value > tour_value:
         trajectory, source = line, "straight at constant speed"
         message = ("the straight line at constant speed: no tour through the time-sharing "
                    "points does better (not optimised)")

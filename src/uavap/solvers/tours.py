@@ -60,13 +60,21 @@ def shortest_path_order(
     nearest neighbour from the start improved by 2-opt (a local optimum).
     """
     points = np.asarray(points, dtype=float).reshape(-1, 2)
-    n = points.shape[0]
+    nodes = np.vstack([points, start[None], end[None]])
+    return order_by_gaps(np.linalg.norm(nodes[:, None] - nodes[None], axis=-1))
+
+
+def order_by_gaps(gaps: np.ndarray) -> tuple[tuple[int, ...], float]:
+    """:func:`shortest_path_order` on a matrix of leg lengths (any metric).
+
+    ``gaps`` is (n + 2, n + 2): rows and columns ``0..n-1`` the points, ``n`` the start,
+    ``n + 1`` the end (with zones: the shortest admissible lengths).
+    """
+    n = gaps.shape[0] - 2
     if n == 0:
-        return (), float(np.linalg.norm(end - start))
+        return (), float(gaps[0, 1])
     if n <= EXACT_STOPS:
         perms = np.array(list(itertools.permutations(range(n))))
-        nodes = np.vstack([points, start[None], end[None]])
-        gaps = np.linalg.norm(nodes[:, None] - nodes[None], axis=-1)
         length = gaps[n, perms[:, 0]] + gaps[perms[:, -1], n + 1]
         for i in range(n - 1):
             length = length + gaps[perms[:, i], perms[:, i + 1]]
@@ -74,32 +82,31 @@ def shortest_path_order(
         return tuple(int(i) for i in perms[best]), float(length[best])
     left = list(range(n))
     order: list[int] = []
-    here = start
+    here = n
     while left:
-        nearest = min(left, key=lambda j: float(np.linalg.norm(points[j] - here)))
+        nearest = min(left, key=lambda j: float(gaps[here, j]))
         order.append(nearest)
         left.remove(nearest)
-        here = points[nearest]
-    order = _two_opt(start, points, end, order)
-    return tuple(order), path_length(start, points[order], end)
+        here = nearest
+    order = _two_opt(gaps, order)
+    chain = [n, *order, n + 1]
+    return tuple(order), float(sum(gaps[a, b] for a, b in itertools.pairwise(chain)))
 
 
-def _two_opt(start: np.ndarray, points: np.ndarray, end: np.ndarray,
-             order: list[int]) -> list[int]:
-    """Reverse sub-paths while that shortens start -> points -> end."""
+def _two_opt(gaps: np.ndarray, order: list[int]) -> list[int]:
+    """Reverse sub-paths while that shortens start -> points -> end (symmetric gaps)."""
+    n = gaps.shape[0] - 2
     improved = True
     while improved:
         improved = False
-        nodes = np.vstack([start[None], points[order], end[None]])
-        for i in range(1, len(nodes) - 2):
-            for j in range(i + 1, len(nodes) - 1):
-                before = (np.linalg.norm(nodes[i] - nodes[i - 1])
-                          + np.linalg.norm(nodes[j + 1] - nodes[j]))
-                after = (np.linalg.norm(nodes[j] - nodes[i - 1])
-                         + np.linalg.norm(nodes[j + 1] - nodes[i]))
+        chain = [n, *order, n + 1]
+        for i in range(1, len(chain) - 2):
+            for j in range(i + 1, len(chain) - 1):
+                before = gaps[chain[i - 1], chain[i]] + gaps[chain[j], chain[j + 1]]
+                after = gaps[chain[i - 1], chain[j]] + gaps[chain[i], chain[j + 1]]
                 if after < before * (1 - 1e-12):
                     order[i - 1 : j] = order[i - 1 : j][::-1]
-                    nodes = np.vstack([start[None], points[order], end[None]])
+                    chain = [n, *order, n + 1]
                     improved = True
     return order
 
@@ -157,17 +164,29 @@ def hover_allocation(
     the waits at the start and at the end, and the max-min value; None when the tour does
     not fit in the horizon.
     """
-    speed, horizon = scenario.uav.max_speed, scenario.horizon
     stops = np.asarray(stops, dtype=float).reshape(-1, 2)
     nodes = np.vstack([scenario.start[None], stops, scenario.end[None]])
-    travel = path_length(scenario.start, stops, scenario.end) / speed
+    travel = path_length(scenario.start, stops, scenario.end) / scenario.uav.max_speed
+    return allocate_hovers(scenario, stops, _legs_bits(scenario, nodes), travel, shares)
+
+
+def allocate_hovers(
+    scenario: Scenario, stops: np.ndarray, legs_bits: np.ndarray, travel: float,
+    shares: np.ndarray,
+) -> tuple[np.ndarray, float, float, float] | None:
+    """:func:`hover_allocation` given the bits of the flight (``legs_bits``) and its time.
+
+    The LP of the module docstring over the spare time ``T - travel``; the flight may
+    follow any route (with zones: the shortest admissible ones).
+    """
+    horizon = scenario.horizon
     spare = horizon - travel
     if spare < -1e-9 * max(1.0, horizon):
         return None
     spare = max(spare, 0.0)
     served = np.flatnonzero(~np.isnan(shares))
     inverse = 1.0 / shares[served]
-    legs = _legs_bits(scenario, nodes)[served] * inverse
+    legs = legs_bits[served] * inverse
     if spare <= 0.0:
         return np.zeros(stops.shape[0]), 0.0, 0.0, float(np.min(legs))
     places = np.vstack([stops, scenario.start[None], scenario.end[None]])
@@ -178,7 +197,33 @@ def hover_allocation(
     return times[:-2], float(times[-2]), float(times[-1]), value
 
 
-def _subsets(points: np.ndarray, fractions: np.ndarray) -> list[tuple[int, ...]]:
+def better_tour(
+    scenario: Scenario, best: TourPlan | None, stops: np.ndarray, legs_bits: np.ndarray,
+    travel: float, shares: np.ndarray, source: str, dropped: int, sharing: TimeSharing,
+) -> TourPlan | None:
+    """The tour through ``stops`` with its best hover times, if it beats ``best``; else ``best``.
+
+    Waiting at the start or the end is a stop there (the trajectory drops the zero-length
+    legs); stops with no hover time are kept (the tour goes through them).
+    """
+    found = allocate_hovers(scenario, stops, legs_bits, travel, shares)
+    if found is None:
+        return best
+    times, wait_start, wait_end, value = found
+    if best is not None and value <= best.value:
+        return best
+    full_stops = [scenario.start[None]] if wait_start > 0 else []
+    full_times = [wait_start] if wait_start > 0 else []
+    full_stops.append(stops)
+    full_times.extend(times.tolist())
+    if wait_end > 0:
+        full_stops.append(scenario.end[None])
+        full_times.append(wait_end)
+    return TourPlan(np.vstack(full_stops), np.asarray(full_times, dtype=float), travel,
+                    value, source, dropped, sharing)
+
+
+def stop_subsets(points: np.ndarray, fractions: np.ndarray) -> list[tuple[int, ...]]:
     """Index sets of the points to try: all non-empty subsets, or a greedy chain."""
     n = points.shape[0]
     if n <= EXACT_STOPS:
@@ -216,28 +261,14 @@ def plan_time_sharing_tour(
 
     def consider(stops: np.ndarray, source: str, dropped: int, ts: TimeSharing) -> None:
         nonlocal best
-        found = hover_allocation(scenario, stops, share)
-        if found is None:
-            return
-        times, wait_start, wait_end, value = found
-        if best is not None and value <= best.value:
-            return
-        # Waiting at the start or the end is a stop there (tour_trajectory drops the
-        # zero-length legs); stops with no hover time are kept (the tour goes through).
-        full_stops = [scenario.start[None]] if wait_start > 0 else []
-        full_times = [wait_start] if wait_start > 0 else []
-        full_stops.append(stops)
-        full_times.extend(times.tolist())
-        if wait_end > 0:
-            full_stops.append(scenario.end[None])
-            full_times.append(wait_end)
         travel = path_length(scenario.start, stops, scenario.end) / scenario.uav.max_speed
-        best = TourPlan(np.vstack(full_stops), np.asarray(full_times, dtype=float), travel,
-                        value, source, dropped, ts)
+        nodes = np.vstack([scenario.start[None], stops, scenario.end[None]])
+        best = better_tour(scenario, best, stops, _legs_bits(scenario, nodes), travel, share,
+                           source, dropped, ts)
 
     for source, ts in sources:
         points, fractions = ts.points, ts.fractions
-        for subset in _subsets(points, fractions):
+        for subset in stop_subsets(points, fractions):
             chosen = points[list(subset)]
             order, length = shortest_path_order(scenario.start, chosen, scenario.end)
             if length > reach * (1 + 1e-12):
@@ -251,8 +282,12 @@ def plan_time_sharing_tour(
 __all__ = [
     "EXACT_STOPS",
     "TourPlan",
+    "allocate_hovers",
+    "better_tour",
     "hover_allocation",
+    "order_by_gaps",
     "path_length",
     "plan_time_sharing_tour",
     "shortest_path_order",
+    "stop_subsets",
 ]

@@ -200,9 +200,14 @@ def _solve_sca(scenario: Scenario, options: ScaOptions) -> Result:
             break
         raw = current.copy()
         raw[1:-1] += move
-        candidate, blend = project_to_feasible(raw, sc.start, sc.end, limit)
+        if zones is not None:
+            # Solver noise across a half-plane or a cone: back into the half-planes, then
+            # towards the admissible iterate for the speed (the straight line of
+            # project_to_feasible may cross a zone).
+            candidate, blend = zones.repair(raw, current, limit)
+        else:
+            candidate, blend = project_to_feasible(raw, sc.start, sc.end, limit)
         if airspace and not plan_admissible(sc, candidate):
-            # Solver noise across a half-plane: pull back towards the admissible iterate.
             found = blend_to_admissible(sc, candidate, current)
             candidate = found[0] if found is not None else current
         blends.append(blend)

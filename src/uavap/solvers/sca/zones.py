@@ -13,8 +13,17 @@ half-plane ``nu . x >= beta`` that contains the current step and none of the obs
 
 The sub-problem then requires both new end points of every step in its half-planes (so the
 new steps are admissible, a half-plane being convex) and every free waypoint inside a
-convex area (linear rows). Every iterate stays admissible; the candidate is still checked
-exactly before it is accepted.
+convex area (linear rows). The current iterate (zero displacement) meets every row, so the
+restriction is always feasible.
+
+The conic solver meets the rows only to its tolerance (~1e-8): a waypoint on a zone's
+border (where the optimum of a fair objective hovers) comes back that far inside the zone,
+and no blend with the current iterate (on the border too) repairs it, so SCA stopped after
+one sub-problem ("no improvement"). :meth:`ZoneRestriction.repair` therefore pushes every
+waypoint back into its half-planes (a move of the solver's noise), then blends towards the
+current iterate just enough for the speed limit: both plans meet the half-planes, which are
+convex, so the blend does too. The candidate is still checked exactly before it is
+accepted.
 """
 
 from __future__ import annotations
@@ -85,6 +94,8 @@ class ZoneRestriction:
         self.circles, self.parts, self.hull = convex_obstacles(scenario)
         self.count = len(self.circles) + len(self.parts)
         self.constraints: list[Any] = []
+        # The rows at the current expansion, per interior waypoint: nu . x >= beta.
+        self._rows: tuple[np.ndarray, np.ndarray] | None = None
         n = self.n
         if self.count:
             sel_a, sel_b = _selections(n, self.count)
@@ -127,9 +138,118 @@ class ZoneRestriction:
             rhs_b[fixed_b] = np.minimum(rhs_b[fixed_b], 0.0)
             self.nx.value, self.ny.value = nu[:, 0], nu[:, 1]
             self.rhs_a.value, self.rhs_b.value = rhs_a, rhs_b
-        if self.hull is not None and self.n > 1:
+        n = self.n
+        row_nu: list[np.ndarray] = []
+        row_beta: list[np.ndarray] = []
+        if self.count:
+            nu_s = nu.reshape(self.count, n, 2)
+            beta_s = beta.reshape(self.count, n)
+            # Waypoint i (1..N-1) is the a end of step i and the b end of step i-1.
+            row_nu += [nu_s[:, 1:], nu_s[:, :-1]]
+            row_beta += [beta_s[:, 1:], beta_s[:, :-1]]
+        if self.hull is not None and n > 1:
             normals, offsets = self.hull.half_planes
             self.area_rhs.value = offsets[None, :] - p[1:-1] @ normals.T
+            row_nu.append(np.repeat(-normals[:, None, :], n - 1, axis=1))
+            row_beta.append(np.repeat(-offsets[:, None], n - 1, axis=1))
+        self._rows = ((np.concatenate(row_nu), np.concatenate(row_beta)) if row_nu and n > 1
+                      else None)
+
+    def repair(self, raw: np.ndarray, current: np.ndarray,
+               limit: float) -> tuple[np.ndarray, float]:
+        """``raw`` moved into the half-planes of :meth:`set_expansion` and the speed limit.
+
+        Alternating projections (both sets are convex and hold ``current``): every interior
+        waypoint onto its most violated row, then every step longer than ``limit`` shortened
+        about its middle (even steps, then odd ones: each pass an exact projection), until
+        both hold; the moves are of the solver's noise. Should that not settle, the plan is
+        blended towards ``current`` (:func:`blend_within_speed`). Returns the plan (end
+        points pinned to ``current``'s) and the blend ``lam``.
+        """
+        p = np.array(raw, dtype=float, copy=True)
+        p[0], p[-1] = current[0], current[-1]
+        if p.shape[0] <= 2:
+            return p, 0.0
+        pad = 1e-12 * max(1.0, float(np.abs(p).max()))
+        target = limit * (1.0 - 1e-10)
+        for _ in range(_REPAIR_ROUNDS):
+            inside = self._push(p[1:-1], pad)
+            short = _shorten(p, limit, target, 0) & _shorten(p, limit, target, 1)
+            if inside and short:
+                break
+        return blend_within_speed(p, np.asarray(current, dtype=float), limit)
+
+    def _push(self, x: np.ndarray, pad: float) -> bool:
+        """Move each waypoint of ``x`` (in place) onto its most violated row; True if none was."""
+        if self._rows is None:
+            return True
+        nu, beta = self._rows  # (R, N-1, 2), (R, N-1)
+        clean = True
+        for _ in range(_REPAIR_ROUNDS):
+            short = beta - np.einsum("rij,ij->ri", nu, x)
+            worst = np.argmax(short, axis=0)
+            need = short[worst, np.arange(x.shape[0])]
+            idx = np.flatnonzero(need > 0)
+            if not idx.size:
+                break
+            clean = False
+            x[idx] += nu[worst[idx], idx] * (need[idx] + pad)[:, None]
+        return clean
 
 
-__all__ = ["ZoneRestriction"]
+#: Rounds of the alternating projections of :meth:`ZoneRestriction.repair`.
+_REPAIR_ROUNDS = 50
+
+
+def _shorten(p: np.ndarray, limit: float, target: float, parity: int) -> bool:
+    """Shorten the steps ``parity, parity + 2, ...`` longer than ``limit`` to ``target``.
+
+    In place; the end points of the plan stay. True if none was longer.
+    """
+    n = p.shape[0] - 1
+    idx = np.arange(parity, n, 2)
+    d = p[idx + 1] - p[idx]
+    length = np.hypot(d[:, 0], d[:, 1])
+    over = length > limit
+    if not over.any():
+        return True
+    idx, d, length = idx[over], d[over], length[over]
+    cut = (d / length[:, None]) * (length - target)[:, None]
+    # Split the cut between the two ends; a fixed end point leaves it all to the other.
+    first, last = idx == 0, idx + 1 == n
+    share_a = np.where(first, 0.0, np.where(last, 1.0, 0.5))
+    both = first & last
+    share_a[both] = 0.0  # a single step start -> end: nothing can move
+    p[idx] += cut * share_a[:, None]
+    share_b = np.where(both, 0.0, 1.0 - share_a)
+    p[idx + 1] -= cut * share_b[:, None]
+    return False
+
+
+def blend_within_speed(points: np.ndarray, target: np.ndarray,
+                       limit: float) -> tuple[np.ndarray, float]:
+    """``(1 - lam) points + lam target`` with the smallest ``lam`` that keeps steps <= ``limit``.
+
+    ``target``'s steps must be within ``limit``; the bound on ``lam`` is exact per step
+    (the root of ``|c + mu (d - c)| = limit`` in ``mu = 1 - lam``), less a hair.
+    """
+    d = np.diff(points, axis=0)
+    lengths = np.hypot(d[:, 0], d[:, 1])
+    over = lengths > limit
+    if not over.any():
+        return points, 0.0
+    c = np.diff(target, axis=0)[over]
+    e = d[over] - c
+    a = np.einsum("ij,ij->i", e, e)
+    b = 2.0 * np.einsum("ij,ij->i", c, e)
+    c0 = np.minimum(np.einsum("ij,ij->i", c, c) - limit * limit, 0.0)
+    root = np.sqrt(np.maximum(b * b - 4.0 * a * c0, 0.0))
+    mu = np.where(a > 0, (-b + root) / np.where(a > 0, 2.0 * a, 1.0), 1.0)
+    scale = float(np.clip(mu.min(), 0.0, 1.0)) * (1.0 - 1e-9)
+    lam = 1.0 - scale
+    out = target + scale * (points - target)
+    out[0], out[-1] = target[0], target[-1]
+    return out, lam
+
+
+__all__ = ["ZoneRestriction", "blend_within_speed"]
