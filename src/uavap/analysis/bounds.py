@@ -32,6 +32,7 @@ from uavap.analysis.timesharing import (
     shares_of,
     time_sharing,
 )
+from uavap.analysis.zonecells import boxes_blocked
 from uavap.model.channel import (
     _CHUNK_ENTRIES,
     rates,
@@ -124,7 +125,8 @@ def _box_bound(
     within V (T - t_a) of the end; over a box, C <= sum_k w_k f_k(dist(u_k, box)). An
     interval's bound is the largest bound among the boxes that pass. Each round splits the
     boxes that set some interval's bound into four, which tightens exactly where the bound
-    is decided.
+    is decided. Boxes entirely inside a no-fly zone or outside the area hold no admissible
+    plan and are dropped (:mod:`uavap.analysis.zonecells`).
     """
     horizon, speed = scenario.horizon, scenario.uav.max_speed
     reach = speed * horizon
@@ -151,10 +153,15 @@ def _box_bound(
             values[lo : lo + step] = user_rate_profile(scenario, dist) @ scenario.weights
         return values, box_distance(scenario.start), box_distance(scenario.end)
 
+    def free(centres: np.ndarray, side: np.ndarray) -> np.ndarray:
+        """Not entirely inside a no-fly zone or outside the area (the UAV may be there)."""
+        half = side[:, None] / 2.0
+        return ~boxes_blocked(scenario, centres - half, centres + half)
+
     centres = np.column_stack([cx.ravel(), cy.ravel()])
     sides = np.full(centres.shape[0], side0)
     values, to_start, to_end = describe(centres, sides)
-    keep = to_start + to_end <= reach * (1 + 1e-12)
+    keep = (to_start + to_end <= reach * (1 + 1e-12)) & free(centres, sides)
     centres, sides, values = centres[keep], sides[keep], values[keep]
     to_start, to_end = to_start[keep], to_end[keep]
     limit_start = speed * t_b * (1 + 1e-12)
@@ -186,6 +193,8 @@ def _box_bound(
         child_centres = (
             centres[split][:, None, :] + offsets[None] * sides[split][:, None, None]
         ).reshape(-1, 2)
+        usable = free(child_centres, child_sides)
+        child_centres, child_sides = child_centres[usable], child_sides[usable]
         child_values, child_start, child_end = describe(child_centres, child_sides)
         rest = np.ones(values.size, dtype=bool)
         rest[split] = False

@@ -5,7 +5,10 @@ window (a rectangle of cells) and a boolean mask of the cells still in play. The
 one step is the set of index offsets with ``hypot(max(|di|-1, 0), max(|dk|-1, 0)) <= V delta
 / g`` (the distance between the two squares at most ``V delta``): the Minkowski sum of the
 3x3 box and an integer disk, so its max-filter is a box filter and one row filter per disk
-row. Every mask errs on the large side (a shade of slack against rounding).
+row. Every mask errs on the large side (a shade of slack against rounding). With no-fly
+zones or an area, the cells no admissible plan enters are masked out
+(:mod:`uavap.analysis.zonecells`); the stencil is not changed: a plan that goes around a
+zone still moves between kept cells within ``V delta`` per step.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from uavap.analysis.zonecells import blocked_cells
 from uavap.model.scenario import Scenario
 
 _SAFETY = 1e-12
@@ -118,6 +122,11 @@ def _lens_mask(scenario: Scenario, grid: _Grid, win: _Window, t: float) -> np.nd
         gx = np.maximum(np.abs(x - point[0]) - grid.side / 2.0, 0.0)
         gy = np.maximum(np.abs(y - point[1]) - grid.side / 2.0, 0.0)
         out &= (gx[:, None] ** 2 + gy[None, :] ** 2) <= limit * limit * (1 + 1e-12)
+    # No admissible plan enters a cell that lies entirely inside a no-fly zone or outside
+    # the area (uavap.analysis.zonecells); the stencil stays the unconstrained one.
+    blocked = blocked_cells(scenario, grid.origin, grid.side, win.i0, win.k0, win.shape)
+    if blocked is not None:
+        out &= ~blocked
     return out
 
 
