@@ -287,6 +287,24 @@ def integrated_costate(
                        speed_tol=speed_tol, floor=floor)
 
 
+
+def discrete_costate_residual(scenario: Scenario, plan: Trajectory, lam: np.ndarray) -> float:
+    """Relative residual of the discrete costate equation with the NLP's Simpson weights.
+
+    ``lam`` (N, 2): the costate of every step; the residual of ``lam_i - lam_{i-1} =
+    -dJ_S/dp_i`` at the interior waypoints, over the largest ``|lam|`` (nan when all zero).
+    """
+    n = plan.n_segments
+    delta = plan.horizon / n
+    p = plan.waypoints
+    grad_nodes = sum_rate_gradient(scenario, p[1:-1])
+    grad_mids = sum_rate_gradient(scenario, (p[1:] + p[:-1]) / 2.0)
+    d_j = delta / 3.0 * (grad_nodes + grad_mids[:-1] + grad_mids[1:])
+    resid = lam[1:] - lam[:-1] + d_j
+    size = float(np.linalg.norm(lam, axis=1).max())
+    return float(np.linalg.norm(resid, axis=1).max() / size) if size > 0 else math.nan
+
+
 def multiplier_costate(
     result: Result, *, speed_tol: float = SPEED_TOL, floor: float = COSTATE_FLOOR
 ) -> CostateReport | None:
@@ -309,14 +327,7 @@ def multiplier_costate(
     scenario = result.scenario
     steps = plan.steps
     lam = 2.0 * mu[:, None] * steps
-    delta = plan.horizon / n
-    p = plan.waypoints
-    grad_nodes = sum_rate_gradient(scenario, p[1:-1])
-    grad_mids = sum_rate_gradient(scenario, (p[1:] + p[:-1]) / 2.0)
-    d_j = delta / 3.0 * (grad_nodes + grad_mids[:-1] + grad_mids[1:])
-    resid = lam[1:] - lam[:-1] + d_j
-    size = float(np.linalg.norm(lam, axis=1).max())
-    kkt = float(np.linalg.norm(resid, axis=1).max() / size) if size > 0 else math.nan
+    kkt = discrete_costate_residual(scenario, plan, lam)
     _, _, mean_c = _piece_integrals(scenario, plan)
     return _conditions(scenario, plan, lam, mean_c, source="multipliers", anchor="multipliers",
                        speed_tol=speed_tol, floor=floor, kkt_residual=kkt)

@@ -61,9 +61,9 @@ from uavap.checks.costate import (
     _cross,
     _piece_integrals,
     _refine,
+    discrete_costate_residual,
 )
 from uavap.checks.props import SPEED_TOL, grid_step, is_uniform_grid
-from uavap.model.channel import sum_rate_gradient
 from uavap.model.energy import DEFAULT_SMOOTHING
 from uavap.model.energy_problems import MinEnergy, energy_budgets, peak_rates
 from uavap.model.scenario import Scenario
@@ -406,14 +406,7 @@ def energy_multiplier_costate(
                                          DEFAULT_SMOOTHING)
     lam = 2.0 * mu[:, None] * steps + nu * slope[:, None] * e
     weighted = sc.with_weights(weights)
-    delta = plan.horizon / n
-    p = plan.waypoints
-    grad_nodes = sum_rate_gradient(weighted, p[1:-1])
-    grad_mids = sum_rate_gradient(weighted, (p[1:] + p[:-1]) / 2.0)
-    d_j = delta / 3.0 * (grad_nodes + grad_mids[:-1] + grad_mids[1:])
-    resid = lam[1:] - lam[:-1] + d_j
-    size = float(np.linalg.norm(lam, axis=1).max())
-    kkt = float(np.linalg.norm(resid, axis=1).max() / size) if size > 0 else math.nan
+    kkt = discrete_costate_residual(weighted, plan, lam)
     _, _, mean_c = _piece_integrals(weighted, plan)
     return _energy_conditions(sc, plan, lam, mean_c, nu, source="multipliers",
                               anchor="multipliers", speed_tol=speed_tol, floor=floor,
