@@ -67,6 +67,13 @@ WARM_START_OPTIONS: dict[str, Any] = {
 }
 
 
+#: Held while CasADi expressions and solvers are built: CasADi's symbolic objects share
+#: reference-counted nodes that are not safe to create from two threads at once (``auto``
+#: builds one NLP per worker thread; a benchmark run once crashed inside CasADi). Solves
+#: run side by side; only the builds (a few hundredths of a second each) wait.
+CASADI_BUILD_LOCK = threading.RLock()
+
+
 @contextlib.contextmanager
 def _interrupts() -> Iterator[Any]:
     """Note Ctrl-C (SIGINT) during a block; yields a function that says whether it came.
@@ -133,8 +140,8 @@ def _check_ipopt_option(key: str, value: Any) -> None:
     IPOPT checks options when the solver is created, so a one-variable NLP is built with
     the option alone (a few milliseconds); its complaint becomes the ValidationError.
     """
-    x = ca.SX.sym("x")
-    with _captured_stdout() as printed:
+    with CASADI_BUILD_LOCK, _captured_stdout() as printed:
+        x = ca.SX.sym("x")
         try:
             ca.nlpsol("uavap_option_probe", "ipopt", {"x": x, "f": x * x},
                       {"ipopt": {key: value, "print_level": 0, "sb": "yes"},

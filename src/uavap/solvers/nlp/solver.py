@@ -54,6 +54,7 @@ from uavap.solvers.nlp.levels import (
     structure_key,
 )
 from uavap.solvers.nlp.options import (
+    CASADI_BUILD_LOCK,
     THREADS_MIN_SIZE,
     WARM_START_OPTIONS,
     NlpOptions,
@@ -204,7 +205,8 @@ class DirectSolver:
                 if entry is not None:
                     _SOLVER_CACHE.move_to_end(shared)
             if entry is None:
-                entry = (self._build(n, warm, weights), self._rows.get(n))
+                with CASADI_BUILD_LOCK:
+                    entry = (self._build(n, warm, weights), self._rows.get(n))
                 self.n_builds += 1
                 if self.scenario.n_users * (2 * n + 1) <= SOLVER_CACHE_MAX_SIZE:
                     with _SOLVER_CACHE_LOCK:
