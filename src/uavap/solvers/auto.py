@@ -411,32 +411,38 @@ def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False
                                                                   "n_intervals": n}))
         return solvers[n]
 
+    # The default solve's bound runs on threads of its own, beside the seeds and the
+    # full-N solves: the lens bound from the start, the relaxed lattice from the moment the
+    # polished fly-hover seed's value (which prunes it) is known. One worker: both after
+    # the full-N solves, with the same threshold (the same bound).
+    lattice: list[Any] = []
+    bound_runs: list[Any] = []
+    bound_errors: list[BaseException] = []
+    bound_wanted = bound and lattice_applies(scenario)
+
+    def in_background(job: Any, *args: Any) -> None:
+        def guarded() -> None:
+            try:
+                job(*args)
+            except BaseException as err:  # re-raised at the join
+                bound_errors.append(err)
+
+        if workers > 1:
+            thread = threading.Thread(target=guarded, daemon=True, name="uavap-auto-bound")
+            thread.start()
+            bound_runs.append(thread)
+        else:
+            bound_runs.append(guarded)
+
+    def start_bound(threshold: float) -> None:
+        in_background(lambda: lattice.append(default_lattice(scenario, threshold)))
+
+    if bound_wanted:
+        in_background(scenario_upper_bound, scenario)  # cached for the result
+
     # The objective in the direction of better (min_energy is minimised).
     sign = 1.0 if scenario.objective.sense == "max" else -1.0
     prepared(n_coarse)  # bad NLP options fail here, before any seed
-
-    # The default solve's bound (the lens bound and the relaxed lattice, pruned by the
-    # polished fly-hover seed's value) runs on its own thread from the moment that value
-    # is known, beside the other seeds and the full-N solves.
-    lattice: list[Any] = []
-    bound_runs: list[Any] = []
-    bound_wanted = bound and lattice_applies(scenario)
-
-    def bound_job(threshold: float) -> None:
-        try:
-            scenario_upper_bound(scenario)  # the lens bound (cached for the result)
-            lattice.append(default_lattice(scenario, threshold))
-        except BaseException as err:  # re-raised by the caller's join
-            lattice.append(err)
-
-    def start_bound(threshold: float) -> None:
-        if workers > 1:
-            thread = threading.Thread(target=bound_job, args=(threshold,), daemon=True,
-                                      name="uavap-auto-bound")
-            thread.start()
-            bound_runs.append(thread)
-        else:  # one worker: after the full-N solves, with the same threshold
-            bound_runs.append(threshold)
 
     def polish(item: tuple[str, Any], n: int = n_coarse) -> tuple[dict[str, Any], Any]:
         name, factory = item
@@ -539,18 +545,18 @@ def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False
         record["time_s"] = record.get("time_s", 0.0) + time.perf_counter() - started
         return found
 
-    if bound_wanted and not bound_runs and polished:
+    if bound_wanted and len(bound_runs) == 1 and polished:
         # No polished fly-hover seed: any feasible plan's value may prune the lattice.
         start_bound(max(polished, key=lambda item: item[0])[1].objective)
     finals = [found for found in _in_parallel(final_solve, jobs, workers, "", "solve")
               if found is not None]
-    for run_or_threshold in bound_runs:
-        if isinstance(run_or_threshold, threading.Thread):
-            run_or_threshold.join()
+    for thread_or_job in bound_runs:
+        if isinstance(thread_or_job, threading.Thread):
+            thread_or_job.join()
         else:
-            bound_job(run_or_threshold)
-    if lattice and isinstance(lattice[0], BaseException):
-        raise lattice[0]
+            thread_or_job()
+    if bound_errors:
+        raise bound_errors[0]
     # Their records come first in stats["candidates"] (the seeds' keep their order).
     candidates = direct_records + candidates
     stats: dict[str, Any] = {
