@@ -13,6 +13,8 @@ import difflib
 import functools
 import math
 import os
+import sys
+import time
 from collections.abc import Iterable, Iterator, Mapping
 from typing import Any
 
@@ -130,15 +132,50 @@ def default_threads() -> int:
     return max(1, min(cores, 4))
 
 
+class _DelayedBar:
+    """A tqdm bar made only once ``delay`` seconds have passed (see :func:`progress_bar`).
+
+    Importing tqdm costs about 0.1 s, a tenth of a short solve: work that ends before the
+    delay, or writes to no terminal, never loads it.
+    """
+
+    def __init__(self, total: int, desc: str, unit: str, delay: float) -> None:
+        self.total, self.desc, self.unit, self.delay = total, desc, unit, delay
+        self.started = time.monotonic()
+        self.count = 0
+        self.bar: Any = None
+        stream = sys.stderr
+        self.terminal = bool(stream is not None and getattr(stream, "isatty", bool)())
+
+    def update(self, n: int = 1) -> None:
+        self.count += n
+        if self.bar is not None:
+            self.bar.update(n)
+        elif self.terminal and time.monotonic() - self.started >= self.delay:
+            from tqdm import tqdm  # loaded only by long work on a terminal
+
+            self.bar = tqdm(total=self.total, desc=self.desc, unit=self.unit, leave=False,
+                            initial=self.count, disable=None)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+    def __enter__(self) -> _DelayedBar:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 def progress_bar(total: int, desc: str, *, unit: str = "it", delay: float = 2.0) -> Any:
     """A tqdm bar on stderr for long work: shown on a terminal only, after ``delay`` seconds.
 
     Short runs never show it and non-terminals (pipes, logs, tests) never do; use it as a
-    context manager and call ``update(n)``.
+    context manager and call ``update(n)``. The bar (and tqdm) appear at the first update
+    after the delay.
     """
-    from tqdm import tqdm  # loaded only by long work
-
-    return tqdm(total=total, desc=desc, unit=unit, leave=False, delay=delay, disable=None)
+    return _DelayedBar(total, desc, unit, delay)
 
 
 def with_progress(items: Iterable[Any], desc: str, *, unit: str = "it",

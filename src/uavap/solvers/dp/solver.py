@@ -9,7 +9,6 @@ import time
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from uavap.errors import ValidationError
 from uavap.model.channel import sum_rate_grid
@@ -201,6 +200,8 @@ def run_lattice(problem: LatticeProblem, plan: _Plan, options: DpOptions, *,
     back: list[list[np.ndarray]] = [[] for _ in range(n)]
     bar = None
     if _show_progress(options.progress, plan.est_seconds):
+        from tqdm import tqdm  # ~0.1 s to import: only for a bar
+
         bar = tqdm(total=n, desc=f"dp {st.label} g={problem.grid_step:g}", unit="step",
                    leave=False)
     compiled = (_backward_compiled(problem, plan, rate, buffers, bar, move_costs)
