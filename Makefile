@@ -11,12 +11,16 @@ $(PY):
 	$(PY) -m pip install --quiet --upgrade pip
 
 # Re-install only when the project metadata changes.
+# An editable install writes no bytecode, and environments that set
+# PYTHONDONTWRITEBYTECODE never cache it: compile it once (halves the start of a command).
 $(VENV)/.stamp-install: pyproject.toml Makefile | $(PY)
 	$(PY) -m pip install --quiet -e .
+	$(PY) -m compileall -q src
 	touch $@
 
 $(VENV)/.stamp-test: pyproject.toml Makefile | $(PY)
 	$(PY) -m pip install --quiet -e ".[test,sweep,parquet]"
+	$(PY) -m compileall -q src
 	touch $@ $(VENV)/.stamp-install
 
 # Reproduce the paper (Figs. 3-6, large-T properties, summary) into $(OUT)/ (~30 s).
