@@ -143,3 +143,16 @@ def test_tours_only_where_the_dp_seed_does_not_contain_them(default_scenario):
         name.startswith("tour:") for name in seeds(default_scenario))
     assert tours <= seeds(default_scenario, dp=False)
     assert tours <= seeds(default_scenario.with_objective("max_min"))
+
+
+def test_a_kinked_objective_is_never_below_the_straight_start(default_scenario):
+    # Max-min ranks coarse optima less faithfully (case 23 of quality.py ended 7e-5 below
+    # nlp from straight): auto also solves from the straight line at full N.
+    scenario = default_scenario.with_objective("max_min")
+    best = solve(scenario, "auto", {"n_intervals": 60})
+    straight = solve(scenario, "nlp", {"n_intervals": 60, "init": "straight"})
+    direct = {c["seed"] for c in best.stats["candidates"] if c.get("direct")}
+    assert "straight:full" in direct
+    assert best.objective >= straight.objective * (1 - 1e-12)
+    plain = solve(default_scenario, "auto", {"n_intervals": 60})  # additive: not needed
+    assert "straight:full" not in {c["seed"] for c in plain.stats["candidates"]}

@@ -18,7 +18,9 @@ loses 11-20 % for T = 12..24). ``auto`` therefore
    the NLP's own default start (so ``auto`` is at least plain ``nlp``; on the default
    scenario's proportional fairness the coarse stage had led elsewhere, 8.3432 against
    nlp's 8.3978 at T = 24) and, for max-min, the time-sharing tour (so ``auto`` is at least
-   the NLP polish of the large-T plan); and returns the best feasible answer, or the exact
+   the NLP polish of the large-T plan), and for an objective that is not additive the
+   straight line (the coarse ranking of kinked objectives can miss its optimum); and
+   returns the best feasible answer, or the exact
    ``flyhover`` or ``straight`` plan (its own breakpoints, off the NLP's grid) when that is
    better.
 
@@ -524,6 +526,12 @@ def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False
         if isinstance(scenario.objective, MaxMin):
             direct_records.append({"seed": "timeshare:full", "direct": True})
             jobs.append((direct_records[-1], lambda: time_sharing_tour(scenario)[0]))
+        if not scenario.objective.additive:
+            # A kinked or capped objective ranks the coarse optima less faithfully: the
+            # straight start at full N too (max-min case 23 of quality.py: its coarse optimum
+            # was not among the best two, and auto ended 7e-5 below nlp from straight).
+            direct_records.append({"seed": "straight:full", "direct": True})
+            jobs.append((direct_records[-1], "straight"))
 
     def final_solve(job: tuple[dict[str, Any], Any]) -> Any:
         record, start = job
