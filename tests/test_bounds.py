@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from catalogue import BEST_KNOWN_T24, case
 from uavap import Channel, Scenario, Trajectory, Uav, User, solve, static_optimum, throughput
-from uavap.analysis.bounds import _distance_to_lens, upper_bound
+from uavap.analysis.lens import _distance_to_lens, upper_bound
 from uavap.model.channel import sum_rate
 from uavap.solvers.baselines import flyhover_trajectory
 
@@ -126,7 +126,7 @@ def test_lens_caps_from_a_refined_tiling_are_tighter_and_still_valid(default_sce
     # The relaxed lattice passes the lens caps' boxes from level to level: a tiling refined
     # for coarse intervals, refined again for finer ones, bounds them at least as tightly
     # as a fresh uniform start, and never below C at any position reachable in the interval.
-    from uavap.analysis.bounds import lens_interval_bounds, lens_interval_bounds_from
+    from uavap.analysis.lens import lens_interval_bounds, lens_interval_bounds_from
 
     sc = default_scenario.with_horizon(12.0)
     coarse = np.linspace(0.0, sc.horizon, 25)

@@ -298,7 +298,7 @@ def test_ctrl_c_stops_the_bound_of_many_users(tmp_path):
 
 
 def test_long_bounds_show_progress(monkeypatch):
-    import uavap.analysis.bounds as bounds
+    import uavap.analysis.lens as bounds  # the lens bound and its bar
 
     seen = []
 

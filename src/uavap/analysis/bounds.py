@@ -1,21 +1,10 @@
-"""Upper bounds on the optimal throughput: no feasible plan can beat them.
+"""Upper bounds on the optimal objective: no feasible plan can beat them.
 
-At time t a feasible UAV is inside the lens
-
-    L(t) = D(start, V t)  intersected with  D(end, V (T - t)),
-
-so the throughput of any plan is at most UB = integral_0^T max{C(s) : s in L(t)} dt.
-
-Rigorous evaluation: split [0, T] into intervals [t_a, t_b]. For t in the interval,
-L(t) is contained in U = D(start, V t_b) ∩ D(end, V (T - t_a)). C is a sum of
-functions f_k(|s - u_k|) that decrease with distance, so
-
-    max_U C <= sum_k w_k f_k(dist(u_k, U))   and also   max_U C <= C*.
-
-The distances to the lens U are computed exactly (closest point of an intersection of two
-disks), shrunk by a relative 1e-12 against rounding, and the sum is multiplied by
-(1 + 1e-12): the returned value is >= the exact integral. Intervals are denser near
-t = 0 and t = T, where the lens grows fastest.
+The lens bound of the weighted sum (:mod:`uavap.analysis.lens`, re-exported here) and the
+bounds of the other objectives built on it: every user's bits
+(:func:`per_user_bits_bound`), the objective's own bound (:func:`objective_upper_bound`),
+energy objectives, max-min fairness (time sharing over cells, a relaxed dual) and a
+certified lower bound on the minimum mission time.
 """
 
 from __future__ import annotations
@@ -24,7 +13,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from uavap.analysis.static import StaticOptimum, static_optimum
+from uavap.analysis.lens import (
+    _SAFETY,
+    DEFAULT_INTERVALS,
+    UpperBound,
+    _distance_to_lens,
+    _time_grid,
+    upper_bound,
+)
 from uavap.analysis.timesharing import (
     TimeSharing,
     candidate_points,
@@ -32,7 +28,6 @@ from uavap.analysis.timesharing import (
     shares_of,
     time_sharing,
 )
-from uavap.analysis.zonecells import boxes_blocked
 from uavap.model.channel import (
     _CHUNK_ENTRIES,
     rates,
@@ -44,297 +39,6 @@ from uavap.model.energy_problems import scenario_cheapest_flight
 from uavap.model.limits import check_memory
 from uavap.model.objective import MaxMin, WeightedSumRate
 from uavap.model.scenario import Scenario
-from uavap.util import progress_bar
-
-DEFAULT_INTERVALS = 1000
-DEFAULT_BOXES = 20_000
-DEFAULT_REFINE_ROUNDS = 8
-_SAFETY = 1e-12
-
-
-@dataclass(frozen=True)
-class UpperBound:
-    """Upper bounds on the optimal throughput of a scenario.
-
-    Attributes
-    ----------
-    value : float
-        The rigorous lens bound (never above ``trivial``).
-    trivial : float
-        T * C*.
-    n_intervals : int
-        Time intervals used for the lens bound.
-    """
-
-    value: float
-    trivial: float
-    n_intervals: int
-
-
-def _distance_to_lens(
-    points: np.ndarray, centre_a: np.ndarray, radius_a: np.ndarray,
-    centre_b: np.ndarray, radius_b: np.ndarray,
-) -> np.ndarray:
-    """Distance from ``points`` (K, 2) to D(a, r_a) ∩ D(b, r_b) for M lenses: (M, K).
-
-    The lens is assumed non-empty (|a - b| <= r_a + r_b).
-    """
-    p = points[None, :, :]
-    ra, rb = radius_a[:, None], radius_b[:, None]
-    da = np.linalg.norm(p - centre_a, axis=-1)
-    db = np.linalg.norm(p - centre_b, axis=-1)
-    inside = (da <= ra) & (db <= rb)
-
-    def project(centre: np.ndarray, dist: np.ndarray, radius: np.ndarray) -> np.ndarray:
-        # Closest point of the disk to p (p itself when inside).
-        scale = np.where(dist > radius, radius / np.maximum(dist, 1e-300), 1.0)
-        return centre + (p - centre) * scale[..., None]
-
-    best = np.full(da.shape, np.inf)
-    for centre, dist, radius, other, other_radius in (
-        (centre_a, da, ra, centre_b, rb), (centre_b, db, rb, centre_a, ra)
-    ):
-        q = project(centre, dist, radius)
-        ok = np.linalg.norm(q - other, axis=-1) <= other_radius * (1 + 1e-12) + 1e-15
-        cand = np.linalg.norm(q - p, axis=-1)
-        best = np.where(ok, np.minimum(best, cand), best)
-    # Corners: intersections of the two circles.
-    axis = centre_b - centre_a  # shape (2,)
-    gap = float(np.linalg.norm(axis))
-    if gap > 0:
-        unit = axis / gap
-        normal = np.array([-unit[1], unit[0]])
-        along = (radius_a**2 - radius_b**2 + gap**2) / (2 * gap)
-        half = np.sqrt(np.maximum(radius_a**2 - along**2, 0.0))
-        # Corners exist only when the circles cross; otherwise one disk holds the other
-        # and the projection onto the smaller disk is the answer.
-        crossing = ((np.abs(radius_a - radius_b) <= gap) & (gap <= radius_a + radius_b))[:, None]
-        for sign in (1.0, -1.0):
-            corner = centre_a + along[:, None] * unit + sign * half[:, None] * normal
-            cand = np.linalg.norm(p - corner[:, None, :], axis=-1)
-            best = np.where(crossing, np.minimum(best, cand), best)
-    return np.where(inside, 0.0, best)
-
-
-@dataclass(frozen=True)
-class LensBoxes:
-    """Boxes tiling the reachable ellipse with their bounds of C (:func:`_box_bound`).
-
-    Any such tiling bounds any intervals; one refined for some intervals is a good start
-    for finer ones (the relaxed lattice's levels pass it on).
-    """
-
-    centres: np.ndarray
-    sides: np.ndarray
-    values: np.ndarray
-    to_start: np.ndarray
-    to_end: np.ndarray
-
-
-def _box_bound(
-    scenario: Scenario, t_a: np.ndarray, t_b: np.ndarray, target_boxes: int, rounds: int,
-    boxes: LensBoxes | None = None,
-) -> tuple[np.ndarray, LensBoxes]:
-    """Per-interval bound from boxes tiling the reachable ellipse, refined where it matters.
-
-    A box can hold the UAV during [t_a, t_b] only if it comes within V t_b of the start and
-    within V (T - t_a) of the end; over a box, C <= sum_k w_k f_k(dist(u_k, box)). An
-    interval's bound is the largest bound among the boxes that pass. Each round splits the
-    boxes that set some interval's bound into four, which tightens exactly where the bound
-    is decided. Boxes entirely inside a no-fly zone or outside the area hold no admissible
-    plan and are dropped (:mod:`uavap.analysis.zonecells`). ``boxes``: start from this
-    tiling (of the same scenario) instead of a uniform one; the refined tiling is returned
-    with the bounds.
-    """
-    horizon, speed = scenario.horizon, scenario.uav.max_speed
-    reach = speed * horizon
-    centre = (scenario.start + scenario.end) / 2.0
-    half_width = reach / 2.0
-    budget = max(1_000, min(target_boxes, int(2e7 // max(scenario.n_users, 1))))
-    side0 = 2.0 * half_width / np.sqrt(budget)
-    n_side = int(np.ceil(2.0 * half_width / side0)) + 1
-    axis = centre[None, :] - half_width + side0 * (np.arange(n_side)[:, None] + 0.5)
-    cx, cy = np.meshgrid(axis[:, 0], axis[:, 1], indexing="ij")
-    users = scenario.user_positions
-
-    def describe(centres: np.ndarray, side: np.ndarray) -> tuple[np.ndarray, ...]:
-        def box_distance(point: np.ndarray) -> np.ndarray:
-            gap = np.maximum(np.abs(centres - point) - side[:, None] / 2.0, 0.0)
-            return np.hypot(gap[:, 0], gap[:, 1])
-
-        values = np.empty(centres.shape[0])
-        step = max(1, _CHUNK_ENTRIES // scenario.n_users)
-        for lo in range(0, centres.shape[0], step):
-            half = side[lo : lo + step, None, None] / 2.0
-            gap = np.maximum(np.abs(centres[lo : lo + step, None, :] - users[None]) - half, 0.0)
-            dist = np.maximum(np.hypot(gap[..., 0], gap[..., 1]) * (1 - _SAFETY), 0.0)
-            values[lo : lo + step] = user_rate_profile(scenario, dist) @ scenario.weights
-        return values, box_distance(scenario.start), box_distance(scenario.end)
-
-    def free(centres: np.ndarray, side: np.ndarray) -> np.ndarray:
-        """Not entirely inside a no-fly zone or outside the area (the UAV may be there)."""
-        half = side[:, None] / 2.0
-        return ~boxes_blocked(scenario, centres - half, centres + half)
-
-    if boxes is None:
-        centres = np.column_stack([cx.ravel(), cy.ravel()])
-        sides = np.full(centres.shape[0], side0)
-        values, to_start, to_end = describe(centres, sides)
-        keep = (to_start + to_end <= reach * (1 + 1e-12)) & free(centres, sides)
-        centres, sides, values = centres[keep], sides[keep], values[keep]
-        to_start, to_end = to_start[keep], to_end[keep]
-    else:
-        centres, sides, values = boxes.centres, boxes.sides, boxes.values
-        to_start, to_end = boxes.to_start, boxes.to_end
-    limit_start = speed * t_b * (1 + 1e-12)
-    limit_end = speed * (horizon - t_a) * (1 + 1e-12)
-    offsets = np.array([[-1, -1], [-1, 1], [1, -1], [1, 1]], dtype=float) / 4.0
-
-    for round_index in range(rounds + 1):
-        # Scan boxes best first; an interval takes the first box that may hold the UAV then.
-        order = np.argsort(-values, kind="stable")
-        chosen = np.full(t_a.size, -1)
-        open_rows = np.arange(t_a.size)
-        chunk = 2048
-        for lo in range(0, order.size, chunk):
-            if open_rows.size == 0:
-                break
-            idx = order[lo : lo + chunk]
-            fits = (to_start[None, idx] <= limit_start[open_rows, None]) & (
-                to_end[None, idx] <= limit_end[open_rows, None]
-            )
-            found = fits.any(axis=1)
-            chosen[open_rows[found]] = idx[np.argmax(fits, axis=1)[found]]
-            open_rows = open_rows[~found]
-        if round_index == rounds:
-            break
-        split = np.unique(chosen[chosen >= 0])
-        if split.size == 0:
-            break
-        child_sides = np.repeat(sides[split] / 2.0, 4)
-        child_centres = (
-            centres[split][:, None, :] + offsets[None] * sides[split][:, None, None]
-        ).reshape(-1, 2)
-        usable = free(child_centres, child_sides)
-        child_centres, child_sides = child_centres[usable], child_sides[usable]
-        child_values, child_start, child_end = describe(child_centres, child_sides)
-        rest = np.ones(values.size, dtype=bool)
-        rest[split] = False
-        centres = np.vstack([centres[rest], child_centres])
-        sides = np.concatenate([sides[rest], child_sides])
-        values = np.concatenate([values[rest], child_values])
-        to_start = np.concatenate([to_start[rest], child_start])
-        to_end = np.concatenate([to_end[rest], child_end])
-    result = np.where(chosen >= 0, values[np.maximum(chosen, 0)], np.inf)
-    return result * (1 + _SAFETY), LensBoxes(centres, sides, values, to_start, to_end)
-
-
-def _time_grid(horizon: float, n_intervals: int) -> np.ndarray:
-    # Cosine spacing: finer near both ends where the lens changes fastest.
-    u = np.linspace(0.0, np.pi, n_intervals + 1)
-    grid = horizon * (1.0 - np.cos(u)) / 2.0
-    grid[0], grid[-1] = 0.0, horizon
-    return grid
-
-
-def upper_bound(
-    scenario: Scenario,
-    *,
-    n_intervals: int = DEFAULT_INTERVALS,
-    target_boxes: int = DEFAULT_BOXES,
-    refine_rounds: int = DEFAULT_REFINE_ROUNDS,
-    optimum: StaticOptimum | None = None,
-) -> UpperBound:
-    """The rigorous lens upper bound and the trivial bound T*C* (see module docstring).
-
-    Parameters
-    ----------
-    scenario : Scenario
-    n_intervals : int
-        Time intervals; more gives a tighter bound.
-    target_boxes : int
-        About how many boxes tile the reachable ellipse for the box bound; more gives a
-        tighter bound (capped for large K to bound memory and time).
-    refine_rounds : int
-        Rounds of splitting the boxes that decide some interval's bound.
-    optimum : StaticOptimum, optional
-        A precomputed static optimum (C* caps the bound on every interval).
-
-    Returns
-    -------
-    UpperBound
-    """
-    # Refuse sizes memory cannot hold before allocating (the box scan keeps an
-    # intervals x 2048 mask; every refine round may add 3 boxes per interval).
-    boxes = min(target_boxes, 2e7 / max(scenario.n_users, 1)) + 3.0 * n_intervals * refine_rounds
-    check_memory(n_intervals * (2048 + 96) + boxes * 80 + scenario.n_users * 64, "n_intervals",
-                 n_intervals, f"the upper bound ({n_intervals:,} intervals, ~{boxes:,.0f} "
-                 "boxes)", "use fewer intervals, boxes or refine rounds")
-    optimum = static_optimum(scenario) if optimum is None else optimum
-    c_star = optimum.value * (1 + _SAFETY)
-    horizon, speed = scenario.horizon, scenario.uav.max_speed
-    grid = _time_grid(horizon, n_intervals)
-    t_a, t_b = grid[:-1], grid[1:]
-    radius_start = speed * t_b
-    radius_end = speed * (horizon - t_a)
-    users = scenario.user_positions
-    per_interval = np.empty(n_intervals)
-    step = max(1, _CHUNK_ENTRIES // (4 * scenario.n_users))
-    # Many users take long (~1.5 us per interval and user): a bar on a terminal after 2 s.
-    with progress_bar(2 * n_intervals, "upper bound", unit="interval") as bar:
-        for lo in range(0, n_intervals, step):
-            hi = min(lo + step, n_intervals)
-            dist = _distance_to_lens(
-                users, scenario.start, radius_start[lo:hi], scenario.end, radius_end[lo:hi]
-            )
-            dist = np.maximum(dist * (1 - _SAFETY) - _SAFETY * scenario.uav.altitude, 0.0)
-            bound = (user_rate_profile(scenario, dist) @ scenario.weights) * (1 + _SAFETY)
-            per_interval[lo:hi] = np.minimum(bound, c_star)
-            bar.update(hi - lo)
-        box, _ = _box_bound(scenario, t_a, t_b, target_boxes, refine_rounds)
-        bar.update(n_intervals)
-    per_interval = np.minimum(per_interval, box)
-    value = float(np.sum((t_b - t_a) * per_interval)) * (1 + _SAFETY)
-    trivial = horizon * c_star
-    return UpperBound(value=min(value, trivial), trivial=trivial, n_intervals=n_intervals)
-
-
-def lens_interval_bounds(
-    scenario: Scenario, t_a: np.ndarray, t_b: np.ndarray, *,
-    target_boxes: int = DEFAULT_BOXES, refine_rounds: int = DEFAULT_REFINE_ROUNDS,
-) -> np.ndarray:
-    """Rigorous bounds of max C over the UAV's possible positions during each [t_a, t_b].
-
-    The per-interval values of :func:`upper_bound` (the lens distances and the refined box
-    bound, without the C* cap) for any intervals; the relaxed lattice caps its nodes with
-    them (:mod:`uavap.analysis.cellbound`).
-    """
-    return lens_interval_bounds_from(scenario, t_a, t_b, target_boxes=target_boxes,
-                                     refine_rounds=refine_rounds)[0]
-
-
-def lens_interval_bounds_from(
-    scenario: Scenario, t_a: np.ndarray, t_b: np.ndarray, *,
-    target_boxes: int = DEFAULT_BOXES, refine_rounds: int = DEFAULT_REFINE_ROUNDS,
-    boxes: LensBoxes | None = None,
-) -> tuple[np.ndarray, LensBoxes]:
-    """:func:`lens_interval_bounds` from the tiling ``boxes`` (None: a uniform one).
-
-    Also returns the tiling refined for these intervals: passed to the next, finer call
-    it saves the uniform start and keeps the refinement (the bound can only tighten).
-    """
-    t_a, t_b = np.asarray(t_a, dtype=float), np.asarray(t_b, dtype=float)
-    horizon, speed = scenario.horizon, scenario.uav.max_speed
-    out = np.empty(t_a.size)
-    step = max(1, _CHUNK_ENTRIES // (4 * scenario.n_users))
-    for lo in range(0, t_a.size, step):
-        hi = min(lo + step, t_a.size)
-        dist = _distance_to_lens(scenario.user_positions, scenario.start, speed * t_b[lo:hi],
-                                 scenario.end, speed * (horizon - t_a[lo:hi]))
-        dist = np.maximum(dist * (1 - _SAFETY) - _SAFETY * scenario.uav.altitude, 0.0)
-        out[lo:hi] = (user_rate_profile(scenario, dist) @ scenario.weights) * (1 + _SAFETY)
-    box, refined = _box_bound(scenario, t_a, t_b, target_boxes, refine_rounds, boxes)
-    return np.minimum(out, box), refined
 
 
 def per_user_bits_bound(scenario: Scenario, *, n_intervals: int = DEFAULT_INTERVALS) -> np.ndarray:
@@ -766,3 +470,16 @@ def min_time_lower_bound(scenario: Scenario, *, rtol: float = 1e-3) -> float:
                 f_low /= 2.0
             side = 1
     return low
+
+
+__all__ = [
+    "MaxMinBound",
+    "UpperBound",
+    "energy_objective_bound",
+    "max_min_upper_bound",
+    "max_over_ellipse",
+    "min_time_lower_bound",
+    "objective_upper_bound",
+    "per_user_bits_bound",
+    "upper_bound",
+]

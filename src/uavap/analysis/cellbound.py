@@ -46,7 +46,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from uavap.analysis.bounds import LensBoxes, lens_interval_bounds_from, max_over_ellipse
+from uavap.analysis.bounds import max_over_ellipse
 from uavap.analysis.cellgrid import (
     _first_windows,
     _Grid,
@@ -55,6 +55,7 @@ from uavap.analysis.cellgrid import (
     _stencil_widths,
     _transfer,
 )
+from uavap.analysis.lens import LensBoxes, lens_interval_bounds_from
 from uavap.model.channel import _CHUNK_ENTRIES, user_rate_profile
 from uavap.model.limits import check_memory
 from uavap.model.scenario import Scenario
@@ -365,7 +366,7 @@ def relaxed_lattice_bound(
         the optimum needs, docs/theory.md).
     lens_caps : bool
         Cap every time piece of the node rewards by the lens bound of that piece
-        (:func:`uavap.analysis.bounds.lens_interval_bounds`; much tighter, about 0.1-0.3 s
+        (:func:`uavap.analysis.lens.lens_interval_bounds`; much tighter, about 0.1-0.3 s
         per level).
     lens_boxes : (int, int)
         Boxes and refine rounds of those lens bounds.

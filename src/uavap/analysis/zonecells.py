@@ -5,7 +5,7 @@ path outside every no-fly zone and inside the area, up to the margin tolerance
 (``AIRSPACE_TOLERANCE`` times the shape's scale). So a square that lies, with a margin
 ``eps`` of twice that tolerance, entirely inside a zone, or entirely outside the area, never
 holds the UAV: the bounds may drop it (:mod:`uavap.analysis.cellbound`'s cells,
-:mod:`uavap.analysis.bounds`' lens boxes). Only such squares are dropped; a square that
+:mod:`uavap.analysis.lens`' boxes). Only such squares are dropped; a square that
 meets the free space even at one point stays.
 
 Tests, all erring on the side of keeping a square:
