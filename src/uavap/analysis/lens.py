@@ -123,6 +123,40 @@ class LensBoxes:
     to_end: np.ndarray
 
 
+def _first_fits(order: np.ndarray, to_start: np.ndarray, to_end: np.ndarray,
+                limit_start: np.ndarray, limit_end: np.ndarray) -> np.ndarray:
+    """Per row i, the first box of ``order`` within both limits of row i (-1: none).
+
+    Most rows take one of the very best boxes, so the best 256 are tried on every row
+    first; the rest of the rows (near the ends of the horizon, where the lens is small)
+    go in groups of neighbouring rows, each against only the boxes that can fit one of
+    them. The answer is the plain first fit, only cheaper.
+    """
+    chosen = np.full(limit_start.size, -1)
+
+    def scan(rows: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+        lo, chunk = 0, 256
+        while lo < candidates.size and rows.size:
+            idx = candidates[lo : lo + chunk]
+            lo, chunk = lo + idx.size, min(2 * chunk, 4096)
+            fits = (to_start[None, idx] <= limit_start[rows, None]) & (
+                to_end[None, idx] <= limit_end[rows, None])
+            found = fits.any(axis=1)
+            chosen[rows[found]] = idx[np.argmax(fits, axis=1)[found]]
+            rows = rows[~found]
+        return rows
+
+    rest = scan(np.arange(limit_start.size), order[:256])
+    later = order[256:]
+    for group in np.array_split(rest, max(1, min(16, rest.size // 16))):
+        if group.size == 0 or later.size == 0:
+            continue
+        usable = later[(to_start[later] <= limit_start[group].max())
+                       & (to_end[later] <= limit_end[group].max())]
+        scan(group, usable)
+    return chosen
+
+
 def _box_bound(
     scenario: Scenario, t_a: np.ndarray, t_b: np.ndarray, target_boxes: int, rounds: int,
     boxes: LensBoxes | None = None,
@@ -185,19 +219,7 @@ def _box_bound(
     for round_index in range(rounds + 1):
         # Scan boxes best first; an interval takes the first box that may hold the UAV then.
         order = np.argsort(-values, kind="stable")
-        chosen = np.full(t_a.size, -1)
-        open_rows = np.arange(t_a.size)
-        chunk = 2048
-        for lo in range(0, order.size, chunk):
-            if open_rows.size == 0:
-                break
-            idx = order[lo : lo + chunk]
-            fits = (to_start[None, idx] <= limit_start[open_rows, None]) & (
-                to_end[None, idx] <= limit_end[open_rows, None]
-            )
-            found = fits.any(axis=1)
-            chosen[open_rows[found]] = idx[np.argmax(fits, axis=1)[found]]
-            open_rows = open_rows[~found]
+        chosen = _first_fits(order, to_start, to_end, limit_start, limit_end)
         if round_index == rounds:
             break
         split = np.unique(chosen[chosen >= 0])
