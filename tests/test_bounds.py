@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from catalogue import BEST_KNOWN_T24, case
 from uavap import Channel, Scenario, Trajectory, Uav, User, solve, static_optimum, throughput
-from uavap.analysis.lens import _distance_to_lens, upper_bound
+from uavap.analysis.lens import _distance_to_lens, _first_fits, upper_bound
 from uavap.model.channel import sum_rate
 from uavap.solvers.baselines import flyhover_trajectory
 
@@ -148,3 +148,22 @@ def test_lens_caps_from_a_refined_tiling_are_tighter_and_still_valid(default_sce
         ok = np.linalg.norm(points - sc.end, axis=1) <= speed * (sc.horizon - t)
         if ok.any():
             assert sum_rate(sc, points[ok]).max() <= reused[index]
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n_boxes=st.integers(0, 700), n_rows=st.integers(1, 60),
+       ties=st.booleans())
+def test_first_fits_is_the_plain_first_fit(seed, n_boxes, n_rows, ties):
+    """The box scan's shortcut picks, per interval, the first box (in value order) that fits."""
+    rng = np.random.default_rng(seed)
+    values = rng.normal(size=n_boxes)
+    if ties:  # equal values: the stable order decides
+        values = np.round(values, 1)
+    to_start, to_end = rng.uniform(0, 10, (2, n_boxes))
+    limit_start = np.sort(rng.uniform(0, 10, n_rows))
+    limit_end = np.sort(rng.uniform(0, 10, n_rows))[::-1].copy()
+    order = np.argsort(-values, kind="stable")
+    fits = (to_start[order][None] <= limit_start[:, None]) & (
+        to_end[order][None] <= limit_end[:, None])
+    want = np.where(fits.any(axis=1), order[np.argmax(fits, axis=1)] if n_boxes else -1, -1)
+    assert np.array_equal(_first_fits(order, to_start, to_end, limit_start, limit_end), want)

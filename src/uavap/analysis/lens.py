@@ -127,33 +127,38 @@ def _first_fits(order: np.ndarray, to_start: np.ndarray, to_end: np.ndarray,
                 limit_start: np.ndarray, limit_end: np.ndarray) -> np.ndarray:
     """Per row i, the first box of ``order`` within both limits of row i (-1: none).
 
-    Most rows take one of the very best boxes, so the best 256 are tried on every row
-    first; the rest of the rows (near the ends of the horizon, where the lens is small)
-    go in groups of neighbouring rows, each against only the boxes that can fit one of
-    them. The answer is the plain first fit, only cheaper.
+    The best-ranked box within row i's start limit (a running minimum of the ranks over
+    the boxes sorted by distance to the start, then one binary search per row) is the
+    answer when it is also within the end limit; the same with the roles swapped. Only
+    the rows that neither settles (rare: both limits bind) are scanned box by box, in
+    value order. The answer is the plain first fit, only cheaper.
     """
     chosen = np.full(limit_start.size, -1)
-
-    def scan(rows: np.ndarray, candidates: np.ndarray) -> np.ndarray:
-        lo, chunk = 0, 256
-        while lo < candidates.size and rows.size:
-            idx = candidates[lo : lo + chunk]
-            lo, chunk = lo + idx.size, min(2 * chunk, 4096)
-            fits = (to_start[None, idx] <= limit_start[rows, None]) & (
-                to_end[None, idx] <= limit_end[rows, None])
-            found = fits.any(axis=1)
-            chosen[rows[found]] = idx[np.argmax(fits, axis=1)[found]]
-            rows = rows[~found]
-        return rows
-
-    rest = scan(np.arange(limit_start.size), order[:256])
-    later = order[256:]
-    for group in np.array_split(rest, max(1, min(16, rest.size // 16))):
-        if group.size == 0 or later.size == 0:
-            continue
-        usable = later[(to_start[later] <= limit_start[group].max())
-                       & (to_end[later] <= limit_end[group].max())]
-        scan(group, usable)
+    if order.size == 0 or limit_start.size == 0:
+        return chosen
+    rank = np.empty(order.size, dtype=np.int64)
+    rank[order] = np.arange(order.size)
+    open_rows = np.ones(limit_start.size, dtype=bool)
+    for near, far, near_limit, far_limit in ((to_start, to_end, limit_start, limit_end),
+                                             (to_end, to_start, limit_end, limit_start)):
+        by_near = np.argsort(near, kind="stable")
+        best_rank = np.minimum.accumulate(rank[by_near])
+        count = np.searchsorted(near[by_near], near_limit, side="right")
+        none = count == 0  # no box within this limit: no box fits the row at all
+        candidate = order[best_rank[np.maximum(count - 1, 0)]]
+        settled = open_rows & ~none & (far[candidate] <= far_limit)
+        chosen[settled] = candidate[settled]
+        open_rows &= ~settled & ~none
+    rows = np.flatnonzero(open_rows)
+    lo, chunk = 0, 256
+    while lo < order.size and rows.size:
+        idx = order[lo : lo + chunk]
+        lo, chunk = lo + idx.size, min(2 * chunk, 4096)
+        fits = (to_start[None, idx] <= limit_start[rows, None]) & (
+            to_end[None, idx] <= limit_end[rows, None])
+        found = fits.any(axis=1)
+        chosen[rows[found]] = idx[np.argmax(fits, axis=1)[found]]
+        rows = rows[~found]
     return chosen
 
 
