@@ -190,7 +190,30 @@ def test_solve_certify_reports_the_gap_and_whether_it_was_met():
     assert tight.stats["bound"]["method"] in ("lens", "relaxed lattice")
     assert tight.upper_bound <= loose.upper_bound + 1e-12
     assert tight.upper_bound >= tight.objective
-    assert record["time_s"] <= 4 + 6.0  # a level started in time may overrun a little
+    # A level still running at the limit is stopped; the NLP from the bound's path (at most
+    # one per schedule) is the only part that may run past it.
+    assert record["time_s"] <= 4 + 3.0
+
+
+@pytest.mark.parametrize("limit", [0.05, 0.4, 1.0])
+def test_lattice_time_limit_is_firm_and_the_bound_stays_rigorous(limit):
+    """With no prediction to go by (the first level) or a wrong one, the limit still holds."""
+    import time
+
+    sc = default_scenario()
+    answer = solve(sc, "nlp")
+    started = time.perf_counter()
+    bound = relaxed_lattice_bound(sc, threshold=answer.objective, max_levels=14,
+                                  time_limit=limit)
+    elapsed = time.perf_counter() - started
+    # The lens caps and cell bounds before a level's passes are not interrupted (~0.1-0.3 s).
+    assert elapsed <= limit + 0.6
+    assert bound.value >= answer.objective
+    unlimited = relaxed_lattice_bound(sc, threshold=answer.objective,
+                                      max_levels=len(bound.levels))
+    # The same levels without a limit give the same bound: a level cut short in its
+    # backward pass keeps its exact DP value, one cut in its forward pass is dropped.
+    assert bound.value == pytest.approx(unlimited.value, rel=1e-12)
 
 
 def test_certify_arguments_are_checked():

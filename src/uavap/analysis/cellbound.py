@@ -225,14 +225,23 @@ def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
 # ------------------------------------------------------------------ one level
 
 
+class _OutOfTime(Exception):
+    """A level passed its deadline; ``value``: its DP value if the forward pass had ended."""
+
+    def __init__(self, value: float | None = None) -> None:
+        super().__init__()
+        self.value = value
+
+
 def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshold: float,
                  cap: float, lens_caps: bool = True, lens_boxes: tuple[int, int] = (20_000, 8),
-                 tiling: list[LensBoxes] | None = None,
+                 tiling: list[LensBoxes] | None = None, deadline: float = math.inf,
                  ) -> tuple[float, list[np.ndarray], int, np.ndarray]:
     """Forward and backward DP over the windows: (value, kept masks, nodes, best path).
 
     ``tiling``: the lens caps' box tiling of the previous level (refined further here and
-    left in its place for the next level); empty or None: start uniform.
+    left in its place for the next level); empty or None: start uniform. Past
+    ``deadline`` (``time.perf_counter()``) the passes stop with :class:`_OutOfTime`.
     """
     grid, n = state.grid, state.n_steps
     horizon, speed = scenario.horizon, scenario.uav.max_speed
@@ -288,8 +297,14 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshol
         value = piece * float((np.minimum(b, lens[side]) if lens is not None else b).sum())
         rewards[j] = np.where(windows[j].mask, value, -np.inf)
 
+    def check_time(j: int, value: float | None = None) -> None:
+        if j % 8 == 0 and time.perf_counter() > deadline:
+            raise _OutOfTime(None if value is None else value * (1 + _FINAL))
+
+    check_time(0)
     forward = [rewards[0]]
     for j in range(n):
+        check_time(j)
         spread = _transfer(forward[j], windows[j], windows[j + 1], rows, pad)
         forward.append(spread + rewards[j + 1])
     value = float(np.max(forward[-1]))
@@ -297,6 +312,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshol
     through: list[np.ndarray] = [np.empty(0)] * (n + 1)
     through[n] = forward[n]
     for j in range(n - 1, -1, -1):
+        check_time(j, value)  # the forward value is a bound already: kept if time is up
         spread = _transfer(backward, windows[j + 1], windows[j], rows, pad)
         backward = spread + rewards[j]
         through[j] = forward[j] + spread
@@ -346,7 +362,8 @@ def relaxed_lattice_bound(
         Stop once ``(bound - threshold) / bound <= rtol``.
     time_limit : float, optional
         Start no new level after this many seconds (a level is predicted from the last one:
-        one that would end past the limit is not started).
+        one that would end past the limit is not started), and stop a level still running
+        then (its DP value counts when its forward pass had ended; its path does not).
     max_levels : int
         At most this many levels.
     cells : int
@@ -415,14 +432,25 @@ def relaxed_lattice_bound(
                 sum(level.nodes for level in levels) + nodes > total_nodes):
             break
         if levels and time_limit is not None:
-            # Cost grows with the nodes; predict from the last level (x1.5: it grows faster
-            # than linearly once the windows no longer fit the cache).
-            predicted = 1.5 * last_time * nodes / max(levels[-1].nodes, 1)
+            # Cost grows with the nodes; predict from the last level, with a margin (the
+            # cost per node fell from level to level in the runs measured: 0.74 -> 0.47 us
+            # from 0.7 to 3.8 million nodes on the default scenario; x1.5 had stopped
+            # refinements that would have ended well within the limit).
+            predicted = 1.2 * last_time * nodes / max(levels[-1].nodes, 1)
             if time.perf_counter() - started + predicted > time_limit:
                 break
         level_start = time.perf_counter()
-        dp_value, kept, nodes, level_path = _solve_level(scenario, state, substeps, theta, cap,
-                                                              lens_caps, lens_boxes, tiling)
+        try:
+            dp_value, kept, nodes, level_path = _solve_level(
+                scenario, state, substeps, theta, cap, lens_caps, lens_boxes, tiling,
+                deadline=math.inf if time_limit is None else started + time_limit)
+        except _OutOfTime as out:  # the limit is firm: the level stops here
+            if out.value is not None and max(out.value, theta) < best:
+                best = max(out.value, theta)  # its forward pass ended: a bound already
+                levels.append(LatticeLevel(state.grid.side, state.n_steps, best, out.value,
+                                           sum(int(w.mask.sum()) for w in state.windows), 0,
+                                           time.perf_counter() - level_start))
+            break
         value = max(dp_value, theta)
         n_kept = int(sum(int(k.sum()) for k in kept))
         last_time = time.perf_counter() - level_start

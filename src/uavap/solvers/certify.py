@@ -31,8 +31,12 @@ from uavap.solvers.lattice import DEFAULT_BUDGET, bound_stats, combined, thresho
 
 #: Default time limit of ``certify`` in seconds.
 DEFAULT_TIME_LIMIT = 60.0
-#: The refinement schedules certify tries in turn (options of relaxed_lattice_bound).
-SCHEDULES: tuple[dict[str, Any], ...] = ({}, {"refine_time_every": 2})
+#: The refinement schedules certify tries in turn (options of relaxed_lattice_bound). The
+#: first refines the lens caps twice as long as the default solve's lattice (16 rounds, 8
+#: per later level): on the default scenario with a 5 s share the gap went 0.50 -> 0.40 %
+#: (T = 20), 0.41 -> 0.33 % (T = 24), 0.20 -> 0.16 % (T = 40); 3.17 -> 3.25 % at T = 12.
+SCHEDULES: tuple[dict[str, Any], ...] = ({"lens_boxes": (20_000, 16)},
+                                         {"refine_time_every": 2})
 #: A relaxed path farther than this (in altitudes) from the plan at some time seeds the NLP.
 SEED_DISTANCE = 0.5
 
@@ -116,7 +120,9 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
             remaining = limit - (time.perf_counter() - started)
             if (gap is not None and gap <= tol) or remaining <= 0:
                 break
-            share = remaining / (len(SCHEDULES) - index)
+            # The first schedule decides most cases (measured: the default scenario at
+            # T = 20-40): two thirds of the time, the rest to the next.
+            share = remaining * (2.0 / 3.0 if index < len(SCHEDULES) - 1 else 1.0)
             lattice_now = objective_lattice_bound(
                 sc, threshold_of(best), rtol=tol, time_limit=share, max_levels=14, **schedule)
             if lattice_now is None:
