@@ -225,6 +225,25 @@ def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
 # ------------------------------------------------------------------ one level
 
 
+def _distinct(linear: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(linear, return_inverse=True)`` of non-negative cell indices.
+
+    By a mark array over the index range when that is not much larger than the input
+    (the windows' cells at consecutive times overlap, so it usually is not): linear time
+    instead of a sort, the same arrays.
+    """
+    size = int(linear.max()) + 1 if linear.size else 0
+    if size > 4 * linear.size + 1_000_000:
+        unique_linear, inverse = np.unique(linear, return_inverse=True)
+        return unique_linear, inverse.reshape(-1)
+    mark = np.zeros(size, dtype=bool)
+    mark[linear] = True
+    unique_linear = np.flatnonzero(mark)
+    lookup = np.empty(size, dtype=np.int64)
+    lookup[unique_linear] = np.arange(unique_linear.size)
+    return unique_linear, lookup[linear]
+
+
 class _OutOfTime(Exception):
     """A level passed its deadline; ``value``: its DP value if the forward pass had ended."""
 
@@ -259,8 +278,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshol
     low = flat.min(axis=0)
     span = int(flat[:, 1].max() - low[1]) + 1
     linear = (flat[:, 0] - low[0]).astype(np.int64) * span + (flat[:, 1] - low[1])
-    unique_linear, inverse = np.unique(linear, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    unique_linear, inverse = _distinct(linear)
     unique = np.column_stack([unique_linear // span + low[0], unique_linear % span + low[1]])
     centres = grid.origin + grid.side * (unique + 0.5)
     radii = speed * delta * np.arange(1, substeps + 1) / (2 * substeps)
