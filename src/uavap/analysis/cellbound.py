@@ -269,15 +269,15 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshol
     pad = max(w for _, w in rows) + 2
     windows = state.windows
     # Rewards: the tilt-free ingredients once per distinct cell, then per node.
+    # Cells as linear indices over the windows' bounding box (row-major, as the masks).
+    low = np.array([min(win.i0 for win in windows), min(win.k0 for win in windows)])
+    span = max(win.k0 + win.shape[1] for win in windows) - int(low[1])
     keys, counts = [], []
     for win in windows:
         ii, kk = np.nonzero(win.mask)
-        keys.append(np.column_stack([ii + win.i0, kk + win.k0]))
+        keys.append((ii + (win.i0 - low[0])).astype(np.int64) * span + (kk + (win.k0 - low[1])))
         counts.append(ii.size)
-    flat = np.vstack(keys)
-    low = flat.min(axis=0)
-    span = int(flat[:, 1].max() - low[1]) + 1
-    linear = (flat[:, 0] - low[0]).astype(np.int64) * span + (flat[:, 1] - low[1])
+    linear = np.concatenate(keys)
     unique_linear, inverse = _distinct(linear)
     unique = np.column_stack([unique_linear // span + low[0], unique_linear % span + low[1]])
     centres = grid.origin + grid.side * (unique + 0.5)
@@ -295,6 +295,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshol
         if tiling is not None:
             tiling[:] = [refined]
     offsets = np.arange(1, substeps + 1)
+    ones = np.ones(substeps)  # sums over the pieces as a matrix-vector product (fast)
     rewards: list[np.ndarray] = []
     offset = 0
     for j, win in enumerate(windows):
@@ -305,7 +306,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshol
                      (2 * substeps * j - offsets) if j > 0 else None):
             if side is None:
                 continue
-            total += (np.minimum(b, lens[side]) if lens is not None else b).sum(axis=1)
+            total += (np.minimum(b, lens[side]) if lens is not None else b) @ ones
         r = np.full(win.shape, -np.inf)
         r[win.mask] = piece * total
         rewards.append(r)
@@ -343,7 +344,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshol
         i, k = np.unravel_index(flat_index, tj.shape)
         path[j] = grid.origin + grid.side * (np.array([i + win.i0, k + win.k0]) + 0.5)
     path[0], path[-1] = scenario.start, scenario.end
-    return value * (1 + _FINAL), kept, int(flat.shape[0]), path
+    return value * (1 + _FINAL), kept, int(linear.size), path
 
 
 def relaxed_lattice_bound(
