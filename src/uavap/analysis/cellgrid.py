@@ -121,7 +121,8 @@ def _lens_mask(scenario: Scenario, grid: _Grid, win: _Window, t: float) -> np.nd
         limit = (radius * (1 + 1e-9) + slack) / (1 - _SAFETY)
         gx = np.maximum(np.abs(x - point[0]) - grid.side / 2.0, 0.0)
         gy = np.maximum(np.abs(y - point[1]) - grid.side / 2.0, 0.0)
-        out &= (gx[:, None] ** 2 + gy[None, :] ** 2) <= limit * limit * (1 + 1e-12)
+        # Per row, the largest gy^2 allowed (one comparison over the window, no sums).
+        out &= gy[None, :] ** 2 <= (limit * limit * (1 + 1e-12) - gx**2)[:, None]
     # No admissible plan enters a cell that lies entirely inside a no-fly zone or outside
     # the area (uavap.analysis.zonecells); the stencil stays the unconstrained one.
     blocked = blocked_cells(scenario, grid.origin, grid.side, win.i0, win.k0, win.shape)
