@@ -13,7 +13,9 @@ from hypothesis import strategies as st
 from uavap import solve
 from uavap.analysis.bounds import upper_bound
 from uavap.analysis.cellbound import (
+    LatticeLevel,
     _cell_bounds,
+    _predicted_time,
     lattice_applies,
     objective_lattice_bound,
     relaxed_lattice_bound,
@@ -267,3 +269,16 @@ def test_cli_certify_line_and_json(tmp_path, capsys):
     assert data["stats"]["certify"]["met"] is True
     assert data["stats"]["certify"]["tol"] == 0.5
     assert main(["solve", default, "--time-limit", "3"]) == 2
+
+
+def test_level_time_prediction_fits_steps_and_nodes():
+    """Two levels of a cost a n + b nodes predict the next one (with the 15 % margin)."""
+    def level(n_steps, nodes):
+        return LatticeLevel(0.1, n_steps, 1.0, 1.0, nodes, 0, 1.3e-3 * n_steps + 2.2e-7 * nodes)
+
+    levels = [level(192, 228_000), level(384, 1_140_000)]
+    want = 1.3e-3 * 768 + 2.2e-7 * 6_470_000
+    assert _predicted_time(levels, 768, 6_470_000) == pytest.approx(1.15 * want, rel=1e-9)
+    # One level: time per node.
+    assert _predicted_time(levels[-1:], 768, 2_280_000) == pytest.approx(
+        1.15 * levels[-1].time_s * 2, rel=1e-9)

@@ -347,6 +347,30 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshol
     return value * (1 + _FINAL), kept, int(linear.size), path
 
 
+def _predicted_time(levels: list[LatticeLevel], n_steps: int, nodes: int) -> float:
+    """The time a level of ``n_steps`` steps and ``nodes`` nodes will take, with a margin.
+
+    A level costs per step (the windows' Python work, the lens caps) and per node: with two
+    levels run, ``a n_steps + b nodes`` fitted through them (at T = 24 on the default
+    scenario it predicted 2.46 s for a level that took 2.52 s, where time per node alone
+    said 4.3 s); with one, the time per node. The margin is 15 %; a level still running at
+    the limit is stopped anyway.
+    """
+    last = levels[-1]
+    per_node = 1.15 * last.time_s * nodes / max(last.nodes, 1)
+    if len(levels) < 2:
+        return per_node
+    first = levels[-2]
+    det = first.n_steps * last.nodes - last.n_steps * first.nodes
+    if det == 0:
+        return per_node
+    a = (first.time_s * last.nodes - last.time_s * first.nodes) / det
+    b = (first.n_steps * last.time_s - last.n_steps * first.time_s) / det
+    if a < 0 or b < 0:
+        return per_node
+    return 1.15 * (a * n_steps + b * nodes)
+
+
 def relaxed_lattice_bound(
     scenario: Scenario,
     *,
@@ -380,7 +404,7 @@ def relaxed_lattice_bound(
     rtol : float, optional
         Stop once ``(bound - threshold) / bound <= rtol``.
     time_limit : float, optional
-        Start no new level after this many seconds (a level is predicted from the last one:
+        Start no new level after this many seconds (a level is predicted from the last two:
         one that would end past the limit is not started), and stop a level still running
         then (its DP value counts when its forward pass had ended; its path does not).
     max_levels : int
@@ -451,11 +475,7 @@ def relaxed_lattice_bound(
                 sum(level.nodes for level in levels) + nodes > total_nodes):
             break
         if levels and time_limit is not None:
-            # Cost grows with the nodes; predict from the last level, with a margin (the
-            # cost per node fell from level to level in the runs measured: 0.74 -> 0.47 us
-            # from 0.7 to 3.8 million nodes on the default scenario; x1.5 had stopped
-            # refinements that would have ended well within the limit).
-            predicted = 1.2 * last_time * nodes / max(levels[-1].nodes, 1)
+            predicted = _predicted_time(levels, state.n_steps, nodes)
             if time.perf_counter() - started + predicted > time_limit:
                 break
         level_start = time.perf_counter()
