@@ -29,7 +29,8 @@ LAYERS: list[tuple[str, ...]] = [
     ("uavap.checks",),  # checks of an answer
     ("uavap.io", "uavap.plotting", "uavap.display"),
     ("uavap.reproduce", "uavap.sweeps"),
-    ("uavap.cli", "uavap._launch"),
+    ("uavap.commands",),  # one module per group of subcommands; never imports the CLI
+    ("uavap.cli", "uavap._launch"),  # the parser, dispatch and error policy
 ]
 
 #: Libraries that may be imported inside a function (so that they load only when used),

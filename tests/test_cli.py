@@ -102,7 +102,7 @@ def test_solve_summary_says_what_is_known(capsys):
 def test_solve_help_gives_defaults_methods_and_exit_codes(capsys):
     import dataclasses
 
-    from uavap.cli import _FLAG_HELP, _OPTION_FLAGS
+    from uavap.commands.solve import _FLAG_HELP, _OPTION_FLAGS
     from uavap.solvers import methods, options_type
 
     assert main(["solve", "--help"]) == 0
