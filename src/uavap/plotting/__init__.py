@@ -27,13 +27,7 @@ from uavap.plotting.figures import (  # isort: skip
 )
 from uavap.plotting.animation import AnimationHandles, animate
 from uavap.plotting.energy import plot_power, plot_power_model
-from uavap.plotting.labels import (
-    HOVER_SPEED,
-    length_label,
-    side_colorbar,
-    time_label,
-    time_text,
-)
+from uavap.plotting.labels import HOVER_SPEED, length_label, side_colorbar, time_label, time_text
 from uavap.plotting.maps import (
     LINGER_SPEED,
     TrajectoryPlot,

@@ -11,7 +11,7 @@ from matplotlib.axes import Axes
 
 from uavap.io.atomic import atomic_path
 from uavap.model import units
-from uavap.plotting.figures import plt  # pyplot after the backend is chosen there
+from uavap.plotting.figures import plt  # pyplot: the backend is set there
 from uavap.plotting.labels import time_text
 from uavap.plotting.maps import TrajectoryPlot, _extent, _map_figsize, plot_trajectory
 from uavap.plotting.timeseries import _dense_times
@@ -25,7 +25,7 @@ class AnimationHandles:
     Attributes
     ----------
     figure : Figure
-        The figure the frames were drawn from (close it with :func:`close`).
+        The figure the frames were drawn from (close it with :func:`uavap.plotting.close`).
     background : TrajectoryPlot
         The static rate map, users, x* and the full path (faint).
     marker, trail, clock : Artist

@@ -11,10 +11,7 @@ from matplotlib.axes import Axes
 from uavap.model import units
 from uavap.model.energy import cumulative_energy, power_model_summary, segment_powers
 from uavap.model.energy_problems import energy_budgets
-from uavap.plotting.figures import (
-    _as_results,
-    plt,  # pyplot after the backend is chosen there
-)
+from uavap.plotting.figures import _as_results, plt  # pyplot: the backend is set there
 from uavap.result import Result
 
 

@@ -17,10 +17,7 @@ from uavap.checks import DISTANCE_TOL_PER_ALTITUDE, time_within
 from uavap.model.airspace import Circle, area_of, zones_of
 from uavap.model.channel import sum_rate
 from uavap.model.scenario import Scenario
-from uavap.plotting.figures import (
-    _as_results,
-    plt,  # pyplot after the backend is chosen there
-)
+from uavap.plotting.figures import _as_results, plt  # pyplot: the backend is set there
 from uavap.plotting.labels import (
     HOVER_SPEED,
     _nice_step,

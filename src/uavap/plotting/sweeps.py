@@ -9,7 +9,7 @@ import numpy as np
 from matplotlib.axes import Axes
 
 from uavap.model.scenario import Scenario
-from uavap.plotting.figures import plt  # pyplot after the backend is chosen there
+from uavap.plotting.figures import plt  # pyplot: the backend is set there
 from uavap.plotting.labels import _times_normalised, time_text
 
 

@@ -11,10 +11,7 @@ from matplotlib.axes import Axes
 
 from uavap.model import units
 from uavap.model.channel import rates
-from uavap.plotting.figures import (
-    _as_results,
-    plt,  # pyplot after the backend is chosen there
-)
+from uavap.plotting.figures import _as_results, plt  # pyplot: the backend is set there
 from uavap.plotting.labels import HOVER_SPEED, _legend_width, time_label, time_text
 from uavap.result import Result
 

@@ -9,10 +9,7 @@ from typing import Any
 import numpy as np
 
 from uavap.analysis.static import StaticOptimum
-from uavap.checks import (
-    OptimalityReport,
-    speed_classes,
-)
+from uavap.checks import OptimalityReport, speed_classes
 from uavap.model.scenario import Scenario
 from uavap.reproduce.config import Settings
 from uavap.solvers import Result, options_type, solve

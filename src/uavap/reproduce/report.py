@@ -21,7 +21,7 @@ class Stage:
 
 @dataclass
 class Reproduction:
-    """What :func:`reproduce` did.
+    """What :func:`uavap.reproduce.reproduce` did.
 
     Attributes
     ----------

@@ -9,13 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from uavap.analysis.static import static_optimum
-from uavap.checks import (
-    OptimalityReport,
-    bounded_verdict,
-    check_result,
-    grid_step,
-    prop1_report,
-)
+from uavap.checks import OptimalityReport, bounded_verdict, check_result, grid_step, prop1_report
 from uavap.io.atomic import atomic_write_text
 from uavap.io.results import write_result
 from uavap.io.scenarios import default_scenario, load_scenario

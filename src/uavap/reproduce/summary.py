@@ -15,7 +15,7 @@ def _fmt(value: Any, spec: str = ".4f") -> str:
 
 
 def summary_markdown(summary: dict[str, Any]) -> str:
-    """The human-readable ``summary.md`` of a :func:`reproduce` summary."""
+    """The human-readable ``summary.md`` of a :func:`uavap.reproduce.reproduce` summary."""
     compare = summary["methods"]
     opt = summary["static_optimum"]
     rows = summary["horizons"]
