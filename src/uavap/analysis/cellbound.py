@@ -452,7 +452,10 @@ def relaxed_lattice_bound(
                                                                       strict=True) if s))
     # A rigorous bound of max C over the reachable ellipse caps every node (branch and
     # bound on cells with outward rounding): the hover at a maximum loses nothing then.
-    cap = max_over_ellipse(scenario, rtol=1e-9) * (1 + _MARGIN)
+    # To 1e-6: a looser cap costs the bound at most that, relative, where the plan hovers;
+    # 1e-9 had taken 1.8-4.9 s on wide maps whose ellipse holds no user (cases 1 and 8 of
+    # benchmarks/quality.py) against 0.2-0.8 s.
+    cap = max_over_ellipse(scenario, rtol=1e-6) * (1 + _MARGIN)
     side = reach / cells
     n_steps = max(1, math.ceil(reach / (ratio * side)))
     origin = (scenario.start + scenario.end) / 2.0 - reach / 2.0 - side / 3.0
