@@ -282,3 +282,20 @@ def test_level_time_prediction_fits_steps_and_nodes():
     # One level: time per node.
     assert _predicted_time(levels[-1:], 768, 2_280_000) == pytest.approx(
         1.15 * levels[-1].time_s * 2, rel=1e-9)
+
+
+def test_threshold_given_later_gives_the_same_bound():
+    """auto starts the lattice before it knows its threshold: asked once, the same bound."""
+    sc = default_scenario()
+    answer = solve(sc, "nlp")
+    calls = []
+
+    def later():
+        calls.append(1)
+        return answer.objective
+
+    lazy = relaxed_lattice_bound(sc, threshold=later, max_levels=3)
+    eager = relaxed_lattice_bound(sc, threshold=answer.objective, max_levels=3)
+    assert calls == [1]
+    assert lazy.value == eager.value and lazy.threshold == eager.threshold
+    assert [level.nodes for level in lazy.levels] == [level.nodes for level in eager.levels]

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -252,7 +253,8 @@ class _OutOfTime(Exception):
         self.value = value
 
 
-def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshold: float,
+def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
+                 threshold: float | Callable[[], float],
                  cap: float, lens_caps: bool = True, lens_boxes: tuple[int, int] = (20_000, 8),
                  tiling: list[LensBoxes] | None = None, deadline: float = math.inf,
                  ) -> tuple[float, list[np.ndarray], int, np.ndarray]:
@@ -261,6 +263,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshol
     ``tiling``: the lens caps' box tiling of the previous level (refined further here and
     left in its place for the next level); empty or None: start uniform. Past
     ``deadline`` (``time.perf_counter()``) the passes stop with :class:`_OutOfTime`.
+    ``threshold`` may be a function: it is called only for the kept masks, after the passes.
     """
     grid, n = state.grid, state.n_steps
     horizon, speed = scenario.horizon, scenario.uav.max_speed
@@ -336,6 +339,8 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int, threshol
         backward = spread + rewards[j]
         through[j] = forward[j] + spread
     forward.clear()
+    if callable(threshold):
+        threshold = threshold()
     kept, path = [], np.empty((n + 1, 2))
     for j, win in enumerate(windows):
         tj = through[j]
@@ -374,7 +379,7 @@ def _predicted_time(levels: list[LatticeLevel], n_steps: int, nodes: int) -> flo
 def relaxed_lattice_bound(
     scenario: Scenario,
     *,
-    threshold: float | None = None,
+    threshold: float | Callable[[], float | None] | None = None,
     rtol: float | None = None,
     time_limit: float | None = None,
     max_levels: int = 6,
@@ -397,10 +402,12 @@ def relaxed_lattice_bound(
     Parameters
     ----------
     scenario : Scenario
-    threshold : float, optional
+    threshold : float or callable, optional
         The value of a known plan (or any number): nodes that cannot reach it are pruned
         and the bound of a level is ``max(DP value, threshold)``. Without it nothing is
-        pruned and every level covers the whole reachable region.
+        pruned and every level covers the whole reachable region. A function returning it
+        is called once, when the first level's passes are done (the bound is the same as
+        with its value; the work before does not depend on it).
     rtol : float, optional
         Stop once ``(bound - threshold) / bound <= rtol``.
     time_limit : float, optional
@@ -443,10 +450,21 @@ def relaxed_lattice_bound(
     served = scenario.weights > 0
     horizon, speed = scenario.horizon, scenario.uav.max_speed
     reach = speed * horizon
-    theta = -np.inf if threshold is None else float(threshold)
+    pending = threshold if callable(threshold) else None
+    theta = -np.inf if threshold is None or pending is not None else float(threshold)
+
+    def resolved() -> float:
+        # A threshold given as a function is asked for only once the first level's passes
+        # are done (nothing before depends on it): auto starts the lattice before it knows it.
+        nonlocal theta, pending
+        if pending is not None:
+            value, pending = pending(), None
+            theta = -np.inf if value is None else float(value)
+        return theta
+
     if not served.any():
         zero = np.array([scenario.start, scenario.end])
-        return LatticeBound(max(0.0, theta), theta, (), zero, np.array([0.0, horizon]))
+        return LatticeBound(max(0.0, resolved()), theta, (), zero, np.array([0.0, horizon]))
     if not served.all():  # zero-weight users add nothing
         scenario = replace(scenario, users=tuple(u for u, s in zip(scenario.users, served,
                                                                       strict=True) if s))
@@ -484,15 +502,17 @@ def relaxed_lattice_bound(
         level_start = time.perf_counter()
         try:
             dp_value, kept, nodes, level_path = _solve_level(
-                scenario, state, substeps, theta, cap, lens_caps, lens_boxes, tiling,
+                scenario, state, substeps, resolved, cap, lens_caps, lens_boxes, tiling,
                 deadline=math.inf if time_limit is None else started + time_limit)
         except _OutOfTime as out:  # the limit is firm: the level stops here
+            theta = resolved()
             if out.value is not None and max(out.value, theta) < best:
                 best = max(out.value, theta)  # its forward pass ended: a bound already
                 levels.append(LatticeLevel(state.grid.side, state.n_steps, best, out.value,
                                            sum(int(w.mask.sum()) for w in state.windows), 0,
                                            time.perf_counter() - level_start))
             break
+        theta = resolved()
         value = max(dp_value, theta)
         n_kept = int(sum(int(k.sum()) for k in kept))
         last_time = time.perf_counter() - level_start
@@ -517,6 +537,7 @@ def relaxed_lattice_bound(
             2 * state.n_steps if halve_time else state.n_steps, windows)
     if not levels:  # nothing ran: no lattice bound
         best = math.inf
+    theta = resolved()
     return LatticeBound(best, theta, tuple(levels), path, times)
 
 
@@ -529,13 +550,14 @@ def lattice_applies(scenario: Scenario) -> bool:
     return weights is not None and bool(np.all(np.asarray(weights) >= 0))
 
 
-def objective_lattice_bound(scenario: Scenario, threshold: float | None = None,
+def objective_lattice_bound(scenario: Scenario,
+                            threshold: float | Callable[[], float | None] | None = None,
                             **options: object) -> LatticeBound | None:
     """:func:`relaxed_lattice_bound` of an additive objective ``sum_k c_k b_k`` (c >= 0).
 
     The objective's rate weights replace the user weights; None for an objective that is
     not additive (or has a negative rate weight). ``threshold`` is in the objective's
-    units (the value of a known plan).
+    units (the value of a known plan, or a function returning it).
     """
     if not lattice_applies(scenario):
         return None

@@ -376,6 +376,10 @@ def _with_exact_plans(scenario: Scenario, result: Result) -> Result:
                    message=f"best of {len(candidates)} seeds: {winner} ({best.message})")
 
 
+class _NoThreshold(Exception):
+    """No coarse plan came out feasible: the lattice waiting for its threshold stops."""
+
+
 def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False) -> Result:
     """The seeds and solves of ``auto``.
 
@@ -436,11 +440,38 @@ def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False
         else:
             bound_runs.append(guarded)
 
-    def start_bound(threshold: float) -> None:
-        in_background(lambda: lattice.append(default_lattice(scenario, threshold)))
+    # With workers, the lattice starts at once: its first level does not need the threshold
+    # (the polished fly-hover seed's value), which it waits for only then.
+    known = threading.Event()
+    given: list[float | None] = []
+    lattice_started = False
+
+    def waited_threshold() -> float:
+        known.wait()
+        if given[0] is None:  # no feasible coarse plan: no lattice
+            raise _NoThreshold
+        return given[0]
+
+    def lattice_job(threshold: Any) -> None:
+        try:
+            lattice.append(default_lattice(scenario, threshold))
+        except _NoThreshold:
+            lattice.append(None)
+
+    def start_bound(threshold: float | None) -> None:
+        nonlocal lattice_started
+        if workers > 1 and bound_wanted:
+            if not known.is_set():
+                given.append(threshold)
+                known.set()
+        elif not lattice_started and threshold is not None:
+            in_background(lattice_job, threshold)
+        lattice_started = True
 
     if bound_wanted:
         in_background(scenario_upper_bound, scenario)  # cached for the result
+        if workers > 1:
+            in_background(lattice_job, waited_threshold)
 
     # The objective in the direction of better (min_energy is minimised).
     sign = 1.0 if scenario.objective.sense == "max" else -1.0
@@ -465,99 +496,104 @@ def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False
         record["time_s"] = time.perf_counter() - started
         return record, found
 
-    seeds = _seeds(scenario, options, optimum)
-    n_screen = max(10, n_coarse // 4)
-    screening = (options.screen_size > 0 and len(seeds) > options.screen_keep
-                 and scenario.n_users * n_coarse > options.screen_size and n_screen < n_coarse)
-    screened: list[dict[str, Any]] = []
-    if screening:
-        # Many users make every coarse polish expensive: polish every seed on a grid 4x
-        # coarser first, and only the best seed of each of the best distinct optima there
-        # on the coarse grid (at K = 1000 the 22 seeds ended in 2 optima).
-        first = _in_parallel(lambda item: polish(item, n_screen), seeds, workers,
-                             "auto: screening seeds", "seed")
-        ranked = sorted(((found[0], index) for index, (_, found) in enumerate(first)
-                         if found is not None), key=lambda item: -item[0])
-        keep: list[tuple[float, int]] = []
-        for value, index in ranked:
-            if all(abs(value - other) > 1e-6 * max(1.0, abs(other)) for other, _ in keep):
-                keep.append((value, index))
-            if len(keep) == options.screen_keep:
+    try:
+        seeds = _seeds(scenario, options, optimum)
+        n_screen = max(10, n_coarse // 4)
+        screening = (options.screen_size > 0 and len(seeds) > options.screen_keep
+                     and scenario.n_users * n_coarse > options.screen_size and n_screen < n_coarse)
+        screened: list[dict[str, Any]] = []
+        if screening:
+            # Many users make every coarse polish expensive: polish every seed on a grid 4x
+            # coarser first, and only the best seed of each of the best distinct optima there
+            # on the coarse grid (at K = 1000 the 22 seeds ended in 2 optima).
+            first = _in_parallel(lambda item: polish(item, n_screen), seeds, workers,
+                                 "auto: screening seeds", "seed")
+            ranked = sorted(((found[0], index) for index, (_, found) in enumerate(first)
+                             if found is not None), key=lambda item: -item[0])
+            keep: list[tuple[float, int]] = []
+            for value, index in ranked:
+                if all(abs(value - other) > 1e-6 * max(1.0, abs(other)) for other, _ in keep):
+                    keep.append((value, index))
+                if len(keep) == options.screen_keep:
+                    break
+            chosen = {index for _, index in keep}
+            for index, (record, found) in enumerate(first):
+                record = {"seed": record["seed"], "screen_intervals": n_screen,
+                          **{f"screen_{key.removeprefix('coarse_')}": value
+                             for key, value in record.items() if key != "seed"}}
+                screened.append(record)
+                if index in chosen:
+                    plan = found[1].trajectory
+                    seeds[index] = (seeds[index][0], lambda plan=plan: plan)
+            seeds = [seed for index, seed in enumerate(seeds) if index in chosen]
+        outcomes = _in_parallel(polish, seeds, workers, "auto: seeds", "seed")
+        candidates = [record for record, _ in outcomes]
+        polished = [found for _, found in outcomes if found is not None]
+        if screening:  # every seed's screening record; the ones left behind have only that
+            by_name = {record["seed"]: record for record in candidates}
+            candidates = [
+                {**record, **by_name.get(record["seed"], {}),
+                 "time_s": record["screen_time_s"]
+                 + by_name.get(record["seed"], {}).get("time_s", 0.0)}
+                for record in screened]
+
+        polished.sort(key=lambda item: -item[0])
+        distinct: list[tuple[float, Result, dict[str, Any]]] = []
+        for item in polished:
+            # Seeds that end in the same local optimum need only one re-solve.
+            if all(abs(item[0] - other[0]) > 1e-7 * max(1.0, abs(other[0])) for other in distinct):
+                distinct.append(item)
+            if len(distinct) == options.n_final:
                 break
-        chosen = {index for _, index in keep}
-        for index, (record, found) in enumerate(first):
-            record = {"seed": record["seed"], "screen_intervals": n_screen,
-                      **{f"screen_{key.removeprefix('coarse_')}": value
-                         for key, value in record.items() if key != "seed"}}
-            screened.append(record)
-            if index in chosen:
-                plan = found[1].trajectory
-                seeds[index] = (seeds[index][0], lambda plan=plan: plan)
-        seeds = [seed for index, seed in enumerate(seeds) if index in chosen]
-    outcomes = _in_parallel(polish, seeds, workers, "auto: seeds", "seed")
-    candidates = [record for record, _ in outcomes]
-    polished = [found for _, found in outcomes if found is not None]
-    if screening:  # every seed's screening record; the ones left behind have only that
-        by_name = {record["seed"]: record for record in candidates}
-        candidates = [
-            {**record, **by_name.get(record["seed"], {}),
-             "time_s": record["screen_time_s"]
-             + by_name.get(record["seed"], {}).get("time_s", 0.0)}
-            for record in screened]
 
-    polished.sort(key=lambda item: -item[0])
-    distinct: list[tuple[float, Result, dict[str, Any]]] = []
-    for item in polished:
-        # Seeds that end in the same local optimum need only one re-solve.
-        if all(abs(item[0] - other[0]) > 1e-7 * max(1.0, abs(other[0])) for other in distinct):
-            distinct.append(item)
-        if len(distinct) == options.n_final:
-            break
+        # The full-N solves: the best distinct coarse optima, then the starts auto must never
+        # be worse than (the NLP's default start; for max-min, the time-sharing tour).
+        jobs: list[tuple[dict[str, Any], Any]] = []
+        for _, result, record in distinct:
+            jobs.append((record, result if n_full == n_coarse else result.trajectory))
+        direct_records: list[dict[str, Any]] = []
+        if options.direct:
+            direct_records.append({"seed": "nlp", "direct": True})
+            jobs.append((direct_records[-1], None))
+            if isinstance(scenario.objective, MaxMin):
+                direct_records.append({"seed": "timeshare:full", "direct": True})
+                jobs.append((direct_records[-1], lambda: time_sharing_tour(scenario)[0]))
+            if not scenario.objective.additive:
+                # A kinked or capped objective ranks the coarse optima less faithfully: the
+                # straight start at full N too (max-min case 23 of quality.py: its coarse optimum
+                # was not among the best two, and auto ended 7e-5 below nlp from straight).
+                direct_records.append({"seed": "straight:full", "direct": True})
+                jobs.append((direct_records[-1], "straight"))
 
-    # The full-N solves: the best distinct coarse optima, then the starts auto must never
-    # be worse than (the NLP's default start; for max-min, the time-sharing tour).
-    jobs: list[tuple[dict[str, Any], Any]] = []
-    for _, result, record in distinct:
-        jobs.append((record, result if n_full == n_coarse else result.trajectory))
-    direct_records: list[dict[str, Any]] = []
-    if options.direct:
-        direct_records.append({"seed": "nlp", "direct": True})
-        jobs.append((direct_records[-1], None))
-        if isinstance(scenario.objective, MaxMin):
-            direct_records.append({"seed": "timeshare:full", "direct": True})
-            jobs.append((direct_records[-1], lambda: time_sharing_tour(scenario)[0]))
-        if not scenario.objective.additive:
-            # A kinked or capped objective ranks the coarse optima less faithfully: the
-            # straight start at full N too (max-min case 23 of quality.py: its coarse optimum
-            # was not among the best two, and auto ended 7e-5 below nlp from straight).
-            direct_records.append({"seed": "straight:full", "direct": True})
-            jobs.append((direct_records[-1], "straight"))
+        def final_solve(job: tuple[dict[str, Any], Any]) -> Any:
+            record, start = job
+            started = time.perf_counter()
+            found = None
+            try:
+                if isinstance(start, Result):  # n_full == n_coarse: the coarse optimum itself
+                    final = start
+                else:
+                    init = start() if callable(start) else start
+                    solver = prepared(n_full)
+                    final = solver.solve() if init is None else solver.solve(init=init)
+                record.update(final_throughput=final.throughput, final_status=final.status,
+                              final_objective=final.objective)
+                if final.success:
+                    found = (sign * final.objective, final, record)
+            except Exception as err:
+                record.update(final_error=f"{type(err).__name__}: {err}")
+            record["time_s"] = record.get("time_s", 0.0) + time.perf_counter() - started
+            return found
 
-    def final_solve(job: tuple[dict[str, Any], Any]) -> Any:
-        record, start = job
-        started = time.perf_counter()
-        found = None
-        try:
-            if isinstance(start, Result):  # n_full == n_coarse: the coarse optimum itself
-                final = start
-            else:
-                init = start() if callable(start) else start
-                solver = prepared(n_full)
-                final = solver.solve() if init is None else solver.solve(init=init)
-            record.update(final_throughput=final.throughput, final_status=final.status,
-                          final_objective=final.objective)
-            if final.success:
-                found = (sign * final.objective, final, record)
-        except Exception as err:
-            record.update(final_error=f"{type(err).__name__}: {err}")
-        record["time_s"] = record.get("time_s", 0.0) + time.perf_counter() - started
-        return found
-
-    if bound_wanted and len(bound_runs) == 1 and polished:
-        # No polished fly-hover seed: any feasible plan's value may prune the lattice.
-        start_bound(max(polished, key=lambda item: item[0])[1].objective)
-    finals = [found for found in _in_parallel(final_solve, jobs, workers, "", "solve")
-              if found is not None]
+        if bound_wanted and not lattice_started and polished:
+            # No polished fly-hover seed: any feasible plan's value may prune the lattice.
+            start_bound(max(polished, key=lambda item: item[0])[1].objective)
+        finals = [found for found in _in_parallel(final_solve, jobs, workers, "", "solve")
+                  if found is not None]
+    finally:
+        if not known.is_set():  # never leave the lattice thread waiting
+            given.append(None)
+            known.set()
     for thread_or_job in bound_runs:
         if isinstance(thread_or_job, threading.Thread):
             thread_or_job.join()

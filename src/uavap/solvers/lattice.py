@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from typing import Any
 
 from uavap.analysis.cellbound import LatticeBound, lattice_applies, objective_lattice_bound
@@ -64,11 +65,15 @@ def budget_nodes(scenario: Any, budget: int = DEFAULT_BUDGET) -> int:
     return max(20_000, int(budget * min(1.0, 10.0 / max(scenario.n_users, 1))))
 
 
-def default_lattice(scenario: Any, threshold: float | None) -> LatticeBound | None:
+def default_lattice(scenario: Any,
+                    threshold: float | Callable[[], float | None] | None,
+                    ) -> LatticeBound | None:
     """The default solve's lattice of ``scenario`` pruned at ``threshold`` (None: no pruning).
 
     ``threshold`` may be the value of any feasible plan: ``auto`` computes this with its
-    best coarse plan's value while its full-N solves run (the bound then costs no wall time).
+    best coarse plan's value while its full-N solves run (the bound then costs no wall time),
+    and starts it before that value is known, with a function that waits for it (called
+    after the first level's passes).
     """
     if not lattice_applies(scenario):
         return None
