@@ -436,7 +436,9 @@ def run_objective_case(args: tuple[int, int, int, int, str]) -> dict[str, Any]:
     }
     inner = sc.with_objective(sc.objective.surrogate(sc))
     if get_method("flyhover").accepts(inner) is None:
+        started = time.perf_counter()
         plan = solve(inner, "flyhover", {"n_intervals": n})
+        row["t_ts_plan"] = time.perf_counter() - started
         runs["ts"] = ("nlp", {"n_intervals": n, "init": plan})
     for col in OBJECTIVE_COLUMNS:
         if col not in runs or get_method(runs[col][0]).accepts(inner) is not None:
@@ -448,8 +450,12 @@ def run_objective_case(args: tuple[int, int, int, int, str]) -> dict[str, Any]:
             r = solve(sc, method, options)
         except Exception as err:  # a benchmark row, not a test: record and go on
             row[col], row[f"{col}_ok"], row[f"{col}_error"] = math.nan, False, repr(err)
+            row[f"t_{col}"] = time.perf_counter() - started
             continue
         row[f"t_{col}"] = time.perf_counter() - started
+        row[f"{col}_status"] = r.status
+        print(f"    {kind} case {index} {col}: {r.objective:.7g} {r.status} in "
+              f"{row[f't_{col}']:.1f} s", file=sys.stderr, flush=True)
         row[col], row[f"{col}_ok"] = r.objective, bool(r.success)
         bound_ok = r.upper_bound is None or (
             r.objective <= r.upper_bound * (1 + 1e-9) + 1e-12 if sense == "max"
@@ -468,44 +474,89 @@ def run_objective_case(args: tuple[int, int, int, int, str]) -> dict[str, Any]:
     return row
 
 
+def _objective_header() -> str:
+    return (f"{'kind':>17} {'case':>4} {'K':>3} {'W':>6} {'rho':>5} {'N':>4} "
+            + " ".join(f"{c:>12}" for c in OBJECTIVE_COLUMNS)
+            + f" {'d_auto':>10} {'bound':>12} {'gap':>7} {'t_auto':>6} {'t_nlp':>6} "
+            f"{'t_max':>6} {'checks':>6}  winner")
+
+
+def _objective_checks(r: dict[str, Any]) -> bool:
+    return all(r.get(f"{c}_checks", True) for c in OBJECTIVE_COLUMNS if r.get(f"{c}_ok"))
+
+
+def format_objective_row(r: dict[str, Any]) -> str:
+    """One line of the objectives table (``t_max``: the slowest column of the row)."""
+    vals = " ".join(f"{(f'{r[c]:.7g}' + ('' if r.get(f'{c}_ok') else '!')):>12}"
+                    for c in OBJECTIVE_COLUMNS)
+    miss = "*" if r["d_auto"] < -MISS_TOL else " "
+    gap = f"{r['gap']:.4f}" if r.get("gap") is not None else "-"
+    ub = f"{r['UB']:.7g}" if r.get("UB") is not None else "-"
+    t_max = max((r[f"t_{c}"] for c in OBJECTIVE_COLUMNS if f"t_{c}" in r), default=math.nan)
+    return (f"{r['kind']:>17} {r['case']:>4} {r['K']:>3} {r['W']:>6.1f} {r['rho']:>5.2f} "
+            f"{r['N']:>4} {vals} {r['d_auto']:>9.2e}{miss} {ub:>12} {gap:>7} "
+            f"{r.get('t_auto', math.nan):>6.2f} {r.get('t_flyhover', math.nan):>6.2f} "
+            f"{t_max:>6.2f} {'ok' if _objective_checks(r) else 'FAIL':>6}  {r.get('winner')}")
+
+
 def print_objective_table(rows: list[dict[str, Any]]) -> None:
     """One line per (case, objective), then the per-objective summary."""
-    head = (f"{'kind':>17} {'case':>4} {'K':>3} {'W':>6} {'rho':>5} {'N':>4} "
-            + " ".join(f"{c:>12}" for c in OBJECTIVE_COLUMNS)
-            + f" {'d_auto':>10} {'bound':>12} {'gap':>7} {'t_auto':>6} {'checks':>6}  winner")
+    head = _objective_header()
     print(head)
     print("-" * len(head))
     for r in rows:
-        vals = " ".join(f"{(f'{r[c]:.7g}' + ('' if r.get(f'{c}_ok') else '!')):>12}"
-                        for c in OBJECTIVE_COLUMNS)
-        checks = all(r.get(f"{c}_checks", True) for c in OBJECTIVE_COLUMNS
-                     if r.get(f"{c}_ok"))
-        miss = "*" if r["d_auto"] < -MISS_TOL else " "
-        gap = f"{r['gap']:.4f}" if r.get("gap") is not None else "-"
-        ub = f"{r['UB']:.7g}" if r.get("UB") is not None else "-"
-        print(f"{r['kind']:>17} {r['case']:>4} {r['K']:>3} {r['W']:>6.1f} {r['rho']:>5.2f} "
-              f"{r['N']:>4} {vals} {r['d_auto']:>9.2e}{miss} {ub:>12} {gap:>7} "
-              f"{r.get('t_auto', math.nan):>6.2f} {'ok' if checks else 'FAIL':>6}  "
-              f"{r.get('winner')}")
+        print(format_objective_row(r))
+    print_objective_summary(rows)
+
+
+def print_objective_summary(rows: list[dict[str, Any]]) -> None:
+    """Per objective: cases, misses of auto, failed checks, gaps and times."""
     print()
     for kind in dict.fromkeys(r["kind"] for r in rows):
-        mine = [r for r in rows if r["kind"] == kind]
-        misses = [r for r in mine if r["d_auto"] < -MISS_TOL]
-        failed = [r for r in mine if not all(r.get(f"{c}_checks", True)
-                                             for c in OBJECTIVE_COLUMNS if r.get(f"{c}_ok"))]
+        mine = sorted((r for r in rows if r["kind"] == kind), key=lambda r: r["case"])
+        misses = [r for r in mine if not r["d_auto"] >= -MISS_TOL]
+        failed = [r for r in mine if not _objective_checks(r)]
         gaps = [r["gap"] for r in mine if r.get("gap") is not None]
         t_auto = [r["t_auto"] for r in mine if "t_auto" in r]
         t_fh = [r["t_flyhover"] for r in mine if "t_flyhover" in r]
+        t_max = [max(r[f"t_{c}"] for c in OBJECTIVE_COLUMNS if f"t_{c}" in r) for r in mine]
         print(f"{kind}: {len(mine)} cases; auto worse than the best other column (beyond "
-              f"{MISS_TOL:g}): {len(misses)}; answers failing a check: {len(failed)}; auto "
-              f"success {sum(bool(r.get('auto_ok')) for r in mine)}/{len(mine)}"
+              f"{MISS_TOL:g}) or not compared: {len(misses)}; answers failing a check: "
+              f"{len(failed)}; auto success {sum(bool(r.get('auto_ok')) for r in mine)}/"
+              f"{len(mine)}"
               + (f"; gap median {statistics.median(gaps):.4f}, max {max(gaps):.4f}"
                  if gaps else "")
-              + (f"; median t_auto {statistics.median(t_auto):.2f} s, t_nlp "
-                 f"{statistics.median(t_fh):.2f} s" if t_auto and t_fh else ""))
+              + (f"; median t_auto {statistics.median(t_auto):.2f} s, t_nlp(flyhover) "
+                 f"{statistics.median(t_fh):.2f} s" if t_auto and t_fh else "")
+              + (f"; slowest single solve {max(t_max):.1f} s" if t_max else ""))
         for r in misses:
             print(f"  case {r['case']}: auto {r['auto']:.7g} vs best other "
                   f"{r['best_other']:.7g} ({r['d_auto']:.2e})")
+        for r in failed:
+            bad = [c for c in OBJECTIVE_COLUMNS if r.get(f"{c}_ok") and not r[f"{c}_checks"]]
+            print(f"  case {r['case']}: failing checks in {', '.join(bad)}")
+
+
+def load_rows(path: str) -> list[dict[str, Any]]:
+    """The rows of a ``--json`` file, or none when it does not exist yet."""
+    if not os.path.exists(path):
+        return []
+    with open(path) as f:
+        return json.load(f)
+
+
+def save_rows(path: str, rows: list[dict[str, Any]]) -> None:
+    """Write ``rows`` to ``path`` atomically (a run killed mid-write keeps the old file)."""
+    tmp = f"{path}.tmp"
+    with open(tmp, "w") as f:
+        json.dump(rows, f, indent=1, default=float)
+    os.replace(tmp, path)
+
+
+def merge_row(rows: list[dict[str, Any]], row: dict[str, Any]) -> None:
+    """Put ``row`` into ``rows``, replacing the one of the same kind and case."""
+    key = (row.get("kind"), row["case"])
+    rows[:] = [r for r in rows if (r.get("kind"), r["case"]) != key] + [row]
 
 
 ZONE_COLUMNS = ("straight", "flyhover", "nlp", "sca", "dp", "auto")
@@ -657,6 +708,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="add 1-4 random no-fly zones to every case (module docstring)")
     parser.add_argument("--objectives", nargs="*",
                         help="compare the methods on these objectives instead (module docstring)")
+    parser.add_argument("--report", metavar="PATH",
+                        help="print the objectives table and summary of a --json file "
+                             "(no solves; with --objectives: only those, in that order)")
     parser.add_argument("--certify", type=float, metavar="TOL",
                         help="only auto: its gap with the default bound, and after "
                              "certify(TOL) (the certified-gap columns)")
@@ -699,23 +753,38 @@ def main(argv: list[str] | None = None) -> int:
             with open(args.json, "w") as f:
                 json.dump(rows, f, indent=1, default=float)
         return 0
+    if args.report:
+        rows = load_rows(args.report)
+        order = {kind: i for i, kind in enumerate(args.objectives or [])}
+        rows = [r for r in rows if not args.objectives or r["kind"] in order]
+        rows.sort(key=lambda r: (order.get(r["kind"], 0), r["case"]))
+        print(f"{len(rows)} rows from {args.report}")
+        print_objective_table(rows)
+        return 0
     if args.objectives:
         tasks = [(args.seed, i, n_cases, max_n, kind) for kind in args.objectives
                  for i in indices]
+        print(f"seed {args.seed}, {len(indices)} cases, N <= {max_n}, objectives "
+              f"{', '.join(args.objectives)}, {args.jobs} jobs", flush=True)
+        head = _objective_header()
+        print(head)
+        print("-" * len(head), flush=True)
+        # Each row as it finishes, and with --json the file rewritten after each (rows of
+        # other cases already in it are kept): a run in chunks with --only adds up.
+        saved = load_rows(args.json) if args.json else []
+        rows = []
         with ProcessPoolExecutor(max(1, args.jobs)) as pool:
-            rows = []
             for row in pool.map(run_objective_case, tasks):
                 rows.append(row)
+                print(format_objective_row(row), flush=True)
                 print(f"[{time.perf_counter() - started:7.1f} s] {row['kind']} case "
                       f"{row['case']} done ({len(rows)}/{len(tasks)})", file=sys.stderr,
                       flush=True)
-        print(f"seed {args.seed}, {len(indices)} cases, N <= {max_n}, objectives "
-              f"{', '.join(args.objectives)}, {args.jobs} jobs")
-        print_objective_table(rows)
+                if args.json:
+                    merge_row(saved, row)
+                    save_rows(args.json, saved)
+        print_objective_summary(rows)
         print(f"total wall time {time.perf_counter() - started:.1f} s")
-        if args.json:
-            with open(args.json, "w") as f:
-                json.dump(rows, f, indent=1, default=float)
         return 0
     jobs = [(args.seed, i, n_cases, max_n, n_multi) for i in indices]
     rows = []
