@@ -297,7 +297,7 @@ def test_bad_options_raise(default: Scenario, options: dict, field: str) -> None
 
 def test_options_defaults_and_direct_construction(default: Scenario) -> None:
     opts = NlpOptions()
-    assert opts.n_intervals is None and opts.init == "flyhover" and opts.max_iter == 3000
+    assert opts.n_intervals is None and opts.init == "flyhover" and opts.max_iter is None
     with pytest.raises(ValidationError) as err:
         NlpOptions(tol=float("nan"))
     assert err.value.field == "tol"

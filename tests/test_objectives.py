@@ -246,3 +246,20 @@ def test_cli_labels_the_bound_of_a_minimised_objective(tmp_path, capsys) -> None
                  "--intervals", "80"]) == 0
     out = capsys.readouterr().out
     assert "lower bound" in out and "upper bound" not in out
+
+
+def test_nlp_iteration_limit_of_a_non_additive_objective(default: Scenario) -> None:
+    # Max-min case 4 of benchmarks/quality.py (K = 39) from the sum-rate fly-hover start
+    # ran 3000 IPOPT iterations (5 min) without converging: an objective that is not
+    # additive gets FAIR_MAX_ITER by default, the weighted sum keeps 3000, and an explicit
+    # max_iter wins. The answer of a capped run is still feasible and says why it stopped.
+    from uavap.solvers.nlp import DirectSolver
+    from uavap.solvers.nlp.options import DEFAULT_MAX_ITER, FAIR_MAX_ITER
+
+    fair = default.with_objective("max_min")
+    assert DirectSolver(fair, 40).max_iter == FAIR_MAX_ITER < DEFAULT_MAX_ITER
+    assert DirectSolver(default, 40).max_iter == DEFAULT_MAX_ITER
+    assert DirectSolver(fair, 40, options={"max_iter": 7}).max_iter == 7
+    capped = solve(fair, "nlp", {"n_intervals": 40, "max_iter": 3, "init": "straight"})
+    assert capped.status == "max_iterations" and capped.stats["iterations"] == 3
+    assert capped.feasibility.feasible

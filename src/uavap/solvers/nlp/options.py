@@ -179,8 +179,12 @@ class NlpOptions:
         Initial guess. A trajectory (or a Result's trajectory) is rescaled in time to the
         horizon, resampled onto the N-grid (:meth:`Trajectory.resample`), pinned to start
         and end and projected to feasibility if needed.
-    max_iter : int
-        IPOPT iteration limit (>= 0).
+    max_iter : int or None
+        IPOPT iteration limit (>= 0) of each run; default (None) 3000, or
+        :data:`FAIR_MAX_ITER` for an objective that is not additive over time (max-min,
+        proportional fairness, capped sum, min_time's trials) without energy: such a solve
+        that has not converged by then rarely does (see :data:`FAIR_MAX_ITER`), and the
+        answer is still a feasible plan with the status ``max_iterations``.
     tol : float
         IPOPT's convergence tolerance ``tol`` (> 0) on the scaled NLP (see module docstring).
     verbose : bool
@@ -204,7 +208,7 @@ class NlpOptions:
 
     n_intervals: int | None = None
     init: str | Trajectory | Result = "flyhover"
-    max_iter: int = 3000
+    max_iter: int | None = None
     tol: float = 1e-9
     verbose: bool = False
     ipopt_options: Mapping[str, Any] | None = field(default=None, compare=False)
@@ -215,7 +219,8 @@ class NlpOptions:
         n = check_int(self.n_intervals, "n_intervals", 2, allow_none=True)
         object.__setattr__(self, "n_intervals", n)
         check_init(self.init, "init")
-        object.__setattr__(self, "max_iter", check_int(self.max_iter, "max_iter", 0))
+        object.__setattr__(self, "max_iter", check_int(self.max_iter, "max_iter", 0,
+                                                       allow_none=True))
         object.__setattr__(self, "tol", check_positive(self.tol, "tol"))
         object.__setattr__(self, "verbose", check_bool(self.verbose, "verbose"))
         extra = check_passthrough(self.ipopt_options, "ipopt_options", _RESERVED_IPOPT)
@@ -229,6 +234,17 @@ class NlpOptions:
                                   threads)
         object.__setattr__(self, "threads", threads)
 
+
+#: IPOPT's iteration limit by default (:attr:`NlpOptions.max_iter`).
+DEFAULT_MAX_ITER = 3000
+
+#: The default limit for an objective that is not additive (its epigraph or lifted form).
+#: On the 30 random cases of benchmarks/quality.py, max-min solves that converged took
+#: 24-176 iterations; from poor starts (the sum-rate fly-hover tour on 39 users, or any
+#: start on 49 users flown on a grid of 0.8 altitudes per step) IPOPT took giant steps
+#: along directions without curvature (waypoints that serve no binding user), then crawled
+#: through 3000 iterations at 0.1 s each (5 min) without converging.
+FAIR_MAX_ITER = 400
 
 #: Most evaluation threads, and the smallest NLP (K (2N + 1)) that uses more than one.
 MAX_THREADS = 64

@@ -55,6 +55,8 @@ from uavap.solvers.nlp.levels import (
 )
 from uavap.solvers.nlp.options import (
     CASADI_BUILD_LOCK,
+    DEFAULT_MAX_ITER,
+    FAIR_MAX_ITER,
     THREADS_MIN_SIZE,
     WARM_START_OPTIONS,
     NlpOptions,
@@ -167,6 +169,9 @@ class DirectSolver:
         self.form = (None if scenario.objective.additive and not self.energy
                      else scenario.objective.smooth_form(scenario))
         self.n_aux = 0 if self.form is None else self.form.n_aux
+        self.max_iter = (opts.max_iter if opts.max_iter is not None
+                         else FAIR_MAX_ITER if not scenario.objective.additive
+                         and not self.energy else DEFAULT_MAX_ITER)
         self._hover_cache: dict = {}
         self.n_solves = 0
         self.expanded = False
@@ -198,7 +203,7 @@ class DirectSolver:
             # The thread too: a worker thread of auto's seed pool gets its own IPOPT.
             shared = (self._key, n, warm, weights_key, self._threads(n),
                       threading.get_ident(), options.tol,
-                      options.max_iter, options.verbose,
+                      self.max_iter, options.verbose,
                       repr(sorted((options.ipopt_options or {}).items())))
             with _SOLVER_CACHE_LOCK:
                 entry = _SOLVER_CACHE.get(shared)
@@ -316,7 +321,7 @@ class DirectSolver:
             "hessian_approximation": "exact",
             "bound_relax_factor": 0.0,
             "honor_original_bounds": "yes",
-            "max_iter": self.options.max_iter,
+            "max_iter": self.max_iter,
             "tol": self.options.tol,
             "print_level": 5 if self.options.verbose else 0,
             "sb": "yes",
