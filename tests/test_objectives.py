@@ -263,3 +263,17 @@ def test_nlp_iteration_limit_of_a_non_additive_objective(default: Scenario) -> N
     capped = solve(fair, "nlp", {"n_intervals": 40, "max_iter": 3, "init": "straight"})
     assert capped.status == "max_iterations" and capped.stats["iterations"] == 3
     assert capped.feasibility.feasible
+
+
+def test_auto_has_an_sca_candidate_for_fair_objectives(default: Scenario) -> None:
+    # Max-min case 7 of benchmarks/quality.py (49 users): every NLP start of auto stopped
+    # at its iteration limit near 0.53 while SCA reached 2.049; auto now runs SCA at full
+    # N and the NLP from its plan, and is never worse than either.
+    fair = default.with_objective("max_min")
+    answer = solve(fair, "auto", {"n_intervals": 60})
+    sca = solve(fair, "sca", {"n_intervals": 60, "init": "flyhover"})
+    record = next(r for r in answer.stats["candidates"] if r["seed"] == "sca")
+    assert record["sca_objective"] == pytest.approx(sca.objective, rel=1e-6)
+    assert answer.objective >= max(sca.objective, record["final_objective"]) * (1 - 1e-9)
+    assert not [r for r in solve(default, "auto", {"n_intervals": 60}).stats["candidates"]
+                if r["seed"] == "sca"]  # the weighted sum has no need of it

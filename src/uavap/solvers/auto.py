@@ -320,6 +320,10 @@ def _dp_seed(scenario: Scenario, options: AutoOptions) -> Trajectory:
     return result.trajectory
 
 
+#: The start of auto's SCA candidate (a marker among the full-N jobs).
+SCA_START = object()
+
+
 @register(
     "auto", AutoOptions,
     accepts=problem_filter(smooth=True, constraints=(*AIRSPACE_KINDS, "energy_budget"),
@@ -532,9 +536,39 @@ def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False
             # was not among the best two, and auto ended 7e-5 below nlp from straight).
             direct_records.append({"seed": "straight:full", "direct": True})
             jobs.append((direct_records[-1], "straight"))
+        if not scenario.objective.additive and get_method("sca").accepts(scenario) is None:
+            # SCA's convex sub-problems climb where IPOPT's Newton steps on an epigraph
+            # stall (max-min case 7 of quality.py, 49 users: every NLP start ended at its
+            # iteration limit near 0.5, SCA from fly-hover reached 2.049 in 5 s): its plan
+            # is a candidate, and so is the NLP polished from it at full N.
+            direct_records.append({"seed": "sca", "direct": True})
+            jobs.append((direct_records[-1], SCA_START))
+
+    def sca_solve(record: dict[str, Any]) -> Any:
+        """SCA from fly-hover at full N, then the NLP from its plan: the better of both."""
+        started = time.perf_counter()
+        found = None
+        try:
+            sca = get_method("sca")  # the method itself: no bound needed here
+            first = sca.solve(scenario, sca.parse_options({"n_intervals": n_full,
+                                                           "init": "flyhover"}))
+            record.update(sca_objective=first.objective, sca_status=first.status)
+            if first.success:
+                found = (sign * first.objective, first, record)
+            final = prepared(n_full).solve(init=first.trajectory)
+            record.update(final_throughput=final.throughput, final_status=final.status,
+                          final_objective=final.objective)
+            if final.success and (found is None or sign * final.objective > found[0]):
+                found = (sign * final.objective, final, record)
+        except Exception as err:  # a failing candidate is skipped, never fatal
+            record.update(final_error=f"{type(err).__name__}: {err}")
+        record["time_s"] = time.perf_counter() - started
+        return found
 
     def final_solve(job: tuple[dict[str, Any], Any]) -> Any:
         record, start = job
+        if start is SCA_START:
+            return sca_solve(record)
         started = time.perf_counter()
         found = None
         try:
