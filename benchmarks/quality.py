@@ -83,7 +83,12 @@ uses ``D_k`` = the median of the per-user bits of the straight line at constant 
 users above, some below), ``min_time`` uses ``D_k = 0.8 min_j b_j`` of that line (so the
 straight line meets them: the answer is at most T). Every answer is checked: feasible,
 demands met where the kind says so, objective on the right side of its bound; the summary
-counts the cases where ``auto`` is worse than the best other column.
+counts the cases where ``auto`` is worse than the best other column. Each row is printed
+as it finishes (per-column progress on stderr); with ``--json PATH`` the file is rewritten
+after every row and rows already in it for other (kind, case) pairs are kept, so a run in
+chunks (``--only``) adds up, and ``--report PATH [--objectives ...]`` prints the table and
+summary of such a file without solving. ``t_nlp`` is ``nlp`` from ``flyhover``, ``t_max``
+the slowest column of the row.
 
 No-fly zones
 ------------
