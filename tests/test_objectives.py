@@ -246,3 +246,34 @@ def test_cli_labels_the_bound_of_a_minimised_objective(tmp_path, capsys) -> None
                  "--intervals", "80"]) == 0
     out = capsys.readouterr().out
     assert "lower bound" in out and "upper bound" not in out
+
+
+def test_nlp_iteration_limit_of_a_non_additive_objective(default: Scenario) -> None:
+    # Max-min case 4 of benchmarks/quality.py (K = 39) from the sum-rate fly-hover start
+    # ran 3000 IPOPT iterations (5 min) without converging: an objective that is not
+    # additive gets FAIR_MAX_ITER by default, the weighted sum keeps 3000, and an explicit
+    # max_iter wins. The answer of a capped run is still feasible and says why it stopped.
+    from uavap.solvers.nlp import DirectSolver
+    from uavap.solvers.nlp.options import DEFAULT_MAX_ITER, FAIR_MAX_ITER
+
+    fair = default.with_objective("max_min")
+    assert DirectSolver(fair, 40).max_iter == FAIR_MAX_ITER < DEFAULT_MAX_ITER
+    assert DirectSolver(default, 40).max_iter == DEFAULT_MAX_ITER
+    assert DirectSolver(fair, 40, options={"max_iter": 7}).max_iter == 7
+    capped = solve(fair, "nlp", {"n_intervals": 40, "max_iter": 3, "init": "straight"})
+    assert capped.status == "max_iterations" and capped.stats["iterations"] == 3
+    assert capped.feasibility.feasible
+
+
+def test_auto_has_an_sca_candidate_for_fair_objectives(default: Scenario) -> None:
+    # Max-min case 7 of benchmarks/quality.py (49 users): every NLP start of auto stopped
+    # at its iteration limit near 0.53 while SCA reached 2.049; auto now runs SCA at full
+    # N and the NLP from its plan, and is never worse than either.
+    fair = default.with_objective("max_min")
+    answer = solve(fair, "auto", {"n_intervals": 60})
+    sca = solve(fair, "sca", {"n_intervals": 60, "init": "flyhover"})
+    record = next(r for r in answer.stats["candidates"] if r["seed"] == "sca")
+    assert record["sca_objective"] == pytest.approx(sca.objective, rel=1e-6)
+    assert answer.objective >= max(sca.objective, record["final_objective"]) * (1 - 1e-9)
+    assert not [r for r in solve(default, "auto", {"n_intervals": 60}).stats["candidates"]
+                if r["seed"] == "sca"]  # the weighted sum has no need of it
