@@ -54,7 +54,7 @@ def test_a_failing_seed_is_skipped_not_fatal(default_scenario, monkeypatch):
     def broken(*_args, **_kwargs):
         raise RuntimeError("lattice exploded")
 
-    monkeypatch.setattr(auto, "_dp_seed", broken)
+    monkeypatch.setattr(auto.seeds, "_dp_seed", broken)
     result = solve(default_scenario.with_horizon(16.0), "auto", {"n_intervals": 80})
     assert result.success
     failed = [c for c in result.stats["candidates"] if c["seed"] == "dp"]

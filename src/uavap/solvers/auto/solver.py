@@ -1,59 +1,25 @@
-"""``method="auto"``: near-global answers from many seeds polished by the NLP.
-
-The problem is non-convex: the NLP from a naive start often lands in a poor local optimum
-(on the default scenario the straight start detours to the secondary pair of users and
-loses 11-20 % for T = 12..24). ``auto`` therefore
-
-1. builds seeds: ``straight``; ``flyhover`` through x* and through every other significant
-   local maximum of C that can be visited; tours through two or three of the best local
-   maxima where the horizon allows (not for an additive objective whose DP seed already
-   contains them); a DP solution on a coarse lattice sized to the
-   reachable region (about ``dp_cells`` cells across, disk stencil of radius
-   ``dp_radius``); and ``n_random`` random fly-hover-fly plans through random reachable
-   points;
-2. polishes every seed with one NLP built once on a coarse grid of ``coarse_intervals``;
-3. re-solves the ``n_final`` best distinct coarse optima on the full grid of
-   ``n_intervals``;
-4. solves on the full grid from the starts that make ``auto`` never worse than they are:
-   the NLP's own default start (so ``auto`` is at least plain ``nlp``; on the default
-   scenario's proportional fairness the coarse stage had led elsewhere, 8.3432 against
-   nlp's 8.3978 at T = 24) and, for max-min, the time-sharing tour (so ``auto`` is at least
-   the NLP polish of the large-T plan), and for an objective that is not additive the
-   straight line (the coarse ranking of kinked objectives can miss its optimum); and
-   returns the best feasible answer, or the exact
-   ``flyhover`` or ``straight`` plan (its own breakpoints, off the NLP's grid) when that is
-   better.
-
-For max-min fairness the seeds also include the fly-hover tour through the time-sharing
-hover points (:func:`uavap.solvers.baselines.time_sharing_tour`).
-
-A seed that fails is recorded in ``stats["candidates"]`` and skipped, never fatal.
-"""
+"""``auto`` itself: the seeds polished side by side, the full-N solves, the bound's threads."""
 
 from __future__ import annotations
 
-import itertools
 import math
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Any
 
-import numpy as np
-
-from uavap.analysis.airspace import reachable
 from uavap.analysis.cellbound import lattice_applies
-from uavap.analysis.static import StaticOptimum, static_optimum
+from uavap.analysis.static import static_optimum
 from uavap.errors import ValidationError
 from uavap.model.airspace import AIRSPACE_KINDS, has_airspace
-from uavap.model.energy_problems import energy_budgets
 from uavap.model.limits import check_memory, memory_budget, nlp_peak_bytes
 from uavap.model.objective import MaxMin
 from uavap.model.scenario import Scenario
-from uavap.model.trajectory import Trajectory
 from uavap.result import ERROR, Result, make_result
 from uavap.solvers.airspace_plans import solve_with_airspace
+from uavap.solvers.auto.options import AutoOptions
+from uavap.solvers.auto.seeds import _seeds
 from uavap.solvers.base import (
     get_method,
     problem_filter,
@@ -63,220 +29,14 @@ from uavap.solvers.base import (
     with_upper_bound,
 )
 from uavap.solvers.baselines import (
-    check_intervals,
     default_hover_point,
     default_n_intervals,
     straight_trajectory,
     time_sharing_tour,
     tour_trajectory,
 )
-from uavap.solvers.energy_plans import energy_seeds
 from uavap.solvers.lattice import default_lattice, with_lattice_bound
 from uavap.util import default_threads, progress_bar, with_progress
-
-
-@dataclass(frozen=True)
-class AutoOptions:
-    """Options of ``auto``.
-
-    Attributes
-    ----------
-    n_intervals : int or None
-        N of the final NLP; default ``default_n_intervals(scenario)``.
-    coarse_intervals : int or None
-        N of the polishing NLP; default ``max(20, ceil(N / 4), ceil(V T / (2 h)))`` (steps
-        no longer than two altitudes), never above N.
-    n_final : int
-        How many of the best distinct coarse optima are re-solved at full N.
-    significance : float
-        A local maximum of C seeds a fly-hover-fly plan when its value is at least this
-        fraction of C*.
-    max_hover_seeds : int
-        At most this many of the best such maxima seed fly-hover-fly plans (many-user maps
-        can have hundreds of local maxima; each seed costs one coarse NLP solve).
-    max_tour_stops : int
-        Tours visit 2..max_tour_stops of the best local maxima (0 or 1: no tours). An
-        additive objective without zones or budgets skips them when the DP seed is
-        included: the lattice optimum already contains every tour.
-    tour_candidates : int
-        How many of the best local maxima tours are drawn from.
-    dp : bool
-        Include the coarse-lattice DP seed.
-    dp_cells : int
-        Lattice cells across the reachable region for the DP seed.
-    dp_radius : float
-        Disk-stencil radius of the DP seed, in lattice steps (>= 1).
-    n_random : int
-        Extra random fly-hover-fly seeds through random reachable points.
-    direct : bool
-        Also solve at full N from the NLP's default start (and, for max-min, from the
-        time-sharing tour): ``auto`` is then never worse than those (costs one or two
-        full-N solves).
-    seed : int
-        Seed of the random generator for ``n_random``.
-    nlp_options : dict
-        Extra options for the NLPs (``max_iter``, ``tol``, ...).
-    screen_size : int
-        When ``K * coarse_intervals`` exceeds this (many users), every seed is first
-        polished on a grid 4x coarser and only the best seed of each of the
-        ``screen_keep`` best distinct optima there goes on to the coarse grid; 0: never.
-    screen_keep : int
-        How many distinct screened optima go on to the coarse grid.
-    workers : int or None
-        Threads that polish seeds and run the full-N solves side by side (CasADi releases
-        the GIL while IPOPT runs; each NLP then evaluates on one thread). Default: the
-        environment variable ``UAVAP_THREADS``, else the cores this process may use (at
-        most 4). The answer does not depend on it.
-    """
-
-    n_intervals: int | None = None
-    coarse_intervals: int | None = None
-    n_final: int = 2
-    significance: float = 0.5
-    max_hover_seeds: int = 8
-    max_tour_stops: int = 3
-    tour_candidates: int = 3
-    dp: bool = True
-    dp_cells: int = 150
-    dp_radius: float = 3.0
-    n_random: int = 0
-    seed: int = 0
-    direct: bool = True
-    nlp_options: dict[str, Any] = field(default_factory=dict, compare=False)
-    screen_size: int = 20_000
-    screen_keep: int = 4
-    workers: int | None = None
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "n_intervals", check_intervals(self.n_intervals))
-        object.__setattr__(self, "coarse_intervals", check_intervals(self.coarse_intervals))
-        if self.n_intervals is not None and self.n_intervals < 2:
-            raise ValidationError("n_intervals", "must be >= 2", self.n_intervals)
-        for name, low in (("n_final", 1), ("max_hover_seeds", 1), ("max_tour_stops", 0),
-                          ("tour_candidates", 1),
-                          ("dp_cells", 10), ("n_random", 0), ("seed", 0),
-                          ("screen_size", 0), ("screen_keep", 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-                raise ValidationError(name, f"must be an integer >= {low}", value)
-        if self.workers is not None and (
-                isinstance(self.workers, bool) or not isinstance(self.workers, (int, np.integer))
-                or not 1 <= self.workers <= 64):
-            raise ValidationError("workers", "must be an integer in [1, 64]", self.workers)
-        if not isinstance(self.direct, bool):
-            raise ValidationError("direct", "must be true or false", self.direct)
-        _check_seed_counts(self)
-        if isinstance(self.significance, bool) or not (
-                isinstance(self.significance, (int, float)) and 0 <= self.significance <= 1):
-            raise ValidationError("significance", "must be a number in [0, 1]", self.significance)
-        if isinstance(self.dp_radius, bool) or not (
-                isinstance(self.dp_radius, (int, float)) and self.dp_radius < 1e300
-                and self.dp_radius >= 1):
-            raise ValidationError("dp_radius", "must be a finite number >= 1", self.dp_radius)
-        if not isinstance(self.nlp_options, dict):
-            raise ValidationError("nlp_options", "must be a mapping", self.nlp_options)
-        for key in ("n_intervals", "init"):
-            if key in self.nlp_options:
-                raise ValidationError(f"nlp_options.{key}", "is set by auto itself; use the "
-                                      "auto options", self.nlp_options[key])
-        try:  # the NLP's own checks (unknown keys, IPOPT option names), before any work
-            get_method("nlp").parse_options(self.nlp_options)
-        except ValidationError as err:
-            name = err.field.removeprefix("options.")
-            raise ValidationError(f"nlp_options.{name}", err.rule, err.value) from None
-
-
-#: Most seeds ``auto`` polishes (each costs one coarse NLP solve).
-MAX_SEEDS = 2000
-
-
-def _check_seed_counts(options: AutoOptions) -> None:
-    """Refuse options that would make more than :data:`MAX_SEEDS` seeds."""
-    for name, high in (("max_tour_stops", 8), ("tour_candidates", 64),
-                       ("max_hover_seeds", MAX_SEEDS), ("n_random", MAX_SEEDS)):
-        if getattr(options, name) > high:
-            raise ValidationError(name, f"must be <= {high} (auto polishes at most "
-                                  f"{MAX_SEEDS} seeds, one coarse NLP solve each)",
-                                  getattr(options, name))
-    best = min(options.tour_candidates, options.max_hover_seeds)
-    tours = sum(math.perm(best, stops) for stops in range(2, options.max_tour_stops + 1))
-    total = 2 + options.max_hover_seeds + tours + options.n_random + int(options.dp)
-    if total > MAX_SEEDS:
-        raise ValidationError("n_random" if options.n_random else "max_tour_stops",
-                              f"would make up to {total:,} seeds; auto polishes at most "
-                              f"{MAX_SEEDS} (one coarse NLP solve each)",
-                              options.n_random if options.n_random else options.max_tour_stops)
-
-
-def _reachable(scenario: Scenario, point: np.ndarray) -> bool:
-    if has_airspace(scenario):  # free, and reachable around the zones
-        return reachable(scenario, point, 1e-9 * scenario.uav.max_speed * scenario.horizon)
-    detour = np.linalg.norm(point - scenario.start) + np.linalg.norm(scenario.end - point)
-    return bool(detour <= scenario.uav.max_speed * scenario.horizon * (1 - 1e-9))
-
-
-def _seeds(
-    scenario: Scenario, options: AutoOptions, optimum: StaticOptimum
-) -> list[tuple[str, Any]]:
-    """(name, factory) pairs; each factory returns a Trajectory (may raise)."""
-    seeds: list[tuple[str, Any]] = [("straight", lambda: straight_trajectory(scenario, 1))]
-    seeds.append(("flyhover", lambda: tour_trajectory(
-        scenario, [default_hover_point(scenario, optimum)])))
-    threshold = options.significance * optimum.value
-    maxima = [np.asarray(m.point) for m in optimum.local_maxima if m.value >= threshold]
-    maxima = maxima[: options.max_hover_seeds]
-    for index, point in enumerate(maxima[1:], start=1):
-        if _reachable(scenario, point):
-            seeds.append((f"flyhover:max{index}", lambda p=point: tour_trajectory(scenario, [p])))
-    best = maxima[: options.tour_candidates]
-    dp_seed = options.dp and get_method("dp").accepts(scenario) is None
-    most_stops = 1 if _tours_redundant(scenario, dp_seed) else options.max_tour_stops
-    for stops in range(2, most_stops + 1):
-        for order in itertools.permutations(range(len(best)), stops):
-            points = [best[i] for i in order]
-            nodes = [scenario.start, *points, scenario.end]
-            length = sum(np.linalg.norm(b - a) for a, b in itertools.pairwise(nodes))
-            if length <= scenario.uav.max_speed * scenario.horizon * (1 - 1e-9):
-                label = "tour:" + "-".join(f"max{i}" for i in order)
-                seeds.append((label, lambda p=points: tour_trajectory(scenario, p)))
-    if isinstance(scenario.objective, MaxMin):
-        seeds.append(("timeshare", lambda: time_sharing_tour(scenario)[0]))
-    if dp_seed:
-        seeds.append(("dp", lambda: _dp_seed(scenario, options)))
-    if scenario.propulsion is not None and (scenario.objective.uses_energy
-                                            or energy_budgets(scenario)):
-        # Energy in the problem: legs at V or v_mr, hover or circle at v_mp, the plan that
-        # spends the budget best, the cheapest flight (uavap.solvers.energy_plans).
-        for name, plan in energy_seeds(scenario):
-            seeds.append((f"energy:{name}", lambda p=plan: p))
-    rng = np.random.default_rng(options.seed)
-    for index in range(options.n_random):
-        point = _random_reachable_point(scenario, rng)
-        seeds.append((f"random{index}", lambda p=point: tour_trajectory(scenario, [p])))
-    return seeds
-
-
-def _tours_redundant(scenario: Scenario, dp_seed: bool) -> bool:
-    """True when the DP seed makes the tours of local maxima redundant.
-
-    For an additive objective (the weighted sum) the lattice DP is the exact optimum over
-    every lattice path, tours through the maxima included; on the 30 random scenarios of
-    benchmarks/quality.py no tour reached a coarse optimum that a fly-hover or DP seed did
-    not also reach, and on the default scenario they were 12 of 17 seeds. Fair objectives
-    need tours (time sharing); zones and energy keep them too.
-    """
-    return (dp_seed and lattice_applies(scenario) and not has_airspace(scenario)
-            and not energy_budgets(scenario))
-
-
-def _random_reachable_point(scenario: Scenario, rng: np.random.Generator) -> np.ndarray:
-    centre = (scenario.start + scenario.end) / 2
-    half = scenario.uav.max_speed * scenario.horizon / 2
-    for _ in range(1000):
-        point = centre + rng.uniform(-half, half, 2)
-        if _reachable(scenario, point):
-            return point
-    return centre
 
 
 def _in_parallel(function: Any, items: list[Any], workers: int, desc: str,
@@ -304,20 +64,6 @@ def _in_parallel(function: Any, items: list[Any], workers: int, desc: str,
         raise
     pool.shutdown(wait=True)
     return out
-
-
-def _dp_seed(scenario: Scenario, options: AutoOptions) -> Trajectory:
-    reach = scenario.uav.max_speed * scenario.horizon
-    grid_step = reach / options.dp_cells
-    # The method itself, not run(): a seed needs no upper bound (the lens bound would be
-    # computed here, beside the bound's own thread).
-    dp = get_method("dp")
-    result = dp.solve(scenario, dp.parse_options(
-        {"grid_step": grid_step, "stencil": ("disk", options.dp_radius), "progress": False,
-         "duality_gap": 1e-3}))  # a budget's price: a seed needs no tighter lattice optimum
-    if not result.success:
-        raise RuntimeError(f"DP seed failed: {result.status}: {result.message}")
-    return result.trajectory
 
 
 #: The start of auto's SCA candidate (a marker among the full-N jobs).
