@@ -486,7 +486,6 @@ def relaxed_lattice_bound(
     best, path, times = math.inf, np.array([scenario.start, scenario.end]), np.array(
         [0.0, horizon])
     state = None if windows is None else _LevelState(grid, n_steps, windows)
-    last_time = 0.0
     tiling: list[LensBoxes] = []  # the lens caps' boxes, refined level after level
     while state is not None and len(levels) < max_levels:
         nodes = sum(int(w.mask.sum()) for w in state.windows)
@@ -509,15 +508,13 @@ def relaxed_lattice_bound(
             if out.value is not None and max(out.value, theta) < best:
                 best = max(out.value, theta)  # its forward pass ended: a bound already
                 levels.append(LatticeLevel(state.grid.side, state.n_steps, best, out.value,
-                                           sum(int(w.mask.sum()) for w in state.windows), 0,
-                                           time.perf_counter() - level_start))
+                                           nodes, 0, time.perf_counter() - level_start))
             break
         theta = resolved()
         value = max(dp_value, theta)
         n_kept = int(sum(int(k.sum()) for k in kept))
-        last_time = time.perf_counter() - level_start
         levels.append(LatticeLevel(state.grid.side, state.n_steps, value, dp_value, nodes,
-                                   n_kept, last_time))
+                                   n_kept, time.perf_counter() - level_start))
         if value < best:
             best = value
             path = level_path

@@ -168,9 +168,10 @@ def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False
         return solvers[n]
 
     # The default solve's bound runs on threads of its own, beside the seeds and the
-    # full-N solves: the lens bound from the start, the relaxed lattice from the moment the
-    # polished fly-hover seed's value (which prunes it) is known. One worker: both after
-    # the full-N solves, with the same threshold (the same bound).
+    # full-N solves, both from the start: the lens bound, and the relaxed lattice, whose
+    # first level needs no threshold; it waits for the polished fly-hover seed's value
+    # (which prunes it) only then. One worker: both after the full-N solves, with the same
+    # threshold (the same bound).
     lattice: list[Any] = []
     bound_runs: list[Any] = []
     bound_errors: list[BaseException] = []
@@ -190,8 +191,6 @@ def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False
         else:
             bound_runs.append(guarded)
 
-    # With workers, the lattice starts at once: its first level does not need the threshold
-    # (the polished fly-hover seed's value), which it waits for only then.
     known = threading.Event()
     given: list[float | None] = []
     lattice_started = False
@@ -208,13 +207,16 @@ def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False
         except _NoThreshold:
             lattice.append(None)
 
-    def start_bound(threshold: float | None) -> None:
+    def give_threshold(threshold: float | None) -> None:
+        if not known.is_set():  # the first value counts
+            given.append(threshold)
+            known.set()
+
+    def start_bound(threshold: float) -> None:
         nonlocal lattice_started
-        if workers > 1 and bound_wanted:
-            if not known.is_set():
-                given.append(threshold)
-                known.set()
-        elif not lattice_started and threshold is not None:
+        if workers > 1:
+            give_threshold(threshold)  # to the lattice thread started below
+        elif not lattice_started:
             in_background(lattice_job, threshold)
         lattice_started = True
 
@@ -371,9 +373,7 @@ def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False
         finals = [found for found in _in_parallel(final_solve, jobs, workers, "", "solve")
                   if found is not None]
     finally:
-        if not known.is_set():  # never leave the lattice thread waiting
-            given.append(None)
-            known.set()
+        give_threshold(None)  # never leave the lattice thread waiting
     for thread_or_job in bound_runs:
         if isinstance(thread_or_job, threading.Thread):
             thread_or_job.join()
