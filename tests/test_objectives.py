@@ -277,3 +277,38 @@ def test_auto_has_an_sca_candidate_for_fair_objectives(default: Scenario) -> Non
     assert answer.objective >= max(sca.objective, record["final_objective"]) * (1 - 1e-9)
     assert not [r for r in solve(default, "auto", {"n_intervals": 60}).stats["candidates"]
                 if r["seed"] == "sca"]  # the weighted sum has no need of it
+
+
+def test_a_min_time_trial_of_auto_retries_from_fresh_starts(default, monkeypatch) -> None:
+    # Auto's trials polish the best plan so far; when that polish misses the demands the
+    # trial is solved again from the straight line (and the time-sharing tour) before the
+    # bisection gives the horizon up (quality.py --objectives min_time, case 2: the polish
+    # chain stopped at 7.72, nlp from straight reached 5.74).
+    from uavap.solvers.mission import _Trials, meets_demands
+    from uavap.solvers.nlp.solver import DirectSolver
+
+    mission = with_demands(default.with_horizon(40.0), 5.0).with_objective("min_time")
+    inner = mission.with_objective(mission.objective.surrogate(mission))
+    best = solve(inner.with_horizon(30.0), "nlp", {"n_intervals": 80})
+    assert meets_demands(best)
+    original = DirectSolver.solve
+    starts = []
+
+    def stalling_polish(self, scenario=None, *, init=None, **kwargs):
+        result = original(self, scenario, init=init, **kwargs)
+        starts.append(init if isinstance(init, str) else type(init).__name__)
+        if not isinstance(init, str):  # the polish from a plan: pretend IPOPT stalled
+            return dataclasses.replace(result, status="iteration_limit")
+        return result
+
+    monkeypatch.setattr(DirectSolver, "solve", stalling_polish)
+    trials = _Trials(inner, "auto", {"n_intervals": 80})
+    trial = trials.solve(26.0, best)
+    assert starts[:2] == ["Result", "straight"]
+    assert meets_demands(trial) and trial.stats["start"] == "straight"
+    assert trial.scenario.horizon == 26.0
+    # Below the shortest mission (23.53) no start meets the demands: every one is tried.
+    starts.clear()
+    low = trials.solve(22.0, best)
+    assert not meets_demands(low)
+    assert starts == ["Result", "straight", "Result"]  # the tour is a Result too

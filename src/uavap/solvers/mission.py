@@ -42,6 +42,11 @@ DEFAULT_RTOL = 1e-3
 MEET_TOL = 1e-9
 
 
+def meets_demands(result: Result) -> bool:
+    """Whether a max-min (demand shares) answer meets every demand: its value reaches 1."""
+    return bool(result.success and result.objective >= 1 - MEET_TOL)
+
+
 def certified_lower_bound(scenario: Scenario, *, rtol: float = 1e-4) -> float:
     """A horizon below which no plan meets every demand (the max-min bound with demand shares).
 
@@ -60,7 +65,11 @@ class _Trials:
     warm-started from the best plan so far. A method that names a ``refine_with`` method
     (``auto`` -> ``nlp``) solves the horizon limit itself; the trials after it are solved
     by that prepared method from the best plan so far (its global search once, then local
-    polishing: the bisection moves T by small steps).
+    polishing: the bisection moves T by small steps). A polish that misses the demands is
+    not the last word: the trial is also solved from the straight line and from the
+    time-sharing tour of the horizon limit (the starts of the ``nlp`` runs auto must match),
+    and fails only when every start does. A local solve's success is not monotone in T, and
+    a bisection never revisits a horizon it has given up.
     """
 
     def __init__(self, scenario: Scenario, method: str, options: Mapping[str, Any]) -> None:
@@ -81,6 +90,20 @@ class _Trials:
                 n = self.options.get("n_intervals") or default_n_intervals(scenario)
                 self.refiner = (refiner, n)
         self.solved = 0
+        self._tour: Result | bool | None = False  # False: not built yet; None: none
+
+    def _fresh_starts(self) -> list[str | Result]:
+        """Starts tried after the polish from the best plan: the straight line, the tour."""
+        if self._tour is False:
+            self._tour = None
+            tour = get_method("flyhover")
+            if tour.accepts(self.scenario) is None:
+                try:
+                    self._tour = tour.solve(self.scenario, tour.parse_options(
+                        {"n_intervals": self.refiner.n_intervals}))
+                except ValidationError:
+                    self._tour = None
+        return ["straight"] + ([self._tour] if self._tour is not None else [])
 
     def describe(self, count: int) -> str:
         """``"11 nlp solves"`` or ``"1 auto solve, 10 nlp polishes"``."""
@@ -108,7 +131,18 @@ class _Trials:
                 self.refiner = entry.prepare(self.scenario, entry.parse_options(
                     {"n_intervals": n}))
                 result = self.refiner.solve(trial, init=init)
-            result = dataclasses.replace(result, method=self.entry.name)
+            start = "best plan"
+            if not meets_demands(result):
+                for fresh in self._fresh_starts():
+                    other = self.refiner.solve(trial, init=fresh)
+                    if meets_demands(other) or (other.success and not result.success) or (
+                            other.success and other.objective > result.objective):
+                        result = other
+                        start = fresh if isinstance(fresh, str) else "time-sharing tour"
+                    if meets_demands(result):
+                        break
+            result = dataclasses.replace(result, method=self.entry.name,
+                                         stats={**result.stats, "start": start})
         elif self.prepared is not None:
             result = self.prepared.solve(trial, init=init if self.takes_init else None)
         else:
@@ -182,7 +216,7 @@ def solve_min_time(
     if lower <= scenario.min_horizon * (1 + 1e-12):
         # The straight line at full speed is the only plan of the shortest horizon.
         shortest = attempt(scenario.min_horizon, None)
-        if shortest.success and shortest.objective >= 1 - MEET_TOL:
+        if meets_demands(shortest):
             answer = scenario.with_horizon(scenario.min_horizon)
             result = make_result(
                 answer, shortest.trajectory, method=method, status=shortest.status,
@@ -192,8 +226,7 @@ def solve_min_time(
                        "n_solves": len(solves), "wall_time_s": time.perf_counter() - started})
             return dataclasses.replace(result, upper_bound=scenario.min_horizon)
     best = attempt(limit, None)
-    meets = best.success and best.objective >= 1 - MEET_TOL
-    if not meets:
+    if not meets_demands(best):
         plan_scenario = scenario
         result = make_result(
             plan_scenario, best.trajectory, method=method, status=INFEASIBLE,
@@ -207,7 +240,7 @@ def solve_min_time(
     while hi - lo > rtol * hi:
         mid = 0.5 * (lo + hi)
         trial = attempt(mid, best)
-        if trial.success and trial.objective >= 1 - MEET_TOL:
+        if meets_demands(trial):
             hi, best = mid, trial
         else:
             lo = mid
