@@ -238,3 +238,22 @@ def test_launcher_answers_version_without_the_cli_and_runs_commands(capsys):
                           "_launch.main(['--version']); print('uavap.cli' in sys.modules)"],
                          capture_output=True, text=True, check=True).stdout
     assert out.splitlines()[-1] == "False"
+
+
+def test_console_script_exits_with_the_code_after_flushing_and_exit_handlers(tmp_path):
+    # run() skips the interpreter's teardown: the output must still be complete, the exit
+    # handlers must still run and the code must be main()'s.
+    import subprocess
+    import sys
+
+    marker = tmp_path / "atexit.txt"
+    program = ("import atexit, sys; from uavap import _launch; "
+               f"atexit.register(lambda: open({str(marker)!r}, 'w').write('ran')); "
+               "sys.argv = ['uavap'] + sys.argv[1:]; _launch.run()")
+    good = subprocess.run([sys.executable, "-c", program, "validate",
+                           "examples/scenarios/default.toml"], capture_output=True, text=True)
+    assert good.returncode == 0 and "valid: 5 users" in good.stdout
+    assert marker.read_text() == "ran"
+    bad = subprocess.run([sys.executable, "-c", program, "validate", str(tmp_path / "no.toml")],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "no.toml" in bad.stderr

@@ -2,13 +2,17 @@
 
 The CLI module imports the whole library (model, solvers' registry, checks, files); a
 version query needs none of it, so this launcher prints the version itself and imports the
-CLI by name only for real commands.
+CLI by name only for real commands. :func:`run` (the console script) then exits without
+the interpreter's module teardown.
 """
 
 from __future__ import annotations
 
+import atexit
 import importlib
+import os
 import sys
+import threading
 from collections.abc import Sequence
 
 from uavap._version import __version__
@@ -23,5 +27,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     return int(importlib.import_module("uavap.cli").main(args))
 
 
+def run() -> None:
+    """The console script: :func:`main`, then a quick exit with its code.
+
+    Unloading numpy, CasADi and the rest at exit takes 50-90 ms, about 5 % of a default
+    solve's whole process. Once the command is done and its output flushed, the exit
+    handlers run (nothing registered is skipped) and the process ends without that
+    teardown. If some thread other than a daemon is still alive (a library's workers),
+    the normal exit waits for it instead.
+    """
+    code = main()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError):  # a closed pipe: main() has already reported it
+        pass
+    others = [t for t in threading.enumerate()
+              if t is not threading.main_thread() and not t.daemon]
+    if others:
+        sys.exit(code)
+    atexit._run_exitfuncs()
+    os._exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    run()

@@ -227,7 +227,10 @@ def _box_bound(
         chosen = _first_fits(order, to_start, to_end, limit_start, limit_end)
         if round_index == rounds:
             break
-        split = np.unique(chosen[chosen >= 0])
+        # The distinct chosen boxes, sorted (a mark array: np.unique sorts, and imports numpy.ma).
+        marked = np.zeros(values.size, dtype=bool)
+        marked[chosen[chosen >= 0]] = True
+        split = np.flatnonzero(marked)
         if split.size == 0:
             break
         child_sides = np.repeat(sides[split] / 2.0, 4)

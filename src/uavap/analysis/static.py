@@ -80,8 +80,11 @@ def _starts(scenario: Scenario, grid: int) -> np.ndarray:
     gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], grid), np.linspace(lo[1], hi[1], grid))
     starts = np.vstack([users, centroid[None, :], np.column_stack([gx.ravel(), gy.ravel()])])
     # Co-located users (and a grid node on a user) would climb the same path twice.
-    _, first = np.unique(starts, axis=0, return_index=True)
-    return starts[np.sort(first)]
+    # (A dict of exact rows: np.unique(axis=0) sorts and imports numpy.ma, ~30 ms.)
+    first: dict[tuple[float, ...], int] = {}
+    for index, row in enumerate(map(tuple, starts.tolist())):
+        first.setdefault(row, index)
+    return starts[sorted(first.values())]
 
 
 def _value_grad_hess(

@@ -67,7 +67,8 @@ def _seeds(
         # spends the budget best, the cheapest flight (uavap.solvers.energy_plans).
         for name, plan in energy_seeds(scenario):
             seeds.append((f"energy:{name}", lambda p=plan: p))
-    rng = np.random.default_rng(options.seed)
+    # numpy.random costs ~40 ms to import: only when random seeds are asked for.
+    rng = np.random.default_rng(options.seed) if options.n_random else None
     for index in range(options.n_random):
         point = _random_reachable_point(scenario, rng)
         seeds.append((f"random{index}", lambda p=point: tour_trajectory(scenario, [p])))

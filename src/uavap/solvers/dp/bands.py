@@ -260,6 +260,13 @@ def _format_bytes(n: float) -> str:
 
 
 #: Steps and rows sampled by :func:`_estimate_peak_bytes` (its cost is their product).
+def _distinct_sorted(values: np.ndarray) -> np.ndarray:
+    """The distinct entries of a sorted array (np.unique without its sort and numpy.ma)."""
+    if values.size == 0:
+        return values
+    return values[np.concatenate(([True], values[1:] != values[:-1]))]
+
+
 _ESTIMATE_STEPS = 65
 _ESTIMATE_ROWS = 4096
 
@@ -289,7 +296,8 @@ def _estimate_peak_bytes(problem: LatticeProblem) -> _Estimate:
     ry = st.reach_y
     rho = problem.scenario.uav.max_speed * problem.leg_duration / problem.grid_step
     ey = float(problem.end_index[1])
-    steps = np.unique(np.linspace(0, n, min(n + 1, _ESTIMATE_STEPS)).round().astype(np.int64))
+    steps = _distinct_sorted(np.linspace(0, n, min(n + 1, _ESTIMATE_STEPS)).round()
+                             .astype(np.int64))
     states, rows_total = [], []
     y_lo, y_hi, x_lo, x_hi = math.inf, -math.inf, math.inf, -math.inf
     for i in steps.tolist():
@@ -301,7 +309,8 @@ def _estimate_peak_bytes(problem: LatticeProblem) -> _Estimate:
             continue
         count = high - low + 1
         rows = (np.arange(low, high + 1) if count <= _ESTIMATE_ROWS
-                else np.unique(np.linspace(low, high, _ESTIMATE_ROWS).round().astype(np.int64)))
+                else _distinct_sorted(np.linspace(low, high, _ESTIMATE_ROWS).round()
+                                      .astype(np.int64)))
         spacing = count / rows.size
         lo, hi = problem.row_spans(i, rows)
         width = np.maximum(hi - lo + 1, 0).astype(float)
