@@ -9,7 +9,12 @@ from hypothesis import strategies as st
 
 from catalogue import BEST_KNOWN_T24, case
 from uavap import Channel, Scenario, Trajectory, Uav, User, solve, static_optimum, throughput
-from uavap.analysis.lens import _distance_to_lens, _first_fits, upper_bound
+from uavap.analysis.lens import (
+    _distance_to_lens,
+    _first_fits,
+    _stable_order_after_split,
+    upper_bound,
+)
 from uavap.model.channel import sum_rate
 from uavap.solvers.baselines import flyhover_trajectory
 
@@ -167,3 +172,22 @@ def test_first_fits_is_the_plain_first_fit(seed, n_boxes, n_rows, ties):
         to_end[order][None] <= limit_end[:, None])
     want = np.where(fits.any(axis=1), order[np.argmax(fits, axis=1)] if n_boxes else -1, -1)
     assert np.array_equal(_first_fits(order, to_start, to_end, limit_start, limit_end), want)
+    by_start, by_end = np.argsort(to_start, kind="stable"), np.argsort(to_end, kind="stable")
+    assert np.array_equal(_first_fits(order, to_start, to_end, limit_start, limit_end,
+                                      by_start, by_end), want)
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n_boxes=st.integers(1, 400),
+       n_children=st.integers(0, 120), ties=st.booleans())
+def test_the_merged_order_after_a_split_is_a_fresh_stable_sort(seed, n_boxes, n_children, ties):
+    """The refine rounds merge the children into the sorted boxes instead of re-sorting."""
+    rng = np.random.default_rng(seed)
+    key = rng.normal(size=n_boxes)
+    child_key = rng.normal(size=n_children)
+    if ties:  # many equal keys, also between survivors and children
+        key, child_key = np.round(key, 0), np.round(child_key, 0)
+    rest = rng.uniform(size=n_boxes) < 0.7
+    order = np.argsort(key, kind="stable")
+    want = np.argsort(np.concatenate([key[rest], child_key]), kind="stable")
+    assert np.array_equal(_stable_order_after_split(order, rest, key, child_key), want)

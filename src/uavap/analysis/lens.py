@@ -123,15 +123,34 @@ class LensBoxes:
     to_end: np.ndarray
 
 
+def _stable_order_after_split(order: np.ndarray, rest: np.ndarray, key: np.ndarray,
+                              child_key: np.ndarray) -> np.ndarray:
+    """``argsort(concatenate([key[rest], child_key]), kind="stable")`` from ``order``.
+
+    ``order`` is the stable argsort of ``key``. The survivors keep their relative order
+    (their new indices are increasing in the old ones), the children come after all of them
+    in index, so a merge gives the same order as a fresh sort, in linear time instead of
+    n log n (the refine rounds re-sorted 20,000-40,000 boxes three times a round).
+    """
+    new_index = np.cumsum(rest) - 1
+    kept = order[rest[order]]
+    child_order = np.argsort(child_key, kind="stable")
+    at = np.searchsorted(key[kept], child_key[child_order], side="right")
+    return np.insert(new_index[kept], at, child_order + kept.size)
+
+
 def _first_fits(order: np.ndarray, to_start: np.ndarray, to_end: np.ndarray,
-                limit_start: np.ndarray, limit_end: np.ndarray) -> np.ndarray:
+                limit_start: np.ndarray, limit_end: np.ndarray,
+                by_start: np.ndarray | None = None,
+                by_end: np.ndarray | None = None) -> np.ndarray:
     """Per row i, the first box of ``order`` within both limits of row i (-1: none).
 
     The best-ranked box within row i's start limit (a running minimum of the ranks over
     the boxes sorted by distance to the start, then one binary search per row) is the
     answer when it is also within the end limit; the same with the roles swapped. Only
     the rows that neither settles (rare: both limits bind) are scanned box by box, in
-    value order. The answer is the plain first fit, only cheaper.
+    value order. The answer is the plain first fit, only cheaper. ``by_start``, ``by_end``:
+    the stable argsorts of ``to_start`` and ``to_end`` when known.
     """
     chosen = np.full(limit_start.size, -1)
     if order.size == 0 or limit_start.size == 0:
@@ -139,9 +158,11 @@ def _first_fits(order: np.ndarray, to_start: np.ndarray, to_end: np.ndarray,
     rank = np.empty(order.size, dtype=np.int64)
     rank[order] = np.arange(order.size)
     open_rows = np.ones(limit_start.size, dtype=bool)
-    for near, far, near_limit, far_limit in ((to_start, to_end, limit_start, limit_end),
-                                             (to_end, to_start, limit_end, limit_start)):
-        by_near = np.argsort(near, kind="stable")
+    for near, far, near_limit, far_limit, by_near in (
+            (to_start, to_end, limit_start, limit_end, by_start),
+            (to_end, to_start, limit_end, limit_start, by_end)):
+        if by_near is None:
+            by_near = np.argsort(near, kind="stable")
         best_rank = np.minimum.accumulate(rank[by_near])
         count = np.searchsorted(near[by_near], near_limit, side="right")
         none = count == 0  # no box within this limit: no box fits the row at all
@@ -221,10 +242,12 @@ def _box_bound(
     limit_end = speed * (horizon - t_a) * (1 + 1e-12)
     offsets = np.array([[-1, -1], [-1, 1], [1, -1], [1, 1]], dtype=float) / 4.0
 
+    # Scan boxes best first; an interval takes the first box that may hold the UAV then.
+    order = np.argsort(-values, kind="stable")
+    by_start = np.argsort(to_start, kind="stable")
+    by_end = np.argsort(to_end, kind="stable")
     for round_index in range(rounds + 1):
-        # Scan boxes best first; an interval takes the first box that may hold the UAV then.
-        order = np.argsort(-values, kind="stable")
-        chosen = _first_fits(order, to_start, to_end, limit_start, limit_end)
+        chosen = _first_fits(order, to_start, to_end, limit_start, limit_end, by_start, by_end)
         if round_index == rounds:
             break
         # The distinct chosen boxes, sorted (a mark array: np.unique sorts, and imports numpy.ma).
@@ -242,6 +265,9 @@ def _box_bound(
         child_values, child_start, child_end = describe(child_centres, child_sides)
         rest = np.ones(values.size, dtype=bool)
         rest[split] = False
+        order = _stable_order_after_split(order, rest, -values, -child_values)
+        by_start = _stable_order_after_split(by_start, rest, to_start, child_start)
+        by_end = _stable_order_after_split(by_end, rest, to_end, child_end)
         centres = np.vstack([centres[rest], child_centres])
         sides = np.concatenate([sides[rest], child_sides])
         values = np.concatenate([values[rest], child_values])
