@@ -148,3 +148,59 @@ def test_min_time_lower_bound_trivial_cases():
     # A tiny demand: the shortest horizon |end - start| / V.
     tiny = dataclasses.replace(s, users=(dataclasses.replace(s.users[0], demand=1e-6),))
     assert min_time_lower_bound(tiny) == pytest.approx(2.0, rel=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), kind=st.sampled_from(
+    ["max_min", "proportional_fair", "capped_sum"]), with_multipliers=st.booleans())
+def test_the_linear_majorant_lies_above_the_objective(default_scenario, seed, kind,
+                                                      with_multipliers):
+    """value(b) <= a + c . b for every b >= 0, whatever the bits and multipliers it is built at."""
+    rng = np.random.default_rng(seed)
+    k = default_scenario.n_users
+    users = tuple(dataclasses.replace(u, demand=float(d), weight=float(w)) for u, d, w in zip(
+        default_scenario.users, rng.uniform(0.5, 5, k), rng.choice([0.0, 0.5, 1, 2], k),
+        strict=True))
+    if not any(u.weight > 0 for u in users):
+        users = (dataclasses.replace(users[0], weight=1.0), *users[1:])
+    sc = dataclasses.replace(default_scenario, users=users).with_objective(kind)
+    objective = sc.objective
+    at = rng.uniform(0.1, 6, k)
+    served = int(np.sum(sc.weights > 0))
+    extra = None
+    if with_multipliers:
+        extra = rng.uniform(-0.1, 1, served if kind == "max_min" else 2 * served)
+    plane = objective.linear_majorant(sc, at, extra)
+    if kind == "proportional_fair" and extra is not None:
+        assert plane is not None
+    constant, weights = plane
+    assert np.all(weights >= 0) and np.all(weights[sc.weights == 0] == 0)
+    for b in (at, *rng.uniform(0.01, 8, (200, k)), np.full(k, 1e-3), at * 10):
+        assert objective.value(sc, b) <= constant + weights @ b + 1e-9 * (1 + abs(constant))
+    if kind == "proportional_fair":  # the tangent plane touches at its point
+        assert constant + weights @ at == pytest.approx(objective.value(sc, at), rel=1e-12)
+
+
+def test_auto_bounds_fair_objectives_with_the_lattice_of_a_supporting_plane(default_scenario):
+    # Proportional fairness at T = 24: the per-user bound alone gave 13.466 (a gap of 175 %
+    # in the geometric mean of the bits); the relaxed lattice of the tangent plane at the
+    # nlp answer's bits gives 8.990 (at auto's, 9.005: a gap of 12.9 %).
+    from uavap.solvers.lattice import supporting_lattice_bound
+
+    fair = default_scenario.with_objective("proportional_fair")
+    plain = solve(fair, "nlp")
+    assert plain.upper_bound == pytest.approx(13.4662, abs=1e-3)
+    value, _, (constant, weights) = supporting_lattice_bound(plain)
+    assert plain.objective <= value < plain.upper_bound
+    assert value == pytest.approx(8.990, abs=2e-3)
+    # Rigorous: above every plan (each plan's bits lie under the same plane).
+    for method, options in (("straight", None), ("sca", {"n_intervals": 60}),
+                            ("nlp", {"init": "straight", "n_intervals": 80})):
+        other = solve(fair, method, options)
+        assert other.objective <= value + 1e-9
+        assert other.objective <= constant + weights @ other.per_user_bits + 1e-9
+    auto = solve(fair, "auto", {"n_intervals": 60, "direct": False})  # the default solve's path
+    record = auto.stats["bound"]
+    assert record["method"] == "relaxed lattice, supporting plane"
+    assert auto.objective <= auto.upper_bound == record["lattice"] < record["lens"]
+    assert len(record["plane"]["weights"]) == fair.n_users

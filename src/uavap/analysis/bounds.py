@@ -9,6 +9,7 @@ certified lower bound on the minimum mission time.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -340,6 +341,7 @@ def _relaxed_dual(
     return master.value, master.dual
 
 
+@functools.lru_cache(maxsize=32)  # scenarios are immutable; auto's bound asks again for the dual
 def max_min_upper_bound(
     scenario: Scenario,
     *,

@@ -147,6 +147,19 @@ class Objective:
         """
         return self.rate_weights(scenario)
 
+    def linear_majorant(self, scenario: Any, bits: np.ndarray,
+                        multipliers: np.ndarray | None = None,
+                        ) -> tuple[float, np.ndarray] | None:
+        """``(a, c)`` with ``value(b) <= a + c . b`` for every ``b >= 0``, ``c >= 0``, or None.
+
+        Chosen to touch the value at ``bits`` where it can (a supporting hyperplane of a
+        concave objective; ``multipliers``: the NLP's of :meth:`smooth_form`'s rows, which
+        pick the plane at a kink). Any such pair turns a bound of the weighted sum
+        ``max c . b`` (the relaxed lattice) into a bound of this objective.
+        """
+        weights = self.rate_weights(scenario) if self.additive else None
+        return None if weights is None else (0.0, np.asarray(weights, dtype=float))
+
     def smooth_form(self, scenario: Any) -> SmoothForm:
         """The smooth transcription (see :class:`SmoothForm`)."""
         raise NotImplementedError(f"objective {self.kind!r} has no smooth form")
@@ -318,6 +331,28 @@ class MaxMin(Objective):
 
         return SmoothForm(1, objective, constraints, aux_start)
 
+    def linear_majorant(self, scenario: Any, bits: np.ndarray,
+                        multipliers: np.ndarray | None = None,
+                        ) -> tuple[float, np.ndarray] | None:
+        """``min_k b_k / s_k <= sum_k lambda_k b_k / s_k`` for any lambda in the simplex.
+
+        lambda: the epigraph multipliers (they sum to 1 at a KKT point), else equal weights
+        on the users within 0.1 % of the smallest ``b_k / s_k`` of ``bits``.
+        """
+        served = _served(scenario)
+        if served.size == 0:
+            return None
+        shares = self.share_vector(scenario)[served]
+        lam = None
+        if multipliers is not None and np.asarray(multipliers).size == served.size:
+            lam = np.maximum(np.asarray(multipliers, dtype=float), 0.0)
+        if lam is None or not np.isfinite(lam).all() or lam.sum() <= 0:
+            ratio = np.asarray(bits, dtype=float)[served] / shares
+            lam = (ratio <= ratio.min() + 1e-3 * abs(ratio.min())).astype(float)
+        weights = np.zeros(scenario.n_users)
+        weights[served] = lam / lam.sum() / shares
+        return 0.0, weights
+
     def describe(self) -> str:
         """One line for humans."""
         share = "w_k" if self.shares == "weight" else "D_k"
@@ -372,6 +407,21 @@ class ProportionalFair(Objective):
         b = np.asarray(bits, dtype=float)
         return np.where(scenario.weights > 0, scenario.weights / np.where(b > 0, b, np.inf),
                         0.0)
+
+    def linear_majorant(self, scenario: Any, bits: np.ndarray,
+                        multipliers: np.ndarray | None = None,
+                        ) -> tuple[float, np.ndarray] | None:
+        """The tangent plane at ``bits``: ``log b <= log b0 + (b - b0) / b0`` (concavity).
+
+        None when a served user has no bits there (no tangent plane).
+        """
+        served = _served(scenario)
+        b = np.asarray(bits, dtype=float)
+        if served.size == 0 or np.any(b[served] <= 0) or not np.isfinite(b[served]).all():
+            return None
+        weights = self.bits_gradient(scenario, b)
+        constant = self.value(scenario, b) - float(scenario.weights[served].sum())
+        return constant, weights
 
     def gap(self, scenario: Any, value: float, bound: float) -> float:
         """``exp((bound - value) / sum w) - 1``, the room of the bits' geometric mean.
@@ -428,6 +478,30 @@ class CappedSum(Objective):
         d = scenario.demands
         share = np.where(b < d * (1 - 1e-9), 1.0, np.where(b > d * (1 + 1e-9), 0.0, 0.5))
         return np.where(scenario.weights > 0, scenario.weights * share, 0.0)
+
+    def linear_majorant(self, scenario: Any, bits: np.ndarray,
+                        multipliers: np.ndarray | None = None,
+                        ) -> tuple[float, np.ndarray] | None:
+        """``min(b, D) <= theta b + (1 - theta) D`` for any theta in [0, 1], per user.
+
+        theta_k: the share of the bits row in user k's multipliers (``z_k <= b_k`` against
+        ``z_k <= D_k``) when given, else 1 below the demand, 0 above, 1/2 at it.
+        """
+        served = _served(scenario)
+        if served.size == 0:
+            return None
+        theta = self.bits_gradient(scenario, bits)[served] / scenario.weights[served]
+        extra = None if multipliers is None else np.asarray(multipliers, dtype=float)
+        if extra is not None and extra.size == 2 * served.size and np.isfinite(extra).all():
+            to_bits, to_cap = np.maximum(extra[:served.size], 0.0), np.maximum(
+                extra[served.size:], 0.0)
+            total = to_bits + to_cap
+            theta = np.where(total > 0, to_bits / np.where(total > 0, total, 1.0), theta)
+        theta = np.clip(theta, 0.0, 1.0)
+        w, d = scenario.weights[served], scenario.demands[served]
+        weights = np.zeros(scenario.n_users)
+        weights[served] = w * theta
+        return float(w @ ((1.0 - theta) * d)), weights
 
     def describe(self) -> str:
         """One line for humans."""

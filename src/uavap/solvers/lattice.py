@@ -7,6 +7,12 @@ the answer's own value; the result's bound becomes the smaller of the lens bound
 lattice's. Deterministic: the budget counts nodes, not seconds.
 ``stats["bound"]`` records which bound is attached (``method``: ``"lens"`` or ``"relaxed
 lattice"``), both values and the lattice's resolution.
+
+An objective that is not additive but lies below a plane ``a + c . b`` of the bits
+(:meth:`~uavap.model.objective.Objective.linear_majorant`: max-min, proportional fairness,
+the capped sum; the plane chosen at the answer's bits) is bounded by ``a`` plus the relaxed
+lattice of the weighted sum with weights ``c`` (:func:`supporting_lattice_bound`): rigorous
+whatever the plane, tight when the answer is a weighted-sum optimum with those weights.
 """
 
 from __future__ import annotations
@@ -16,7 +22,16 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from uavap.analysis.cellbound import LatticeBound, lattice_applies, objective_lattice_bound
+import numpy as np
+
+from uavap.analysis.bounds import max_min_upper_bound
+from uavap.analysis.cellbound import (
+    LatticeBound,
+    lattice_applies,
+    objective_lattice_bound,
+    relaxed_lattice_bound,
+)
+from uavap.model.objective import MaxMin, WeightedSumRate
 from uavap.result import Result
 
 #: Work budget of the default solve's lattice (space-time nodes over all levels).
@@ -24,22 +39,31 @@ DEFAULT_BUDGET = 600_000
 
 
 def bound_stats(result: Result, lens: float | None, lattice: LatticeBound | None,
-                 bound: float | None) -> dict[str, Any]:
-    """``stats["bound"]``: both bounds, which one is attached, the lattice's resolution."""
+                 bound: float | None, *,
+                 plane: tuple[float, np.ndarray] | None = None) -> dict[str, Any]:
+    """``stats["bound"]``: both bounds, which one is attached, the lattice's resolution.
+
+    ``plane``: ``(a, c)`` when the lattice bounds the weighted sum ``c . b`` of a plane
+    above the objective (:func:`supporting_lattice_bound`); its bound is ``a + lattice``.
+    """
     stats: dict[str, Any] = {"lens": lens, "value": bound}
     # Not additive (fair objectives, min_time): the objective's own bound (uavap.analysis).
-    method = "lens" if lattice_applies(result.scenario) else "objective bound"
+    additive = lattice_applies(result.scenario)
+    method = "lens" if additive else "objective bound"
     if lattice is not None and lattice.levels:
-        stats["lattice"] = lattice.value
+        value = lattice.value if plane is None else plane[0] + lattice.value
+        stats["lattice"] = value
+        if plane is not None:
+            stats["plane"] = {"constant": float(plane[0]),
+                              "weights": [float(c) for c in plane[1]]}
         stats["lattice_resolution"] = {
             "grid_step": lattice.grid_step, "n_steps": lattice.n_steps,
             "levels": len(lattice.levels),
             "nodes": [level.nodes for level in lattice.levels],
             "values": [level.value for level in lattice.levels],
         }
-        if bound is not None and math.isfinite(lattice.value) and (
-                lens is None or lattice.value < lens):
-            method = "relaxed lattice"
+        if bound is not None and math.isfinite(value) and (lens is None or value < lens):
+            method = "relaxed lattice" if additive else "relaxed lattice, supporting plane"
     stats["method"] = method
     return stats
 
@@ -80,16 +104,68 @@ def default_lattice(scenario: Any,
     return objective_lattice_bound(scenario, threshold, total_nodes=budget_nodes(scenario))
 
 
+def supporting_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, **options: Any,
+                             ) -> tuple[float, LatticeBound, tuple[float, np.ndarray]] | None:
+    """``a + max c . b`` (the relaxed lattice) for a plane ``a + c . b`` above the objective.
+
+    Returns the bound, the lattice and the plane ``(a, c)``.
+
+    The plane is the objective's :meth:`linear_majorant` at the answer's bits (and its NLP
+    multipliers); the lattice is pruned with the answer's own ``c . b``. None when the
+    objective has no such plane, the answer's plan is infeasible or its bits are not finite.
+    ``options`` go to :func:`~uavap.analysis.cellbound.relaxed_lattice_bound`.
+    """
+    sc = result.scenario
+    objective = sc.objective
+    if objective.horizon_free or objective.uses_energy or objective.sense != "max":
+        return None
+    bits = np.asarray(result.per_user_bits, dtype=float)
+    if result.feasibility is not None and not result.feasibility.feasible:
+        return None
+    if bits.size != sc.n_users or not np.isfinite(bits).all():
+        return None
+    extra = None if result.multipliers is None else result.multipliers.objective
+    if isinstance(objective, MaxMin):
+        # The weights of max-min's own bound (its relaxation's dual, cached), not the
+        # answer's epigraph multipliers: the plane that touches the answer may lie far
+        # above the optimum elsewhere (default scenario, T = 24: 6.15 against 5.73).
+        dual = max_min_upper_bound(sc).dual
+        extra = dual[sc.weights > 0] if dual is not None and dual.sum() > 0 else extra
+    plane = objective.linear_majorant(sc, bits, extra)
+    if plane is None:
+        return None
+    constant, weights = plane
+    weights = np.asarray(weights, dtype=float)
+    if not (math.isfinite(constant) and np.isfinite(weights).all()
+            and np.all(weights >= 0) and weights.sum() > 0):
+        return None
+    plain = dataclasses.replace(sc, objective=WeightedSumRate())
+    options.setdefault("total_nodes", budget_nodes(sc, budget))
+    lattice = relaxed_lattice_bound(plain, threshold=float(weights @ bits), weights=weights,
+                                    **options)
+    if not math.isfinite(lattice.value):
+        return None
+    return constant + lattice.value, lattice, (constant, weights)
+
+
 def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, *,
                        lattice: LatticeBound | None = None) -> Result:
     """``result`` with the smaller of its bound and a relaxed lattice of ``budget`` nodes.
 
     ``lattice``: one computed already (:func:`default_lattice`); else it is computed here,
-    pruned with the answer's value.
+    pruned with the answer's value. An objective that is not additive gets
+    :func:`supporting_lattice_bound` where it has a plane above it.
     """
     sc = result.scenario
     if not lattice_applies(sc):
-        return result
+        found = supporting_lattice_bound(result, budget)
+        if found is None:
+            return result
+        value, planes, plane = found
+        bound = value if result.upper_bound is None else min(result.upper_bound, value)
+        stats = {**result.stats, "bound": bound_stats(result, result.upper_bound, planes,
+                                                      bound, plane=plane)}
+        return dataclasses.replace(result, upper_bound=bound, stats=stats)
     if lattice is None:
         lattice = objective_lattice_bound(sc, threshold_of(result),
                                           total_nodes=budget_nodes(sc, budget))
@@ -101,4 +177,4 @@ def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, *,
 
 
 __all__ = ["DEFAULT_BUDGET", "bound_stats", "budget_nodes", "combined", "default_lattice",
-           "threshold_of", "with_lattice_bound"]
+           "supporting_lattice_bound", "threshold_of", "with_lattice_bound"]
