@@ -101,7 +101,7 @@ class _Trials:
                 try:
                     self._tour = tour.solve(self.scenario, tour.parse_options(
                         {"n_intervals": self.refiner.n_intervals}))
-                except ValidationError:
+                except Exception:  # a failing construction is skipped, never fatal
                     self._tour = None
         return ["straight"] + ([self._tour] if self._tour is not None else [])
 
