@@ -243,17 +243,23 @@ def test_launcher_answers_version_without_the_cli_and_runs_commands(capsys):
 def test_console_script_exits_with_the_code_after_flushing_and_exit_handlers(tmp_path):
     # run() skips the interpreter's teardown: the output must still be complete, the exit
     # handlers must still run and the code must be main()'s.
+    import os
     import subprocess
     import sys
 
     marker = tmp_path / "atexit.txt"
     program = ("import atexit, sys; from uavap import _launch; "
                f"atexit.register(lambda: open({str(marker)!r}, 'w').write('ran')); "
+               "atexit.register(lambda: print('printed at exit')); "
                "sys.argv = ['uavap'] + sys.argv[1:]; _launch.run()")
+    # Buffered stdout (a pipe, no PYTHONUNBUFFERED): what is not flushed would be lost.
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
     good = subprocess.run([sys.executable, "-c", program, "validate",
-                           "examples/scenarios/default.toml"], capture_output=True, text=True)
+                           "examples/scenarios/default.toml"], capture_output=True, text=True,
+                          env=env)
     assert good.returncode == 0 and "valid: 5 users" in good.stdout
+    assert good.stdout.rstrip().endswith("printed at exit")
     assert marker.read_text() == "ran"
     bad = subprocess.run([sys.executable, "-c", program, "validate", str(tmp_path / "no.toml")],
-                         capture_output=True, text=True)
+                         capture_output=True, text=True, env=env)
     assert bad.returncode == 2 and "no.toml" in bad.stderr

@@ -171,14 +171,50 @@ def test_the_linear_majorant_lies_above_the_objective(default_scenario, seed, ki
     if with_multipliers:
         extra = rng.uniform(-0.1, 1, served if kind == "max_min" else 2 * served)
     plane = objective.linear_majorant(sc, at, extra)
-    if kind == "proportional_fair" and extra is not None:
-        assert plane is not None
+    assert plane is not None
     constant, weights = plane
     assert np.all(weights >= 0) and np.all(weights[sc.weights == 0] == 0)
     for b in (at, *rng.uniform(0.01, 8, (200, k)), np.full(k, 1e-3), at * 10):
         assert objective.value(sc, b) <= constant + weights @ b + 1e-9 * (1 + abs(constant))
     if kind == "proportional_fair":  # the tangent plane touches at its point
         assert constant + weights @ at == pytest.approx(objective.value(sc, at), rel=1e-12)
+
+
+def test_linear_majorant_edge_cases(default_scenario):
+    k = default_scenario.n_users
+    demands = tuple(dataclasses.replace(u, demand=2.0) for u in default_scenario.users)
+    sc = dataclasses.replace(default_scenario, users=demands)
+    fair = sc.with_objective("proportional_fair")
+    # A served user without bits: log has no tangent plane there.
+    assert fair.objective.linear_majorant(fair, np.array([1.0, 0.0, 1, 1, 1])) is None
+    capped = sc.with_objective("capped_sum")
+    at = np.full(k, 2.0)  # every user exactly at its demand: theta = 1/2 without multipliers
+    constant, weights = capped.objective.linear_majorant(capped, at)
+    assert np.allclose(weights, sc.weights / 2) and constant == pytest.approx(
+        float(sc.weights @ np.full(k, 1.0)))
+    # The multipliers pick theta: all on the bits rows, then all on the demand rows.
+    on_bits = capped.objective.linear_majorant(capped, at, np.r_[np.ones(k), np.zeros(k)])
+    assert np.allclose(on_bits[1], sc.weights) and on_bits[0] == 0.0
+    on_caps = capped.objective.linear_majorant(capped, at, np.r_[np.zeros(k), np.ones(k)])
+    assert np.allclose(on_caps[1], 0.0) and on_caps[0] == pytest.approx(2 * sc.weights.sum())
+    # Max-min without multipliers: equal weight on the users at the minimum.
+    max_min = sc.with_objective("max_min")
+    constant, weights = max_min.objective.linear_majorant(max_min, np.array([1.0, 3, 1, 5, 2]))
+    share = max_min.objective.share_vector(max_min)
+    assert constant == 0.0 and np.allclose(weights * share, [0.5, 0, 0.5, 0, 0])
+
+
+def test_auto_bounds_max_min_with_the_lattice_of_its_dual_plane(max_min_24):
+    # T = 24: the lattice at the max-min bound's dual weights gives 5.7288, the lens at the
+    # same weights 5.7280 (kept): what remains is the duality gap, not the lattice.
+    from uavap.solvers.lattice import supporting_lattice_bound
+
+    answer = solve(max_min_24, "nlp")
+    value, lattice, (constant, weights) = supporting_lattice_bound(answer)
+    assert constant == 0.0 and weights @ max_min_24.weights == pytest.approx(1.0)
+    assert value == pytest.approx(5.7288, abs=1e-3)
+    assert answer.objective <= answer.upper_bound <= value
+    assert lattice.value == value
 
 
 def test_auto_bounds_fair_objectives_with_the_lattice_of_a_supporting_plane(default_scenario):

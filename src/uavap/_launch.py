@@ -9,6 +9,7 @@ the interpreter's module teardown.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import importlib
 import os
 import sys
@@ -37,16 +38,19 @@ def run() -> None:
     the normal exit waits for it instead.
     """
     code = main()
-    try:
-        sys.stdout.flush()
-        sys.stderr.flush()
-    except (OSError, ValueError):  # a closed pipe: main() has already reported it
-        pass
     others = [t for t in threading.enumerate()
               if t is not threading.main_thread() and not t.daemon]
     if others:
         sys.exit(code)
-    atexit._run_exitfuncs()
+    atexit._run_exitfuncs()  # before the flush: what they print is not lost
+    try:
+        sys.stdout.flush()
+    except (OSError, ValueError):  # stdout closed early (``uavap ... | head``), as cli.main
+        with contextlib.suppress(OSError, ValueError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        code = code or 1
+    with contextlib.suppress(OSError, ValueError):
+        sys.stderr.flush()
     os._exit(code)
 
 

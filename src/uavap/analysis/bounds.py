@@ -398,6 +398,7 @@ def max_min_upper_bound(
                 lens_bound, best = bound, candidate
     dual = np.zeros(scenario.n_users)
     dual[served] = np.maximum(best, 0.0) / float(np.maximum(best, 0.0).sum())
+    dual.flags.writeable = False  # the bound is cached and shared
     return MaxMinBound(value=min(per_user, cells, lens_bound), per_user=per_user, cells=cells,
                        lens=lens_bound, dual=dual, time_sharing=horizon * sharing.value,
                        relaxation=relaxation)

@@ -173,7 +173,7 @@ def certify_line(result: Result) -> str | None:
     bound = result.stats.get("bound", {})
     where = bound.get("method", "lens")
     res = bound.get("lattice_resolution")
-    if where == "relaxed lattice" and res:
+    if where.startswith("relaxed lattice") and res:
         where += f" g={res['grid_step']:.3g}, n={res['n_steps']}, {res['levels']} levels"
     if gap is None:
         return f"certify     no bound for this objective (tolerance {100 * tol:.3g} %)"

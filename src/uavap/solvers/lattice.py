@@ -60,7 +60,9 @@ def bound_stats(result: Result, lens: float | None, lattice: LatticeBound | None
             "grid_step": lattice.grid_step, "n_steps": lattice.n_steps,
             "levels": len(lattice.levels),
             "nodes": [level.nodes for level in lattice.levels],
-            "values": [level.value for level in lattice.levels],
+            # In the objective's units (with a plane, a + each level's weighted sum).
+            "values": [level.value + (0.0 if plane is None else float(plane[0]))
+                       for level in lattice.levels],
         }
         if bound is not None and math.isfinite(value) and (lens is None or value < lens):
             method = "relaxed lattice" if additive else "relaxed lattice, supporting plane"

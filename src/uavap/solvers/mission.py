@@ -90,6 +90,7 @@ class _Trials:
                 n = self.options.get("n_intervals") or default_n_intervals(scenario)
                 self.refiner = (refiner, n)
         self.solved = 0
+        self.retries = 0  # polishes that missed and were solved again from fresh starts
         self._tour: Result | bool | None = False  # False: not built yet; None: none
 
     def _fresh_starts(self) -> list[str | Result]:
@@ -109,7 +110,9 @@ class _Trials:
         """``"11 nlp solves"`` or ``"1 auto solve, 10 nlp polishes"``."""
         if self.refiner is None or count == 1:
             return f"{count} {self.entry.name} solve{'s' if count != 1 else ''}"
-        return f"1 {self.entry.name} solve, {count - 1} {self.entry.refine_with} polishes"
+        retried = f" + {self.retries} from fresh starts" if self.retries else ""
+        return (f"1 {self.entry.name} solve, {count - 1} {self.entry.refine_with} "
+                f"polishes{retried}")
 
     def solve(self, horizon: float, init: Result | None) -> Result:
         try:
@@ -134,6 +137,7 @@ class _Trials:
             start = "best plan"
             if not meets_demands(result):
                 for fresh in self._fresh_starts():
+                    self.retries += 1
                     other = self.refiner.solve(trial, init=fresh)
                     if meets_demands(other) or (other.success and not result.success) or (
                             other.success and other.objective > result.objective):
@@ -246,6 +250,7 @@ def solve_min_time(
             lo = mid
     answer = scenario.with_horizon(hi)
     stats = {**base, "bracket": [lo, hi], "solves": solves, "n_solves": len(solves),
+             "n_retries": trials.retries,
              "wall_time_s": time.perf_counter() - started}
     result = make_result(
         answer, best.trajectory, method=method, status=best.status,

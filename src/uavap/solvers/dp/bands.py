@@ -259,7 +259,6 @@ def _format_bytes(n: float) -> str:
     return f"{n:.1f} TiB"  # pragma: no cover
 
 
-#: Steps and rows sampled by :func:`_estimate_peak_bytes` (its cost is their product).
 def _distinct_sorted(values: np.ndarray) -> np.ndarray:
     """The distinct entries of a sorted array (np.unique without its sort and numpy.ma)."""
     if values.size == 0:
@@ -267,6 +266,7 @@ def _distinct_sorted(values: np.ndarray) -> np.ndarray:
     return values[np.concatenate(([True], values[1:] != values[:-1]))]
 
 
+#: Steps and rows sampled by :func:`_estimate_peak_bytes` (its cost is their product).
 _ESTIMATE_STEPS = 65
 _ESTIMATE_ROWS = 4096
 
