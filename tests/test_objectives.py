@@ -283,7 +283,8 @@ def test_a_min_time_trial_of_auto_retries_from_fresh_starts(default, monkeypatch
     # Auto's trials polish the best plan so far; when that polish misses the demands the
     # trial is solved again from the straight line (and the time-sharing tour) before the
     # bisection gives the horizon up (quality.py --objectives min_time, case 2: the polish
-    # chain stopped at 7.72, nlp from straight reached 5.74).
+    # chain stopped at 7.72, nlp from straight reached 5.74). A start is kept only if its
+    # own solve at the horizon limit meets the demands.
     from uavap.solvers.mission import _Trials, meets_demands
     from uavap.solvers.nlp.solver import DirectSolver
 
@@ -296,7 +297,8 @@ def test_a_min_time_trial_of_auto_retries_from_fresh_starts(default, monkeypatch
 
     def stalling_polish(self, scenario=None, *, init=None, **kwargs):
         result = original(self, scenario, init=init, **kwargs)
-        starts.append(init if isinstance(init, str) else type(init).__name__)
+        starts.append((init if isinstance(init, str) else type(init).__name__,
+                       result.scenario.horizon))
         if not isinstance(init, str):  # the polish from a plan: pretend IPOPT stalled
             return dataclasses.replace(result, status="iteration_limit")
         return result
@@ -304,11 +306,15 @@ def test_a_min_time_trial_of_auto_retries_from_fresh_starts(default, monkeypatch
     monkeypatch.setattr(DirectSolver, "solve", stalling_polish)
     trials = _Trials(inner, "auto", {"n_intervals": 80})
     trial = trials.solve(26.0, best)
-    assert starts[:2] == ["Result", "straight"]
+    # The polish, then each fresh start at the limit (the tour, a Result, "stalls" there
+    # and is dropped), then the straight line at the trial's horizon.
+    assert starts == [("Result", 26.0), ("straight", 40.0), ("Result", 40.0),
+                      ("straight", 26.0)]
     assert meets_demands(trial) and trial.stats["start"] == "straight"
     assert trial.scenario.horizon == 26.0
-    # Below the shortest mission (23.53) no start meets the demands: every one is tried.
+    # Below the shortest mission (23.53) no start meets the demands: every kept one is tried.
     starts.clear()
     low = trials.solve(22.0, best)
     assert not meets_demands(low)
-    assert starts == ["Result", "straight", "Result"]  # the tour is a Result too
+    assert starts == [("Result", 22.0), ("straight", 22.0)]
+    assert trials.retries == 4

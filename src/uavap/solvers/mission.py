@@ -67,9 +67,10 @@ class _Trials:
     by that prepared method from the best plan so far (its global search once, then local
     polishing: the bisection moves T by small steps). A polish that misses the demands is
     not the last word: the trial is also solved from the straight line and from the
-    time-sharing tour of the horizon limit (the starts of the ``nlp`` runs auto must match),
-    and fails only when every start does. A local solve's success is not monotone in T, and
-    a bisection never revisits a horizon it has given up.
+    time-sharing tour of the horizon limit (the starts of the ``nlp`` runs auto must match;
+    each only if it meets the demands at the limit), and fails only when every start does.
+    A local solve's success is not monotone in T, and a bisection never revisits a horizon
+    it has given up.
     """
 
     def __init__(self, scenario: Scenario, method: str, options: Mapping[str, Any]) -> None:
@@ -91,20 +92,30 @@ class _Trials:
                 self.refiner = (refiner, n)
         self.solved = 0
         self.retries = 0  # polishes that missed and were solved again from fresh starts
-        self._tour: Result | bool | None = False  # False: not built yet; None: none
+        self._fresh: list[str | Result] | None = None
 
     def _fresh_starts(self) -> list[str | Result]:
-        """Starts tried after the polish from the best plan: the straight line, the tour."""
-        if self._tour is False:
-            self._tour = None
+        """Starts tried after the polish from the best plan: the straight line, the tour.
+
+        Only those whose own solve meets the demands at the horizon limit: the bisection
+        from such a start alone would stop there (quality.py min_time case 18: neither
+        does, and trying both at every failed trial had tripled its time).
+        """
+        if self._fresh is None:
+            candidates: list[str | Result] = ["straight"]
             tour = get_method("flyhover")
             if tour.accepts(self.scenario) is None:
                 try:
-                    self._tour = tour.solve(self.scenario, tour.parse_options(
-                        {"n_intervals": self.refiner.n_intervals}))
+                    candidates.append(tour.solve(self.scenario, tour.parse_options(
+                        {"n_intervals": self.refiner.n_intervals})))
                 except Exception:  # a failing construction is skipped, never fatal
-                    self._tour = None
-        return ["straight"] + ([self._tour] if self._tour is not None else [])
+                    pass
+            self._fresh = []
+            for start in candidates:
+                self.retries += 1
+                if meets_demands(self.refiner.solve(self.scenario, init=start)):
+                    self._fresh.append(start)
+        return self._fresh
 
     def describe(self, count: int) -> str:
         """``"11 nlp solves"`` or ``"1 auto solve, 10 nlp polishes"``."""
