@@ -58,7 +58,8 @@ summary prints auto's time against it (target: median ratio <= 3). Run with ``--
 for that measurement, so that auto's seed threads have the cores to themselves. The default
 run (seed 2024, 30 cases, N <= 200) also asserts that auto is nowhere worse than before the
 speed work: ``benchmarks/data/auto_baseline.json`` holds auto's throughput per case at
-commit c0ec93f.
+commit c0ec93f. ``--speed`` runs only those two columns (the careful solve and auto) and the
+same assertion: the ratio in minutes instead of the full table's hour.
 
 Certified gaps
 --------------
@@ -262,6 +263,48 @@ def run_case(args: tuple[int, int, int, int, int]) -> dict[str, Any]:
     row["best_col"] = max((c for c in COLUMNS if row[f"{c}_ok"]),
                           key=lambda c: row[c], default=None)
     return row
+
+
+def run_speed_case(args: tuple[int, int, int, int]) -> dict[str, Any]:
+    """The careful plain CasADi solve and auto on one case (``--speed``)."""
+    from nlp_scaling import careful_casadi
+
+    from uavap.solvers.baselines import straight_trajectory
+
+    seed, index, n_cases, max_n = args
+    sc, width = make_scenario(seed, index, n_cases)
+    n = min(default_n_intervals(sc), max_n)
+    plain = careful_casadi(sc, n, straight_trajectory(sc, n).waypoints)
+    r = solve(sc, "auto", {"n_intervals": n})
+    return {"case": index, "K": sc.n_users, "W": width, "N": n, "t_careful": plain["wall"],
+            "careful": plain["throughput"], "auto": r.throughput, "auto_ok": r.success,
+            "t_auto": r.stats["wall_time_s"], "gap": r.gap, "winner": r.stats.get("winner")}
+
+
+def print_speed(rows: list[dict[str, Any]], baseline: dict[str, float] | None) -> None:
+    """The ``--speed`` table, its ratio and auto against the stored answers."""
+    print(f"{'case':>4} {'K':>3} {'W':>6} {'N':>4} {'t_careful':>9} {'t_auto':>7} {'ratio':>6} "
+          f"{'auto':>12} {'baseline':>12} {'gap':>7}  winner")
+    for r in rows:
+        base = (baseline or {}).get(str(r["case"]), math.nan)
+        print(f"{r['case']:>4} {r['K']:>3} {r['W']:>6.1f} {r['N']:>4} {r['t_careful']:>9.3f} "
+              f"{r['t_auto']:>7.3f} {r['t_auto'] / r['t_careful']:>6.2f} {r['auto']:>12.7g} "
+              f"{base:>12.7g} {r['gap'] if r['gap'] is not None else math.nan:>7.4f}  "
+              f"{r['winner']}")
+    t_auto = statistics.median(r["t_auto"] for r in rows)
+    t_careful = statistics.median(r["t_careful"] for r in rows)
+    ratios = [r["t_auto"] / r["t_careful"] for r in rows if r["t_careful"] > 0]
+    print(f"median auto {t_auto:.3f} s, median careful {t_careful:.3f} s: median auto / median "
+          f"careful = {t_auto / t_careful:.2f}; median of per-case ratios = "
+          f"{statistics.median(ratios):.2f} (target <= 3)")
+    if baseline is not None:
+        worse = [(r["case"], r["auto"], baseline[str(r["case"])]) for r in rows
+                 if str(r["case"]) in baseline and r["auto"] < baseline[str(r["case"])]
+                 * (1 - MISS_TOL)]
+        print(f"auto against {BASELINE.name}: worse in {len(worse)} of "
+              f"{sum(str(r['case']) in baseline for r in rows)} cases"
+              + "".join(f"\n  case {c}: {a:.9g} < {b:.9g}" for c, a, b in worse))
+        assert not worse, "auto is worse than before the speed work on some case"
 
 
 def _value(row: dict[str, Any], key: str) -> str:
@@ -719,6 +762,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--certify", type=float, metavar="TOL",
                         help="only auto: its gap with the default bound, and after "
                              "certify(TOL) (the certified-gap columns)")
+    parser.add_argument("--speed", action="store_true",
+                        help="only the careful CasADi solve and auto: issue 16's ratio and "
+                             "the check against the stored answers")
     parser.add_argument("--time-limit", type=float, default=30.0,
                         help="time limit of --certify per case (default 30 s)")
     args = parser.parse_args(argv)
@@ -738,6 +784,22 @@ def main(argv: list[str] | None = None) -> int:
         print(f"seed {args.seed}, {len(rows)} cases, N <= {max_n}, certify {args.certify:g}, "
               f"time limit {args.time_limit:g} s, {args.jobs} jobs")
         print_certify_table(rows, args.certify, args.time_limit)
+        print(f"total wall time {time.perf_counter() - started:.1f} s")
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(rows, f, indent=1, default=float)
+        return 0
+    if args.speed:
+        tasks = [(args.seed, i, n_cases, max_n) for i in indices]
+        rows = []
+        with ProcessPoolExecutor(max(1, args.jobs)) as pool:
+            for row in pool.map(run_speed_case, tasks):
+                rows.append(row)
+                print(f"[{time.perf_counter() - started:7.1f} s] case {row['case']} done "
+                      f"({len(rows)}/{len(tasks)})", file=sys.stderr, flush=True)
+        print(f"seed {args.seed}, {len(rows)} cases, N <= {max_n}, {args.jobs} jobs (--speed)")
+        same_run = (args.seed, n_cases, max_n) == (2024, 30, 200)
+        print_speed(rows, load_baseline() if same_run else None)
         print(f"total wall time {time.perf_counter() - started:.1f} s")
         if args.json:
             with open(args.json, "w") as f:
