@@ -317,4 +317,7 @@ def test_a_min_time_trial_of_auto_retries_from_fresh_starts(default, monkeypatch
     low = trials.solve(22.0, best)
     assert not meets_demands(low)
     assert starts == [("Result", 22.0), ("straight", 22.0)]
-    assert trials.retries == 4
+    # SCA (its own solve, not an NLP start) met the demands at the limit: it was tried
+    # last at 22 too. Validations 3, retries 1 at 26 and 2 at 22.
+    assert trials._fresh == ["straight", "sca"]
+    assert trials.retries == 6

@@ -40,6 +40,8 @@ from uavap.solvers.baselines import default_n_intervals, straight_trajectory
 DEFAULT_RTOL = 1e-3
 #: A trial horizon meets the demands when the max-min value reaches 1 - this.
 MEET_TOL = 1e-9
+#: The fresh start of auto's trials that is SCA's own solve (from fly-hover), not an NLP.
+SCA_START = "sca"
 
 
 def meets_demands(result: Result) -> bool:
@@ -67,8 +69,9 @@ class _Trials:
     by that prepared method from the best plan so far (its global search once, then local
     polishing: the bisection moves T by small steps). A polish that misses the demands is
     not the last word: the trial is also solved from the straight line and from the
-    time-sharing tour of the horizon limit (the starts of the ``nlp`` runs auto must match;
-    each only if it meets the demands at the limit), and fails only when every start does.
+    time-sharing tour of the horizon limit, and by SCA (the starts of the ``nlp`` and ``sca``
+    runs auto must match; each only if it meets the demands at the limit), and fails only
+    when every start does.
     A local solve's success is not monotone in T, and a bisection never revisits a horizon
     it has given up.
     """
@@ -94,12 +97,22 @@ class _Trials:
         self.retries = 0  # polishes that missed and were solved again from fresh starts
         self._fresh: list[str | Result] | None = None
 
+    def _fresh_solve(self, trial: Scenario, start: str | Result) -> Result:
+        """The trial from a fresh start: the NLP from it, or SCA itself (:data:`SCA_START`)."""
+        if isinstance(start, str) and start == SCA_START:
+            sca = get_method("sca")
+            return sca.solve(trial, sca.parse_options(
+                {"n_intervals": self.refiner.n_intervals, "init": "flyhover"}))
+        return self.refiner.solve(trial, init=start)
+
     def _fresh_starts(self) -> list[str | Result]:
-        """Starts tried after the polish from the best plan: the straight line, the tour.
+        """Starts tried after the polish from the best plan: the straight line, the tour, SCA.
 
         Only those whose own solve meets the demands at the horizon limit: the bisection
-        from such a start alone would stop there (quality.py min_time case 18: neither
-        does, and trying both at every failed trial had tripled its time).
+        from such a start alone would stop there (quality.py min_time case 18: neither NLP
+        start does, and trying both at every failed trial had tripled its time). SCA comes
+        last, the dearest: in cases 7 and 21 it was the only method that met the demands at
+        the limit, and the polishes alone stopped 1.7 % above its T in case 21.
         """
         if self._fresh is None:
             candidates: list[str | Result] = ["straight"]
@@ -110,10 +123,16 @@ class _Trials:
                         {"n_intervals": self.refiner.n_intervals})))
                 except Exception:  # a failing construction is skipped, never fatal
                     pass
+            if get_method("sca").accepts(self.scenario) is None:
+                candidates.append(SCA_START)
             self._fresh = []
             for start in candidates:
                 self.retries += 1
-                if meets_demands(self.refiner.solve(self.scenario, init=start)):
+                try:
+                    met = meets_demands(self._fresh_solve(self.scenario, start))
+                except Exception:  # a failing start is dropped, never fatal
+                    met = False
+                if met:
                     self._fresh.append(start)
         return self._fresh
 
@@ -149,7 +168,10 @@ class _Trials:
             if not meets_demands(result):
                 for fresh in self._fresh_starts():
                     self.retries += 1
-                    other = self.refiner.solve(trial, init=fresh)
+                    try:
+                        other = self._fresh_solve(trial, fresh)
+                    except Exception:  # a failing start is skipped, never fatal
+                        continue
                     if meets_demands(other) or (other.success and not result.success) or (
                             other.success and other.objective > result.objective):
                         result = other
