@@ -298,13 +298,18 @@ def print_speed(rows: list[dict[str, Any]], baseline: dict[str, float] | None) -
           f"careful = {t_auto / t_careful:.2f}; median of per-case ratios = "
           f"{statistics.median(ratios):.2f} (target <= 3)")
     if baseline is not None:
-        worse = [(r["case"], r["auto"], baseline[str(r["case"])]) for r in rows
-                 if str(r["case"]) in baseline and r["auto"] < baseline[str(r["case"])]
-                 * (1 - MISS_TOL)]
-        print(f"auto against {BASELINE.name}: worse in {len(worse)} of "
-              f"{sum(str(r['case']) in baseline for r in rows)} cases"
-              + "".join(f"\n  case {c}: {a:.9g} < {b:.9g}" for c, a, b in worse))
-        assert not worse, "auto is worse than before the speed work on some case"
+        check_against_baseline(rows, baseline)
+
+
+def check_against_baseline(rows: list[dict[str, Any]], baseline: dict[str, float]) -> None:
+    """Print and assert that auto is nowhere worse than :data:`BASELINE`'s answers."""
+    worse = [(r["case"], r["auto"], baseline[str(r["case"])]) for r in rows
+             if str(r["case"]) in baseline and r["auto"] < baseline[str(r["case"])]
+             * (1 - MISS_TOL)]
+    print(f"auto against {BASELINE.name} (auto before the speed work of issue 16): "
+          f"worse in {len(worse)} of {sum(str(r['case']) in baseline for r in rows)} cases"
+          + "".join(f"\n  case {c}: {a:.9g} < {b:.9g}" for c, a, b in worse))
+    assert not worse, "auto is worse than before the speed work on some case"
 
 
 def _value(row: dict[str, Any], key: str) -> str:
@@ -362,13 +367,7 @@ def print_summary(rows: list[dict[str, Any]],
           f"auto / median careful = {t_auto / t_careful:.2f}; median of per-case t_auto / "
           f"t_careful = {statistics.median(careful_ratios):.2f} (target <= 3)")
     if baseline is not None:
-        worse = [(r["case"], r["auto"], baseline[str(r["case"])]) for r in rows
-                 if str(r["case"]) in baseline and r["auto"] < baseline[str(r["case"])]
-                 * (1 - MISS_TOL)]
-        print(f"auto against {BASELINE.name} (auto before the speed work of issue 16): "
-              f"worse in {len(worse)} of {sum(str(r['case']) in baseline for r in rows)} cases"
-              + "".join(f"\n  case {c}: {a:.9g} < {b:.9g}" for c, a, b in worse))
-        assert not worse, "auto is worse than before the speed work on some case"
+        check_against_baseline(rows, baseline)
     print_sca_summary(rows)
     gaps = [r["gap"] for r in rows if r["gap"] is not None]
     if gaps:
