@@ -741,6 +741,18 @@ def print_zones_table(rows: list[dict[str, Any]]) -> None:
           f"{statistics.median(t_auto):.2f}")
 
 
+def _run_cases(function: Any, tasks: list[Any], jobs: int, started: float,
+               label: str = "case") -> list[dict[str, Any]]:
+    """``function`` over ``tasks`` on ``jobs`` worker processes, a line on stderr per row."""
+    rows: list[dict[str, Any]] = []
+    with ProcessPoolExecutor(max(1, jobs)) as pool:
+        for row in pool.map(function, tasks):
+            rows.append(row)
+            print(f"[{time.perf_counter() - started:7.1f} s] {label} {row['case']} done "
+                  f"({len(rows)}/{len(tasks)})", file=sys.stderr, flush=True)
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", type=int, default=30, help="number of cases (default 30)")
@@ -774,50 +786,32 @@ def main(argv: list[str] | None = None) -> int:
     started = time.perf_counter()
     if args.certify is not None:
         tasks = [(args.seed, i, n_cases, max_n, args.certify, args.time_limit) for i in indices]
-        with ProcessPoolExecutor(max(1, args.jobs)) as pool:
-            rows = []
-            for row in pool.map(run_certify_case, tasks):
-                rows.append(row)
-                print(f"[{time.perf_counter() - started:7.1f} s] case {row['case']} done "
-                      f"({len(rows)}/{len(tasks)})", file=sys.stderr, flush=True)
+        rows = _run_cases(run_certify_case, tasks, args.jobs, started)
         print(f"seed {args.seed}, {len(rows)} cases, N <= {max_n}, certify {args.certify:g}, "
               f"time limit {args.time_limit:g} s, {args.jobs} jobs")
         print_certify_table(rows, args.certify, args.time_limit)
         print(f"total wall time {time.perf_counter() - started:.1f} s")
         if args.json:
-            with open(args.json, "w") as f:
-                json.dump(rows, f, indent=1, default=float)
+            save_rows(args.json, rows)
         return 0
     if args.speed:
         tasks = [(args.seed, i, n_cases, max_n) for i in indices]
-        rows = []
-        with ProcessPoolExecutor(max(1, args.jobs)) as pool:
-            for row in pool.map(run_speed_case, tasks):
-                rows.append(row)
-                print(f"[{time.perf_counter() - started:7.1f} s] case {row['case']} done "
-                      f"({len(rows)}/{len(tasks)})", file=sys.stderr, flush=True)
+        rows = _run_cases(run_speed_case, tasks, args.jobs, started)
         print(f"seed {args.seed}, {len(rows)} cases, N <= {max_n}, {args.jobs} jobs (--speed)")
         same_run = (args.seed, n_cases, max_n) == (2024, 30, 200)
         print_speed(rows, load_baseline() if same_run else None)
         print(f"total wall time {time.perf_counter() - started:.1f} s")
         if args.json:
-            with open(args.json, "w") as f:
-                json.dump(rows, f, indent=1, default=float)
+            save_rows(args.json, rows)
         return 0
     if args.zones:
         tasks = [(args.seed, i, n_cases, max_n) for i in indices]
-        with ProcessPoolExecutor(max(1, args.jobs)) as pool:
-            rows = []
-            for row in pool.map(run_zones_case, tasks):
-                rows.append(row)
-                print(f"[{time.perf_counter() - started:7.1f} s] zones case {row['case']} "
-                      f"done ({len(rows)}/{len(tasks)})", file=sys.stderr, flush=True)
+        rows = _run_cases(run_zones_case, tasks, args.jobs, started, label="zones case")
         print(f"seed {args.seed}, {len(rows)} cases with zones, N <= {max_n}, {args.jobs} jobs")
         print_zones_table(rows)
         print(f"total wall time {time.perf_counter() - started:.1f} s")
         if args.json:
-            with open(args.json, "w") as f:
-                json.dump(rows, f, indent=1, default=float)
+            save_rows(args.json, rows)
         return 0
     if args.report:
         rows = load_rows(args.report)
@@ -853,12 +847,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"total wall time {time.perf_counter() - started:.1f} s")
         return 0
     jobs = [(args.seed, i, n_cases, max_n, n_multi) for i in indices]
-    rows = []
-    with ProcessPoolExecutor(max(1, args.jobs)) as pool:
-        for row in pool.map(run_case, jobs):
-            rows.append(row)
-            print(f"[{time.perf_counter() - started:7.1f} s] case {row['case']} done "
-                  f"({len(rows)}/{len(jobs)})", file=sys.stderr, flush=True)
+    rows = _run_cases(run_case, jobs, args.jobs, started)
     print(f"seed {args.seed}, {len(rows)} cases, N <= {max_n}, {n_multi} random starts, "
           f"{args.jobs} jobs")
     print_table(rows)
@@ -867,8 +856,7 @@ def main(argv: list[str] | None = None) -> int:
     print_summary(rows, load_baseline() if same_run else None)
     print(f"total wall time {time.perf_counter() - started:.1f} s")
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(rows, f, indent=1, default=float)
+        save_rows(args.json, rows)
     return 0
 
 
