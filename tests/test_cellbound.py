@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -299,3 +300,17 @@ def test_threshold_given_later_gives_the_same_bound():
     assert calls == [1]
     assert lazy.value == eager.value and lazy.threshold == eager.threshold
     assert [level.nodes for level in lazy.levels] == [level.nodes for level in eager.levels]
+
+
+def test_a_reseed_replaces_the_answer_only_beyond_round_off():
+    """The NLP from a relaxed path near the answer returns the same optimum up to 1e-15."""
+    from uavap.solvers.certify import _improves
+
+    best = solve(default_scenario().with_horizon(16.0), "nlp")
+    same = dataclasses.replace(best, objective=best.objective * (1 + 1e-14))
+    better = dataclasses.replace(best, objective=best.objective * (1 + 1e-6))
+    failed = dataclasses.replace(better, status="max_iter")
+    assert not _improves(same, best)
+    assert _improves(better, best)
+    assert not _improves(failed, best)
+    assert not _improves(best, better)

@@ -39,6 +39,10 @@ SCHEDULES: tuple[dict[str, Any], ...] = ({"lens_boxes": (20_000, 16)},
                                          {"refine_time_every": 2})
 #: A relaxed path farther than this (in altitudes) from the plan at some time seeds the NLP.
 SEED_DISTANCE = 0.5
+#: A re-seeded plan replaces the answer only when it is better by this relative margin: the
+#: NLP from a path near the answer's returns the same optimum up to round-off (1e-15), which
+#: is no better plan (quality.py counted 8 such "improvements" in 30 cases).
+IMPROVE_RTOL = 1e-9
 
 
 def check_certify(tol: Any, time_limit: Any) -> tuple[float | None, float | None]:
@@ -79,6 +83,18 @@ def _seed_from(result: Result, lattice: LatticeBound) -> Trajectory | None:
     if far < SEED_DISTANCE * result.scenario.uav.altitude:
         return None
     return Trajectory(times, path)
+
+
+def _improves(trial: Result, best: Result) -> bool:
+    """Whether ``trial`` is a successful plan better than ``best`` beyond round-off."""
+    if not trial.success or not math.isfinite(trial.objective):
+        return False
+    if not math.isfinite(best.objective):
+        return True
+    margin = IMPROVE_RTOL * max(1.0, abs(best.objective))
+    if trial.scenario.objective.sense == "max":
+        return trial.objective > best.objective + margin
+    return trial.objective < best.objective - margin
 
 
 def certify(result: Result, tol: float, time_limit: float | None = None,
@@ -141,7 +157,7 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
                 continue
             trial = nlp.solve(sc, nlp.parse_options({"n_intervals": best.n_intervals,
                                                      "init": seed}))
-            improved = trial.success and trial.objective > best.objective
+            improved = _improves(trial, best)
             record["reseeds"].append({"objective": float(trial.objective),
                                       "status": trial.status, "improved": bool(improved)})
             if improved:
