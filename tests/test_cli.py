@@ -240,6 +240,21 @@ def test_launcher_answers_version_without_the_cli_and_runs_commands(capsys):
     assert out.splitlines()[-1] == "False"
 
 
+def test_ctrl_c_while_the_library_loads_is_one_line(monkeypatch, capsys):
+    import importlib
+
+    from uavap import _launch
+
+    def interrupted(name):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(importlib, "import_module", interrupted)
+    assert _launch.main(["--debug", "solve", "x.toml"]) == 1
+    assert capsys.readouterr().err == "uavap solve: interrupted\n"
+    assert _launch.main([]) == 1
+    assert capsys.readouterr().err == "uavap: interrupted\n"
+
+
 def test_console_script_exits_with_the_code_after_flushing_and_exit_handlers(tmp_path):
     # run() skips the interpreter's teardown: the output must still be complete, the exit
     # handlers must still run and the code must be main()'s.

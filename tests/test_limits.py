@@ -290,8 +290,12 @@ def test_ctrl_c_stops_the_bound_of_many_users(tmp_path):
     path = tmp_path / "many.json"
     path.write_text(json.dumps({"horizon": 24.0, "uav": {"start": [0, 0], "end": [8, 8]},
                                 "users": users}))
+    # Through the console script's launcher: on a loaded machine the library may still be
+    # loading after 4.5 s (Python's own traceback and exit by SIGINT with ``-m uavap.cli``);
+    # the launcher answers a Ctrl-C then with the same line.
+    launcher = "import sys; from uavap._launch import run; sys.argv[0] = 'uavap'; run()"
     returncode, err, seconds = _interrupt_after(
-        [sys.executable, "-m", "uavap.cli", "solve", str(path), "--method", "straight"], 4.5,
+        [sys.executable, "-c", launcher, "solve", str(path), "--method", "straight"], 4.5,
         {"PYTHONPATH": str(ROOT / "src")})
     assert returncode == 1 and err.strip() == "uavap solve: interrupted", err
     assert seconds < 1.0, seconds

@@ -25,7 +25,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args == ["--version"]:
         print(f"uavap {__version__}")
         return 0
-    return int(importlib.import_module("uavap.cli").main(args))
+    try:
+        cli = importlib.import_module("uavap.cli")
+    except KeyboardInterrupt:
+        # Ctrl-C while the library loads (about the first second of every command): the
+        # same one line and exit code as cli.main's, not an import traceback.
+        command = next((a for a in args if not a.startswith("-")), None)
+        print(f"uavap {command}: interrupted" if command else "uavap: interrupted",
+              file=sys.stderr)
+        return 1
+    return int(cli.main(args))
 
 
 def run() -> None:
