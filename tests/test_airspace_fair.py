@@ -115,6 +115,27 @@ def test_sca_max_min_with_zones_does_not_stop_at_the_first_subproblem() -> None:
     assert all(b >= a for a, b in itertools.pairwise(history))
 
 
+def test_a_step_from_a_zone_vertex_gets_a_finite_separating_row() -> None:
+    # A step starting on a vertex of a zone is 2e-16 from it (rounding); its shortest line
+    # is a single point, whose direction gave a NaN row (rejected by cvxpy 1.9).
+    from uavap.solvers.sca.zones import _polygon_planes, convex_obstacles
+
+    _, parts, _ = convex_obstacles(_scenario(POLYGONS, 20.0))
+    vertex = np.array([2.2, 7.0])
+    part = next(p for p in parts
+                if np.min(np.linalg.norm(np.asarray(p.shape.exterior.coords) - vertex,
+                                         axis=1)) < 1e-12)
+    a = np.array([vertex, [0.5, 0.5]])
+    b = np.array([[2.07675157, 6.77351932], [0.6, 0.4]])
+    nu, beta = _polygon_planes(part, a, b)
+    assert np.isfinite(nu).all() and np.isfinite(beta).all()
+    assert np.allclose(np.linalg.norm(nu, axis=1), 1.0)
+    # Each row holds the step (to rounding) and keeps the zone on its other side.
+    for i in range(2):
+        assert min(nu[i] @ a[i], nu[i] @ b[i]) >= beta[i] - 1e-12
+        assert np.max(np.asarray(part.shape.exterior.coords) @ nu[i]) <= beta[i] + 1e-12
+
+
 def test_the_repair_puts_a_noisy_candidate_back_into_the_restriction() -> None:
     import cvxpy as cp
 

@@ -72,14 +72,21 @@ def _polygon_planes(part: Polygon, a: np.ndarray, b: np.ndarray) -> tuple[np.nda
     best = np.argmax(margin, axis=1)
     lines = shapely.linestrings(np.stack([a, b], axis=1))
     distance = shapely.distance(lines, part.shape)
+    # Rounding: a step that starts on a vertex has a margin of -1e-15 on that vertex's edge
+    # line and a distance of 2e-16 to the zone, whose shortest line is a single point.
+    scale = 1e-12 * (1.0 + float(np.max(np.abs(a), initial=0.0)))
     for i in range(a.shape[0]):
         edge = best[i]
-        if margin[i, edge] >= 0 or not distance[i] > 0:
+        if margin[i, edge] >= -scale or not distance[i] > scale:
             nu[i], beta[i] = normals[edge], offsets[edge]
             continue
         near_step, near_part = shapely.shortest_line(lines[i], part.shape).coords
         direction = np.asarray(near_step) - np.asarray(near_part)
-        nu[i] = direction / np.linalg.norm(direction)
+        length = float(np.linalg.norm(direction))
+        if not length > scale:
+            nu[i], beta[i] = normals[edge], offsets[edge]
+            continue
+        nu[i] = direction / length
         beta[i] = float(nu[i] @ np.asarray(near_part))
     return nu, beta
 
@@ -177,6 +184,15 @@ class ZoneRestriction:
             short = _shorten(p, limit, target, 0) & _shorten(p, limit, target, 1)
             if inside and short:
                 break
+        else:
+            # Where the plan flies at full speed along a zone's border the two projections
+            # may fight over 1e-10 for ever, and a blend towards an iterate whose steps
+            # are at the limit too cannot shorten a step: end on the speed alone. The
+            # half-planes are then off by the noise at most, which the admissibility check
+            # after the repair settles (blend_to_admissible).
+            for _ in range(_REPAIR_ROUNDS):
+                if _shorten(p, limit, target, 0) & _shorten(p, limit, target, 1):
+                    break
         return blend_within_speed(p, np.asarray(current, dtype=float), limit)
 
     def _push(self, x: np.ndarray, pad: float) -> bool:
