@@ -314,3 +314,24 @@ def test_a_reseed_replaces_the_answer_only_beyond_round_off():
     assert _improves(better, best)
     assert not _improves(failed, best)
     assert not _improves(best, better)
+
+
+def test_default_lattice_pruned_low_is_run_again_with_the_answer():
+    """auto's lattice is pruned with a coarse plan's value; a clearly better answer re-prunes."""
+    from uavap.solvers.base import with_upper_bound
+    from uavap.solvers.lattice import LENS_BOXES, budget_nodes, with_lattice_bound
+
+    sc = default_scenario().with_horizon(16.0)
+    answer = with_upper_bound(solve(sc, "nlp"))
+    options = {"total_nodes": budget_nodes(sc), "lens_boxes": LENS_BOXES}
+    low = objective_lattice_bound(sc, 0.9 * answer.objective, **options)
+    result = with_lattice_bound(answer, lattice=low)
+    record = result.stats["bound"]["repruned"]
+    again = objective_lattice_bound(sc, answer.objective, **options)
+    assert record["first_value"] == low.value and record["value"] == again.value
+    assert answer.objective <= result.upper_bound == min(answer.upper_bound, again.value)
+    assert again.value < low.value
+    # Pruned with a value within 1e-3 of the answer's: nothing is run again.
+    near = objective_lattice_bound(sc, answer.objective * (1 - 1e-4), **options)
+    assert "repruned" not in with_lattice_bound(answer, lattice=near).stats["bound"]
+    assert "repruned" not in solve(sc).stats["bound"]

@@ -4,7 +4,10 @@
 work budget (:data:`DEFAULT_BUDGET` space-time nodes for up to 10 users, proportionally fewer
 for more, at least 20,000: a fraction of a second, less than the solve itself), pruned with
 the answer's own value; the result's bound becomes the smaller of the lens bound and the
-lattice's. Deterministic: the budget counts nodes, not seconds.
+lattice's. Deterministic: the budget counts nodes, not seconds. ``auto`` runs it beside its
+full-N solves, pruned with a coarse plan's value; where the answer came out clearly better
+and the gap is still wide, it is run once more with the answer's value
+(:func:`repruned_lattice`; ``stats["bound"]["repruned"]``).
 ``stats["bound"]`` records which bound is attached (``method``: ``"lens"`` or ``"relaxed
 lattice"``), both values and the lattice's resolution.
 
@@ -36,6 +39,17 @@ from uavap.result import Result
 
 #: Work budget of the default solve's lattice (space-time nodes over all levels).
 DEFAULT_BUDGET = 600_000
+#: The default solve's lattice is pruned with a coarse plan's value (it runs beside the
+#: full-N solves). When the answer is better than that by more than this, relative, and the
+#: gap is above :data:`REPRUNE_GAP`, the lattice is run once more, pruned with the answer:
+#: the same budget then goes into a narrower tube, and deeper levels.
+REPRUNE_RTOL = 1e-3
+REPRUNE_GAP = 5e-3
+#: Boxes and refine rounds of the default lattice's lens caps (half the rounds at every later
+#: level, on the previous level's boxes). The caps are exact where the plan flies straight
+#: from the start or to the end: 16 rounds instead of 8 took the default scenario's gap from
+#: 0.59 to 0.45 % at T = 24 for about 0.06 s per command (docs/theory.md, "Use").
+LENS_BOXES = (20_000, 16)
 
 
 def bound_stats(result: Result, lens: float | None, lattice: LatticeBound | None,
@@ -103,7 +117,8 @@ def default_lattice(scenario: Any,
     """
     if not lattice_applies(scenario):
         return None
-    return objective_lattice_bound(scenario, threshold, total_nodes=budget_nodes(scenario))
+    return objective_lattice_bound(scenario, threshold, total_nodes=budget_nodes(scenario),
+                                   lens_boxes=LENS_BOXES)
 
 
 def supporting_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, **options: Any,
@@ -143,11 +158,39 @@ def supporting_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, **opt
         return None
     plain = dataclasses.replace(sc, objective=WeightedSumRate())
     options.setdefault("total_nodes", budget_nodes(sc, budget))
+    options.setdefault("lens_boxes", LENS_BOXES)
     lattice = relaxed_lattice_bound(plain, threshold=float(weights @ bits), weights=weights,
                                     **options)
     if not math.isfinite(lattice.value):
         return None
     return constant + lattice.value, lattice, (constant, weights)
+
+
+def repruned_lattice(result: Result, lattice: LatticeBound | None,
+                     budget: int = DEFAULT_BUDGET) -> LatticeBound | None:
+    """The default solve's lattice again, pruned with the answer, when that can pay off.
+
+    Returns None unless ``lattice`` was pruned with a threshold more than
+    :data:`REPRUNE_RTOL` below the answer's value and the answer's gap to the smaller of
+    ``result``'s bound and the lattice's is above :data:`REPRUNE_GAP` (on the default
+    scenario the threshold is within 3e-4 of the answer, so a default solve does not pay for
+    it). Deterministic: both runs count nodes, and the thresholds are plan values.
+    """
+    threshold = threshold_of(result)
+    if lattice is None or threshold is None or not lattice.levels:
+        return None
+    if not math.isfinite(lattice.threshold):
+        return None
+    if threshold - lattice.threshold <= REPRUNE_RTOL * abs(threshold):
+        return None
+    bound = combined(result, lattice)
+    gap = None if bound is None else result.scenario.objective.gap(
+        result.scenario, result.objective, bound)
+    if gap is None or gap <= REPRUNE_GAP:
+        return None
+    return objective_lattice_bound(result.scenario, threshold,
+                                   total_nodes=budget_nodes(result.scenario, budget),
+                                   lens_boxes=LENS_BOXES)
 
 
 def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, *,
@@ -170,13 +213,23 @@ def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, *,
         return dataclasses.replace(result, upper_bound=bound, stats=stats)
     if lattice is None:
         lattice = objective_lattice_bound(sc, threshold_of(result),
-                                          total_nodes=budget_nodes(sc, budget))
+                                          total_nodes=budget_nodes(sc, budget),
+                                          lens_boxes=LENS_BOXES)
     if lattice is None:
         return result
+    first = lattice
+    again = repruned_lattice(result, lattice, budget)
+    if again is not None and again.value < lattice.value:
+        lattice = again
     bound = combined(result, lattice)
-    stats = {**result.stats, "bound": bound_stats(result, result.upper_bound, lattice, bound)}
+    record = bound_stats(result, result.upper_bound, lattice, bound)
+    if again is not None:
+        record["repruned"] = {"first_threshold": first.threshold, "first_value": first.value,
+                              "value": again.value}
+    stats = {**result.stats, "bound": record}
     return dataclasses.replace(result, upper_bound=bound, stats=stats)
 
 
-__all__ = ["DEFAULT_BUDGET", "bound_stats", "budget_nodes", "combined", "default_lattice",
-           "supporting_lattice_bound", "threshold_of", "with_lattice_bound"]
+__all__ = ["DEFAULT_BUDGET", "REPRUNE_GAP", "REPRUNE_RTOL", "bound_stats", "budget_nodes",
+           "combined", "default_lattice", "repruned_lattice", "supporting_lattice_bound",
+           "threshold_of", "with_lattice_bound"]
