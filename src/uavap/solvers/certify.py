@@ -32,10 +32,14 @@ from uavap.solvers.lattice import DEFAULT_BUDGET, bound_stats, combined, thresho
 #: Default time limit of ``certify`` in seconds.
 DEFAULT_TIME_LIMIT = 60.0
 #: The refinement schedules certify tries in turn (options of relaxed_lattice_bound). The
-#: first refines the lens caps twice as long as the default solve's lattice (16 rounds, 8
-#: per later level): on the default scenario with a 5 s share the gap went 0.50 -> 0.40 %
-#: (T = 20), 0.41 -> 0.33 % (T = 24), 0.20 -> 0.16 % (T = 40); 3.17 -> 3.25 % at T = 12.
-SCHEDULES: tuple[dict[str, Any], ...] = ({"lens_boxes": (20_000, 16)},
+#: first refines the lens caps twice as long as the default solve's lattice (32 rounds, 16
+#: per later level: they are exact where the plan flies straight from the start or to the
+#: end) with V delta / g = 1.5 instead of 2 (less dilation per cell): on the
+#: default scenario with --certify 0.002 --time-limit 10 the gap went 2.91 -> 2.78 % (T =
+#: 12), 0.324 -> 0.317 % (T = 20), 0.260 -> 0.215 % (T = 24), 0.159 -> 0.154 % (T = 40)
+#: against 16 rounds at ratio 2 (the same in two alternating runs). The random cases of
+#: benchmarks/quality.py are decided by the second schedule and did not change.
+SCHEDULES: tuple[dict[str, Any], ...] = ({"ratio": 1.5, "lens_boxes": (20_000, 32)},
                                          {"refine_time_every": 2})
 #: A relaxed path farther than this (in altitudes) from the plan at some time seeds the NLP.
 SEED_DISTANCE = 0.5
