@@ -68,10 +68,13 @@ bound alone (``lens_gap``), with the default solve's bound (``gap``: the smaller
 bound and a relaxed lattice within a fixed budget; ``bound`` says which) and after
 ``certify(TOL)`` (``cgap``, ``met``, ``t_cert`` from the start of the solve, the finest
 lattice ``g``/``n``, NLP re-seeds, ``+`` when one improved the answer); then the medians.
-Measured (seed 2024, 30 cases, ``--certify 0.005 --time-limit 30 --jobs 2`` on a shared,
-loaded 2-core machine, 350 s): median gap 9.9 % with the lens bound alone, 2.9 % with the
-default solve's bound, 1.7 % after certify (max 17.5 %; TOL met in 7 of 30 cases; the NLP
-started from the bound's relaxed path improved the answer in 6).
+Measured (seed 2024, 30 cases, ``--certify 0.005 --time-limit 30 --jobs 2``, quiet 2-core
+machine, 226 s, at the commit that added this sentence): median gap 9.9 % with the lens bound
+alone, 2.68 % with the default solve's bound (max 17.0 %), 0.90 % after certify (max
+13.4 %; TOL met in 11 of 30 cases; the NLP started from the bound's relaxed path improved
+the answer in 1; three earlier runs with the same schedules gave medians of 0.79 %: the
+limit is in seconds, so the machine's speed moves it). Before an improvement had to beat
+round-off (1e-9), 8 such re-seeds were counted as improvements.
 
 Other objectives
 ----------------
