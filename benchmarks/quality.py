@@ -73,8 +73,9 @@ machine, 226 s, at the commit that added this sentence): median gap 9.9 % with t
 alone, 2.68 % with the default solve's bound (max 17.0 %), 0.90 % after certify (max
 13.4 %; TOL met in 11 of 30 cases; the NLP started from the bound's relaxed path improved
 the answer in 1; two earlier runs with the same certify schedules, and 8 lens rounds in
-the default solve, gave 0.79 %: the limit is in seconds, so the machine's speed moves it). Before an improvement had to beat
-round-off (1e-9), 8 such re-seeds were counted as improvements.
+the default solve, gave 0.79 %: the limit is in seconds, so the machine's speed moves
+it). Before an improvement had to beat round-off (1e-9), 8 such re-seeds were counted as
+improvements.
 
 Other objectives
 ----------------
