@@ -115,25 +115,34 @@ def test_sca_max_min_with_zones_does_not_stop_at_the_first_subproblem() -> None:
     assert all(b >= a for a, b in itertools.pairwise(history))
 
 
-def test_a_step_from_a_zone_vertex_gets_a_finite_separating_row() -> None:
-    # A step starting on a vertex of a zone is 2e-16 from it (rounding); its shortest line
-    # is a single point, whose direction gave a NaN row (rejected by cvxpy 1.9).
-    from uavap.solvers.sca.zones import _polygon_planes, convex_obstacles
-
-    _, parts, _ = convex_obstacles(_scenario(POLYGONS, 20.0))
-    vertex = np.array([2.2, 7.0])
-    part = next(p for p in parts
-                if np.min(np.linalg.norm(np.asarray(p.shape.exterior.coords) - vertex,
-                                         axis=1)) < 1e-12)
-    a = np.array([vertex, [0.5, 0.5]])
-    b = np.array([[2.07675157, 6.77351932], [0.6, 0.4]])
-    nu, beta = _polygon_planes(part, a, b)
+def _assert_separating(part, a, b, nu, beta) -> None:
+    vertices = np.asarray(part.shape.exterior.coords)
     assert np.isfinite(nu).all() and np.isfinite(beta).all()
     assert np.allclose(np.linalg.norm(nu, axis=1), 1.0)
-    # Each row holds the step (to rounding) and keeps the zone on its other side.
-    for i in range(2):
+    for i in range(a.shape[0]):
+        # The row holds at both ends of the step (to rounding), the zone is on its far side.
         assert min(nu[i] @ a[i], nu[i] @ b[i]) >= beta[i] - 1e-12
-        assert np.max(np.asarray(part.shape.exterior.coords) @ nu[i]) <= beta[i] + 1e-12
+        assert np.max(vertices @ nu[i]) <= beta[i] + 1e-12
+
+
+def test_a_step_that_touches_a_zone_vertex_gets_a_separating_row() -> None:
+    from uavap.solvers.sca.zones import _polygon_planes, convex_obstacles
+
+    # From a vertex: 2e-16 from the zone, and shapely's shortest line is a single point
+    # (a NaN row, which cvxpy 1.9 rejects).
+    _, parts, _ = convex_obstacles(_scenario(POLYGONS, 20.0))
+    a = np.array([[1.0000000000000002, 5.0], [0.5, 0.5]])
+    b = np.array([[0.7040458937733249, 4.950896364619614], [0.6, 0.4]])
+    nu, beta = _polygon_planes(parts[0], a, b)
+    _assert_separating(parts[0], a, b, nu, beta)
+    # Past a vertex, 7e-13 outside the square: no edge line separates the step; the step's
+    # own line does.
+    square = [{"kind": "no_fly_zone", "polygon": [[3, 3], [4, 3], [4, 4], [3, 4]]}]
+    _, (part,), _ = convex_obstacles(_scenario(square, 20.0))
+    a = np.array([[3.0, 5.0]]) + 5e-13
+    b = np.array([[5.0, 3.0]]) + 5e-13
+    nu, beta = _polygon_planes(part, a, b)
+    _assert_separating(part, a, b, nu, beta)
 
 
 def test_the_repair_puts_a_noisy_candidate_back_into_the_restriction() -> None:

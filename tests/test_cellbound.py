@@ -314,6 +314,7 @@ def test_a_reseed_replaces_the_answer_only_beyond_round_off():
     assert _improves(better, best)
     assert not _improves(failed, best)
     assert not _improves(best, better)
+    assert _improves(best, dataclasses.replace(better, status="max_iter"))  # beats a failure
 
 
 def test_default_lattice_pruned_low_is_run_again_with_the_answer():
@@ -329,6 +330,7 @@ def test_default_lattice_pruned_low_is_run_again_with_the_answer():
     record = result.stats["bound"]["repruned"]
     again = objective_lattice_bound(sc, answer.objective, **options)
     assert record["first_value"] == low.value and record["value"] == again.value
+    assert record["used"]
     assert answer.objective <= result.upper_bound == min(answer.upper_bound, again.value)
     assert again.value < low.value
     # Pruned with a value within 1e-3 of the answer's: nothing is run again.

@@ -245,14 +245,21 @@ def test_ctrl_c_while_the_library_loads_is_one_line(monkeypatch, capsys):
 
     from uavap import _launch
 
-    def interrupted(name):
+    def interrupted(*args):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(importlib, "import_module", interrupted)
-    assert _launch.main(["--debug", "solve", "x.toml"]) == 1
-    assert capsys.readouterr().err == "uavap solve: interrupted\n"
-    assert _launch.main([]) == 1
-    assert capsys.readouterr().err == "uavap: interrupted\n"
+    with monkeypatch.context() as patch:
+        patch.setattr(importlib, "import_module", interrupted)
+        assert _launch.main(["--debug", "solve", "x.toml"]) == 1
+        assert capsys.readouterr().err == "uavap solve: interrupted\n"
+        assert _launch.main([]) == 1
+        assert capsys.readouterr().err == "uavap: interrupted\n"
+    # While the parser is built, after the import: the same line.
+    import uavap.cli
+
+    monkeypatch.setattr(uavap.cli, "build_parser", interrupted)
+    assert _launch.main(["validate", "x.toml"]) == 1
+    assert capsys.readouterr().err == "uavap validate: interrupted\n"
 
 
 def test_console_script_exits_with_the_code_after_flushing_and_exit_handlers(tmp_path):

@@ -254,15 +254,21 @@ def test_user_scale_numbers_in_arrays():
 # --------------------------------------------------------------------------- Ctrl-C
 
 
-def _interrupt_after(argv: list[str], delay: float, env: dict | None = None) -> tuple[
-        int, str, float]:
-    """Start ``argv``, send SIGINT after ``delay`` s; (exit code, stderr, seconds to exit)."""
+def _interrupt_after(argv: list[str], delay: float, env: dict | None = None,
+                     ready: str | None = None) -> tuple[int, str, float]:
+    """Start ``argv``, send SIGINT after ``delay`` s; (exit code, stderr, seconds to exit).
+
+    ``ready``: a line the program writes to stderr first; the delay counts from it.
+    """
     import os
     import signal
     import time
 
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True, cwd=ROOT, env={**os.environ, **(env or {})})
+    if ready is not None:
+        line = proc.stderr.readline()
+        assert line.strip() == ready, line + proc.stderr.read()
     time.sleep(delay)
     assert proc.poll() is None, proc.stderr.read()
     proc.send_signal(signal.SIGINT)
@@ -290,13 +296,13 @@ def test_ctrl_c_stops_the_bound_of_many_users(tmp_path):
     path = tmp_path / "many.json"
     path.write_text(json.dumps({"horizon": 24.0, "uav": {"start": [0, 0], "end": [8, 8]},
                                 "users": users}))
-    # Through the console script's launcher: on a loaded machine the library may still be
-    # loading after 4.5 s (Python's own traceback and exit by SIGINT with ``-m uavap.cli``);
-    # the launcher answers a Ctrl-C then with the same line.
-    launcher = "import sys; from uavap._launch import run; sys.argv[0] = 'uavap'; run()"
+    # The delay counts from when the library is loaded: on a loaded machine it could still
+    # be loading after a fixed 4.5 s, and the Ctrl-C then missed the bound it is meant for.
+    program = ("import sys, uavap.cli; print('ready', file=sys.stderr, flush=True); "
+               "from uavap._launch import run; sys.argv[0] = 'uavap'; run()")
     returncode, err, seconds = _interrupt_after(
-        [sys.executable, "-c", launcher, "solve", str(path), "--method", "straight"], 4.5,
-        {"PYTHONPATH": str(ROOT / "src")})
+        [sys.executable, "-c", program, "solve", str(path), "--method", "straight"], 3.0,
+        {"PYTHONPATH": str(ROOT / "src")}, ready="ready")
     assert returncode == 1 and err.strip() == "uavap solve: interrupted", err
     assert seconds < 1.0, seconds
 

@@ -26,15 +26,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"uavap {__version__}")
         return 0
     try:
-        cli = importlib.import_module("uavap.cli")
+        return int(importlib.import_module("uavap.cli").main(args))
     except KeyboardInterrupt:
-        # Ctrl-C while the library loads (about the first second of every command): the
-        # same one line and exit code as cli.main's, not an import traceback.
+        # Ctrl-C while the library loads (about the first second of every command) or the
+        # parser is built: the same one line and exit code as cli.main's, no traceback.
         command = next((a for a in args if not a.startswith("-")), None)
         print(f"uavap {command}: interrupted" if command else "uavap: interrupted",
               file=sys.stderr)
         return 1
-    return int(cli.main(args))
 
 
 def run() -> None:

@@ -91,11 +91,11 @@ def _seed_from(result: Result, lattice: LatticeBound) -> Trajectory | None:
 
 def _improves(trial: Result, best: Result) -> bool:
     """Whether ``trial`` is a successful plan better than ``best`` beyond round-off."""
-    if not trial.success or not math.isfinite(trial.objective):
+    if not trial.success:
         return False
-    if not math.isfinite(best.objective):
+    if not best.success:  # any successful plan beats a failed or infeasible one
         return True
-    margin = IMPROVE_RTOL * max(1.0, abs(best.objective))
+    margin = IMPROVE_RTOL * abs(best.objective)
     if trial.scenario.objective.sense == "max":
         return trial.objective > best.objective + margin
     return trial.objective < best.objective - margin

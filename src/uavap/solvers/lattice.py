@@ -225,7 +225,7 @@ def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, *,
     record = bound_stats(result, result.upper_bound, lattice, bound)
     if again is not None:
         record["repruned"] = {"first_threshold": first.threshold, "first_value": first.value,
-                              "value": again.value}
+                              "value": again.value, "used": lattice is again}
     stats = {**result.stats, "bound": record}
     return dataclasses.replace(result, upper_bound=bound, stats=stats)
 

@@ -65,6 +65,7 @@ def _polygon_planes(part: Polygon, a: np.ndarray, b: np.ndarray) -> tuple[np.nda
     import shapely  # heavy: loaded when a polygon is used
 
     normals, offsets = part.half_planes
+    vertices = np.asarray(part.shape.exterior.coords)[:-1]
     nu = np.empty_like(a)
     beta = np.empty(a.shape[0])
     # The best separating edge line: max over edges of the smaller end-point margin.
@@ -72,23 +73,48 @@ def _polygon_planes(part: Polygon, a: np.ndarray, b: np.ndarray) -> tuple[np.nda
     best = np.argmax(margin, axis=1)
     lines = shapely.linestrings(np.stack([a, b], axis=1))
     distance = shapely.distance(lines, part.shape)
-    # Rounding: a step that starts on a vertex has a margin of -1e-15 on that vertex's edge
-    # line and a distance of 2e-16 to the zone, whose shortest line is a single point.
-    scale = 1e-12 * (1.0 + float(np.max(np.abs(a), initial=0.0)))
+    # Rounding: a step that starts on a vertex, or passes one, is 1e-16 - 1e-12 from the
+    # zone, and its shortest line may be a single point (no direction).
+    size = max(1.0, float(np.abs(a).max(initial=0.0)), float(np.abs(b).max(initial=0.0)),
+               float(np.abs(vertices).max(initial=0.0)))
+    scale = 1e-12 * size
     for i in range(a.shape[0]):
         edge = best[i]
-        if margin[i, edge] >= -scale or not distance[i] > scale:
+        if margin[i, edge] >= -scale:
             nu[i], beta[i] = normals[edge], offsets[edge]
             continue
-        near_step, near_part = shapely.shortest_line(lines[i], part.shape).coords
-        direction = np.asarray(near_step) - np.asarray(near_part)
-        length = float(np.linalg.norm(direction))
-        if not length > scale:
-            nu[i], beta[i] = normals[edge], offsets[edge]
-            continue
-        nu[i] = direction / length
-        beta[i] = float(nu[i] @ np.asarray(near_part))
+        if distance[i] > scale:
+            near_step, near_part = shapely.shortest_line(lines[i], part.shape).coords
+            direction = np.asarray(near_step) - np.asarray(near_part)
+            length = float(np.linalg.norm(direction))
+            if length > scale:
+                nu[i] = direction / length
+                beta[i] = float(nu[i] @ np.asarray(near_part))
+                continue
+        nu[i], beta[i] = _touching_plane(a[i], b[i], normals, vertices)
     return nu, beta
+
+
+def _touching_plane(a: np.ndarray, b: np.ndarray, normals: np.ndarray,
+                    vertices: np.ndarray) -> tuple[np.ndarray, float]:
+    """A line with the convex zone on one side and the step ``a b``, touching it, on the other.
+
+    The step meets the zone at most on its boundary (to rounding), so a separating line is
+    among the edge normals and the step's own normals (a step through a vertex). Each
+    candidate's offset is the zone's support value; the one with the largest smaller
+    end-point margin is kept.
+    """
+    step = b - a
+    length = float(np.hypot(step[0], step[1]))
+    candidates = [normals]
+    if length > 0:
+        perp = np.array([-step[1], step[0]]) / length
+        candidates.append(np.stack([perp, -perp]))
+    cand = np.vstack(candidates)
+    support = np.max(vertices @ cand.T, axis=0)
+    ends = np.minimum(cand @ a, cand @ b) - support
+    k = int(np.argmax(ends))
+    return cand[k], float(support[k])
 
 
 class ZoneRestriction:
