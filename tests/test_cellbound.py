@@ -167,6 +167,8 @@ def test_bound_above_every_method_on_random_scenarios(seed, k, rho, alpha, gamma
     for threshold in (None, best):
         bound = relaxed_lattice_bound(sc, threshold=threshold, max_levels=3)
         assert bound.value >= best * (1 - 1e-12)
+    adaptive = relaxed_lattice_bound(sc, threshold=best, max_levels=4, refine_time_every=0)
+    assert adaptive.value >= best * (1 - 1e-12)
     assert bound.value <= upper_bound(sc).trivial * (1 + 1e-9) or bound.value <= 2 * best
 
 
@@ -320,11 +322,11 @@ def test_a_reseed_replaces_the_answer_only_beyond_round_off():
 def test_default_lattice_pruned_low_is_run_again_with_the_answer():
     """auto's lattice is pruned with a coarse plan's value; a clearly better answer re-prunes."""
     from uavap.solvers.base import with_upper_bound
-    from uavap.solvers.lattice import LENS_BOXES, budget_nodes, with_lattice_bound
+    from uavap.solvers.lattice import DEFAULT_OPTIONS, budget_nodes, with_lattice_bound
 
     sc = default_scenario().with_horizon(16.0)
     answer = with_upper_bound(solve(sc, "nlp"))
-    options = {"total_nodes": budget_nodes(sc), "lens_boxes": LENS_BOXES}
+    options = {"total_nodes": budget_nodes(sc), **DEFAULT_OPTIONS}
     low = objective_lattice_bound(sc, 0.9 * answer.objective, **options)
     result = with_lattice_bound(answer, lattice=low)
     record = result.stats["bound"]["repruned"]
@@ -337,3 +339,20 @@ def test_default_lattice_pruned_low_is_run_again_with_the_answer():
     near = objective_lattice_bound(sc, answer.objective * (1 - 1e-4), **options)
     assert "repruned" not in with_lattice_bound(answer, lattice=near).stats["bound"]
     assert "repruned" not in solve(sc).stats["bound"]
+
+
+def test_adaptive_refinement_halves_only_the_cells_where_the_relaxed_speed_decides():
+    """Near T_min, far from every user (C smooth and small: quality.py's case 8 in small),
+    the relaxed path's excess is its speed: the adaptive levels keep the time step and halve
+    the cells, up to ``max_ratio``, and end tighter than halving both at the same levels."""
+    sc = _scenario([[-6.0, 5.0], [12.0, -4.0]], [0, 0], [6, 0], 6.6)
+    best = solve(sc, "nlp", {"n_intervals": 100}).throughput
+    both = relaxed_lattice_bound(sc, threshold=best, max_levels=5)
+    adaptive = relaxed_lattice_bound(sc, threshold=best, max_levels=5, refine_time_every=0,
+                                     max_ratio=8.0)
+    steps = [level.n_steps for level in adaptive.levels]
+    ratios = [sc.uav.max_speed * sc.horizon / level.n_steps / level.grid_step
+              for level in adaptive.levels]
+    assert steps[1] == steps[0]  # the cells alone were halved
+    assert max(ratios) <= 8.0 * (1 + 1e-9)
+    assert best <= adaptive.value < both.value

@@ -72,6 +72,12 @@ DEFAULT_SUBSTEPS = 4
 DEFAULT_CELLS = 48
 #: Most nodes a level may hold (memory: ~40 bytes each).
 MAX_NODES = 30_000_000
+#: ``refine_time_every=ADAPTIVE``: every level halves the cells, and halves the time step
+#: only where the level's relaxed path says its rewards' time dilation is looser than its
+#: cells (:func:`_dilation_decides`), or once ``V delta / g`` reaches
+#: :data:`ADAPTIVE_MAX_RATIO` (each doubling of the ratio doubles the max filter's work).
+ADAPTIVE = 0
+ADAPTIVE_MAX_RATIO = 16.0
 
 
 @dataclass(frozen=True)
@@ -352,6 +358,27 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
     return value * (1 + _FINAL), kept, int(linear.size), path
 
 
+def _dilation_decides(scenario: Scenario, level: LatticeLevel, path: np.ndarray,
+                      theta: float) -> bool:
+    """Whether halving the time step (not only the cells) is the better next refinement.
+
+    Along the level's best relaxed path (its cells, one per step), ``in_cells`` is a bound
+    of C over the cells themselves integrated over time. What the level's value adds to it
+    is the time dilation of the rewards (the plan moves during a step), which halving delta
+    halves; what ``in_cells`` exceeds the threshold by is the cells' share (their size and
+    the relaxed speed, ``V delta + g`` per step), which halving g alone shrinks as well and
+    at half the nodes. Measured on quality.py's cases: the relaxed path's excess is mostly
+    speed where T is near T_min (its length 11-12 % above V T on cases 8 and 24).
+    """
+    n = path.shape[0] - 1
+    per_cell = _cell_bounds(scenario, path, level.grid_step / 2.0, np.zeros(1))[:, 0]
+    per_cell[[0, -1]] /= 2.0  # the trapezoid rule's end weights
+    in_cells = float(per_cell.sum()) * scenario.horizon / n
+    dilation = level.value - in_cells
+    cells = in_cells - theta if math.isfinite(theta) else 0.0
+    return dilation >= cells
+
+
 def _predicted_time(levels: list[LatticeLevel], n_steps: int, nodes: int) -> float:
     """The time a level of ``n_steps`` steps and ``nodes`` nodes will take, with a margin.
 
@@ -389,6 +416,7 @@ def relaxed_lattice_bound(
     max_nodes: int = MAX_NODES,
     total_nodes: int | None = None,
     refine_time_every: int = 1,
+    max_ratio: float = ADAPTIVE_MAX_RATIO,
     lens_caps: bool = True,
     lens_boxes: tuple[int, int] = (20_000, 8),
     weights: np.ndarray | None = None,
@@ -430,7 +458,11 @@ def relaxed_lattice_bound(
     refine_time_every : int
         Halve delta at every level (1: ``V delta / g`` stays ``ratio``) or only at every
         k-th (the ratio doubles at the others: it grows without bound, which convergence to
-        the optimum needs, docs/theory.md).
+        the optimum needs, docs/theory.md), or (0, :data:`ADAPTIVE`) where the level's
+        relaxed path says so (:func:`_dilation_decides`) and whenever the ratio has reached
+        ``max_ratio``.
+    max_ratio : float
+        The largest ``V delta / g`` of ``refine_time_every=0``.
     lens_caps : bool
         Cap every time piece of the node rewards by the lens bound of that piece
         (:func:`uavap.analysis.lens.lens_interval_bounds`; much tighter, about 0.1-0.3 s
@@ -525,7 +557,12 @@ def relaxed_lattice_bound(
             break
         if time_limit is not None and time.perf_counter() - started > time_limit:
             break
-        halve_time = refine_time_every <= 1 or len(levels) % refine_time_every != 0
+        if refine_time_every == 0:
+            level_ratio = speed * horizon / state.n_steps / state.grid.side
+            halve_time = (level_ratio >= max_ratio * (1 - 1e-9)
+                          or _dilation_decides(scenario, levels[-1], level_path, theta))
+        else:
+            halve_time = refine_time_every <= 1 or len(levels) % refine_time_every != 0
         windows = _refined_windows(scenario, state, kept, halve_time)
         if windows is None:  # some step keeps no cell: no relaxed plan reaches theta
             best = min(best, theta)

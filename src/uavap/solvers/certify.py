@@ -39,8 +39,11 @@ DEFAULT_TIME_LIMIT = 60.0
 #: 12), 0.324 -> 0.317 % (T = 20), 0.260 -> 0.215 % (T = 24), 0.159 -> 0.154 % (T = 40)
 #: against 16 rounds at ratio 2 (the same in two alternating runs). The random cases of
 #: benchmarks/quality.py are decided by the second schedule and did not change.
+#: The third (time halved where the level's relaxed path says so, the ratio unbounded) runs
+#: in the time the second leaves when its next level would not fit.
 SCHEDULES: tuple[dict[str, Any], ...] = ({"ratio": 1.5, "lens_boxes": (20_000, 32)},
-                                         {"refine_time_every": 2})
+                                         {"refine_time_every": 2},
+                                         {"refine_time_every": 0, "max_ratio": math.inf})
 #: A relaxed path farther than this (in altitudes) from the plan at some time seeds the NLP.
 SEED_DISTANCE = 0.5
 #: A re-seeded plan replaces the answer only when it is better by this relative margin: the
@@ -141,8 +144,9 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
             if (gap is not None and gap <= tol) or remaining <= 0:
                 break
             # The first schedule decides most cases (measured: the default scenario at
-            # T = 20-40): two thirds of the time, the rest to the next.
-            share = remaining * (2.0 / 3.0 if index < len(SCHEDULES) - 1 else 1.0)
+            # T = 20-40): two thirds of the time, the rest to the next, and what that
+            # leaves to the third.
+            share = remaining * (2.0 / 3.0 if index == 0 else 1.0)
             lattice_now = objective_lattice_bound(
                 sc, threshold_of(best), rtol=tol, time_limit=share, max_levels=14, **schedule)
             if lattice_now is None:

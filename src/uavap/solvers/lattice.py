@@ -50,6 +50,13 @@ REPRUNE_GAP = 5e-3
 #: from the start or to the end: 16 rounds instead of 8 took the default scenario's gap from
 #: 0.59 to 0.45 % at T = 24 for about 0.06 s per command (docs/theory.md, "Use").
 LENS_BOXES = (20_000, 16)
+#: Options of the default solve's lattice. Halving the time step only where the level's
+#: relaxed path says so (``refine_time_every=0``, up to ``V delta / g = 16``) was measured at
+#: the same node budget: on the 30 random cases of benchmarks/quality.py the median gap went
+#: 2.68 -> 2.15 % (max 17.0 -> 11.7 %), but on the default scenario it went 3.15 -> 3.39 % at
+#: T = 12, 0.70 -> 0.99 % at T = 16 and 0.45 -> 0.52 % at T = 24, where the lens caps decide
+#: and want finer time pieces: not taken (certify runs it as its third schedule).
+DEFAULT_OPTIONS: dict[str, Any] = {"lens_boxes": LENS_BOXES}
 
 
 def bound_stats(result: Result, lens: float | None, lattice: LatticeBound | None,
@@ -118,7 +125,7 @@ def default_lattice(scenario: Any,
     if not lattice_applies(scenario):
         return None
     return objective_lattice_bound(scenario, threshold, total_nodes=budget_nodes(scenario),
-                                   lens_boxes=LENS_BOXES)
+                                   **DEFAULT_OPTIONS)
 
 
 def supporting_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, **options: Any,
@@ -158,7 +165,8 @@ def supporting_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, **opt
         return None
     plain = dataclasses.replace(sc, objective=WeightedSumRate())
     options.setdefault("total_nodes", budget_nodes(sc, budget))
-    options.setdefault("lens_boxes", LENS_BOXES)
+    for key, value in DEFAULT_OPTIONS.items():
+        options.setdefault(key, value)
     lattice = relaxed_lattice_bound(plain, threshold=float(weights @ bits), weights=weights,
                                     **options)
     if not math.isfinite(lattice.value):
@@ -190,7 +198,7 @@ def repruned_lattice(result: Result, lattice: LatticeBound | None,
         return None
     return objective_lattice_bound(result.scenario, threshold,
                                    total_nodes=budget_nodes(result.scenario, budget),
-                                   lens_boxes=LENS_BOXES)
+                                   **DEFAULT_OPTIONS)
 
 
 def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, *,
@@ -214,7 +222,7 @@ def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, *,
     if lattice is None:
         lattice = objective_lattice_bound(sc, threshold_of(result),
                                           total_nodes=budget_nodes(sc, budget),
-                                          lens_boxes=LENS_BOXES)
+                                          **DEFAULT_OPTIONS)
     if lattice is None:
         return result
     first = lattice
