@@ -40,7 +40,9 @@ DEFAULT_TIME_LIMIT = 60.0
 #: against 16 rounds at ratio 2 (the same in two alternating runs). The random cases of
 #: benchmarks/quality.py are decided by the second schedule and did not change.
 #: The third (time halved where the level's relaxed path says so, the ratio unbounded) runs
-#: in the time the second leaves when its next level would not fit.
+#: in the time the second leaves when its next level would not fit: on those random cases
+#: (--certify 0.005 --time-limit 30) the median went 0.90 -> 0.84 % and the max 13.4 ->
+#: 6.9 % (case 8, T = 1.11 T_min), TOL met in 12 instead of 11.
 SCHEDULES: tuple[dict[str, Any], ...] = ({"ratio": 1.5, "lens_boxes": (20_000, 32)},
                                          {"refine_time_every": 2},
                                          {"refine_time_every": 0, "max_ratio": math.inf})
@@ -135,9 +137,10 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
     if lattice_applies(sc):
         nlp = get_method("nlp")
         can_seed = nlp.accepts(sc) is None
-        # Two refinement schedules: cells and steps halved together (V delta / g fixed:
-        # best where the dilation of the cells decides) and steps halved every other level
-        # (the ratio grows: best where the relaxed speed decides, short horizons).
+        # Refinement schedules: cells and steps halved together (V delta / g fixed: best
+        # where the dilation of the cells decides), steps halved every other level (the
+        # ratio grows: best where the relaxed speed decides, short horizons), and steps
+        # halved where the level's relaxed path says so (the adaptive refinement).
         for index, schedule in enumerate(SCHEDULES):
             gap = _gap(best, combined(best, lattice))
             remaining = limit - (time.perf_counter() - started)
