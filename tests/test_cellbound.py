@@ -356,3 +356,21 @@ def test_adaptive_refinement_halves_only_the_cells_where_the_relaxed_speed_decid
     assert steps[1] == steps[0]  # the cells alone were halved
     assert max(ratios) <= 8.0 * (1 + 1e-9)
     assert best <= adaptive.value < both.value
+
+
+def test_a_wide_default_gap_runs_the_adaptive_lattice_too():
+    """Where the default lattice leaves a gap above ADAPTIVE_GAP, the adaptive one runs with
+    the answer as threshold and the smaller bound is kept; the default scenario (0.45 %) does
+    not pay for it."""
+    from uavap.solvers.lattice import ADAPTIVE_GAP, ADAPTIVE_OPTIONS, budget_nodes
+
+    sc = _scenario([[-6.0, 5.0], [12.0, -4.0]], [0, 0], [6, 0], 6.6)
+    result = solve(sc)
+    record = result.stats["bound"]["adaptive"]
+    assert record["used"] and record["value"] < record["plain_value"]
+    assert (record["plain_value"] - result.objective) / record["plain_value"] > ADAPTIVE_GAP
+    again = objective_lattice_bound(sc, result.objective, total_nodes=budget_nodes(sc),
+                                    **ADAPTIVE_OPTIONS)
+    assert result.upper_bound == again.value == record["value"]
+    assert result.objective <= result.upper_bound < record["plain_value"]
+    assert "adaptive" not in solve(default_scenario()).stats["bound"]

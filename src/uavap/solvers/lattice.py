@@ -29,6 +29,7 @@ import numpy as np
 
 from uavap.analysis.bounds import max_min_upper_bound
 from uavap.analysis.cellbound import (
+    ADAPTIVE,
     LatticeBound,
     lattice_applies,
     objective_lattice_bound,
@@ -51,12 +52,19 @@ REPRUNE_GAP = 5e-3
 #: 0.59 to 0.45 % at T = 24 for about 0.06 s per command (docs/theory.md, "Use").
 LENS_BOXES = (20_000, 16)
 #: Options of the default solve's lattice. Halving the time step only where the level's
-#: relaxed path says so (``refine_time_every=0``, up to ``V delta / g = 16``) was measured at
-#: the same node budget: on the 30 random cases of benchmarks/quality.py the median gap went
-#: 2.68 -> 2.15 % (max 17.0 -> 11.7 %), but on the default scenario it went 3.15 -> 3.39 % at
-#: T = 12, 0.70 -> 0.99 % at T = 16 and 0.45 -> 0.52 % at T = 24, where the lens caps decide
-#: and want finer time pieces: not taken (certify runs it as its third schedule).
+#: relaxed path says so (``refine_time_every=0``, up to ``V delta / g = 16``) was measured as
+#: the default at the same node budget: on the 30 random cases of benchmarks/quality.py the
+#: median gap went 2.68 -> 2.15 % (max 17.0 -> 11.7 %), but on the default scenario 3.15 ->
+#: 3.39 % at T = 12, 0.70 -> 0.99 % at T = 16 and 0.45 -> 0.52 % at T = 24, where the lens
+#: caps decide and want finer time pieces. So it is the second run where the gap stays wide
+#: (:data:`ADAPTIVE_GAP`), not the first.
 DEFAULT_OPTIONS: dict[str, Any] = {"lens_boxes": LENS_BOXES}
+#: Where the answer's gap is still above this after the default lattice (and its re-pruning),
+#: the adaptive lattice (:data:`ADAPTIVE_OPTIONS`) runs too, pruned with the answer, on the
+#: same budget; the smaller bound is kept (``stats["bound"]["adaptive"]``).
+ADAPTIVE_GAP = 1e-2
+ADAPTIVE_OPTIONS: dict[str, Any] = {**DEFAULT_OPTIONS, "refine_time_every": ADAPTIVE,
+                                    "max_ratio": 16.0}
 
 
 def bound_stats(result: Result, lens: float | None, lattice: LatticeBound | None,
@@ -201,6 +209,25 @@ def repruned_lattice(result: Result, lattice: LatticeBound | None,
                                    **DEFAULT_OPTIONS)
 
 
+def adaptive_lattice(result: Result, lattice: LatticeBound,
+                     budget: int = DEFAULT_BUDGET) -> LatticeBound | None:
+    """The adaptive lattice pruned with the answer, when the gap is above :data:`ADAPTIVE_GAP`.
+
+    None otherwise (and for a plan without a value). Deterministic like the first run: it
+    counts nodes, and its refinements are decided by the level values, not by the clock.
+    """
+    threshold = threshold_of(result)
+    bound = combined(result, lattice)
+    if threshold is None or bound is None:
+        return None
+    gap = result.scenario.objective.gap(result.scenario, result.objective, bound)
+    if gap is None or gap <= ADAPTIVE_GAP:
+        return None
+    return objective_lattice_bound(result.scenario, threshold,
+                                   total_nodes=budget_nodes(result.scenario, budget),
+                                   **ADAPTIVE_OPTIONS)
+
+
 def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, *,
                        lattice: LatticeBound | None = None) -> Result:
     """``result`` with the smaller of its bound and a relaxed lattice of ``budget`` nodes.
@@ -229,15 +256,23 @@ def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, *,
     again = repruned_lattice(result, lattice, budget)
     if again is not None and again.value < lattice.value:
         lattice = again
+    plain = lattice
+    adaptive = adaptive_lattice(result, lattice, budget)
+    if adaptive is not None and adaptive.value < lattice.value:
+        lattice = adaptive
     bound = combined(result, lattice)
     record = bound_stats(result, result.upper_bound, lattice, bound)
     if again is not None:
         record["repruned"] = {"first_threshold": first.threshold, "first_value": first.value,
                               "value": again.value, "used": lattice is again}
+    if adaptive is not None:
+        record["adaptive"] = {"plain_value": plain.value, "value": adaptive.value,
+                              "used": lattice is adaptive}
     stats = {**result.stats, "bound": record}
     return dataclasses.replace(result, upper_bound=bound, stats=stats)
 
 
-__all__ = ["DEFAULT_BUDGET", "REPRUNE_GAP", "REPRUNE_RTOL", "bound_stats", "budget_nodes",
+__all__ = ["ADAPTIVE_GAP", "DEFAULT_BUDGET", "REPRUNE_GAP", "REPRUNE_RTOL", "adaptive_lattice",
+           "bound_stats", "budget_nodes",
            "combined", "default_lattice", "repruned_lattice", "supporting_lattice_bound",
            "threshold_of", "with_lattice_bound"]
