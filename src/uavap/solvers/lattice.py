@@ -7,7 +7,9 @@ the answer's own value; the result's bound becomes the smaller of the lens bound
 lattice's. Deterministic: the budget counts nodes, not seconds. ``auto`` runs it beside its
 full-N solves, pruned with a coarse plan's value; where the answer came out clearly better
 and the gap is still wide, it is run once more with the answer's value
-(:func:`repruned_lattice`; ``stats["bound"]["repruned"]``).
+(:func:`repruned_lattice`; ``stats["bound"]["repruned"]``). Where the gap is then still
+above :data:`ADAPTIVE_GAP`, a lattice with the adaptive refinement runs too, pruned with the
+answer (:func:`adaptive_lattice`; ``stats["bound"]["adaptive"]``).
 ``stats["bound"]`` records which bound is attached (``method``: ``"lens"`` or ``"relaxed
 lattice"``), both values and the lattice's resolution.
 
