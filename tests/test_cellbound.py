@@ -356,6 +356,12 @@ def test_adaptive_refinement_halves_only_the_cells_where_the_relaxed_speed_decid
     assert steps[1] == steps[0]  # the cells alone were halved
     assert max(ratios) <= 8.0 * (1 + 1e-9)
     assert best <= adaptive.value < both.value
+    # From V delta / g = 1.5 the cells alone give 3, 6, 12: never past the cap (24).
+    odd = relaxed_lattice_bound(sc, threshold=best, max_levels=5, refine_time_every=0,
+                                ratio=1.5, max_ratio=16.0)
+    odd_ratios = [sc.uav.max_speed * sc.horizon / level.n_steps / level.grid_step
+                  for level in odd.levels]
+    assert max(odd_ratios) <= 16.0 and max(odd_ratios) > 8.0
 
 
 def test_a_wide_default_gap_runs_the_adaptive_lattice_too():

@@ -263,8 +263,8 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
                  threshold: float | Callable[[], float],
                  cap: float, lens_caps: bool = True, lens_boxes: tuple[int, int] = (20_000, 8),
                  tiling: list[LensBoxes] | None = None, deadline: float = math.inf,
-                 ) -> tuple[float, list[np.ndarray], int, np.ndarray]:
-    """Forward and backward DP over the windows: (value, kept masks, nodes, best path).
+                 ) -> tuple[float, list[np.ndarray], int, np.ndarray, float]:
+    """Forward and backward DP: (value, kept masks, nodes, best path, its undilated value).
 
     ``tiling``: the lens caps' box tiling of the previous level (refined further here and
     left in its place for the next level); empty or None: start uniform. Past
@@ -355,28 +355,34 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
         i, k = np.unravel_index(flat_index, tj.shape)
         path[j] = grid.origin + grid.side * (np.array([i + win.i0, k + win.k0]) + 0.5)
     path[0], path[-1] = scenario.start, scenario.end
-    return value * (1 + _FINAL), kept, int(linear.size), path
+    # The path's rewards without their time dilation (C over its cells only, capped alike):
+    # what :func:`_dilation_decides` weighs the level's value against.
+    undilated = np.minimum(_cell_bounds(scenario, path, grid.side / 2.0, np.zeros(1))[:, 0],
+                           cap)
+    in_cells = 0.0
+    for j in range(n + 1):
+        for side in ((2 * substeps * j + offsets - 1) if j < n else None,
+                     (2 * substeps * j - offsets) if j > 0 else None):
+            if side is not None:
+                in_cells += piece * float(np.minimum(undilated[j], lens[side]).sum()
+                                          if lens is not None else undilated[j] * side.size)
+    return value * (1 + _FINAL), kept, int(linear.size), path, in_cells
 
 
-def _dilation_decides(scenario: Scenario, level: LatticeLevel, path: np.ndarray,
-                      theta: float) -> bool:
+def _dilation_decides(value: float, path_in_cells: float, theta: float) -> bool:
     """Whether halving the time step (not only the cells) is the better next refinement.
 
-    Along the level's best relaxed path (its cells, one per step), ``in_cells`` is a bound
-    of C over the cells themselves integrated over time. What the level's value adds to it
-    is the time dilation of the rewards (the plan moves during a step), which halving delta
-    halves; what ``in_cells`` exceeds the threshold by is the cells' share (their size and
-    the relaxed speed, ``V delta + g`` per step), which halving g alone shrinks as well and
-    at half the nodes. Measured on quality.py's cases: the relaxed path's excess is mostly
-    speed where T is near T_min (its length 11-12 % above V T on cases 8 and 24).
+    ``path_in_cells`` values the level's best relaxed path with the rewards' time dilation
+    left out: C bounded over its cells only, capped by the same lens bounds. What the
+    level's ``value`` adds to that is the dilation (the plan moves during a step), which
+    halving delta halves; what it exceeds the threshold by is the cells' share (their size
+    and the relaxed speed, ``V delta + g`` per step), which halving g alone shrinks as well,
+    at half the nodes. With no threshold that share counts as 0 (delta is halved). Measured
+    on quality.py's cases: near T_min the relaxed path's excess is mostly speed (its length
+    11-12 % above V T on cases 8 and 24).
     """
-    n = path.shape[0] - 1
-    per_cell = _cell_bounds(scenario, path, level.grid_step / 2.0, np.zeros(1))[:, 0]
-    per_cell[[0, -1]] /= 2.0  # the trapezoid rule's end weights
-    in_cells = float(per_cell.sum()) * scenario.horizon / n
-    dilation = level.value - in_cells
-    cells = in_cells - theta if math.isfinite(theta) else 0.0
-    return dilation >= cells
+    cells = path_in_cells - theta if math.isfinite(theta) else 0.0
+    return value - path_in_cells >= cells
 
 
 def _predicted_time(levels: list[LatticeLevel], n_steps: int, nodes: int) -> float:
@@ -462,7 +468,8 @@ def relaxed_lattice_bound(
         relaxed path says so (:func:`_dilation_decides`) and whenever the ratio has reached
         ``max_ratio``.
     max_ratio : float
-        The largest ``V delta / g`` of ``refine_time_every=0``.
+        The largest ``V delta / g`` that ``refine_time_every=0`` refines to (a level that
+        starts above it keeps its ratio).
     lens_caps : bool
         Cap every time piece of the node rewards by the lens bound of that piece
         (:func:`uavap.analysis.lens.lens_interval_bounds`; much tighter, about 0.1-0.3 s
@@ -532,7 +539,7 @@ def relaxed_lattice_bound(
                 break
         level_start = time.perf_counter()
         try:
-            dp_value, kept, nodes, level_path = _solve_level(
+            dp_value, kept, nodes, level_path, path_in_cells = _solve_level(
                 scenario, state, substeps, resolved, cap, lens_caps, lens_boxes, tiling,
                 deadline=math.inf if time_limit is None else started + time_limit)
         except _OutOfTime as out:  # the limit is firm: the level stops here
@@ -558,9 +565,10 @@ def relaxed_lattice_bound(
         if time_limit is not None and time.perf_counter() - started > time_limit:
             break
         if refine_time_every == 0:
+            # Cells alone double the ratio: not past max_ratio.
             level_ratio = speed * horizon / state.n_steps / state.grid.side
-            halve_time = (level_ratio >= max_ratio * (1 - 1e-9)
-                          or _dilation_decides(scenario, levels[-1], level_path, theta))
+            halve_time = (2.0 * level_ratio > max_ratio * (1 + 1e-9)
+                          or _dilation_decides(value, path_in_cells, theta))
         else:
             halve_time = refine_time_every <= 1 or len(levels) % refine_time_every != 0
         windows = _refined_windows(scenario, state, kept, halve_time)

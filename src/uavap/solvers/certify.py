@@ -39,13 +39,14 @@ DEFAULT_TIME_LIMIT = 60.0
 #: 12), 0.324 -> 0.317 % (T = 20), 0.260 -> 0.215 % (T = 24), 0.159 -> 0.154 % (T = 40)
 #: against 16 rounds at ratio 2 (the same in two alternating runs). The random cases of
 #: benchmarks/quality.py are decided by the second schedule and did not change.
-#: The third (time halved where the level's relaxed path says so, the ratio unbounded) runs
+#: The third (time halved where the level's relaxed path says so, V delta / g up to 64: the
+#: max filter's work grows with it, which the time prediction does not see) runs
 #: in the time the second leaves when its next level would not fit: on those random cases
 #: (--certify 0.005 --time-limit 30) the median went 0.90 -> 0.84 % and the max 13.4 ->
 #: 6.9 % (case 8, T = 1.11 T_min), TOL met in 12 instead of 11.
 SCHEDULES: tuple[dict[str, Any], ...] = ({"ratio": 1.5, "lens_boxes": (20_000, 32)},
                                          {"refine_time_every": 2},
-                                         {"refine_time_every": 0, "max_ratio": math.inf})
+                                         {"refine_time_every": 0, "max_ratio": 64.0})
 #: A relaxed path farther than this (in altitudes) from the plan at some time seeds the NLP.
 SEED_DISTANCE = 0.5
 #: A re-seeded plan replaces the answer only when it is better by this relative margin: the

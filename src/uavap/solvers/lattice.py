@@ -40,7 +40,8 @@ from uavap.analysis.cellbound import (
 from uavap.model.objective import MaxMin, WeightedSumRate
 from uavap.result import Result
 
-#: Work budget of the default solve's lattice (space-time nodes over all levels).
+#: Work budget of the default solve's lattice (space-time nodes over all levels), per run: the
+#: re-pruned and the adaptive runs, where they happen, get the same.
 DEFAULT_BUDGET = 600_000
 #: The default solve's lattice is pruned with a coarse plan's value (it runs beside the
 #: full-N solves). When the answer is better than that by more than this, relative, and the
@@ -235,8 +236,12 @@ def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, *,
     """``result`` with the smaller of its bound and a relaxed lattice of ``budget`` nodes.
 
     ``lattice``: one computed already (:func:`default_lattice`); else it is computed here,
-    pruned with the answer's value. An objective that is not additive gets
-    :func:`supporting_lattice_bound` where it has a plane above it.
+    pruned with the answer's value. Then :func:`repruned_lattice` and
+    :func:`adaptive_lattice` where their conditions hold; the smallest bound is attached.
+    ``stats["bound"]["repruned"]["used"]``: the re-pruned lattice beat the first;
+    ``["adaptive"]["used"]``: the adaptive one beat both (it is the one attached). An
+    objective that is not additive gets :func:`supporting_lattice_bound` where it has a
+    plane above it.
     """
     sc = result.scenario
     if not lattice_applies(sc):
@@ -266,7 +271,7 @@ def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, *,
     record = bound_stats(result, result.upper_bound, lattice, bound)
     if again is not None:
         record["repruned"] = {"first_threshold": first.threshold, "first_value": first.value,
-                              "value": again.value, "used": lattice is again}
+                              "value": again.value, "used": plain is again}
     if adaptive is not None:
         record["adaptive"] = {"plain_value": plain.value, "value": adaptive.value,
                               "used": lattice is adaptive}
