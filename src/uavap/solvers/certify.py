@@ -42,8 +42,9 @@ DEFAULT_TIME_LIMIT = 60.0
 #: The third (time halved where the level's relaxed path says so, V delta / g up to 64: the
 #: max filter's work grows with it, which the time prediction does not see) runs
 #: in the time the second leaves when its next level would not fit: on those random cases
-#: (--certify 0.005 --time-limit 30) the median went 0.90 -> 0.84 % and the max 13.4 ->
-#: 6.9 % (case 8, T = 1.11 T_min), TOL met in 12 instead of 11.
+#: (--certify 0.005 --time-limit 30, with the default solve's adaptive second run) the
+#: median went 0.90 -> 0.79 % and the max 13.4 -> 6.9 % (case 8, T = 1.11 T_min), TOL met
+#: in 12 instead of 11.
 SCHEDULES: tuple[dict[str, Any], ...] = ({"ratio": 1.5, "lens_boxes": (20_000, 32)},
                                          {"refine_time_every": 2},
                                          {"refine_time_every": 0, "max_ratio": 64.0})

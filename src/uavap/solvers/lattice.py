@@ -58,9 +58,9 @@ LENS_BOXES = (20_000, 16)
 #: relaxed path says so (``refine_time_every=0``, up to ``V delta / g = 16``) was measured as
 #: the default at the same node budget: on the 30 random cases of benchmarks/quality.py the
 #: median gap went 2.68 -> 2.15 % (max 17.0 -> 11.7 %), but on the default scenario 3.15 ->
-#: 3.39 % at T = 12, 0.70 -> 0.99 % at T = 16 and 0.45 -> 0.52 % at T = 24, where the lens
-#: caps decide and want finer time pieces. So it is the second run where the gap stays wide
-#: (:data:`ADAPTIVE_GAP`), not the first.
+#: 3.39 % at T = 12 and 0.70 -> 0.82 % at T = 16. So it is the second run where the gap stays
+#: wide (:data:`ADAPTIVE_GAP`): random median 2.68 -> 2.11 %, auto's median time 0.97 ->
+#: 1.26 s (quality.py --speed --jobs 1).
 DEFAULT_OPTIONS: dict[str, Any] = {"lens_boxes": LENS_BOXES}
 #: Where the answer's gap is still above this after the default lattice (and its re-pruning),
 #: the adaptive lattice (:data:`ADAPTIVE_OPTIONS`) runs too, pruned with the answer, on the
