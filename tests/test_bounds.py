@@ -191,3 +191,59 @@ def test_the_merged_order_after_a_split_is_a_fresh_stable_sort(seed, n_boxes, n_
     order = np.argsort(key, kind="stable")
     want = np.argsort(np.concatenate([key[rest], child_key]), kind="stable")
     assert np.array_equal(_stable_order_after_split(order, rest, key, child_key), want)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenario=scenarios(), seed=st.integers(0, 2**32 - 1), rho=st.floats(1e-3, 3.0))
+def test_taylor_disk_bound_is_above_c_over_the_disk(scenario, seed, rho):
+    """The second-order bound of the lens caps' boxes never falls below C on its disk."""
+    from uavap.analysis.taylor import taylor_disk_bounds
+
+    rng = np.random.default_rng(seed)
+    centre = scenario.user_positions[rng.integers(scenario.n_users)] + rng.normal(0, 1, 2)
+    bound = taylor_disk_bounds(scenario, centre[None], np.array([rho]))[0]
+    radius = rho * np.sqrt(rng.uniform(size=2000))
+    angle = rng.uniform(0, 2 * np.pi, 2000)
+    points = centre + radius[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
+    points = np.vstack([points, centre])
+    assert sum_rate(scenario, points).max() <= bound
+
+
+def test_taylor_disk_bound_is_second_order_where_c_is_flat():
+    # Two equal users 2 apart, h = 1: C has a zero gradient at their midpoint. The
+    # separable bound there exceeds C by a multiple of rho, the Taylor bound by rho^2.
+    from uavap.analysis.taylor import taylor_disk_bounds
+    from uavap.model.channel import user_rate_profile
+
+    sc = Scenario([User((-1.0, 0.0)), User((1.0, 0.0))], Channel(1.0, 2.0),
+                  Uav((0.0, 0.0), (0.0, 0.0), 1.0, 1.0), 1.0)
+    centre = np.zeros((1, 2))
+    c0 = float(sum_rate(sc, centre)[0])
+    for rho in (1e-1, 1e-2, 1e-3):
+        taylor = taylor_disk_bounds(sc, centre, np.array([rho]))[0] - c0
+        separable = float(user_rate_profile(sc, np.array([1.0 - rho])).sum()) - c0
+        assert 0.0 <= taylor <= 2.0 * rho**2 and separable >= 0.5 * rho
+
+
+def test_second_order_lens_caps_are_tighter_and_still_valid(default_scenario):
+    # The same rounds of box refinement with each box also bounded to second order: every
+    # cap stays above C at sampled reachable positions, and their sum is smaller.
+    from uavap.analysis.lens import lens_interval_bounds_from
+
+    sc = default_scenario.with_horizon(12.0)
+    edges = np.linspace(0.0, sc.horizon, 97)
+    caps = {order: lens_interval_bounds_from(sc, edges[:-1], edges[1:], target_boxes=2000,
+                                             refine_rounds=6, second_order=order)[0]
+            for order in (False, True)}
+    width = np.diff(edges)
+    assert width @ caps[True] < width @ caps[False] * (1 - 1e-3)
+    rng = np.random.default_rng(5)
+    speed = sc.uav.max_speed
+    for index in range(edges.size - 1):
+        t = rng.uniform(edges[index], edges[index + 1], 400)
+        angle = rng.uniform(0, 2 * np.pi, 400)
+        points = sc.start + (speed * t * np.sqrt(rng.uniform(size=400)))[:, None] * np.column_stack(
+            [np.cos(angle), np.sin(angle)])
+        ok = np.linalg.norm(points - sc.end, axis=1) <= speed * (sc.horizon - t)
+        if ok.any():
+            assert sum_rate(sc, points[ok]).max() <= caps[True][index]

@@ -205,15 +205,16 @@ def test_linear_majorant_edge_cases(default_scenario):
 
 
 def test_auto_bounds_max_min_with_the_lattice_of_its_dual_plane(max_min_24):
-    # T = 24: the lattice at the max-min bound's dual weights gives 5.7185 (5.7288 with 8
-    # rounds of lens caps), the lens at the same weights 5.7280: what remains of the gap
+    # T = 24: the lattice at the max-min bound's dual weights gives 5.7173 (5.7185 with
+    # first-order lens caps, 5.7288 with 8 rounds of them), the lens at the same weights
+    # 5.7280: what remains of the gap
     # to 5.1945 is the duality gap, not the lattice.
     from uavap.solvers.lattice import supporting_lattice_bound
 
     answer = solve(max_min_24, "nlp")
     value, lattice, (constant, weights) = supporting_lattice_bound(answer)
     assert constant == 0.0 and weights @ max_min_24.weights == pytest.approx(1.0)
-    assert value == pytest.approx(5.7185, abs=1e-3)
+    assert value == pytest.approx(5.7173, abs=2e-4)
     assert answer.objective <= value <= answer.upper_bound
     assert lattice.value == value
 
@@ -221,7 +222,8 @@ def test_auto_bounds_max_min_with_the_lattice_of_its_dual_plane(max_min_24):
 def test_auto_bounds_fair_objectives_with_the_lattice_of_a_supporting_plane(default_scenario):
     # Proportional fairness at T = 24: the per-user bound alone gave 13.466 (a gap of 175 %
     # in the geometric mean of the bits); the relaxed lattice of the tangent plane at the
-    # nlp answer's bits gives 8.978 (at auto's, 8.994: a gap of 12.7 %).
+    # nlp answer's bits gives 8.972 (8.978 with first-order lens caps; at auto's, 8.994:
+    # a gap of 12.7 %).
     from uavap.solvers.lattice import supporting_lattice_bound
 
     fair = default_scenario.with_objective("proportional_fair")
@@ -229,7 +231,7 @@ def test_auto_bounds_fair_objectives_with_the_lattice_of_a_supporting_plane(defa
     assert plain.upper_bound == pytest.approx(13.4662, abs=1e-3)
     value, _, (constant, weights) = supporting_lattice_bound(plain)
     assert plain.objective <= value < plain.upper_bound
-    assert value == pytest.approx(8.978, abs=2e-3)
+    assert value == pytest.approx(8.972, abs=1e-3)
     # Rigorous: above every plan (each plan's bits lie under the same plane).
     for method, options in (("straight", None), ("sca", {"n_intervals": 60}),
                             ("nlp", {"init": "straight", "n_intervals": 80})):

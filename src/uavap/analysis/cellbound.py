@@ -57,6 +57,7 @@ from uavap.analysis.cellgrid import (
     _transfer,
 )
 from uavap.analysis.lens import LensBoxes, lens_interval_bounds_from
+from uavap.analysis.taylor import centre_terms, curvature_terms, taylor_sum
 from uavap.model.channel import _CHUNK_ENTRIES, user_rate_profile
 from uavap.model.limits import check_memory
 from uavap.model.scenario import Scenario
@@ -175,10 +176,6 @@ def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
     """
     users = scenario.user_positions
     weights = scenario.weights
-    gamma = scenario.snr_gains
-    h2 = scenario.uav.altitude**2
-    b = scenario.channel.path_loss_exponent / 2.0
-    ln2 = math.log(2.0)
     n_cells, m = centres.shape[0], radii.size
     out = np.empty((n_cells, m))
     step = max(1, _CHUNK_ENTRIES // (4 * max(scenario.n_users, 1)))
@@ -186,29 +183,15 @@ def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
     for lo in range(0, n_cells, step):
         block = centres[lo : lo + step]
         diff = block[:, None, :] - users[None]
-        offset = np.abs(diff)
-        gap = np.maximum(offset - half, 0.0)
+        gap = np.maximum(np.abs(diff) - half, 0.0)
         to_cell = np.hypot(gap[..., 0], gap[..., 1])
-        to_centre = np.hypot(offset[..., 0], offset[..., 1])
-        z = h2 + to_centre**2
-        zb = z**b
-        value_k = np.log1p(gamma / zb) / ln2 * weights  # w_k R_k(c)
-        slope_k = -(b / ln2) * gamma / (z * (zb + gamma))  # phi'(z)
-        grad_k = (2.0 * slope_k * weights)[..., None] * diff  # w_k grad R_k(c)
+        to_centre, value_k, grad_k = centre_terms(scenario, diff)
         for i, radius in enumerate(radii):
             rho = rho_all[i]
             dist = np.maximum(to_cell * (1 - _SAFETY) - radius * (1 + _SAFETY)
                               - _SAFETY * scenario.uav.altitude, 0.0)
             separable_k = user_rate_profile(scenario, dist) * weights * (1 + _MARGIN)
-            r_min = np.maximum(to_centre * (1 - _SAFETY) - rho, 0.0)
-            r_max = (to_centre + rho) * (1 + _SAFETY)
-            z_min, z_max = h2 + r_min**2, h2 + r_max**2
-            zb_max, zb_min = z_max**b, z_min**b
-            second_max = (b / ln2) * gamma * ((b + 1.0) * zb_max + gamma) / (
-                z_min * (zb_min + gamma)) ** 2
-            slope_max = -(b / ln2) * gamma / (z_max * (zb_max + gamma))
-            curvature_k = (4.0 * r_max**2 * second_max + 2.0 * slope_max) * weights
-            curvature_k = curvature_k + np.abs(curvature_k) * _MARGIN
+            curvature_k = curvature_terms(scenario, to_centre, rho)
             best = np.full(block.shape[0], np.inf)
             for kappa in _SPLITS:
                 near = (np.ones(to_centre.shape, dtype=bool) if kappa == np.inf
@@ -219,10 +202,8 @@ def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
                     best = np.minimum(best, part_sep)
                     continue
                 value_f = np.where(far, value_k, 0.0).sum(axis=1)
-                grad_f = np.where(far[..., None], grad_k, 0.0).sum(axis=1)
-                curv_f = np.where(far, curvature_k, 0.0).sum(axis=1)
-                taylor = (value_f * (1 + _MARGIN) + np.hypot(grad_f[:, 0], grad_f[:, 1])
-                          * (1 + _MARGIN) * rho + np.maximum(curv_f, 0.0) * rho**2 / 2.0)
+                taylor = taylor_sum(value_f, np.where(far[..., None], grad_k, 0.0).sum(axis=1),
+                                    np.where(far, curvature_k, 0.0).sum(axis=1), rho)
                 best = np.minimum(best, part_sep + taylor * (1 + _MARGIN)
                                   + 1e-12 * (np.abs(value_f) + part_sep))
             out[lo : lo + step, i] = best
@@ -263,6 +244,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
                  threshold: float | Callable[[], float],
                  cap: float, lens_caps: bool = True, lens_boxes: tuple[int, int] = (20_000, 8),
                  tiling: list[LensBoxes] | None = None, deadline: float = math.inf,
+                 lens_second_order: bool = True,
                  ) -> tuple[float, list[np.ndarray], int, np.ndarray, float]:
     """Forward and backward DP: (value, kept masks, nodes, best path, its undilated value).
 
@@ -300,7 +282,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
         lens, refined = lens_interval_bounds_from(
             scenario, edges[:-1], edges[1:], target_boxes=lens_boxes[0],
             refine_rounds=lens_boxes[1] if not tiling else (lens_boxes[1] + 1) // 2,
-            boxes=tiling[0] if tiling else None)
+            boxes=tiling[0] if tiling else None, second_order=lens_second_order)
         if tiling is not None:
             tiling[:] = [refined]
     offsets = np.arange(1, substeps + 1)
@@ -425,6 +407,7 @@ def relaxed_lattice_bound(
     max_ratio: float = ADAPTIVE_MAX_RATIO,
     lens_caps: bool = True,
     lens_boxes: tuple[int, int] = (20_000, 8),
+    lens_second_order: bool = True,
     weights: np.ndarray | None = None,
 ) -> LatticeBound:
     """A rigorous upper bound of ``sum_k w_k b_k`` from the relaxed lattice (module docstring).
@@ -476,6 +459,9 @@ def relaxed_lattice_bound(
         per level).
     lens_boxes : (int, int)
         Boxes and refine rounds of those lens bounds.
+    lens_second_order : bool
+        Bound C over their boxes by the smaller of the separable and the second-order
+        bound (:mod:`uavap.analysis.taylor`): tighter caps for the same rounds.
     weights : ndarray, optional
         Non-negative rate weights (default the scenario's).
 
@@ -541,7 +527,8 @@ def relaxed_lattice_bound(
         try:
             dp_value, kept, nodes, level_path, path_in_cells = _solve_level(
                 scenario, state, substeps, resolved, cap, lens_caps, lens_boxes, tiling,
-                deadline=math.inf if time_limit is None else started + time_limit)
+                deadline=math.inf if time_limit is None else started + time_limit,
+                lens_second_order=lens_second_order)
         except _OutOfTime as out:  # the limit is firm: the level stops here
             theta = resolved()
             if out.value is not None and max(out.value, theta) < best:

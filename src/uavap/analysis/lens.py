@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavap.analysis.static import StaticOptimum, static_optimum
+from uavap.analysis.taylor import taylor_disk_bounds
 from uavap.analysis.zonecells import boxes_blocked
 from uavap.model.channel import (
     _CHUNK_ENTRIES,
@@ -185,7 +186,7 @@ def _first_fits(order: np.ndarray, to_start: np.ndarray, to_end: np.ndarray,
 
 def _box_bound(
     scenario: Scenario, t_a: np.ndarray, t_b: np.ndarray, target_boxes: int, rounds: int,
-    boxes: LensBoxes | None = None,
+    boxes: LensBoxes | None = None, second_order: bool = False,
 ) -> tuple[np.ndarray, LensBoxes]:
     """Per-interval bound from boxes tiling the reachable ellipse, refined where it matters.
 
@@ -196,7 +197,8 @@ def _box_bound(
     is decided. Boxes entirely inside a no-fly zone or outside the area hold no admissible
     plan and are dropped (:mod:`uavap.analysis.zonecells`). ``boxes``: start from this
     tiling (of the same scenario) instead of a uniform one; the refined tiling is returned
-    with the bounds.
+    with the bounds. ``second_order``: a box's bound is also at most the Taylor bound over
+    its circumscribed disk (:mod:`uavap.analysis.taylor`), the smaller of the two.
     """
     horizon, speed = scenario.horizon, scenario.uav.max_speed
     reach = speed * horizon
@@ -221,6 +223,14 @@ def _box_bound(
             gap = np.maximum(np.abs(centres[lo : lo + step, None, :] - users[None]) - half, 0.0)
             dist = np.maximum(np.hypot(gap[..., 0], gap[..., 1]) * (1 - _SAFETY), 0.0)
             values[lo : lo + step] = user_rate_profile(scenario, dist) @ scenario.weights
+        if second_order:
+            # Tight to second order near a maximum (the separable bound is first order):
+            # the lens caps converge in fewer rounds where the plan hovers or turns.
+            step = max(1, step // 4)
+            for lo in range(0, centres.shape[0], step):
+                sl = slice(lo, lo + step)
+                values[sl] = np.minimum(values[sl], taylor_disk_bounds(
+                    scenario, centres[sl], side[sl] * (np.sqrt(2.0) / 2.0)))
         return values, box_distance(scenario.start), box_distance(scenario.end)
 
     def free(centres: np.ndarray, side: np.ndarray) -> np.ndarray:
@@ -364,12 +374,13 @@ def lens_interval_bounds(
 def lens_interval_bounds_from(
     scenario: Scenario, t_a: np.ndarray, t_b: np.ndarray, *,
     target_boxes: int = DEFAULT_BOXES, refine_rounds: int = DEFAULT_REFINE_ROUNDS,
-    boxes: LensBoxes | None = None,
+    boxes: LensBoxes | None = None, second_order: bool = False,
 ) -> tuple[np.ndarray, LensBoxes]:
     """:func:`lens_interval_bounds` from the tiling ``boxes`` (None: a uniform one).
 
     Also returns the tiling refined for these intervals: passed to the next, finer call
     it saves the uniform start and keeps the refinement (the bound can only tighten).
+    ``second_order``: see :func:`_box_bound`.
     """
     t_a, t_b = np.asarray(t_a, dtype=float), np.asarray(t_b, dtype=float)
     horizon, speed = scenario.horizon, scenario.uav.max_speed
@@ -381,5 +392,6 @@ def lens_interval_bounds_from(
                                  scenario.end, speed * (horizon - t_a[lo:hi]))
         dist = np.maximum(dist * (1 - _SAFETY) - _SAFETY * scenario.uav.altitude, 0.0)
         out[lo:hi] = (user_rate_profile(scenario, dist) @ scenario.weights) * (1 + _SAFETY)
-    box, refined = _box_bound(scenario, t_a, t_b, target_boxes, refine_rounds, boxes)
+    box, refined = _box_bound(scenario, t_a, t_b, target_boxes, refine_rounds, boxes,
+                              second_order)
     return np.minimum(out, box), refined
