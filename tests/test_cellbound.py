@@ -285,6 +285,12 @@ def test_level_time_prediction_fits_steps_and_nodes():
     # One level: time per node.
     assert _predicted_time(levels[-1:], 768, 2_280_000) == pytest.approx(
         1.15 * levels[-1].time_s * 2, rel=1e-9)
+    # A level that timed its lens caps: they follow the steps, the rest the nodes (the fit
+    # through two such levels would have b < 0 here and fall back to time per node).
+    timed = [LatticeLevel(0.1, 256, 1.0, 1.0, 250_000, 0, 0.32, 0.255),
+             LatticeLevel(0.1, 512, 1.0, 1.0, 1_340_000, 0, 0.77, 0.552)]
+    want = 0.552 * 2 + (0.77 - 0.552) * 8_380_000 / 1_340_000
+    assert _predicted_time(timed, 1024, 8_380_000) == pytest.approx(1.15 * want, rel=1e-9)
 
 
 def test_threshold_given_later_gives_the_same_bound():

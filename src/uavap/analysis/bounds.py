@@ -22,6 +22,7 @@ from uavap.analysis.lens import (
     _time_grid,
     upper_bound,
 )
+from uavap.analysis.taylor import hessian_bounds
 from uavap.analysis.timesharing import (
     TimeSharing,
     candidate_points,
@@ -176,19 +177,13 @@ def _cell_value_bounds(scenario: Scenario, centres: np.ndarray, sides: np.ndarra
 
     Over a cell of centre c and half-side a, Taylor's theorem gives
     ``C(p) <= C(c) + |grad C(c)| a sqrt(2) + M+ a^2`` with M an upper bound of the largest
-    eigenvalue of the Hessian over the cell: ``Hess R_k = 4 phi''(z) d d^T + 2 phi'(z) I``,
-    whose largest eigenvalue is at most ``4 r_max^2 phi''_max + 2 phi'(z_max)`` (phi' < 0
-    increases with z; ``phi''`` is bounded by its increasing numerator at z_max over its
-    increasing denominator at z_min). Near a maximum the gradient vanishes and the bound
+    eigenvalue of the Hessian over the cell (:func:`uavap.analysis.taylor.hessian_bounds`,
+    with the distances to the cell itself). Near a maximum the gradient vanishes and the bound
     is off by O(a^2), where the first-order bound ``sum_k w_k f_k(dist(u_k, cell))`` is off
     by O(a); the smaller of the two is returned, rounded outward.
     """
     users = scenario.user_positions
     weights = scenario.weights
-    gamma = scenario.snr_gains
-    h2 = scenario.uav.altitude**2
-    b = scenario.channel.path_loss_exponent / 2.0
-    ln2 = np.log(2.0)
     half = sides / 2.0
     values = np.asarray(sum_rate(scenario, centres), dtype=float)
     gradient = np.linalg.norm(sum_rate_gradient(scenario, centres), axis=-1)
@@ -203,13 +198,8 @@ def _cell_value_bounds(scenario: Scenario, centres: np.ndarray, sides: np.ndarra
                            - _SAFETY * scenario.uav.altitude, 0.0)
         far = offset + a
         r_max = np.hypot(far[..., 0], far[..., 1]) * (1 + _SAFETY)
-        z_min, z_max = h2 + r_min**2, h2 + r_max**2
         first[lo : lo + step] = user_rate_profile(scenario, r_min) @ weights
-        zb_max, zb_min = z_max**b, z_min**b
-        second_max = (b / ln2) * gamma * ((b + 1.0) * zb_max + gamma) / (
-            z_min * (zb_min + gamma)) ** 2
-        slope_max = -(b / ln2) * gamma / (z_max * (zb_max + gamma))
-        curvature[lo : lo + step] = (4.0 * r_max**2 * second_max + 2.0 * slope_max) @ weights
+        curvature[lo : lo + step] = hessian_bounds(scenario, r_min, r_max) @ weights
     margin = 1 + 1e-10
     taylor = (values * margin + gradient * margin * half * np.sqrt(2.0) * margin
               + np.maximum(curvature * margin, 0.0) * half**2 * margin)

@@ -101,6 +101,9 @@ class LatticeLevel:
         Nodes whose value through them reaches the threshold (they seed the next level).
     time_s : float
         Wall time of the level.
+    lens_time_s : float
+        The part of it spent on the lens caps (their cost follows the time pieces, the
+        rest the nodes).
     """
 
     grid_step: float
@@ -110,6 +113,7 @@ class LatticeLevel:
     nodes: int
     kept: int
     time_s: float
+    lens_time_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -245,8 +249,11 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
                  cap: float, lens_caps: bool = True, lens_boxes: tuple[int, int] = (20_000, 8),
                  tiling: list[LensBoxes] | None = None, deadline: float = math.inf,
                  lens_second_order: bool = True,
-                 ) -> tuple[float, list[np.ndarray], int, np.ndarray, float]:
-    """Forward and backward DP: (value, kept masks, nodes, best path, its undilated value).
+                 ) -> tuple[float, list[np.ndarray], int, np.ndarray, float, float]:
+    """Forward and backward DP: value, kept masks, nodes, best path, its value, lens time.
+
+    The path's value is without the rewards' time dilation (:func:`_dilation_decides`);
+    the lens time is what the lens caps took.
 
     ``tiling``: the lens caps' box tiling of the previous level (refined further here and
     left in its place for the next level); empty or None: start uniform. Past
@@ -277,7 +284,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
     cell_bounds = np.minimum(_cell_bounds(scenario, centres, grid.side / 2.0, radii), cap)
     # Every piece [p h, (p + 1) h] of time is also capped by the lens bound of that piece.
     edges = np.linspace(0.0, horizon, 2 * substeps * n + 1)
-    lens = None
+    lens, lens_started = None, time.perf_counter()
     if lens_caps:
         lens, refined = lens_interval_bounds_from(
             scenario, edges[:-1], edges[1:], target_boxes=lens_boxes[0],
@@ -285,6 +292,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
             boxes=tiling[0] if tiling else None, second_order=lens_second_order)
         if tiling is not None:
             tiling[:] = [refined]
+    lens_time = time.perf_counter() - lens_started
     offsets = np.arange(1, substeps + 1)
     ones = np.ones(substeps)  # sums over the pieces as a matrix-vector product (fast)
     rewards: list[np.ndarray] = []
@@ -348,7 +356,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
             if side is not None:
                 in_cells += piece * float(np.minimum(undilated[j], lens[side]).sum()
                                           if lens is not None else undilated[j] * side.size)
-    return value * (1 + _FINAL), kept, int(linear.size), path, in_cells
+    return value * (1 + _FINAL), kept, int(linear.size), path, in_cells, lens_time
 
 
 def _dilation_decides(value: float, path_in_cells: float, theta: float) -> bool:
@@ -370,13 +378,20 @@ def _dilation_decides(value: float, path_in_cells: float, theta: float) -> bool:
 def _predicted_time(levels: list[LatticeLevel], n_steps: int, nodes: int) -> float:
     """The time a level of ``n_steps`` steps and ``nodes`` nodes will take, with a margin.
 
-    A level costs per step (the windows' Python work, the lens caps) and per node: with two
-    levels run, ``a n_steps + b nodes`` fitted through them (at T = 24 on the default
-    scenario it predicted 2.46 s for a level that took 2.52 s, where time per node alone
-    said 4.3 s); with one, the time per node. The margin is 15 %; a level still running at
-    the limit is stopped anyway.
+    A level costs per step (the lens caps, the windows' Python work) and per node. Where
+    the last level timed its lens caps, they scale with the steps and the rest with the
+    nodes (at T = 20 on the default scenario with second-order caps, the fit below had
+    ``b < 0`` and its fallback, time per node, said 6.1 s for a level of 2.9 s). Otherwise,
+    with two levels run, ``a n_steps + b nodes`` fitted through them (at T = 24 it predicted
+    2.46 s for a level that took 2.52 s, where time per node alone said 4.3 s); with one,
+    the time per node. The margin is 15 %; a level still running at the limit is stopped
+    anyway.
     """
     last = levels[-1]
+    if last.lens_time_s > 0.0:
+        rest = max(last.time_s - last.lens_time_s, 0.0)
+        return 1.15 * (last.lens_time_s * n_steps / max(last.n_steps, 1)
+                       + rest * nodes / max(last.nodes, 1))
     per_node = 1.15 * last.time_s * nodes / max(last.nodes, 1)
     if len(levels) < 2:
         return per_node
@@ -525,7 +540,7 @@ def relaxed_lattice_bound(
                 break
         level_start = time.perf_counter()
         try:
-            dp_value, kept, nodes, level_path, path_in_cells = _solve_level(
+            dp_value, kept, nodes, level_path, path_in_cells, lens_time = _solve_level(
                 scenario, state, substeps, resolved, cap, lens_caps, lens_boxes, tiling,
                 deadline=math.inf if time_limit is None else started + time_limit,
                 lens_second_order=lens_second_order)
@@ -540,7 +555,7 @@ def relaxed_lattice_bound(
         value = max(dp_value, theta)
         n_kept = int(sum(int(k.sum()) for k in kept))
         levels.append(LatticeLevel(state.grid.side, state.n_steps, value, dp_value, nodes,
-                                   n_kept, time.perf_counter() - level_start))
+                                   n_kept, time.perf_counter() - level_start, lens_time))
         if value < best:
             best = value
             path = level_path

@@ -40,21 +40,34 @@ def centre_terms(scenario: Scenario, diff: np.ndarray
     return to_centre, value_k, grad_k
 
 
-def curvature_terms(scenario: Scenario, to_centre: np.ndarray, rho: float | np.ndarray
-                    ) -> np.ndarray:
-    """``M_k``, rounded up: bounds of user k's Hessian's largest eigenvalue over the disk."""
+def hessian_bounds(scenario: Scenario, r_min: np.ndarray, r_max: np.ndarray) -> np.ndarray:
+    """Unweighted bounds of each rate's largest Hessian eigenvalue for distances in a range.
+
+    Where the distance to user k lies in ``[r_min, r_max]``, the largest eigenvalue of
+    ``Hess R_k`` is at most ``4 r_max^2 phi''_max + 2 phi'(z_max)``.
+
+    ``Hess R_k = 4 phi''(z) d d^T + 2 phi'(z) I``; ``phi' < 0`` increases with z, and
+    ``phi''`` is at most its increasing numerator at ``z_max`` over its increasing
+    denominator at ``z_min``. ``r_min``, ``r_max``: (..., K).
+    """
     gamma = scenario.snr_gains
     h2 = scenario.uav.altitude**2
     b = scenario.channel.path_loss_exponent / 2.0
     ln2 = math.log(2.0)
-    r_min = np.maximum(to_centre * (1 - _SAFETY) - rho, 0.0)
-    r_max = (to_centre + rho) * (1 + _SAFETY)
     z_min, z_max = h2 + r_min**2, h2 + r_max**2
     zb_max, zb_min = z_max**b, z_min**b
     second_max = (b / ln2) * gamma * ((b + 1.0) * zb_max + gamma) / (
         z_min * (zb_min + gamma)) ** 2
     slope_max = -(b / ln2) * gamma / (z_max * (zb_max + gamma))
-    curvature_k = (4.0 * r_max**2 * second_max + 2.0 * slope_max) * scenario.weights
+    return 4.0 * r_max**2 * second_max + 2.0 * slope_max
+
+
+def curvature_terms(scenario: Scenario, to_centre: np.ndarray, rho: float | np.ndarray
+                    ) -> np.ndarray:
+    """``M_k``, rounded up: bounds of user k's Hessian's largest eigenvalue over the disk."""
+    r_min = np.maximum(to_centre * (1 - _SAFETY) - rho, 0.0)
+    r_max = (to_centre + rho) * (1 + _SAFETY)
+    curvature_k = hessian_bounds(scenario, r_min, r_max) * scenario.weights
     return curvature_k + np.abs(curvature_k) * _MARGIN
 
 
@@ -80,4 +93,5 @@ def taylor_disk_bounds(scenario: Scenario, centres: np.ndarray, rho: np.ndarray
     return bound * (1 + _MARGIN) + 1e-12 * np.abs(value)
 
 
-__all__ = ["centre_terms", "curvature_terms", "taylor_disk_bounds", "taylor_sum"]
+__all__ = ["centre_terms", "curvature_terms", "hessian_bounds", "taylor_disk_bounds",
+           "taylor_sum"]
