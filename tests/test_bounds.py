@@ -247,3 +247,69 @@ def test_second_order_lens_caps_are_tighter_and_still_valid(default_scenario):
         ok = np.linalg.norm(points - sc.end, axis=1) <= speed * (sc.horizon - t)
         if ok.any():
             assert sum_rate(sc, points[ok]).max() <= caps[True][index]
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), size=st.integers(1, 70), n_ranges=st.integers(0, 40))
+def test_range_tables_are_the_brute_force_maxima_and_minima(seed, size, n_ranges):
+    from uavap.analysis.lens import _range_max_scatter, _range_min
+
+    rng = np.random.default_rng(seed)
+    lo = rng.integers(-2, size + 2, n_ranges)
+    hi = lo + rng.integers(-3, size, n_ranges)
+    lo_c, hi_c = np.clip(lo, 0, size - 1), np.clip(hi, 0, size - 1)
+    values = rng.normal(size=n_ranges)
+    want = np.full(size, -np.inf)
+    for a, b, v in zip(lo_c, hi_c, values, strict=True):
+        if b >= a:
+            want[a : b + 1] = np.maximum(want[a : b + 1], v)
+    assert np.array_equal(_range_max_scatter(size, lo_c, hi_c, values), want)
+    table = rng.normal(size=size)
+    minima = np.array([table[a : b + 1].min() if b >= a else np.inf
+                       for a, b in zip(lo_c, hi_c, strict=True)])
+    assert np.array_equal(_range_min(table, lo_c, hi_c), minima)
+
+
+@pytest.mark.parametrize("zones", [False, True])
+def test_pruned_boxes_change_neither_the_caps_nor_the_tiling(default_scenario, zones,
+                                                             monkeypatch):
+    # Boxes below every lower bound of the intervals they fit wait aside during the rounds:
+    # the caps are the same numbers, and the tiling passed on holds the same boxes.
+    from uavap.analysis import lens
+
+    sc = default_scenario.with_horizon(14.0)
+    if zones:
+        sc = Scenario.from_dict({**sc.to_dict(), "constraints": [
+            {"kind": "no_fly_zone", "circle": {"center": [3.0, 4.0], "radius": 1.2}},
+            {"kind": "area", "box": [[-0.5, -0.5], [8.5, 8.5]]}]})
+
+    def chained(second_order):
+        out, tiling = [], None
+        for n in (24, 96):
+            edges = np.linspace(0.0, sc.horizon, n + 1)
+            caps, tiling = lens.lens_interval_bounds_from(
+                sc, edges[:-1], edges[1:], target_boxes=2000, refine_rounds=6,
+                boxes=tiling, second_order=second_order)
+            out.append(caps)
+        key = np.lexsort((tiling.sides, tiling.centres[:, 1], tiling.centres[:, 0]))
+        return out, tiling.centres[key], tiling.values[key]
+
+    live_fractions = []
+
+    def recorded(*args):
+        out = live_boxes(*args)
+        live_fractions.append(out[0].mean())
+        return out
+
+    live_boxes = lens._live_boxes
+    for second_order in (False, True):
+        with monkeypatch.context() as patch:
+            patch.setattr(lens, "_live_boxes", recorded)
+            pruned = chained(second_order)
+        with monkeypatch.context() as patch:
+            patch.setattr(lens, "_live_boxes", lambda *args: None)
+            plain = chained(second_order)
+        for a, b in zip(pruned[0], plain[0], strict=True):
+            assert np.array_equal(a, b)
+        assert np.array_equal(pruned[1], plain[1]) and np.array_equal(pruned[2], plain[2])
+    assert min(live_fractions) < 0.5  # the rounds did leave boxes aside

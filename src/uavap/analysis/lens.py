@@ -33,6 +33,7 @@ from uavap.analysis.taylor import taylor_disk_bounds
 from uavap.analysis.zonecells import boxes_blocked
 from uavap.model.channel import (
     _CHUNK_ENTRIES,
+    sum_rate,
     user_rate_profile,
 )
 from uavap.model.limits import check_memory
@@ -184,6 +185,90 @@ def _first_fits(order: np.ndarray, to_start: np.ndarray, to_end: np.ndarray,
     return chosen
 
 
+def _range_max_scatter(size: int, lo: np.ndarray, hi: np.ndarray,
+                       values: np.ndarray) -> np.ndarray:
+    """``out[i]``: the largest ``values[j]`` with ``lo[j] <= i <= hi[j]`` (-inf: none).
+
+    Each range is covered by two of length ``2^l`` (a sparse table filled in reverse),
+    then pushed down to single indices: O((size + ranges) log size).
+    """
+    ok = hi >= lo
+    lo, hi, values = lo[ok], hi[ok], values[ok]
+    levels = max(1, int(size).bit_length())
+    table = [np.full(size, -np.inf) for _ in range(levels)]
+    level = np.frexp((hi - lo + 1).astype(float))[1] - 1  # floor(log2(length)), exact
+    for l_value in np.unique(level):
+        sel = level == l_value
+        np.maximum.at(table[l_value], lo[sel], values[sel])
+        np.maximum.at(table[l_value], hi[sel] - (1 << int(l_value)) + 1, values[sel])
+    for l_value in range(levels - 1, 0, -1):
+        half = 1 << (l_value - 1)
+        np.maximum(table[l_value - 1], table[l_value], out=table[l_value - 1])
+        np.maximum(table[l_value - 1][half:], table[l_value][: size - half],
+                   out=table[l_value - 1][half:])
+    return table[0]
+
+
+def _range_min(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``min(values[lo[j] : hi[j] + 1])`` per j (+inf for an empty range): a sparse table."""
+    out = np.full(lo.size, np.inf)
+    ok = hi >= lo
+    if not ok.any():
+        return out
+    table = [values]
+    while (1 << len(table)) <= values.size:  # row l: minima over runs of length 2^l
+        width = 1 << (len(table) - 1)
+        table.append(np.minimum(table[-1][:-width], table[-1][width:]))
+    lo, hi = lo[ok], hi[ok]
+    level = np.frexp((hi - lo + 1).astype(float))[1] - 1
+    part = np.empty(lo.size)
+    for l_value in np.unique(level):
+        sel = level == l_value
+        row = table[int(l_value)]
+        part[sel] = np.minimum(row[lo[sel]], row[hi[sel] - (1 << int(l_value)) + 1])
+    out[ok] = part
+    return out
+
+
+def _fit_need(lower_bound: np.ndarray, to_start: np.ndarray, to_end: np.ndarray,
+              limit_start: np.ndarray, limit_end: np.ndarray) -> np.ndarray:
+    """Per box, the smallest lower bound over the (contiguous) intervals it fits."""
+    return _range_min(lower_bound, np.searchsorted(limit_start, to_start, side="left"),
+                      np.searchsorted(-limit_end, -to_end, side="right") - 1)
+
+
+def _live_boxes(scenario: Scenario, centres: np.ndarray, values: np.ndarray,
+                to_start: np.ndarray, to_end: np.ndarray, limit_start: np.ndarray,
+                limit_end: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The boxes that can still set some interval's bound, and the intervals' lower bounds.
+
+    None: the intervals are not in time order.
+
+    An interval's bound is always at least C at the centre of any box of the tiling that
+    lies in the interval's reachable set: some box holding that point fits the interval in
+    every round (splitting keeps the point in a child, which is never dropped unless the
+    point itself is blocked). So a box whose value is below that lower bound for every
+    interval it fits is never the first fit, and leaving it out changes neither the
+    bounds nor the splits; it stays in the tiling passed on (finer intervals may need it).
+    For intervals in time order each box fits, and each centre lies in the sets of, a
+    contiguous run of them.
+    """
+    if limit_start.size < 2 or np.any(np.diff(limit_start) < 0) or np.any(
+            np.diff(limit_end) > 0):
+        return None
+    size = limit_start.size
+    witness = ~boxes_blocked(scenario, centres, centres)
+    points = centres[witness]
+    lower = sum_rate(scenario, points) * (1 - 1e-9)
+    d_start = np.linalg.norm(points - scenario.start, axis=1) * (1 + 1e-12)
+    d_end = np.linalg.norm(points - scenario.end, axis=1) * (1 + 1e-12)
+    lower_bound = _range_max_scatter(
+        size, np.searchsorted(limit_start, d_start, side="left"),
+        np.searchsorted(-limit_end, -d_end, side="right") - 1, lower)
+    need = _fit_need(lower_bound, to_start, to_end, limit_start, limit_end)
+    return values >= need, lower_bound
+
+
 def _box_bound(
     scenario: Scenario, t_a: np.ndarray, t_b: np.ndarray, target_boxes: int, rounds: int,
     boxes: LensBoxes | None = None, second_order: bool = False,
@@ -250,6 +335,16 @@ def _box_bound(
         to_start, to_end = boxes.to_start, boxes.to_end
     limit_start = speed * t_b * (1 + 1e-12)
     limit_end = speed * (horizon - t_a) * (1 + 1e-12)
+    # Boxes that can no longer set any interval's bound wait aside (the tiling keeps them).
+    pruning = _live_boxes(scenario, centres, values, to_start, to_end, limit_start, limit_end)
+    parked: list[tuple[np.ndarray, ...]] = []
+    lower_bound = None
+    if pruning is not None:
+        live, lower_bound = pruning
+        parked.append((centres[~live], sides[~live], values[~live], to_start[~live],
+                       to_end[~live]))
+        centres, sides, values = centres[live], sides[live], values[live]
+        to_start, to_end = to_start[live], to_end[live]
     offsets = np.array([[-1, -1], [-1, 1], [1, -1], [1, 1]], dtype=float) / 4.0
 
     # Scan boxes best first; an interval takes the first box that may hold the UAV then.
@@ -273,6 +368,14 @@ def _box_bound(
         usable = free(child_centres, child_sides)
         child_centres, child_sides = child_centres[usable], child_sides[usable]
         child_values, child_start, child_end = describe(child_centres, child_sides)
+        if lower_bound is not None:
+            live = child_values >= _fit_need(lower_bound, child_start, child_end,
+                                             limit_start, limit_end)
+            parked.append((child_centres[~live], child_sides[~live], child_values[~live],
+                           child_start[~live], child_end[~live]))
+            child_centres, child_sides, child_values = (
+                child_centres[live], child_sides[live], child_values[live])
+            child_start, child_end = child_start[live], child_end[live]
         rest = np.ones(values.size, dtype=bool)
         rest[split] = False
         order = _stable_order_after_split(order, rest, -values, -child_values)
@@ -284,6 +387,10 @@ def _box_bound(
         to_start = np.concatenate([to_start[rest], child_start])
         to_end = np.concatenate([to_end[rest], child_end])
     result = np.where(chosen >= 0, values[np.maximum(chosen, 0)], np.inf)
+    if parked:
+        centres, sides, values, to_start, to_end = (
+            np.concatenate([a, *b]) for a, *b in zip(
+                (centres, sides, values, to_start, to_end), *parked, strict=True))
     return result * (1 + _SAFETY), LensBoxes(centres, sides, values, to_start, to_end)
 
 
