@@ -386,3 +386,18 @@ def test_a_wide_default_gap_runs_the_adaptive_lattice_too():
     assert result.upper_bound == again.value == record["value"]
     assert result.objective <= result.upper_bound < record["plain_value"]
     assert "adaptive" not in solve(default_scenario()).stats["bound"]
+
+
+def test_second_order_caps_and_finer_time_pieces_tighten_the_lattice():
+    # Default scenario, T = 24, certify's first schedule at level 3 (threshold auto's answer
+    # 32.0095): 32.1453 with first-order lens caps and 4 sub-steps per half step, 32.1287
+    # with second-order caps, 32.1103 with 6 sub-steps as well (certify's first schedule).
+    sc = default_scenario()
+    values = {}
+    for substeps, second_order in ((4, False), (4, True), (6, True)):
+        values[substeps, second_order] = relaxed_lattice_bound(
+            sc, threshold=32.00946, ratio=1.5, lens_boxes=(20_000, 32), max_levels=3,
+            substeps=substeps, lens_second_order=second_order).value
+    assert values[4, False] == pytest.approx(32.1453, abs=2e-4)
+    assert values[4, True] == pytest.approx(32.1287, abs=2e-4)
+    assert values[6, True] == pytest.approx(32.1103, abs=2e-4)

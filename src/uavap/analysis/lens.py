@@ -19,7 +19,11 @@ t = 0 and t = T, where the lens grows fastest.
 
 :func:`upper_bound` integrates this over 1000 intervals; :func:`lens_interval_bounds` gives
 the per-interval values for any intervals (the relaxed lattice caps its nodes with them,
-passing its refined boxes from level to level, :func:`lens_interval_bounds_from`).
+passing its refined boxes from level to level, :func:`lens_interval_bounds_from`, with each
+box also bounded to second order: :mod:`uavap.analysis.taylor`). The boxes are refined
+where they set an interval's bound; those that can no longer set any (below a lower bound,
+C at a box centre reachable throughout, of every interval they fit) wait aside, which
+changes no bound and saves most of the rounds' work.
 """
 
 from __future__ import annotations

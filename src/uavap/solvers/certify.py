@@ -38,16 +38,21 @@ DEFAULT_TIME_LIMIT = 60.0
 #: default scenario with --certify 0.002 --time-limit 10 the gap went 2.91 -> 2.78 % (T =
 #: 12), 0.324 -> 0.317 % (T = 20), 0.260 -> 0.215 % (T = 24), 0.159 -> 0.154 % (T = 40)
 #: against 16 rounds at ratio 2 (the same in two alternating runs). The random cases of
-#: benchmarks/quality.py are decided by the second schedule and did not change.
+#: benchmarks/quality.py are decided by the second schedule and did not change. With
+#: second-order lens caps, 6 sub-steps per half step instead of 4 (finer time pieces for
+#: the caps; finer reward pieces alone gave nothing): 0.2015 -> 0.190 % at T = 24 (met),
+#: 2.77 -> 2.73 % at T = 12, but 0.257 -> 0.268 % at T = 20 (a level fewer fits), the
+#: random cases the same (median 0.79 %, max 6.85 %).
 #: The third (time halved where the level's relaxed path says so, V delta / g up to 64: the
 #: max filter's work grows with it, which the time prediction does not see) runs
 #: in the time the second leaves when its next level would not fit: on those random cases
 #: (--certify 0.005 --time-limit 30, with the default solve's adaptive second run) the
 #: median went 0.90 -> 0.79 % and the max 13.4 -> 6.9 % (case 8, T = 1.11 T_min), TOL met
 #: in 12 instead of 11.
-SCHEDULES: tuple[dict[str, Any], ...] = ({"ratio": 1.5, "lens_boxes": (20_000, 32)},
-                                         {"refine_time_every": 2},
-                                         {"refine_time_every": 0, "max_ratio": 64.0})
+SCHEDULES: tuple[dict[str, Any], ...] = (
+    {"ratio": 1.5, "lens_boxes": (20_000, 32), "substeps": 6},
+    {"refine_time_every": 2},
+    {"refine_time_every": 0, "max_ratio": 64.0})
 #: A relaxed path farther than this (in altitudes) from the plan at some time seeds the NLP.
 SEED_DISTANCE = 0.5
 #: A re-seeded plan replaces the answer only when it is better by this relative margin: the
