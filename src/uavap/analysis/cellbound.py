@@ -160,23 +160,18 @@ class LatticeBound:
 # ------------------------------------------------------------------ cell value bounds
 
 
-#: Splits of the hybrid bound: users within ``kappa rho`` of the centre get the separable
-#: bound, the others the Taylor bound (0: all Taylor, inf: all separable). Intermediate
-#: splits (1, 2, 4) were measured: 0.002 % tighter on the default scenario at 3x the cost.
-_SPLITS = (0.0, np.inf)
-
-
 def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
                  radii: np.ndarray) -> np.ndarray:
     """Upper bounds of C over each square (centre, half-side) dilated by each radius: (P, m).
 
-    The set lies in the disk of radius ``rho = half sqrt 2 + r`` around the centre c. The
-    users split into near ones (within ``kappa rho`` of c), which contribute their separable
-    bound ``w_k f_k(dist(u_k, set))``, and far ones, whose sum ``C_F`` gets Taylor's bound
-    ``C_F(c) + |grad C_F(c)| rho + max(M_F, 0) rho^2 / 2`` with ``M_F = sum_F w_k M_k`` and
-    ``M_k = 4 r_max^2 phi''_max + 2 phi'(z_max)`` bounding the largest eigenvalue of user k's
-    Hessian over the disk. Each split is a bound; the smallest over :data:`_SPLITS` is
-    returned, rounded outward.
+    The set lies in the disk of radius ``rho = half sqrt 2 + r`` around the centre c. Two
+    bounds, the smaller returned (rounded outward): the separable bound
+    ``sum_k w_k f_k(dist(u_k, set))`` and Taylor's ``C(c) + |grad C(c)| rho + max(M, 0)
+    rho^2 / 2`` with ``M = sum_k w_k M_k`` and ``M_k = 4 r_max^2 phi''_max + 2 phi'(z_max)``
+    bounding the largest eigenvalue of user k's Hessian over the disk
+    (:mod:`uavap.analysis.taylor`). Hybrids (the separable bound for the users within
+    ``kappa rho`` of c, Taylor's for the others; kappa = 1, 2, 4) were measured: 0.002 %
+    tighter on the default scenario at 3x the cost.
     """
     users = scenario.user_positions
     weights = scenario.weights
@@ -190,27 +185,17 @@ def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
         gap = np.maximum(np.abs(diff) - half, 0.0)
         to_cell = np.hypot(gap[..., 0], gap[..., 1])
         to_centre, value_k, grad_k = centre_terms(scenario, diff)
+        value, grad = value_k.sum(axis=1), grad_k.sum(axis=1)
         for i, radius in enumerate(radii):
             rho = rho_all[i]
             dist = np.maximum(to_cell * (1 - _SAFETY) - radius * (1 + _SAFETY)
                               - _SAFETY * scenario.uav.altitude, 0.0)
-            separable_k = user_rate_profile(scenario, dist) * weights * (1 + _MARGIN)
-            curvature_k = curvature_terms(scenario, to_centre, rho)
-            best = np.full(block.shape[0], np.inf)
-            for kappa in _SPLITS:
-                near = (np.ones(to_centre.shape, dtype=bool) if kappa == np.inf
-                        else to_centre <= kappa * rho)
-                far = ~near
-                part_sep = np.where(near, separable_k, 0.0).sum(axis=1)
-                if not far.any():
-                    best = np.minimum(best, part_sep)
-                    continue
-                value_f = np.where(far, value_k, 0.0).sum(axis=1)
-                taylor = taylor_sum(value_f, np.where(far[..., None], grad_k, 0.0).sum(axis=1),
-                                    np.where(far, curvature_k, 0.0).sum(axis=1), rho)
-                best = np.minimum(best, part_sep + taylor * (1 + _MARGIN)
-                                  + 1e-12 * (np.abs(value_f) + part_sep))
-            out[lo : lo + step, i] = best
+            separable = (user_rate_profile(scenario, dist) @ weights) * (1 + _MARGIN) * (
+                1 + 1e-12)
+            curvature = curvature_terms(scenario, to_centre, rho).sum(axis=1)
+            taylor = (taylor_sum(value, grad, curvature, rho) * (1 + _MARGIN)
+                      + 1e-12 * np.abs(value))
+            out[lo : lo + step, i] = np.minimum(separable, taylor)
     return out
 
 
