@@ -31,28 +31,32 @@ from uavap.solvers.lattice import DEFAULT_BUDGET, bound_stats, combined, thresho
 
 #: Default time limit of ``certify`` in seconds.
 DEFAULT_TIME_LIMIT = 60.0
-#: The refinement schedules certify tries in turn (options of relaxed_lattice_bound). The
-#: first refines the lens caps twice as long as the default solve's lattice (32 rounds, 16
-#: per later level: they are exact where the plan flies straight from the start or to the
-#: end) with V delta / g = 1.5 instead of 2 (less dilation per cell): on the
-#: default scenario with --certify 0.002 --time-limit 10 the gap went 2.91 -> 2.78 % (T =
-#: 12), 0.324 -> 0.317 % (T = 20), 0.260 -> 0.215 % (T = 24), 0.159 -> 0.154 % (T = 40)
-#: against 16 rounds at ratio 2 (the same in two alternating runs). The random cases of
-#: benchmarks/quality.py are decided by the second schedule and did not change. With
-#: second-order lens caps, 6 sub-steps per half step instead of 4 (finer time pieces for
-#: the caps; finer reward pieces alone gave nothing): 0.2015 -> 0.190 % at T = 24 (met),
-#: 2.77 -> 2.73 % at T = 12, but 0.257 -> 0.268 % at T = 20 (a level fewer fits), the
-#: random cases the same (median 0.79 %, max 6.85 %).
-#: The third (time halved where the level's relaxed path says so, V delta / g up to 64: the
-#: max filter's work grows with it, which the time prediction does not see) runs
-#: in the time the second leaves when its next level would not fit: on those random cases
-#: (--certify 0.005 --time-limit 30, with the default solve's adaptive second run) the
-#: median went 0.90 -> 0.79 % and the max 13.4 -> 6.9 % (case 8, T = 1.11 T_min), TOL met
-#: in 12 instead of 11.
+#: The refinement schedules certify runs (options of relaxed_lattice_bound; see
+#: PROBE_SHARE for the order). The first refines the lens caps twice as long as the default
+#: solve's lattice (32 rounds, 16 per later level: they are exact where the plan flies
+#: straight from the start or to the end) with V delta / g = 1.5 instead of 2 (less
+#: dilation per cell): on the default scenario with --certify 0.002 --time-limit 10 the gap
+#: went 2.91 -> 2.78 % (T = 12), 0.324 -> 0.317 % (T = 20), 0.260 -> 0.215 % (T = 24),
+#: 0.159 -> 0.154 % (T = 40) against 16 rounds at ratio 2. With second-order lens caps, 6
+#: sub-steps per half step instead of 4 (finer time pieces for the caps; finer reward pieces
+#: alone gave nothing): 0.2015 -> 0.190 % at T = 24 (met), 2.77 -> 2.73 % at T = 12. The
+#: second (time halved every other level: V delta / g grows) suits short horizons, where
+#: the relaxed speed decides; the third (time halved where the level's relaxed path says
+#: so, V delta / g up to 64: the max filter's work grows with it, which the time prediction
+#: does not see) took quality.py's random cases (--certify 0.005 --time-limit 30) from a
+#: median of 0.90 to 0.79 % and a max of 13.4 to 6.9 % (case 8, T = 1.11 T_min).
 SCHEDULES: tuple[dict[str, Any], ...] = (
     {"ratio": 1.5, "lens_boxes": (20_000, 32), "substeps": 6},
     {"refine_time_every": 2},
     {"refine_time_every": 0, "max_ratio": 64.0})
+#: Each schedule first runs in this share of certify's time (a probe: its coarse levels);
+#: then, the smallest bound first, each runs again with all the time left. Against the
+#: schedules in turn (two thirds of the time to the first, the rest to the next, what that
+#: left to the third): the default scenario at T = 20 went 0.268 -> 0.243 % (T = 12, 24, 40
+#: unchanged); the random cases improved in 6 (case 1 4.6 -> 3.6 %, 17 2.0 -> 1.4 %, 26
+#: 3.1 -> 2.3 %), got worse in 1 (case 7, 2.2 -> 3.0 %, its first schedule's probe ranks
+#: it last), median and max unchanged (0.79 and 6.85 %).
+PROBE_SHARE = 0.1
 #: A relaxed path farther than this (in altitudes) from the plan at some time seeds the NLP.
 SEED_DISTANCE = 0.5
 #: A re-seeded plan replaces the answer only when it is better by this relative margin: the
@@ -144,35 +148,27 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
     if lattice_applies(sc):
         nlp = get_method("nlp")
         can_seed = nlp.accepts(sc) is None
-        # Refinement schedules: cells and steps halved together (V delta / g fixed: best
-        # where the dilation of the cells decides), steps halved every other level (the
-        # ratio grows: best where the relaxed speed decides, short horizons), and steps
-        # halved where the level's relaxed path says so (the adaptive refinement).
-        for index, schedule in enumerate(SCHEDULES):
-            gap = _gap(best, combined(best, lattice))
-            remaining = limit - (time.perf_counter() - started)
-            if (gap is not None and gap <= tol) or remaining <= 0:
-                break
-            # The first schedule decides most cases (measured: the default scenario at
-            # T = 20-40): two thirds of the time, the rest to the next, and what that
-            # leaves to the third.
-            share = remaining * (2.0 / 3.0 if index == 0 else 1.0)
+
+        def run(schedule: dict[str, Any], share: float, stage: str) -> LatticeBound | None:
+            # One lattice within ``share`` seconds; the NLP from its relaxed path if it
+            # leaves the plan (a better plan replaces the answer, raising the threshold).
+            nonlocal best, lattice
             lattice_now = objective_lattice_bound(
                 sc, threshold_of(best), rtol=tol, time_limit=share, max_levels=14, **schedule)
-            if lattice_now is None:
-                break
+            if lattice_now is None or not lattice_now.levels:  # no time for a level
+                return None
             if lattice is None or lattice_now.value < lattice.value:
                 lattice = lattice_now
             record.setdefault("schedules", []).append(
-                {**schedule, "value": lattice_now.value,
+                {**schedule, "stage": stage, "value": lattice_now.value,
                  "levels": len(lattice_now.levels),
                  "grid_step": lattice_now.grid_step if lattice_now.levels else None})
             gap = _gap(best, combined(best, lattice))
             if (gap is not None and gap <= tol) or not can_seed:
-                continue
+                return lattice_now
             seed = _seed_from(best, lattice_now)
             if seed is None or time.perf_counter() - started >= limit:
-                continue
+                return lattice_now
             trial = nlp.solve(sc, nlp.parse_options({"n_intervals": best.n_intervals,
                                                      "init": seed}))
             improved = _improves(trial, best)
@@ -183,6 +179,31 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
                     trial, method=result.method, upper_bound=result.upper_bound,
                     message=f"{result.message}; improved by the NLP from the bound's path",
                     stats={**result.stats, "reseed_nlp": dict(trial.stats)})
+            return lattice_now
+
+        def time_left() -> float | None:
+            # None once the gap is met or the time is up.
+            gap = _gap(best, combined(best, lattice))
+            remaining = limit - (time.perf_counter() - started)
+            return None if (gap is not None and gap <= tol) or remaining <= 0 else remaining
+
+        # Each refinement schedule first runs in a share of the time (its coarse levels
+        # cost little); then, best first, they run again with all the time left (their
+        # coarse levels again, a small part of it): a run whose next level would not fit
+        # leaves its time to the next.
+        probes: list[tuple[float, int]] = []
+        total = time_left()
+        for index, schedule in enumerate(SCHEDULES):
+            if time_left() is None or total is None:
+                break
+            probe = run(schedule, total * PROBE_SHARE, "probe")
+            if probe is not None:
+                probes.append((probe.value, index))
+        for _, index in sorted(probes):
+            remaining = time_left()
+            if remaining is None:
+                break
+            run(SCHEDULES[index], remaining, "final")
     bound = combined(best, lattice)
     gap = _gap(best, bound)
     record.update(gap=gap, met=gap is not None and gap <= tol,
