@@ -237,6 +237,17 @@ def test_second_order_lens_caps_are_tighter_and_still_valid(default_scenario):
             for order in (False, True)}
     width = np.diff(edges)
     assert width @ caps[True] < width @ caps[False] * (1 - 1e-3)
+    # A child box's bound is never above its parent's (a child's own second-order bound can
+    # be, by up to 0.1 %): one more round from a tiling never raises a box's value.
+    _, tiling = lens_interval_bounds_from(sc, edges[:-1], edges[1:], target_boxes=2000,
+                                          refine_rounds=3, second_order=True)
+    _, finer = lens_interval_bounds_from(sc, edges[:-1], edges[1:], target_boxes=2000,
+                                         refine_rounds=1, second_order=True, boxes=tiling)
+    inside = np.all(np.abs(finer.centres[:, None, :] - tiling.centres[None])
+                    <= tiling.sides[None, :, None] / 2, axis=2)
+    inside &= finer.sides[:, None] <= tiling.sides[None, :]
+    parent_value = np.where(inside, tiling.values[None, :], np.inf).min(axis=1)
+    assert np.all(finer.values <= parent_value)
     rng = np.random.default_rng(5)
     speed = sc.uav.max_speed
     for index in range(edges.size - 1):
@@ -255,9 +266,11 @@ def test_range_tables_are_the_brute_force_maxima_and_minima(seed, size, n_ranges
     from uavap.analysis.lens import _range_max_scatter, _range_min
 
     rng = np.random.default_rng(seed)
-    lo = rng.integers(-2, size + 2, n_ranges)
-    hi = lo + rng.integers(-3, size, n_ranges)
-    lo_c, hi_c = np.clip(lo, 0, size - 1), np.clip(hi, 0, size - 1)
+    # As searchsorted gives them: lo in [0, size] (size: past every interval), hi in
+    # [-1, size - 1] (-1: before every one); hi < lo is an empty range.
+    lo_c = rng.integers(0, size + 1, n_ranges)
+    hi_c = np.minimum(lo_c + rng.integers(-3, size, n_ranges), size - 1)
+    hi_c = np.maximum(hi_c, -1)
     values = rng.normal(size=n_ranges)
     want = np.full(size, -np.inf)
     for a, b, v in zip(lo_c, hi_c, values, strict=True):
@@ -270,18 +283,23 @@ def test_range_tables_are_the_brute_force_maxima_and_minima(seed, size, n_ranges
     assert np.array_equal(_range_min(table, lo_c, hi_c), minima)
 
 
-@pytest.mark.parametrize("zones", [False, True])
+@pytest.mark.parametrize("zones", [None, "area", "over a user"])
 def test_pruned_boxes_change_neither_the_caps_nor_the_tiling(default_scenario, zones,
                                                              monkeypatch):
     # Boxes below every lower bound of the intervals they fit wait aside during the rounds:
-    # the caps are the same numbers, and the tiling passed on holds the same boxes.
+    # the caps are the same numbers, and the tiling passed on holds the same boxes. The
+    # zone over the user at (2, 5) holds box centres that would raise a lower bound (0.0296
+    # of a cap, a review measured) if they counted as points a plan can reach.
     from uavap.analysis import lens
 
     sc = default_scenario.with_horizon(14.0)
-    if zones:
+    if zones == "area":
         sc = Scenario.from_dict({**sc.to_dict(), "constraints": [
             {"kind": "no_fly_zone", "circle": {"center": [3.0, 4.0], "radius": 1.2}},
             {"kind": "area", "box": [[-0.5, -0.5], [8.5, 8.5]]}]})
+    elif zones == "over a user":
+        sc = Scenario.from_dict({**sc.to_dict(), "constraints": [
+            {"kind": "no_fly_zone", "circle": {"center": [2.05, 4.97], "radius": 0.8}}]})
 
     def chained(second_order):
         out, tiling = [], None

@@ -277,7 +277,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
             boxes=tiling[0] if tiling else None, second_order=lens_second_order)
         if tiling is not None:
             tiling[:] = [refined]
-    lens_time = time.perf_counter() - lens_started
+    lens_time = time.perf_counter() - lens_started if lens_caps else 0.0
     offsets = np.arange(1, substeps + 1)
     ones = np.ones(substeps)  # sums over the pieces as a matrix-vector product (fast)
     rewards: list[np.ndarray] = []

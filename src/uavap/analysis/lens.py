@@ -21,9 +21,10 @@ t = 0 and t = T, where the lens grows fastest.
 the per-interval values for any intervals (the relaxed lattice caps its nodes with them,
 passing its refined boxes from level to level, :func:`lens_interval_bounds_from`, with each
 box also bounded to second order: :mod:`uavap.analysis.taylor`). The boxes are refined
-where they set an interval's bound; those that can no longer set any (below a lower bound,
-C at a box centre reachable throughout, of every interval they fit) wait aside, which
-changes no bound and saves most of the rounds' work.
+where they set an interval's bound; those that can no longer set any (below, for every
+interval they fit, C at some tiling box's centre within that interval's reachable set,
+which its bound never falls below) wait aside, which changes no bound and saves most of
+the rounds' work.
 """
 
 from __future__ import annotations
@@ -253,19 +254,23 @@ def _live_boxes(scenario: Scenario, centres: np.ndarray, values: np.ndarray,
     every round (splitting keeps the point in a child, which is never dropped unless the
     point itself is blocked). So a box whose value is below that lower bound for every
     interval it fits is never the first fit, and leaving it out changes neither the
-    bounds nor the splits; it stays in the tiling passed on (finer intervals may need it).
+    bounds nor the splits; it stays in the tiling passed on (finer intervals may need it;
+    appended after the others, so a later tie between equal values may split another box).
     For intervals in time order each box fits, and each centre lies in the sets of, a
     contiguous run of them.
     """
-    if limit_start.size < 2 or np.any(np.diff(limit_start) < 0) or np.any(
-            np.diff(limit_end) > 0):
+    if np.any(np.diff(limit_start) < 0) or np.any(np.diff(limit_end) > 0):
         return None
     size = limit_start.size
     witness = ~boxes_blocked(scenario, centres, centres)
     points = centres[witness]
     lower = sum_rate(scenario, points) * (1 - 1e-9)
-    d_start = np.linalg.norm(points - scenario.start, axis=1) * (1 + 1e-12)
-    d_end = np.linalg.norm(points - scenario.end, axis=1) * (1 + 1e-12)
+    # Outward, also in absolute terms: near the start a box's distance is ~0 and a relative
+    # margin alone would not cover its rounding.
+    slack = 1e-12 * (scenario.uav.max_speed * scenario.horizon + float(np.abs(centres).max(
+        initial=0.0)) + scenario.uav.altitude)
+    d_start = np.linalg.norm(points - scenario.start, axis=1) * (1 + 1e-12) + slack
+    d_end = np.linalg.norm(points - scenario.end, axis=1) * (1 + 1e-12) + slack
     lower_bound = _range_max_scatter(
         size, np.searchsorted(limit_start, d_start, side="left"),
         np.searchsorted(-limit_end, -d_end, side="right") - 1, lower)
@@ -372,6 +377,10 @@ def _box_bound(
         usable = free(child_centres, child_sides)
         child_centres, child_sides = child_centres[usable], child_sides[usable]
         child_values, child_start, child_end = describe(child_centres, child_sides)
+        # A child lies in its parent: never above the parent's bound (second-order bounds
+        # of a child can be, by up to 0.1 %), so the caps only tighten round after round.
+        parent_values = np.repeat(values[split], offsets.shape[0])[usable]
+        child_values = np.minimum(child_values, parent_values)
         if lower_bound is not None:
             live = child_values >= _fit_need(lower_bound, child_start, child_end,
                                              limit_start, limit_end)

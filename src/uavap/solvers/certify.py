@@ -150,8 +150,9 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
         can_seed = nlp.accepts(sc) is None
 
         def run(schedule: dict[str, Any], share: float, stage: str) -> LatticeBound | None:
-            # One lattice within ``share`` seconds; the NLP from its relaxed path if it
-            # leaves the plan (a better plan replaces the answer, raising the threshold).
+            # One lattice within ``share`` seconds; after a final run, the NLP from its
+            # relaxed path if it leaves the plan (a better plan replaces the answer, raising
+            # the threshold; a probe's path is a coarse one, and its final run follows).
             nonlocal best, lattice
             lattice_now = objective_lattice_bound(
                 sc, threshold_of(best), rtol=tol, time_limit=share, max_levels=14, **schedule)
@@ -161,10 +162,9 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
                 lattice = lattice_now
             record.setdefault("schedules", []).append(
                 {**schedule, "stage": stage, "value": lattice_now.value,
-                 "levels": len(lattice_now.levels),
-                 "grid_step": lattice_now.grid_step if lattice_now.levels else None})
+                 "levels": len(lattice_now.levels), "grid_step": lattice_now.grid_step})
             gap = _gap(best, combined(best, lattice))
-            if (gap is not None and gap <= tol) or not can_seed:
+            if (gap is not None and gap <= tol) or not can_seed or stage != "final":
                 return lattice_now
             seed = _seed_from(best, lattice_now)
             if seed is None or time.perf_counter() - started >= limit:
@@ -190,15 +190,15 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
         # Each refinement schedule first runs in a share of the time (its coarse levels
         # cost little); then, best first, they run again with all the time left (their
         # coarse levels again, a small part of it): a run whose next level would not fit
-        # leaves its time to the next.
+        # leaves its time to the next. A schedule whose probe ran no level comes last.
         probes: list[tuple[float, int]] = []
         total = time_left()
         for index, schedule in enumerate(SCHEDULES):
-            if time_left() is None or total is None:
+            remaining = time_left()
+            if remaining is None or total is None:
                 break
-            probe = run(schedule, total * PROBE_SHARE, "probe")
-            if probe is not None:
-                probes.append((probe.value, index))
+            probe = run(schedule, min(total * PROBE_SHARE, remaining), "probe")
+            probes.append((math.inf if probe is None else probe.value, index))
         for _, index in sorted(probes):
             remaining = time_left()
             if remaining is None:
