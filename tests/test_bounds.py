@@ -127,6 +127,22 @@ def test_bound_dominates_every_method(scenario):
         assert result.throughput <= result.upper_bound * (1 + 1e-12), method
 
 
+def assert_caps_above_sampled_positions(sc: Scenario, edges: np.ndarray, caps: np.ndarray,
+                                        seed: int) -> None:
+    """C at sampled reachable positions (within V t of the start, V (T - t) of the end) of
+    each interval ``[edges[i], edges[i + 1]]`` is at most its cap."""
+    rng = np.random.default_rng(seed)
+    speed = sc.uav.max_speed
+    for index in range(edges.size - 1):
+        t = rng.uniform(edges[index], edges[index + 1], 400)
+        angle = rng.uniform(0, 2 * np.pi, 400)
+        points = sc.start + (speed * t * np.sqrt(rng.uniform(size=400)))[:, None] * np.column_stack(
+            [np.cos(angle), np.sin(angle)])
+        ok = np.linalg.norm(points - sc.end, axis=1) <= speed * (sc.horizon - t)
+        if ok.any():
+            assert sum_rate(sc, points[ok]).max() <= caps[index]
+
+
 def test_lens_caps_from_a_refined_tiling_are_tighter_and_still_valid(default_scenario):
     # The relaxed lattice passes the lens caps' boxes from level to level: a tiling refined
     # for coarse intervals, refined again for finer ones, bounds them at least as tightly
@@ -142,17 +158,7 @@ def test_lens_caps_from_a_refined_tiling_are_tighter_and_still_valid(default_sce
     reused, _ = lens_interval_bounds_from(sc, fine[:-1], fine[1:], target_boxes=2000,
                                           refine_rounds=2, boxes=tiling)
     assert np.all(reused <= fresh * (1 + 1e-12)) and np.any(reused < fresh * (1 - 1e-4))
-    # Sampled reachable positions: within V t of the start and V (T - t) of the end.
-    rng = np.random.default_rng(3)
-    speed = sc.uav.max_speed
-    for index in range(fine.size - 1):
-        t = rng.uniform(fine[index], fine[index + 1], 400)
-        angle = rng.uniform(0, 2 * np.pi, 400)
-        points = sc.start + (speed * t * np.sqrt(rng.uniform(size=400)))[:, None] * np.column_stack(
-            [np.cos(angle), np.sin(angle)])
-        ok = np.linalg.norm(points - sc.end, axis=1) <= speed * (sc.horizon - t)
-        if ok.any():
-            assert sum_rate(sc, points[ok]).max() <= reused[index]
+    assert_caps_above_sampled_positions(sc, fine, reused, seed=3)
 
 
 @settings(max_examples=60, deadline=None)
@@ -248,16 +254,7 @@ def test_second_order_lens_caps_are_tighter_and_still_valid(default_scenario):
     inside &= finer.sides[:, None] <= tiling.sides[None, :]
     parent_value = np.where(inside, tiling.values[None, :], np.inf).min(axis=1)
     assert np.all(finer.values <= parent_value)
-    rng = np.random.default_rng(5)
-    speed = sc.uav.max_speed
-    for index in range(edges.size - 1):
-        t = rng.uniform(edges[index], edges[index + 1], 400)
-        angle = rng.uniform(0, 2 * np.pi, 400)
-        points = sc.start + (speed * t * np.sqrt(rng.uniform(size=400)))[:, None] * np.column_stack(
-            [np.cos(angle), np.sin(angle)])
-        ok = np.linalg.norm(points - sc.end, axis=1) <= speed * (sc.horizon - t)
-        if ok.any():
-            assert sum_rate(sc, points[ok]).max() <= caps[True][index]
+    assert_caps_above_sampled_positions(sc, edges, caps[True], seed=5)
 
 
 @settings(max_examples=80, deadline=None)
