@@ -193,9 +193,8 @@ def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
             separable = (user_rate_profile(scenario, dist) @ weights) * (1 + _MARGIN) * (
                 1 + 1e-12)
             curvature = curvature_terms(scenario, to_centre, rho).sum(axis=1)
-            taylor = (taylor_sum(value, grad, curvature, rho) * (1 + _MARGIN)
-                      + 1e-12 * np.abs(value))
-            out[lo : lo + step, i] = np.minimum(separable, taylor)
+            out[lo : lo + step, i] = np.minimum(
+                separable, taylor_sum(value, grad, curvature, rho))
     return out
 
 

@@ -77,8 +77,9 @@ def taylor_sum(value: np.ndarray, grad: np.ndarray, curvature: np.ndarray,
 
     ``value`` (P,), ``grad`` (P, 2), ``curvature`` (P,), rounded outward.
     """
-    return (value * (1 + _MARGIN) + np.hypot(grad[:, 0], grad[:, 1]) * (1 + _MARGIN) * rho
-            + np.maximum(curvature, 0.0) * rho**2 / 2.0)
+    bound = (value * (1 + _MARGIN) + np.hypot(grad[:, 0], grad[:, 1]) * (1 + _MARGIN) * rho
+             + np.maximum(curvature, 0.0) * rho**2 / 2.0)
+    return bound * (1 + _MARGIN) + 1e-12 * np.abs(value)
 
 
 def taylor_disk_bounds(scenario: Scenario, centres: np.ndarray, rho: np.ndarray
@@ -88,9 +89,7 @@ def taylor_disk_bounds(scenario: Scenario, centres: np.ndarray, rho: np.ndarray
     to_centre, value_k, grad_k = centre_terms(scenario, diff)
     rho = np.asarray(rho, dtype=float) * (1 + _SAFETY)
     curvature_k = curvature_terms(scenario, to_centre, rho[:, None])
-    value = value_k.sum(axis=1)
-    bound = taylor_sum(value, grad_k.sum(axis=1), curvature_k.sum(axis=1), rho)
-    return bound * (1 + _MARGIN) + 1e-12 * np.abs(value)
+    return taylor_sum(value_k.sum(axis=1), grad_k.sum(axis=1), curvature_k.sum(axis=1), rho)
 
 
 __all__ = ["centre_terms", "curvature_terms", "hessian_bounds", "taylor_disk_bounds",
