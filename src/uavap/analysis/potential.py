@@ -1,0 +1,468 @@
+"""The potential bound: the lens bound after subtracting a function of place and time.
+
+For any function phi(x, t), Lipschitz in x and piecewise smooth in t, and any feasible plan
+s (speed <= V), ``d/dt phi(s(t), t) = phi_t + grad phi . s' <= phi_t + V |grad phi|``; so
+
+    int_0^T C(s) dt = phi(start, 0) - phi(end, T) + int_0^T (C(s) + d/dt phi(s, t)) dt
+                   <= phi(start, 0) - phi(end, T) + int_0^T max_{x in L(t)} r(x, t) dt,
+
+    r = C + phi_t + V |grad_x phi|,
+
+with L(t) the lens of positions a feasible plan can hold at time t. phi = 0 gives the lens
+bound; the value function of the problem (the best throughput from (x, t) to the end) gives
+the optimum itself (the Hamilton-Jacobi-Bellman residual r is then <= 0 and 0 along the
+optimal plan). In between, any phi gives a rigorous bound, and a phi that prices the
+distance still to fly couples the instants that the lens bound treats apart.
+
+uavap takes phi quadratic in x, with coefficients piecewise linear in t
+(:class:`QuadraticPotential`); :mod:`uavap.analysis.potential_fit` chooses them by linear
+programming over sampled points, and :func:`potential_bound` evaluates the bound for any
+such phi rigorously: time is cut into sub-intervals (each inside one coefficient interval),
+boxes tile the reachable ellipse, and a box's bound on sub-interval [t_a, t_b] is
+
+    bound(C over the box) + max over the box of phi_t + V max |grad phi|,
+
+where phi_t is a quadratic in x (bounded by its centre value, gradient and Hessian) and
+grad phi is affine in x and in t, so its norm, convex in each, is largest at a corner of the
+box at t_a or t_b: exact. A box counts for a sub-interval when it meets the disks
+D(start, V t_b) and D(end, V (T - t_a)), which hold L(t) for every t in it. Boxes that set a
+sub-interval's value are split (branch and bound); boxes below, for all their sub-intervals,
+the residual at a feasible witness point are dropped. Everything is rounded outward.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from uavap.analysis.cellbound import _cell_bounds
+from uavap.analysis.lens import _range_max_scatter, _range_min
+from uavap.analysis.zonecells import boxes_blocked
+from uavap.model.channel import sum_rate
+from uavap.model.scenario import Scenario
+
+N_BASIS = 5  # u, v, u^2, u v, v^2 of the scaled coordinates
+_ROUND = 1e-10
+
+
+@dataclass(frozen=True)
+class QuadraticPotential:
+    """``phi(x, t) = sum_j a_j(t) f_j(u)``, ``u = (x - centre) / scale``, ``f = (u0, u1, u0^2,
+    u0 u1, u1^2)``, each ``a_j`` linear between consecutive ``nodes``.
+
+    Attributes
+    ----------
+    nodes : ndarray
+        Increasing times from 0 to T, shape (M + 1,).
+    coefficients : ndarray
+        ``a_j`` at the nodes, shape (M + 1, 5).
+    centre : ndarray
+        Shape (2,).
+    scale : float
+    """
+
+    nodes: np.ndarray
+    coefficients: np.ndarray
+    centre: np.ndarray
+    scale: float
+
+    def __post_init__(self) -> None:
+        nodes = np.asarray(self.nodes, dtype=float)
+        coefficients = np.asarray(self.coefficients, dtype=float)
+        if nodes.ndim != 1 or nodes.size < 2 or np.any(np.diff(nodes) <= 0):
+            raise ValueError("nodes must be at least two increasing times")
+        if coefficients.shape != (nodes.size, N_BASIS):
+            raise ValueError(f"coefficients must have shape ({nodes.size}, {N_BASIS}), "
+                             f"got {coefficients.shape}")
+        if not np.all(np.isfinite(coefficients)):
+            raise ValueError("coefficients must be finite")
+        if not (self.scale > 0 and math.isfinite(self.scale)):
+            raise ValueError(f"scale must be positive and finite, got {self.scale}")
+        object.__setattr__(self, "nodes", nodes)
+        object.__setattr__(self, "coefficients", coefficients)
+        object.__setattr__(self, "centre", np.asarray(self.centre, dtype=float).reshape(2))
+
+    @classmethod
+    def zero(cls, scenario: Scenario, n_intervals: int = 1) -> QuadraticPotential:
+        """phi = 0 (the bound is then the lens bound)."""
+        centre, scale = frame(scenario)
+        nodes = np.linspace(0.0, scenario.horizon, n_intervals + 1)
+        return cls(nodes, np.zeros((n_intervals + 1, N_BASIS)), centre, scale)
+
+    def basis(self, points: np.ndarray) -> np.ndarray:
+        """``f_j`` at ``points`` (P, 2): (P, 5)."""
+        u = (np.asarray(points, dtype=float) - self.centre) / self.scale
+        return np.stack([u[:, 0], u[:, 1], u[:, 0] ** 2, u[:, 0] * u[:, 1], u[:, 1] ** 2], 1)
+
+    def basis_gradient(self, points: np.ndarray) -> np.ndarray:
+        """``grad_x f_j`` at ``points`` (P, 2): (P, 5, 2)."""
+        u = (np.asarray(points, dtype=float) - self.centre) / self.scale
+        out = np.zeros((u.shape[0], N_BASIS, 2))
+        out[:, 0, 0] = 1.0
+        out[:, 1, 1] = 1.0
+        out[:, 2, 0] = 2.0 * u[:, 0]
+        out[:, 3, 0] = u[:, 1]
+        out[:, 3, 1] = u[:, 0]
+        out[:, 4, 1] = 2.0 * u[:, 1]
+        return out / self.scale
+
+    def at(self, t: float) -> np.ndarray:
+        """The coefficients at time t: (5,)."""
+        return np.array([np.interp(t, self.nodes, self.coefficients[:, j])
+                         for j in range(N_BASIS)])
+
+    def value(self, points: np.ndarray, t: float) -> np.ndarray:
+        """phi at ``points`` (P, 2) and time t: (P,)."""
+        return self.basis(np.asarray(points, dtype=float).reshape(-1, 2)) @ self.at(t)
+
+    def boundary_term(self, scenario: Scenario) -> float:
+        """``phi(start, 0) - phi(end, T)``, rounded up."""
+        first = self.basis(np.asarray(scenario.start, dtype=float)[None])[0] * \
+            self.coefficients[0]
+        last = self.basis(np.asarray(scenario.end, dtype=float)[None])[0] * \
+            self.coefficients[-1]
+        terms = np.concatenate([first, -last])
+        return float(terms.sum() + 4 * _ROUND * np.abs(terms).sum())
+
+
+def frame(scenario: Scenario) -> tuple[np.ndarray, float]:
+    """The centre and scale of the potential's coordinates: the ellipse's centre and the
+    semi-major axis ``V T / 2`` (so u is of order 1 where a plan can be)."""
+    centre = (np.asarray(scenario.start, float) + np.asarray(scenario.end, float)) / 2.0
+    scale = max(scenario.uav.max_speed * scenario.horizon / 2.0, 1e-9)
+    return centre, scale
+
+
+def sub_intervals(nodes: np.ndarray, per_interval: int) -> tuple[np.ndarray, np.ndarray,
+                                                                    np.ndarray]:
+    """Each coefficient interval cut into ``per_interval`` equal parts.
+
+    Returns the parts' starts and ends, and the coefficient interval each lies in.
+    """
+    m = nodes.size - 1
+    frac = np.arange(per_interval + 1) / per_interval
+    edges = nodes[:-1, None] + (nodes[1:] - nodes[:-1])[:, None] * frac[None]
+    t_a, t_b = edges[:, :-1].ravel(), edges[:, 1:].ravel()
+    t_b = np.concatenate([t_a[1:], nodes[-1:]])  # shared edges, exactly
+    return t_a, t_b, np.repeat(np.arange(m), per_interval)
+
+
+@dataclass(frozen=True)
+class PotentialBound:
+    """A rigorous bound from :func:`potential_bound`.
+
+    Attributes
+    ----------
+    value : float
+        The bound.
+    lower : float
+        The same integral with every sub-interval's value replaced by the residual at a
+        feasible witness point: what refining the boxes forever could at best reach.
+    boundary : float
+        ``phi(start, 0) - phi(end, T)``.
+    per_interval : ndarray
+        Each sub-interval's bound of ``max r``.
+    t_a, t_b : ndarray
+        The sub-intervals.
+    rounds : int
+        Refine rounds done.
+    boxes : int
+        Boxes at the end (those left live).
+    witness : ndarray
+        Per sub-interval, a feasible point with the largest residual found, (n, 2).
+    setters : ndarray
+        Per sub-interval, the centre of the box that sets its value, (n, 2) (NaN where a
+        witness or a dropped box does).
+    time_s : float
+    """
+
+    value: float
+    lower: float
+    boundary: float
+    per_interval: np.ndarray
+    t_a: np.ndarray
+    t_b: np.ndarray
+    rounds: int
+    boxes: int
+    witness: np.ndarray
+    setters: np.ndarray
+    time_s: float
+
+
+def _time_ranges(scenario: Scenario, centres: np.ndarray, half: np.ndarray, t_a: np.ndarray,
+                 t_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First and last sub-interval each box counts for (first > last: none).
+
+    A box counts for [t_a, t_b] when it meets D(start, V t_b) and D(end, V (T - t_a)); the
+    distances are shrunk against rounding, so a box is never left out wrongly.
+    """
+    speed, horizon = scenario.uav.max_speed, scenario.horizon
+    dists = []
+    for point in (scenario.start, scenario.end):
+        gap = np.maximum(np.abs(centres - np.asarray(point, float)) - half[:, None], 0.0)
+        dists.append(np.hypot(gap[:, 0], gap[:, 1]) * (1 - 1e-12) - 1e-12)
+    first = np.searchsorted(t_b, dists[0] / speed, side="left")
+    last = np.searchsorted(t_a, horizon - dists[1] / speed, side="right") - 1
+    return first, last
+
+
+def _pairs(first: np.ndarray, last: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """All (box, sub-interval) pairs with ``first[box] <= k <= last[box]``."""
+    count = np.maximum(last - first + 1, 0)
+    box = np.repeat(np.arange(first.size), count)
+    start = np.repeat(first - np.cumsum(count) + count, count)
+    k = np.arange(box.size) + start
+    return box, k
+
+
+def _gradient_norm_max(potential: QuadraticPotential, corners: np.ndarray,
+                       coef: np.ndarray) -> np.ndarray:
+    """max over corners (n, 4, 2) of |grad phi| with coefficients ``coef`` (n, 5): (n,)."""
+    u = (corners - potential.centre) / potential.scale
+    gx = coef[:, None, 0] + 2.0 * coef[:, None, 2] * u[..., 0] + coef[:, None, 3] * u[..., 1]
+    gy = coef[:, None, 1] + coef[:, None, 3] * u[..., 0] + 2.0 * coef[:, None, 4] * u[..., 1]
+    return np.hypot(gx, gy).max(axis=1) / potential.scale
+
+
+def _quadratic_max(potential: QuadraticPotential, centres: np.ndarray, half: np.ndarray,
+                   rate: np.ndarray) -> np.ndarray:
+    """Upper bounds of ``rate . f(x)`` over the boxes (``rate`` (n, 5) per box).
+
+    Centre value + half (|q_x| + |q_y|) + half^2 (max(H11, 0) + 2 |H12| + max(H22, 0)) / 2:
+    the quadratic's exact expansion with each term bounded over the box.
+    """
+    s = potential.scale
+    f = potential.basis(centres)
+    u = (centres - potential.centre) / s
+    value = np.einsum("nj,nj->n", rate, f)
+    qx = (rate[:, 0] + 2.0 * rate[:, 2] * u[:, 0] + rate[:, 3] * u[:, 1]) / s
+    qy = (rate[:, 1] + rate[:, 3] * u[:, 0] + 2.0 * rate[:, 4] * u[:, 1]) / s
+    h11, h12, h22 = 2.0 * rate[:, 2] / s**2, rate[:, 3] / s**2, 2.0 * rate[:, 4] / s**2
+    curv = np.maximum(h11, 0.0) + 2.0 * np.abs(h12) + np.maximum(h22, 0.0)
+    out = value + half * (np.abs(qx) + np.abs(qy)) + half**2 * curv / 2.0
+    scale = np.abs(value) + half * (np.abs(qx) + np.abs(qy)) + half**2 * curv
+    return out + _ROUND * scale
+
+
+def residual(scenario: Scenario, potential: QuadraticPotential, points: np.ndarray,
+             times: np.ndarray, interval: np.ndarray, c_values: np.ndarray | None = None
+             ) -> np.ndarray:
+    """r = C + phi_t + V |grad phi| at ``points`` (n, 2), ``times`` (n,) in coefficient
+    intervals ``interval`` (n,) (phi_t is the slope on that interval)."""
+    nodes, coef = potential.nodes, potential.coefficients
+    width = nodes[interval + 1] - nodes[interval]
+    rate = (coef[interval + 1] - coef[interval]) / width[:, None]
+    lam = ((times - nodes[interval]) / width)[:, None]
+    at = (1.0 - lam) * coef[interval] + lam * coef[interval + 1]
+    f = potential.basis(points)
+    grad = np.einsum("nj,nji->ni", at, potential.basis_gradient(points))
+    c = sum_rate(scenario, points) if c_values is None else c_values
+    return c + np.einsum("nj,nj->n", rate, f) + scenario.uav.max_speed * np.hypot(
+        grad[:, 0], grad[:, 1])
+
+
+def _initial_boxes(scenario: Scenario, target_boxes: int) -> tuple[np.ndarray, float]:
+    """Square boxes tiling the reachable ellipse (those of its bounding box that meet it)."""
+    start, end = np.asarray(scenario.start, float), np.asarray(scenario.end, float)
+    reach = scenario.uav.max_speed * scenario.horizon
+    centre = (start + end) / 2.0
+    semi = reach / 2.0
+    area = math.pi * semi * math.sqrt(max(semi**2 - (np.linalg.norm(end - start) / 2) ** 2,
+                                          1e-12))
+    side = max(math.sqrt(area / max(target_boxes, 1)), 1e-6)
+    n = int(math.ceil(2 * semi / side)) + 1
+    offs = (np.arange(n) - (n - 1) / 2.0) * side
+    xs, ys = np.meshgrid(centre[0] + offs, centre[1] + offs, indexing="ij")
+    centres = np.stack([xs.ravel(), ys.ravel()], 1)
+    half = side / 2.0
+    gap_s = np.maximum(np.abs(centres - start) - half, 0.0)
+    gap_e = np.maximum(np.abs(centres - end) - half, 0.0)
+    keep = (np.hypot(gap_s[:, 0], gap_s[:, 1]) + np.hypot(gap_e[:, 0], gap_e[:, 1])
+            ) * (1 - 1e-12) <= reach
+    return centres[keep], half
+
+
+def _c_bounds(scenario: Scenario, centres: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Upper bounds of C over the boxes, grouped by half-side."""
+    out = np.empty(centres.shape[0])
+    for h in np.unique(half):
+        sel = half == h
+        out[sel] = _cell_bounds(scenario, centres[sel], float(h), np.array([0.0]))[:, 0]
+    return out
+
+
+def _coef_at(potential: QuadraticPotential, piece: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Coefficients at times ``t`` inside coefficient intervals ``piece``: (n, 5)."""
+    nodes, coef = potential.nodes, potential.coefficients
+    lam = ((t - nodes[piece]) / (nodes[piece + 1] - nodes[piece]))[:, None]
+    return (1 - lam) * coef[piece] + lam * coef[piece + 1]
+
+
+_CORNERS = np.array([[-1.0, -1.0], [-1.0, 1.0], [1.0, -1.0], [1.0, 1.0]])
+
+
+def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
+                    per_interval: int = 4, slots: int = 8, target_boxes: int = 4000,
+                    refine_rounds: int = 12, max_boxes: int = 400_000,
+                    deadline: float | None = None, rtol: float = 1e-5) -> PotentialBound:
+    """The rigorous bound of the module docstring for ``potential``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Its user weights are the rate weights (additive objectives: pass the scenario with
+        the objective's weights).
+    potential : QuadraticPotential
+    per_interval : int
+        Sub-intervals per coefficient interval: a box is bounded once per sub-interval.
+    slots : int
+        Time slots per sub-interval: a box's bound counts only in the slots during which
+        the box can hold the plan (its distances to the start and the end say when), and
+        the integral takes each slot's largest.
+    target_boxes : int
+        About how many boxes tile the reachable ellipse at first.
+    refine_rounds : int
+        At most this many rounds of splitting the boxes that set a slot's value.
+    max_boxes : int
+        No round is started that could bring the live boxes above this.
+    deadline : float, optional
+        ``time.perf_counter()`` after which no round is started.
+    rtol : float
+        Stop refining once ``(value - lower) / |value|`` is below this.
+
+    Returns
+    -------
+    PotentialBound
+        Its ``per_interval``, ``t_a``, ``t_b``, ``witness`` and ``setters`` are per slot.
+    """
+    started = time.perf_counter()
+    s_a, s_b, slot_piece = sub_intervals(potential.nodes, per_interval * slots)
+    n_slots = s_a.size
+    n_sub = n_slots // slots
+    t_a, t_b = s_a[::slots], s_b[slots - 1 :: slots]
+    piece = slot_piece[::slots]
+    speed, horizon = scenario.uav.max_speed, scenario.horizon
+    start, end = np.asarray(scenario.start, float), np.asarray(scenario.end, float)
+    boundary = potential.boundary_term(scenario)
+    centres, side_half = _initial_boxes(scenario, target_boxes)
+    half = np.full(centres.shape[0], side_half)
+    blocked = boxes_blocked(scenario, centres - half[:, None], centres + half[:, None])
+    centres, half = centres[~blocked], half[~blocked]
+    coef = potential.coefficients
+    rate = (coef[1:] - coef[:-1]) / np.diff(potential.nodes)[:, None]  # (M, 5)
+    lower = np.full(n_slots, -np.inf)
+    witness = np.full((n_slots, 2), np.nan)
+    dead_max = np.full(n_slots, -np.inf)
+    # The start and the end are witnesses while they are reachable.
+    mid = (s_a + s_b) / 2.0
+    for point, ok in ((start, np.linalg.norm(end - start) <= speed * (horizon - mid)),
+                      (end, np.linalg.norm(end - start) <= speed * mid)):
+        r = residual(scenario, potential, np.tile(point, (n_slots, 1)), mid, slot_piece)
+        better = ok & (r > lower)
+        lower[better], witness[better] = r[better], point
+    rounds = 0
+    while True:
+        first, last = _time_ranges(scenario, centres, half, t_a, t_b)
+        box, k = _pairs(first, last)
+        # When each box can hold the plan: [dist to start / V, T - dist to end / V].
+        d_s, d_e = (np.hypot(*np.maximum(np.abs(centres - p) - half[:, None], 0.0).T)
+                    for p in (start, end))
+        t_in = d_s * (1 - 1e-12) / speed - 1e-12
+        t_out = horizon - d_e * (1 - 1e-12) / speed + 1e-12
+        lo_t = np.maximum(t_a[k], t_in[box])
+        hi_t = np.minimum(t_b[k], t_out[box])
+        lo_slot = np.maximum(np.searchsorted(s_b, lo_t, side="left"), k * slots)
+        hi_slot = np.minimum(np.searchsorted(s_a, hi_t, side="right") - 1, k * slots + slots - 1)
+        c_bound = _c_bounds(scenario, centres, half)
+        q_bound = _quadratic_max(potential, centres[box], half[box], rate[piece[k]])
+        corners = centres[box, None, :] + half[box, None, None] * _CORNERS
+        lo_c = np.clip(lo_t, t_a[k], t_b[k])
+        hi_c = np.clip(hi_t, t_a[k], t_b[k])
+        g_bound = np.maximum(
+            _gradient_norm_max(potential, corners, _coef_at(potential, piece[k], lo_c)),
+            _gradient_norm_max(potential, corners, _coef_at(potential, piece[k], hi_c)))
+        g_bound = speed * g_bound * (1 + _ROUND)
+        pair_bound = c_bound[box] + q_bound + g_bound
+        pair_bound += _ROUND * (np.abs(c_bound[box]) + np.abs(q_bound) + g_bound)
+        # Witnesses: a box centre at the two ends of the window it is itself reachable in.
+        c_in = np.linalg.norm(centres - start, axis=1) / speed
+        c_out = horizon - np.linalg.norm(centres - end, axis=1) / speed
+        w_lo = np.maximum(t_a[k], c_in[box])
+        w_hi = np.minimum(t_b[k], c_out[box])
+        usable = (w_lo <= w_hi) & ~boxes_blocked(scenario, centres[box], centres[box])
+        if usable.any():
+            c_centre = sum_rate(scenario, centres)
+            wb, wk = box[usable], k[usable]
+            for t_w in (w_lo[usable], w_hi[usable]):
+                slot = np.clip(np.searchsorted(s_b, t_w, side="left"), wk * slots,
+                               wk * slots + slots - 1)
+                r = residual(scenario, potential, centres[wb], t_w, piece[wk], c_centre[wb])
+                best = np.full(n_slots, -np.inf)
+                np.maximum.at(best, slot, r)
+                better = best > lower
+                if better.any():
+                    order = np.lexsort((r, slot))
+                    tops = np.searchsorted(slot[order], np.arange(n_slots), side="right") - 1
+                    sel = better & (tops >= 0)
+                    witness[sel] = centres[wb[order[tops[sel]]]]
+                    lower = np.maximum(lower, best)
+        box_max = _range_max_scatter(n_slots, lo_slot, hi_slot, pair_bound)
+        upper = np.maximum(np.maximum(box_max, dead_max), lower)
+        value_now = _integral(boundary, s_a, s_b, upper)
+        lower_now = _integral(boundary, s_a, s_b, lower)
+        live_pair = pair_bound > _range_min(lower, lo_slot, hi_slot)
+        live_box = np.zeros(centres.shape[0], dtype=bool)
+        live_box[box[live_pair]] = True
+        dead_pairs = ~live_box[box]
+        if dead_pairs.any():  # never above the witnesses' values; kept to be safe
+            dead_max = np.maximum(dead_max, _range_max_scatter(
+                n_slots, lo_slot[dead_pairs], hi_slot[dead_pairs], pair_bound[dead_pairs]))
+        gap = value_now - lower_now
+        done = (rounds >= refine_rounds or gap <= rtol * max(abs(value_now), 1e-300)
+                or (deadline is not None and time.perf_counter() > deadline)
+                or 4 * int(live_box.sum()) > max_boxes)
+        if done:
+            break
+        # Split the live boxes that come within half the gap of some slot's value.
+        target = np.where(np.isfinite(lower), upper - 0.5 * (upper - lower), upper)
+        decides = live_pair & (pair_bound >= _range_min(target, lo_slot, hi_slot))
+        split = np.zeros(centres.shape[0], dtype=bool)
+        split[box[decides]] = True
+        keep = live_box & ~split
+        child_c = (centres[split, None, :] + (half[split, None, None] / 2.0) * _CORNERS
+                   ).reshape(-1, 2)
+        child_h = np.repeat(half[split] / 2.0, 4)
+        ok = ~boxes_blocked(scenario, child_c - child_h[:, None], child_c + child_h[:, None])
+        centres = np.concatenate([centres[keep], child_c[ok]])
+        half = np.concatenate([half[keep], child_h[ok]])
+        rounds += 1
+    setters = np.full((n_slots, 2), np.nan)
+    # The box of each slot's largest bound: among the pairs that reach the smallest slot
+    # maximum of their range, the last written (in increasing order) wins.
+    cand = np.nonzero(pair_bound >= _range_min(box_max, lo_slot, hi_slot))[0]
+    cand = cand[np.argsort(pair_bound[cand])]
+    hit = np.full(n_slots, -1)
+    for lo_s, hi_s, b in zip(lo_slot[cand], hi_slot[cand], box[cand], strict=True):
+        if hi_s >= lo_s:
+            hit[lo_s : hi_s + 1] = b
+    setters[hit >= 0] = centres[hit[hit >= 0]]
+    if not np.all(np.isfinite(upper)):  # a slot no box counts for: claim nothing
+        value_now = math.inf
+    return PotentialBound(
+        value=value_now, lower=lower_now, boundary=boundary, per_interval=upper, t_a=s_a,
+        t_b=s_b, rounds=rounds, boxes=int(centres.shape[0]), witness=witness,
+        setters=setters, time_s=time.perf_counter() - started)
+
+
+def _integral(boundary: float, t_a: np.ndarray, t_b: np.ndarray, values: np.ndarray) -> float:
+    """``boundary + sum (t_b - t_a) values``, rounded up."""
+    terms = (t_b - t_a) * values
+    total = boundary + float(terms.sum())
+    return total + 4 * _ROUND * (abs(boundary) + float(np.abs(terms).sum()))
+
+
+__all__ = ["PotentialBound", "QuadraticPotential", "frame", "potential_bound", "residual",
+           "sub_intervals"]

@@ -1,0 +1,278 @@
+"""Choosing the potential of :mod:`uavap.analysis.potential` by linear programming.
+
+The bound of a quadratic potential with piecewise-linear coefficients a is
+
+    B(a) = phi(start, 0) - phi(end, T) + sum_k (t_b - t_a)_k max_{x, t} r(x, t; a),
+
+the max over the sub-interval's swept lens and t in {t_a, t_b} (where the rigorous bound
+takes it). ``phi_t`` and ``grad phi`` are linear in a, so ``r`` is convex in a and B is
+convex: over a finite set of sample points it is a linear program in epigraph form,
+``z_k >= C(x) + phi_t(x) + V u . grad phi(x, t)`` for unit vectors u (``|g| = max_u u . g``).
+Kelley's cutting planes add, per sub-interval, the sample points where the residual most
+exceeds ``z_k``, each with u along its gradient, until none does (scipy's HiGHS solves
+each LP). The samples are a grid over the reachable ellipse, points on each sub-interval's
+lens boundary and any given points (the boxes that set the rigorous bound's values). The
+LP only chooses phi: the bound is whatever :func:`uavap.analysis.potential.potential_bound`
+proves for it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linprog
+from scipy.sparse import coo_matrix
+
+from uavap.analysis.potential import N_BASIS, QuadraticPotential, frame, sub_intervals
+from uavap.model.channel import sum_rate
+from uavap.model.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class PotentialFit:
+    """The LP's answer.
+
+    Attributes
+    ----------
+    potential : QuadraticPotential
+    lp_value : float
+        The LP's optimum (over the cuts it holds: at most the sampled bound).
+    sampled_value : float
+        B(a) over all the samples (not rigorous: points between samples are not seen).
+    iterations : int
+    cuts : int
+    time_s : float
+    """
+
+    potential: QuadraticPotential
+    lp_value: float
+    sampled_value: float
+    iterations: int
+    cuts: int
+    time_s: float
+
+
+def _lens_boundary(scenario: Scenario, t_a: np.ndarray, t_b: np.ndarray, per_arc: int
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Points on the boundary of each sub-interval's D(start, V t_b) ∩ D(end, V (T - t_a)).
+
+    Returns the points and the sub-interval each belongs to.
+    """
+    speed, horizon = scenario.uav.max_speed, scenario.horizon
+    start, end = np.asarray(scenario.start, float), np.asarray(scenario.end, float)
+    angles = np.linspace(0.0, 2.0 * math.pi, 8 * per_arc, endpoint=False)
+    unit = np.stack([np.cos(angles), np.sin(angles)], 1)
+    points, owner = [], []
+    for k in range(t_a.size):
+        ra, rb = speed * t_b[k], speed * (horizon - t_a[k])
+        for centre, radius, other, other_radius in ((start, ra, end, rb), (end, rb, start, ra)):
+            q = centre + radius * (1 - 1e-9) * unit
+            q = q[np.linalg.norm(q - other, axis=1) <= other_radius]
+            if q.shape[0] > per_arc:  # keep per_arc of them, evenly
+                q = q[np.linspace(0, q.shape[0] - 1, per_arc).astype(int)]
+            points.append(q)
+            owner.append(np.full(q.shape[0], k))
+    return np.concatenate(points), np.concatenate(owner)
+
+
+def _grid(scenario: Scenario, n_points: int) -> np.ndarray:
+    """About ``n_points`` grid points in the reachable ellipse."""
+    start, end = np.asarray(scenario.start, float), np.asarray(scenario.end, float)
+    reach = scenario.uav.max_speed * scenario.horizon
+    semi = reach / 2.0
+    minor = math.sqrt(max(semi**2 - (np.linalg.norm(end - start) / 2) ** 2, 1e-12))
+    step = math.sqrt(math.pi * semi * minor / max(n_points, 1))
+    centre = (start + end) / 2.0
+    offs = np.arange(-semi, semi + step, step)
+    xs, ys = np.meshgrid(centre[0] + offs, centre[1] + offs, indexing="ij")
+    pts = np.stack([xs.ravel(), ys.ravel()], 1)
+    inside = (np.linalg.norm(pts - start, axis=1) + np.linalg.norm(pts - end, axis=1)
+              <= reach)
+    return pts[inside]
+
+
+class _Samples:
+    """Sample points with their sub-intervals, C, basis values and basis gradients."""
+
+    def __init__(self, scenario: Scenario, potential: QuadraticPotential, points: np.ndarray,
+                 owner: np.ndarray | None, t_a: np.ndarray, t_b: np.ndarray) -> None:
+        speed, horizon = scenario.uav.max_speed, scenario.horizon
+        self.points = points
+        self.c = sum_rate(scenario, points)
+        self.f = potential.basis(points)
+        self.g = potential.basis_gradient(points)
+        if owner is None:  # every sub-interval whose swept lens holds the point
+            d_s = np.linalg.norm(points - np.asarray(scenario.start, float), axis=1)
+            d_e = np.linalg.norm(points - np.asarray(scenario.end, float), axis=1)
+            first = np.searchsorted(t_b, d_s / speed, side="left")
+            last = np.searchsorted(t_a, horizon - d_e / speed, side="right") - 1
+            count = np.maximum(last - first + 1, 0)
+            self.point = np.repeat(np.arange(points.shape[0]), count)
+            self.k = np.arange(self.point.size) + np.repeat(first - np.cumsum(count) + count,
+                                                            count)
+        else:
+            self.point, self.k = np.arange(points.shape[0]), owner
+
+
+def fit_potential(scenario: Scenario, *, n_intervals: int = 24, per_interval: int = 4,
+                  grid_points: int = 2500, per_arc: int = 12,
+                  extra_points: list[tuple[np.ndarray, np.ndarray]] | None = None,
+                  max_iterations: int = 60, tol: float = 1e-5,
+                  deadline: float | None = None) -> PotentialFit:
+    """Kelley's cutting planes for the LP of the module docstring.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    n_intervals : int
+        Coefficient intervals (equal) of [0, T].
+    per_interval : int
+        Sub-intervals per coefficient interval (as :func:`potential_bound` will use).
+    grid_points : int
+        About how many grid points sample the reachable ellipse.
+    per_arc : int
+        Points on each of a sub-interval's two lens arcs.
+    extra_points : list of (points, sub-interval) pairs, optional
+        More samples, each tied to given sub-intervals (-1: every one whose lens holds it).
+    max_iterations : int
+    tol : float
+        Stop once no sample's residual exceeds its sub-interval's z by more than
+        ``tol * max C`` (the LP and sampled values then agree to about T times that).
+    deadline : float, optional
+        ``time.perf_counter()`` after which no further LP is solved.
+
+    Returns
+    -------
+    PotentialFit
+    """
+    started = time.perf_counter()
+    centre, scale = frame(scenario)
+    nodes = np.linspace(0.0, scenario.horizon, n_intervals + 1)
+    t_a, t_b, piece = sub_intervals(nodes, per_interval)
+    n_sub, speed = t_a.size, scenario.uav.max_speed
+    shape = QuadraticPotential(nodes, np.zeros((nodes.size, N_BASIS)), centre, scale)
+    sets = [_Samples(scenario, shape, _grid(scenario, grid_points), None, t_a, t_b)]
+    boundary, owner = _lens_boundary(scenario, t_a, t_b, per_arc)
+    sets.append(_Samples(scenario, shape, boundary, owner, t_a, t_b))
+    for points, ks in extra_points or []:
+        points = np.asarray(points, float).reshape(-1, 2)
+        ks = np.asarray(ks).reshape(-1)
+        keep = np.all(np.isfinite(points), axis=1)
+        free = ks < 0
+        if np.any(keep & free):
+            sets.append(_Samples(scenario, shape, points[keep & free], None, t_a, t_b))
+        if np.any(keep & ~free):
+            sets.append(_Samples(scenario, shape, points[keep & ~free], ks[keep & ~free],
+                                 t_a, t_b))
+    c_max = max(float(s.c.max()) for s in sets if s.c.size)
+    n_coef = nodes.size * N_BASIS
+    n_var = n_coef + n_sub
+    width = np.diff(nodes)
+    lam = {"a": (t_a - nodes[piece]) / width[piece], "b": (t_b - nodes[piece]) / width[piece]}
+    # Objective: phi(start, 0) - phi(end, T) + sum_k len_k z_k.
+    cost = np.zeros(n_var)
+    cost[:N_BASIS] = shape.basis(np.asarray(scenario.start, float)[None])[0]
+    cost[n_coef - N_BASIS:n_coef] -= shape.basis(np.asarray(scenario.end, float)[None])[0]
+    cost[n_coef:] = t_b - t_a
+    rows: list[np.ndarray] = []
+    cols: list[np.ndarray] = []
+    vals: list[np.ndarray] = []
+    rhs: list[np.ndarray] = []
+    n_rows = 0
+
+    def add_cuts(s: _Samples, sel: np.ndarray, end_key: str, u: np.ndarray) -> None:
+        nonlocal n_rows
+        i, k = s.point[sel], s.k[sel]
+        m = piece[k]
+        lk = lam[end_key][k]
+        gu = np.einsum("nji,ni->nj", s.g[i], u)  # (n, 5)
+        lo_coef = -s.f[i] / width[m][:, None] + speed * (1 - lk)[:, None] * gu
+        hi_coef = s.f[i] / width[m][:, None] + speed * lk[:, None] * gu
+        n = i.size
+        r = n_rows + np.arange(n)
+        j = np.arange(N_BASIS)
+        rows.extend([np.repeat(r, N_BASIS), np.repeat(r, N_BASIS), r])
+        cols.extend([(m[:, None] * N_BASIS + j).ravel(), ((m + 1)[:, None] * N_BASIS + j).ravel(),
+                     n_coef + k])
+        vals.extend([lo_coef.ravel(), hi_coef.ravel(), -np.ones(n)])
+        rhs.append(-s.c[i])
+        n_rows += n
+
+    # Start: each sub-interval's best-C samples, gradients in eight directions.
+    angles = np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False)
+    for s in sets:
+        if not s.k.size:
+            continue
+        order = np.lexsort((-s.c[s.point], s.k))
+        first = np.searchsorted(s.k[order], np.arange(n_sub), side="left")
+        present = (first < order.size) & (s.k[order[np.minimum(first, order.size - 1)]]
+                                          == np.arange(n_sub))
+        sel = order[first[present]]
+        for a in angles:
+            u = np.tile([math.cos(a), math.sin(a)], (sel.size, 1))
+            for key in ("a", "b"):
+                add_cuts(s, sel, key, u)
+    bound = 50.0 * max(c_max, 1e-12) * scenario.horizon
+    coefficients = np.zeros((nodes.size, N_BASIS))
+    z = np.full(n_sub, -np.inf)
+    lp_value, sampled = -math.inf, math.inf
+    iterations = 0
+    while iterations < max_iterations:
+        matrix = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                            shape=(n_rows, n_var)).tocsr()
+        res = linprog(cost, A_ub=matrix, b_ub=np.concatenate(rhs),
+                      bounds=[(-bound, bound)] * n_coef + [(None, None)] * n_sub,
+                      method="highs")
+        iterations += 1
+        if res.status != 0 or res.x is None:
+            break
+        coefficients = res.x[:n_coef].reshape(nodes.size, N_BASIS)
+        z = res.x[n_coef:]
+        lp_value = float(res.fun)
+        potential = QuadraticPotential(nodes, coefficients, centre, scale)
+        worst = np.full(n_sub, -np.inf)
+        added = 0
+        for s in sets:
+            for key in ("a", "b"):
+                r, u = _residuals(potential, s, piece, lam[key], speed)
+                np.maximum.at(worst, s.k, r)
+                excess = r - z[s.k]
+                hit = excess > tol * c_max
+                if not hit.any():
+                    continue
+                # The three worst per sub-interval.
+                idx = np.nonzero(hit)[0]
+                order = idx[np.lexsort((-excess[idx], s.k[idx]))]
+                ks = s.k[order]
+                rank = np.arange(order.size) - np.searchsorted(ks, ks, side="left")
+                pick = order[rank < 3]
+                add_cuts(s, pick, key, u[pick])
+                added += pick.size
+        sampled = float(cost[:n_coef] @ res.x[:n_coef] + (t_b - t_a) @ worst)
+        if not added or (deadline is not None and time.perf_counter() > deadline):
+            break
+    return PotentialFit(QuadraticPotential(nodes, coefficients, centre, scale), lp_value,
+                        sampled, iterations, n_rows, time.perf_counter() - started)
+
+
+def _residuals(potential: QuadraticPotential, s: _Samples, piece: np.ndarray,
+               lam: np.ndarray, speed: float) -> tuple[np.ndarray, np.ndarray]:
+    """Residual at each sample pair at one end of its sub-interval, and the gradient's
+    direction there."""
+    coef = potential.coefficients
+    m = piece[s.k]
+    width = potential.nodes[m + 1] - potential.nodes[m]
+    rate = (coef[m + 1] - coef[m]) / width[:, None]
+    lk = lam[s.k][:, None]
+    at = (1 - lk) * coef[m] + lk * coef[m + 1]
+    grad = np.einsum("nj,nji->ni", at, s.g[s.point])
+    norm = np.hypot(grad[:, 0], grad[:, 1])
+    r = s.c[s.point] + np.einsum("nj,nj->n", rate, s.f[s.point]) + speed * norm
+    u = np.where(norm[:, None] > 0, grad / np.maximum(norm, 1e-300)[:, None], [1.0, 0.0])
+    return r, u
+
+
+__all__ = ["PotentialFit", "fit_potential"]
