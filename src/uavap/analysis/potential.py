@@ -40,17 +40,21 @@ import numpy as np
 
 from uavap.analysis.cellbound import _cell_bounds
 from uavap.analysis.lens import _range_max_scatter, _range_min
+from uavap.analysis.taylor import centre_terms, curvature_terms
 from uavap.analysis.zonecells import boxes_blocked
 from uavap.model.channel import sum_rate
 from uavap.model.scenario import Scenario
 
 N_BASIS = 5  # u, v, u^2, u v, v^2 of the scaled coordinates
 _ROUND = 1e-10
+SPLIT_SHARE = 0.5
 
 
 @dataclass(frozen=True)
 class QuadraticPotential:
-    """``phi(x, t) = sum_j a_j(t) f_j(u)``, ``u = (x - centre) / scale``, ``f = (u0, u1, u0^2,
+    """A potential quadratic in place, piecewise linear in time.
+
+    ``phi(x, t) = sum_j a_j(t) f_j(u)``, ``u = (x - centre) / scale``, ``f = (u0, u1, u0^2,
     u0 u1, u1^2)``, each ``a_j`` linear between consecutive ``nodes``.
 
     Attributes
@@ -87,7 +91,7 @@ class QuadraticPotential:
 
     @classmethod
     def zero(cls, scenario: Scenario, n_intervals: int = 1) -> QuadraticPotential:
-        """phi = 0 (the bound is then the lens bound)."""
+        """The zero potential (its bound is a lens bound)."""
         centre, scale = frame(scenario)
         nodes = np.linspace(0.0, scenario.horizon, n_intervals + 1)
         return cls(nodes, np.zeros((n_intervals + 1, N_BASIS)), centre, scale)
@@ -115,7 +119,7 @@ class QuadraticPotential:
                          for j in range(N_BASIS)])
 
     def value(self, points: np.ndarray, t: float) -> np.ndarray:
-        """phi at ``points`` (P, 2) and time t: (P,)."""
+        """The potential at ``points`` (P, 2) and time t: (P,)."""
         return self.basis(np.asarray(points, dtype=float).reshape(-1, 2)) @ self.at(t)
 
     def boundary_term(self, scenario: Scenario) -> float:
@@ -129,8 +133,11 @@ class QuadraticPotential:
 
 
 def frame(scenario: Scenario) -> tuple[np.ndarray, float]:
-    """The centre and scale of the potential's coordinates: the ellipse's centre and the
-    semi-major axis ``V T / 2`` (so u is of order 1 where a plan can be)."""
+    """The centre and scale of the potential's coordinates.
+
+    The ellipse's centre and its semi-major axis ``V T / 2`` (u is of order 1 where a plan
+    can be).
+    """
     centre = (np.asarray(scenario.start, float) + np.asarray(scenario.end, float)) / 2.0
     scale = max(scenario.uav.max_speed * scenario.horizon / 2.0, 1e-9)
     return centre, scale
@@ -220,7 +227,7 @@ def _pairs(first: np.ndarray, last: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 
 def _gradient_norm_max(potential: QuadraticPotential, corners: np.ndarray,
                        coef: np.ndarray) -> np.ndarray:
-    """max over corners (n, 4, 2) of |grad phi| with coefficients ``coef`` (n, 5): (n,)."""
+    """The largest ``|grad phi|`` over corners (n, 4, 2), coefficients ``coef`` (n, 5)."""
     u = (corners - potential.centre) / potential.scale
     gx = coef[:, None, 0] + 2.0 * coef[:, None, 2] * u[..., 0] + coef[:, None, 3] * u[..., 1]
     gy = coef[:, None, 1] + coef[:, None, 3] * u[..., 0] + 2.0 * coef[:, None, 4] * u[..., 1]
@@ -250,8 +257,11 @@ def _quadratic_max(potential: QuadraticPotential, centres: np.ndarray, half: np.
 def residual(scenario: Scenario, potential: QuadraticPotential, points: np.ndarray,
              times: np.ndarray, interval: np.ndarray, c_values: np.ndarray | None = None
              ) -> np.ndarray:
-    """r = C + phi_t + V |grad phi| at ``points`` (n, 2), ``times`` (n,) in coefficient
-    intervals ``interval`` (n,) (phi_t is the slope on that interval)."""
+    """The residual ``C + phi_t + V |grad phi|``.
+
+    At ``points`` (n, 2) and ``times`` (n,) in coefficient intervals ``interval`` (n,)
+    (``phi_t`` is the slope on that interval).
+    """
     nodes, coef = potential.nodes, potential.coefficients
     width = nodes[interval + 1] - nodes[interval]
     rate = (coef[interval + 1] - coef[interval]) / width[:, None]
@@ -264,6 +274,68 @@ def residual(scenario: Scenario, potential: QuadraticPotential, points: np.ndarr
         grad[:, 0], grad[:, 1])
 
 
+def _taylor_pair_bound(scenario: Scenario, potential: QuadraticPotential,
+                       centres: np.ndarray, half: np.ndarray, rate: np.ndarray,
+                       coef: np.ndarray, value_c: np.ndarray, grad_c: np.ndarray,
+                       curv_c: np.ndarray) -> np.ndarray:
+    """Second-order bound of r over each box at one time (coefficients ``coef`` (n, 5)).
+
+    Over the disk of radius rho around the centre: ``r(c) + |grad r(c)| rho + max(M, 0)
+    rho^2 / 2`` with M = (bound of C's largest Hessian eigenvalue) + (phi_t's) + V
+    ``sigma(A)^2 / min |grad phi|``, A the (constant) Hessian of phi: the Hessian of
+    ``|g0 + A d|`` is ``A (I - n n^T) A / |g|``. Infinite where grad phi may vanish.
+    ``value_c``, ``grad_c``, ``curv_c``: C, grad C and the curvature bound at the centres.
+    """
+    s = potential.scale
+    speed = scenario.uav.max_speed
+    rho = half * math.sqrt(2.0) * (1 + 1e-12)
+    u = (centres - potential.centre) / s
+    f = potential.basis(centres)
+    q_val = np.einsum("nj,nj->n", rate, f)
+    q_grad = np.stack([rate[:, 0] + 2.0 * rate[:, 2] * u[:, 0] + rate[:, 3] * u[:, 1],
+                       rate[:, 1] + rate[:, 3] * u[:, 0] + 2.0 * rate[:, 4] * u[:, 1]], 1) / s
+    g = np.stack([coef[:, 0] + 2.0 * coef[:, 2] * u[:, 0] + coef[:, 3] * u[:, 1],
+                  coef[:, 1] + coef[:, 3] * u[:, 0] + 2.0 * coef[:, 4] * u[:, 1]], 1) / s
+    a11, a12, a22 = 2.0 * coef[:, 2] / s**2, coef[:, 3] / s**2, 2.0 * coef[:, 4] / s**2
+    sigma = np.abs((a11 + a22) / 2.0) + np.hypot((a11 - a22) / 2.0, a12)
+    h11, h12, h22 = 2.0 * rate[:, 2] / s**2, rate[:, 3] / s**2, 2.0 * rate[:, 4] / s**2
+    lam_q = (h11 + h22) / 2.0 + np.hypot((h11 - h22) / 2.0, h12)
+    g_norm = np.hypot(g[:, 0], g[:, 1])
+    g_min = g_norm - sigma * rho
+    unit = g / np.maximum(g_norm, 1e-300)[:, None]
+    a_unit = np.stack([a11 * unit[:, 0] + a12 * unit[:, 1], a12 * unit[:, 0] + a22 * unit[:, 1]],
+                      1)
+    grad_r = grad_c + q_grad + speed * a_unit
+    value = value_c + q_val + speed * g_norm
+    with np.errstate(divide="ignore", invalid="ignore"):
+        norm_curv = np.where(g_min > 0, speed * sigma**2 / g_min, np.inf)
+    curvature = np.maximum(curv_c + lam_q + norm_curv, 0.0)
+    bound = value + np.hypot(grad_r[:, 0], grad_r[:, 1]) * rho + curvature * rho**2 / 2.0
+    scale = (np.abs(value_c) + np.abs(q_val) + speed * g_norm
+             + np.hypot(grad_r[:, 0], grad_r[:, 1]) * rho + curvature * rho**2)
+    return np.where(g_min > 0, bound + 1e-9 * scale, np.inf)
+
+
+def lens_boundary_points(scenario: Scenario, times: np.ndarray, per_arc: int
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """Points on the boundary of L(t) for each time (and the time's index), per_arc per arc."""
+    speed, horizon = scenario.uav.max_speed, scenario.horizon
+    start, end = np.asarray(scenario.start, float), np.asarray(scenario.end, float)
+    angles = np.linspace(0.0, 2.0 * math.pi, 8 * per_arc, endpoint=False)
+    unit = np.stack([np.cos(angles), np.sin(angles)], 1)
+    points, owner = [], []
+    for i, t in enumerate(times):
+        ra, rb = speed * t, speed * (horizon - t)
+        for centre, radius, other, other_radius in ((start, ra, end, rb), (end, rb, start, ra)):
+            q = centre + radius * (1 - 1e-9) * unit
+            q = q[np.linalg.norm(q - other, axis=1) <= other_radius * (1 - 1e-9)]
+            if q.shape[0] > per_arc:  # per_arc of them, evenly
+                q = q[np.linspace(0, q.shape[0] - 1, per_arc).astype(int)]
+            points.append(q)
+            owner.append(np.full(q.shape[0], i))
+    return np.concatenate(points), np.concatenate(owner)
+
+
 def _initial_boxes(scenario: Scenario, target_boxes: int) -> tuple[np.ndarray, float]:
     """Square boxes tiling the reachable ellipse (those of its bounding box that meet it)."""
     start, end = np.asarray(scenario.start, float), np.asarray(scenario.end, float)
@@ -273,7 +345,7 @@ def _initial_boxes(scenario: Scenario, target_boxes: int) -> tuple[np.ndarray, f
     area = math.pi * semi * math.sqrt(max(semi**2 - (np.linalg.norm(end - start) / 2) ** 2,
                                           1e-12))
     side = max(math.sqrt(area / max(target_boxes, 1)), 1e-6)
-    n = int(math.ceil(2 * semi / side)) + 1
+    n = math.ceil(2 * semi / side) + 1
     offs = (np.arange(n) - (n - 1) / 2.0) * side
     xs, ys = np.meshgrid(centre[0] + offs, centre[1] + offs, indexing="ij")
     centres = np.stack([xs.ravel(), ys.ravel()], 1)
@@ -341,7 +413,6 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
     started = time.perf_counter()
     s_a, s_b, slot_piece = sub_intervals(potential.nodes, per_interval * slots)
     n_slots = s_a.size
-    n_sub = n_slots // slots
     t_a, t_b = s_a[::slots], s_b[slots - 1 :: slots]
     piece = slot_piece[::slots]
     speed, horizon = scenario.uav.max_speed, scenario.horizon
@@ -363,6 +434,20 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         r = residual(scenario, potential, np.tile(point, (n_slots, 1)), mid, slot_piece)
         better = ok & (r > lower)
         lower[better], witness[better] = r[better], point
+    # And points on the boundary of L(t) at each slot's middle, where r often peaks.
+    arc, arc_slot = lens_boundary_points(scenario, mid, 24)
+    if arc.size:
+        r = residual(scenario, potential, arc, mid[arc_slot], slot_piece[arc_slot])
+        blocked_arc = boxes_blocked(scenario, arc, arc)
+        r = np.where(blocked_arc, -np.inf, r)
+        best = np.full(n_slots, -np.inf)
+        np.maximum.at(best, arc_slot, r)
+        better = best > lower
+        order = np.lexsort((r, arc_slot))
+        tops = np.searchsorted(arc_slot[order], np.arange(n_slots), side="right") - 1
+        sel = better & (tops >= 0)
+        witness[sel] = arc[order[tops[sel]]]
+        lower = np.maximum(lower, best)
     rounds = 0
     while True:
         first, last = _time_ranges(scenario, centres, half, t_a, t_b)
@@ -387,6 +472,18 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         g_bound = speed * g_bound * (1 + _ROUND)
         pair_bound = c_bound[box] + q_bound + g_bound
         pair_bound += _ROUND * (np.abs(c_bound[box]) + np.abs(q_bound) + g_bound)
+        # Second order: r's own Taylor bound at each end of the window (r is convex in t
+        # for fixed x: the window's largest is at an end).
+        diff = centres[:, None, :] - scenario.user_positions[None]
+        to_c, value_k, grad_k = centre_terms(scenario, diff)
+        rho_box = half * math.sqrt(2.0) * (1 + 1e-12)
+        curv_box = curvature_terms(scenario, to_c, rho_box[:, None]).sum(axis=1)
+        v_c, g_c = value_k.sum(axis=1), grad_k.sum(axis=1)
+        second = np.maximum(*(
+            _taylor_pair_bound(scenario, potential, centres[box], half[box], rate[piece[k]],
+                               _coef_at(potential, piece[k], t_end), v_c[box], g_c[box],
+                               curv_box[box]) for t_end in (lo_c, hi_c)))
+        pair_bound = np.minimum(pair_bound, second)
         # Witnesses: a box centre at the two ends of the window it is itself reachable in.
         c_in = np.linalg.norm(centres - start, axis=1) / speed
         c_out = horizon - np.linalg.norm(centres - end, axis=1) / speed
@@ -427,7 +524,7 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         if done:
             break
         # Split the live boxes that come within half the gap of some slot's value.
-        target = np.where(np.isfinite(lower), upper - 0.5 * (upper - lower), upper)
+        target = np.where(np.isfinite(lower), upper - SPLIT_SHARE * (upper - lower), upper)
         decides = live_pair & (pair_bound >= _range_min(target, lo_slot, hi_slot))
         split = np.zeros(centres.shape[0], dtype=bool)
         split[box[decides]] = True
@@ -464,5 +561,12 @@ def _integral(boundary: float, t_a: np.ndarray, t_b: np.ndarray, values: np.ndar
     return total + 4 * _ROUND * (abs(boundary) + float(np.abs(terms).sum()))
 
 
-__all__ = ["PotentialBound", "QuadraticPotential", "frame", "potential_bound", "residual",
-           "sub_intervals"]
+__all__ = [
+    "PotentialBound",
+    "QuadraticPotential",
+    "frame",
+    "lens_boundary_points",
+    "potential_bound",
+    "residual",
+    "sub_intervals",
+]

@@ -23,10 +23,15 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linprog
-from scipy.sparse import coo_matrix
 
-from uavap.analysis.potential import N_BASIS, QuadraticPotential, frame, sub_intervals
+from uavap.analysis.potential import (
+    N_BASIS,
+    PotentialBound,
+    QuadraticPotential,
+    frame,
+    potential_bound,
+    sub_intervals,
+)
 from uavap.model.channel import sum_rate
 from uavap.model.scenario import Scenario
 
@@ -98,7 +103,8 @@ class _Samples:
     """Sample points with their sub-intervals, C, basis values and basis gradients."""
 
     def __init__(self, scenario: Scenario, potential: QuadraticPotential, points: np.ndarray,
-                 owner: np.ndarray | None, t_a: np.ndarray, t_b: np.ndarray) -> None:
+                 owner: np.ndarray | None, t_a: np.ndarray, t_b: np.ndarray,
+                 nodes: np.ndarray, piece: np.ndarray) -> None:
         speed, horizon = scenario.uav.max_speed, scenario.horizon
         self.points = points
         self.c = sum_rate(scenario, points)
@@ -115,6 +121,17 @@ class _Samples:
                                                             count)
         else:
             self.point, self.k = np.arange(points.shape[0]), owner
+        # The window of each pair: the times in its sub-interval the point can be held at
+        # (r is convex in t there, so its ends are where to sample it).
+        d_s = np.linalg.norm(points - np.asarray(scenario.start, float), axis=1)[self.point]
+        d_e = np.linalg.norm(points - np.asarray(scenario.end, float), axis=1)[self.point]
+        lo = np.maximum(t_a[self.k], d_s / speed)
+        hi = np.minimum(t_b[self.k], horizon - d_e / speed)
+        ok = lo <= hi
+        self.point, self.k, lo, hi = self.point[ok], self.k[ok], lo[ok], hi[ok]
+        m = piece[self.k]
+        width = nodes[m + 1] - nodes[m]
+        self.lam = {"a": (lo - nodes[m]) / width, "b": (hi - nodes[m]) / width}
 
 
 def fit_potential(scenario: Scenario, *, n_intervals: int = 24, per_interval: int = 4,
@@ -148,30 +165,33 @@ def fit_potential(scenario: Scenario, *, n_intervals: int = 24, per_interval: in
     -------
     PotentialFit
     """
+    from scipy.optimize import linprog  # loaded when a potential is fitted
+    from scipy.sparse import coo_matrix
+
     started = time.perf_counter()
     centre, scale = frame(scenario)
     nodes = np.linspace(0.0, scenario.horizon, n_intervals + 1)
     t_a, t_b, piece = sub_intervals(nodes, per_interval)
     n_sub, speed = t_a.size, scenario.uav.max_speed
     shape = QuadraticPotential(nodes, np.zeros((nodes.size, N_BASIS)), centre, scale)
-    sets = [_Samples(scenario, shape, _grid(scenario, grid_points), None, t_a, t_b)]
+    sets = [_Samples(scenario, shape, _grid(scenario, grid_points), None, t_a, t_b, nodes, piece)]
     boundary, owner = _lens_boundary(scenario, t_a, t_b, per_arc)
-    sets.append(_Samples(scenario, shape, boundary, owner, t_a, t_b))
+    sets.append(_Samples(scenario, shape, boundary, owner, t_a, t_b, nodes, piece))
     for points, ks in extra_points or []:
         points = np.asarray(points, float).reshape(-1, 2)
         ks = np.asarray(ks).reshape(-1)
         keep = np.all(np.isfinite(points), axis=1)
         free = ks < 0
         if np.any(keep & free):
-            sets.append(_Samples(scenario, shape, points[keep & free], None, t_a, t_b))
+            sets.append(_Samples(scenario, shape, points[keep & free], None, t_a, t_b, nodes,
+                                 piece))
         if np.any(keep & ~free):
             sets.append(_Samples(scenario, shape, points[keep & ~free], ks[keep & ~free],
-                                 t_a, t_b))
+                                 t_a, t_b, nodes, piece))
     c_max = max(float(s.c.max()) for s in sets if s.c.size)
     n_coef = nodes.size * N_BASIS
     n_var = n_coef + n_sub
     width = np.diff(nodes)
-    lam = {"a": (t_a - nodes[piece]) / width[piece], "b": (t_b - nodes[piece]) / width[piece]}
     # Objective: phi(start, 0) - phi(end, T) + sum_k len_k z_k.
     cost = np.zeros(n_var)
     cost[:N_BASIS] = shape.basis(np.asarray(scenario.start, float)[None])[0]
@@ -187,7 +207,7 @@ def fit_potential(scenario: Scenario, *, n_intervals: int = 24, per_interval: in
         nonlocal n_rows
         i, k = s.point[sel], s.k[sel]
         m = piece[k]
-        lk = lam[end_key][k]
+        lk = s.lam[end_key][sel]
         gu = np.einsum("nji,ni->nj", s.g[i], u)  # (n, 5)
         lo_coef = -s.f[i] / width[m][:, None] + speed * (1 - lk)[:, None] * gu
         hi_coef = s.f[i] / width[m][:, None] + speed * lk[:, None] * gu
@@ -237,7 +257,7 @@ def fit_potential(scenario: Scenario, *, n_intervals: int = 24, per_interval: in
         added = 0
         for s in sets:
             for key in ("a", "b"):
-                r, u = _residuals(potential, s, piece, lam[key], speed)
+                r, u = _residuals(potential, s, piece, s.lam[key], speed)
                 np.maximum.at(worst, s.k, r)
                 excess = r - z[s.k]
                 hit = excess > tol * c_max
@@ -260,13 +280,12 @@ def fit_potential(scenario: Scenario, *, n_intervals: int = 24, per_interval: in
 
 def _residuals(potential: QuadraticPotential, s: _Samples, piece: np.ndarray,
                lam: np.ndarray, speed: float) -> tuple[np.ndarray, np.ndarray]:
-    """Residual at each sample pair at one end of its sub-interval, and the gradient's
-    direction there."""
+    """The residual at each sample pair at one end of its window, and grad phi's direction."""
     coef = potential.coefficients
     m = piece[s.k]
     width = potential.nodes[m + 1] - potential.nodes[m]
     rate = (coef[m + 1] - coef[m]) / width[:, None]
-    lk = lam[s.k][:, None]
+    lk = lam[:, None]
     at = (1 - lk) * coef[m] + lk * coef[m + 1]
     grad = np.einsum("nj,nji->ni", at, s.g[s.point])
     norm = np.hypot(grad[:, 0], grad[:, 1])
@@ -275,4 +294,85 @@ def _residuals(potential: QuadraticPotential, s: _Samples, piece: np.ndarray,
     return r, u
 
 
-__all__ = ["PotentialFit", "fit_potential"]
+
+
+@dataclass(frozen=True)
+class PotentialRun:
+    """The best bound of :func:`potential_upper_bound` and how it was found.
+
+    Attributes
+    ----------
+    bound : PotentialBound or None
+        The tightest rigorous bound (None: no time for one).
+    fits : tuple of PotentialFit
+        Every LP solved, in order.
+    values : tuple of float
+        The rigorous bound after each fit.
+    time_s : float
+    """
+
+    bound: PotentialBound | None
+    fits: tuple[PotentialFit, ...]
+    values: tuple[float, ...]
+    time_s: float
+
+    @property
+    def value(self) -> float:
+        """The bound's value (inf: none)."""
+        return math.inf if self.bound is None else self.bound.value
+
+
+def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
+                          n_intervals: int = 16, per_interval: int = 4, slots: int = 8,
+                          grid_points: int = 1000, refits: int = 3,
+                          weights: np.ndarray | None = None) -> PotentialRun:
+    """Fit a potential, bound it rigorously, and refit with the points that set the bound.
+
+    Each refit adds, per time slot, the centre of the box that set the slot's value and the
+    best witness point as samples (where the last potential was weakest), so the next LP
+    sees them. Stops after ``refits`` refits or when the time is up (a bound is always
+    finished once started: its refine rounds stop at the deadline).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    time_limit : float
+        Seconds.
+    n_intervals, per_interval, slots : int
+        Coefficient intervals, sub-intervals in each, time slots in each sub-interval.
+    grid_points : int
+        The LP's grid samples.
+    refits : int
+    weights : ndarray, optional
+        Non-negative rate weights (default the scenario's).
+
+    Returns
+    -------
+    PotentialRun
+    """
+    started = time.perf_counter()
+    deadline = started + time_limit
+    if weights is not None:
+        scenario = scenario.with_weights([float(w) for w in weights])
+    fits: list[PotentialFit] = []
+    values: list[float] = []
+    best: PotentialBound | None = None
+    extra: list[tuple[np.ndarray, np.ndarray]] = []
+    for _ in range(refits + 1):
+        if time.perf_counter() >= deadline:
+            break
+        fit = fit_potential(scenario, n_intervals=n_intervals, per_interval=per_interval,
+                            grid_points=grid_points, extra_points=extra, tol=1e-4,
+                            deadline=started + 0.6 * time_limit if not fits else deadline)
+        fits.append(fit)
+        bound = potential_bound(scenario, fit.potential, per_interval=per_interval,
+                                slots=slots, deadline=deadline)
+        values.append(bound.value)
+        if best is None or bound.value < best.value:
+            best = bound
+        ks = np.arange(bound.t_a.size) // slots
+        extra += [(bound.setters, ks), (bound.witness, ks)]
+    return PotentialRun(best, tuple(fits), tuple(values), time.perf_counter() - started)
+
+
+__all__ = ["PotentialFit", "PotentialRun", "fit_potential", "potential_upper_bound"]

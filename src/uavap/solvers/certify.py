@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from uavap.analysis.cellbound import LatticeBound, lattice_applies, objective_lattice_bound
+from uavap.analysis.potential_fit import PotentialRun, potential_upper_bound
 from uavap.errors import ValidationError
 from uavap.model.trajectory import Trajectory
 from uavap.result import Result
@@ -57,6 +58,13 @@ SCHEDULES: tuple[dict[str, Any], ...] = (
 #: 3.1 -> 2.3 %), got worse in 1 (case 7, 2.2 -> 3.0 %, its first schedule's probe ranks
 #: it last), median and max unchanged (0.79 and 6.85 %).
 PROBE_SHARE = 0.1
+#: On short horizons (T at most this times the direct flight's time: a thin lens, where the
+#: lattice's relaxed speed decides) certify first spends this share of its time on the
+#: potential bound (:mod:`uavap.analysis.potential`): on the default scenario at T = 12
+#: (1.06 T_min) it gave 1.54 % in 8 s where the lattice gives 2.73 % in 10 s; at T = 20
+#: (1.77 T_min) 1.12 % in 8 s against the lattice's 0.24 %.
+POTENTIAL_MAX_STRETCH = 1.25
+POTENTIAL_SHARE = 0.5
 #: A relaxed path farther than this (in altitudes) from the plan at some time seeds the NLP.
 SEED_DISTANCE = 0.5
 #: A re-seeded plan replaces the answer only when it is better by this relative margin: the
@@ -85,6 +93,19 @@ def check_certify(tol: Any, time_limit: Any) -> tuple[float | None, float | None
         raise ValidationError("time_limit", "is only used with certify (the tolerance)",
                               time_limit)
     return out[0], out[1]
+
+
+def _tightest(bound: float | None, potential: PotentialRun | None) -> float | None:
+    """The smaller of a bound and the potential bound's value."""
+    if potential is None or not math.isfinite(potential.value):
+        return bound
+    return potential.value if bound is None else min(bound, potential.value)
+
+
+def _stretch(scenario: Any) -> float:
+    """T over the direct flight's time (inf when the start is the end)."""
+    direct = float(np.linalg.norm(np.asarray(scenario.end) - np.asarray(scenario.start)))
+    return math.inf if direct <= 0 else scenario.horizon * scenario.uav.max_speed / direct
 
 
 def _gap(result: Result, bound: float | None) -> float | None:
@@ -144,7 +165,19 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
     lens = prior.get("lens", result.upper_bound)  # the lens bound, before any lattice
     record: dict[str, Any] = {"tol": tol, "time_limit": limit, "reseeds": []}
     lattice: LatticeBound | None = None
+    potential: PotentialRun | None = None
     best = result
+    if lattice_applies(sc) and _stretch(sc) <= POTENTIAL_MAX_STRETCH:
+        remaining = limit - (time.perf_counter() - started)
+        gap = _gap(best, best.upper_bound)
+        if remaining > 0 and (gap is None or gap > tol):
+            potential = potential_upper_bound(
+                sc, time_limit=POTENTIAL_SHARE * remaining,
+                weights=np.asarray(sc.objective.rate_weights(sc), dtype=float))
+            record["potential"] = {
+                "value": potential.value, "values": list(potential.values),
+                "lp_values": [fit.lp_value for fit in potential.fits],
+                "time_s": potential.time_s}
     if lattice_applies(sc):
         nlp = get_method("nlp")
         can_seed = nlp.accepts(sc) is None
@@ -163,7 +196,7 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
             record.setdefault("schedules", []).append(
                 {**schedule, "stage": stage, "value": lattice_now.value,
                  "levels": len(lattice_now.levels), "grid_step": lattice_now.grid_step})
-            gap = _gap(best, combined(best, lattice))
+            gap = _gap(best, _tightest(combined(best, lattice), potential))
             if (gap is not None and gap <= tol) or not can_seed or stage != "final":
                 return lattice_now
             seed = _seed_from(best, lattice_now)
@@ -183,7 +216,7 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
 
         def time_left() -> float | None:
             # None once the gap is met or the time is up.
-            gap = _gap(best, combined(best, lattice))
+            gap = _gap(best, _tightest(combined(best, lattice), potential))
             remaining = limit - (time.perf_counter() - started)
             return None if (gap is not None and gap <= tol) or remaining <= 0 else remaining
 
@@ -204,7 +237,7 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
             if remaining is None:
                 break
             run(SCHEDULES[index], remaining, "final")
-    bound = combined(best, lattice)
+    bound = _tightest(combined(best, lattice), potential)
     gap = _gap(best, bound)
     record.update(gap=gap, met=gap is not None and gap <= tol,
                   time_s=time.perf_counter() - started)
@@ -215,6 +248,9 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
         stats_bound = dict(prior, value=bound)
     else:
         stats_bound = bound_stats(best, lens, None, bound)
+    if potential is not None and bound == potential.value:
+        stats_bound = dict(stats_bound, value=bound, method="potential",
+                           potential=potential.value)
     stats = {**best.stats, "bound": stats_bound, "certify": record}
     return dataclasses.replace(best, upper_bound=bound, stats=stats)
 

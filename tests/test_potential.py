@@ -1,0 +1,148 @@
+"""The potential bound: rigorous for any potential, and tighter than the lens where it fits."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from catalogue import default_t
+from uavap import Channel, Scenario, Uav, User, solve
+from uavap.analysis.lens import upper_bound
+from uavap.analysis.potential import (
+    N_BASIS,
+    QuadraticPotential,
+    frame,
+    potential_bound,
+    residual,
+    sub_intervals,
+)
+from uavap.analysis.potential_fit import fit_potential, potential_upper_bound
+from uavap.model.scenario import Scenario as ScenarioType
+
+
+def _random_potential(scenario: ScenarioType, rng: np.random.Generator, n: int, size: float
+                      ) -> QuadraticPotential:
+    centre, scale = frame(scenario)
+    nodes = np.linspace(0.0, scenario.horizon, n + 1)
+    return QuadraticPotential(nodes, rng.normal(0.0, size, (n + 1, N_BASIS)), centre, scale)
+
+
+@st.composite
+def scenarios(draw):
+    k = draw(st.integers(1, 4))
+    width = draw(st.floats(2.0, 8.0))
+    users = [User((draw(st.floats(0, width)), draw(st.floats(0, width))),
+                  weight=draw(st.floats(0.1, 2.0)), power=draw(st.floats(0.2, 5.0)))
+             for _ in range(k)]
+    start = (draw(st.floats(0, width)), draw(st.floats(0, width)))
+    end = (draw(st.floats(0, width)), draw(st.floats(0, width)))
+    speed = draw(st.floats(0.5, 2.0))
+    distance = float(np.hypot(end[0] - start[0], end[1] - start[1]))
+    horizon = max(distance / speed, 0.5) * draw(st.floats(1.02, 2.0))
+    return Scenario(users, Channel(1.0, draw(st.floats(2.0, 4.0))),
+                    Uav(start, end, draw(st.floats(0.5, 2.0)), speed), horizon)
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios(), st.integers(0, 2**32 - 1), st.sampled_from([0.0, 0.3, 3.0]))
+def test_any_potential_bounds_the_best_plan(scenario, seed, size) -> None:
+    # Rigorous for every phi: random coefficients (small, large) never go below the
+    # answer of a careful solve, nor does the fitted one.
+    best = solve(scenario, method="nlp", options={"n_intervals": 60}).throughput
+    rng = np.random.default_rng(seed)
+    pot = _random_potential(scenario, rng, 4, size * max(best, 1e-3))
+    bound = potential_bound(scenario, pot, per_interval=2, slots=4, refine_rounds=3,
+                            target_boxes=800)
+    assert bound.value >= best * (1 - 1e-9)
+    assert bound.lower <= bound.value
+    fitted = fit_potential(scenario, n_intervals=6, per_interval=2, grid_points=300,
+                           max_iterations=15).potential
+    assert potential_bound(scenario, fitted, per_interval=2, slots=4, refine_rounds=4,
+                           target_boxes=800).value >= best * (1 - 1e-9)
+
+
+def test_zero_potential_is_a_lens_bound() -> None:
+    # phi = 0: the residual is C, the bound a lens bound: above the exact lens integral
+    # (8.849 at T = 12, sampled densely) and close to the lens module's own bound.
+    sc = default_t(12.0)
+    zero = potential_bound(sc, QuadraticPotential.zero(sc, 16), per_interval=4, slots=8)
+    assert zero.boundary == 0.0
+    assert 8.849 <= zero.value <= upper_bound(sc).value * 1.01
+    assert zero.lower <= zero.value
+
+
+def test_the_residual_is_the_identity_along_a_plan() -> None:
+    # d/dt phi(s(t), t) = phi_t + grad phi . s' <= phi_t + V |grad phi| at speed <= V:
+    # integrating C + phi_t + V |grad phi| along any feasible plan, plus phi(s0,0) -
+    # phi(sT,T), gives at least the plan's throughput.
+    sc = default_t(12.0)
+    plan = solve(sc, method="nlp", options={"n_intervals": 120})
+    rng = np.random.default_rng(3)
+    pot = _random_potential(sc, rng, 8, 2.0)
+    times = np.linspace(0.0, sc.horizon, 24001)
+    mid = (times[1:] + times[:-1]) / 2
+    points = plan.trajectory.sample(mid)
+    piece = np.minimum(np.searchsorted(pot.nodes, mid, side="right") - 1, pot.nodes.size - 2)
+    r = residual(sc, pot, points, mid, piece)
+    boundary = float(pot.value(sc.start[None], 0.0)[0] - pot.value(sc.end[None], sc.horizon)[0])
+    assert boundary <= pot.boundary_term(sc) <= boundary + 1e-7  # rounded up
+    along = boundary + float(np.sum(r) * (times[1] - times[0]))
+    assert along >= plan.throughput - 1e-3
+    assert potential_bound(sc, pot, per_interval=2, slots=4, refine_rounds=4).value >= along - 1e-3
+
+
+def test_the_fitted_potential_beats_the_lens_on_a_thin_lens() -> None:
+    # T = 12 on the default scenario (1.06 times the direct flight): the lens bound is
+    # 2.6 % above the answer (8.620); the fitted potential's rigorous bound is well below it.
+    sc = default_t(12.0)
+    run = potential_upper_bound(sc, time_limit=6.0)
+    assert 8.620 <= run.value < 8.80
+    assert run.bound is not None and run.bound.lower <= run.value
+    assert run.fits[0].lp_value <= run.fits[0].sampled_value + 1e-6
+
+
+def test_a_zone_only_removes_boxes() -> None:
+    # The same potential bounds the zoned scenario no higher than the open one.
+    sc = default_t(12.0)
+    zoned = ScenarioType.from_dict({
+        **sc.to_dict(),
+        "constraints": [{"kind": "no_fly_zone", "circle": {"center": [2.0, 3.5], "radius": 0.8}}]})
+    pot = fit_potential(sc, n_intervals=8, per_interval=2, grid_points=400).potential
+    open_bound = potential_bound(sc, pot, per_interval=2, slots=4, refine_rounds=5)
+    zoned_bound = potential_bound(zoned, pot, per_interval=2, slots=4, refine_rounds=5)
+    assert zoned_bound.value <= open_bound.value + 1e-9
+    best = solve(zoned, method="nlp", options={"n_intervals": 120}).throughput
+    assert zoned_bound.value >= best
+
+
+def test_sub_intervals_share_their_edges() -> None:
+    nodes = np.array([0.0, 0.7, 2.0, 3.1])
+    t_a, t_b, piece = sub_intervals(nodes, 3)
+    assert t_a[0] == 0.0 and t_b[-1] == 3.1
+    assert np.array_equal(t_a[1:], t_b[:-1])
+    assert np.array_equal(piece, np.repeat([0, 1, 2], 3))
+    assert set(nodes[:-1]) <= set(t_a)
+
+
+@pytest.mark.parametrize("bad", [
+    {"nodes": [0.0]}, {"nodes": [0.0, 0.0]}, {"coefficients": np.zeros((2, 4))},
+    {"coefficients": np.full((2, 5), math.nan)}, {"scale": 0.0}])
+def test_bad_potentials_are_refused(bad) -> None:
+    args = {"nodes": [0.0, 1.0], "coefficients": np.zeros((2, 5)), "centre": [0.0, 0.0],
+            "scale": 1.0, **bad}
+    with pytest.raises(ValueError):
+        QuadraticPotential(**args)
+
+
+def test_certify_uses_the_potential_on_a_short_horizon() -> None:
+    sc = default_t(12.0)
+    result = solve(sc, certify=0.002, time_limit=6.0)
+    record = result.stats["certify"]
+    assert "potential" in record
+    assert record["potential"]["value"] >= result.throughput
+    assert result.upper_bound <= record["potential"]["value"] + 1e-12
+    assert result.upper_bound >= result.throughput
