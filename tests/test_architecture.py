@@ -35,8 +35,8 @@ LAYERS: list[tuple[str, ...]] = [
 
 #: Libraries that may be imported inside a function (so that they load only when used),
 #: and the packages only one CLI command needs (``uavap solve`` starts without them).
-HEAVY = ("matplotlib", "cvxpy", "numba", "dask", "distributed", "scipy", "pyarrow", "PIL",
-         "pymap3d", "shapely", "tqdm", "uavap.plotting", "uavap.display", "uavap.sweeps",
+HEAVY = ("matplotlib", "cvxpy", "numba", "dask", "distributed", "scipy", "highspy", "pyarrow",
+         "PIL", "pymap3d", "shapely", "tqdm", "uavap.plotting", "uavap.display", "uavap.sweeps",
          "uavap.reproduce", "uavap.checks")
 
 #: The upward imports, inside functions: ``Result.plot`` draws with uavap.plotting, and the
@@ -132,7 +132,8 @@ def _fresh_modules(code: str) -> set[str]:
                                   "from uavap.cli import main\nmain(['--version'])"])
 def test_heavy_libraries_stay_unloaded(code: str) -> None:
     loaded = _fresh_modules(code)
-    for heavy in ("cvxpy", "numba", "dask", "distributed", "matplotlib", "casadi", "scipy"):
+    for heavy in ("cvxpy", "numba", "dask", "distributed", "matplotlib", "casadi", "scipy",
+                  "highspy"):
         assert heavy not in loaded, f"{code!r} imported {heavy}"
 
 

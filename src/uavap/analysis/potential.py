@@ -234,6 +234,23 @@ def _gradient_norm_max(potential: QuadraticPotential, corners: np.ndarray,
     return np.hypot(gx, gy).max(axis=1) / potential.scale
 
 
+def _gradient_norm_rate(potential: QuadraticPotential, points: np.ndarray,
+                        piece: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """How fast ``|grad phi|`` changes in time, at ``points`` and times ``t``.
+
+    ``|n . d/dt grad phi|`` with n the unit gradient (``|d/dt grad phi|`` where the gradient
+    vanishes); ``t`` lies in the coefficient intervals ``piece``.
+    """
+    nodes, coef = potential.nodes, potential.coefficients
+    rate = (coef[piece + 1] - coef[piece]) / (nodes[piece + 1] - nodes[piece])[:, None]
+    basis = potential.basis_gradient(points)
+    grad = np.einsum("nj,nji->ni", _coef_at(potential, piece, t), basis)
+    grad_rate = np.einsum("nj,nji->ni", rate, basis)
+    norm = np.hypot(grad[:, 0], grad[:, 1])
+    along = np.abs(np.einsum("ni,ni->n", grad, grad_rate)) / np.maximum(norm, 1e-300)
+    return np.where(norm > 0, along, np.hypot(grad_rate[:, 0], grad_rate[:, 1]))
+
+
 def _quadratic_max(potential: QuadraticPotential, centres: np.ndarray, half: np.ndarray,
                    rate: np.ndarray) -> np.ndarray:
     """Upper bounds of ``rate . f(x)`` over the boxes (``rate`` (n, 5) per box).
@@ -484,7 +501,9 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
                                _coef_at(potential, piece[k], t_end), v_c[box], g_c[box],
                                curv_box[box]) for t_end in (lo_c, hi_c)))
         pair_bound = np.minimum(pair_bound, second)
-        # Witnesses: a box centre at the two ends of the window it is itself reachable in.
+        # Witnesses: a box centre c during the window it is itself reachable in. r(c, t) is
+        # convex in t, so above its tangent at the window's middle t_m: every slot the
+        # window meets holds a feasible (c, t) with r >= r(c, t_m) - |r_t(c, t_m)| w / 2.
         c_in = np.linalg.norm(centres - start, axis=1) / speed
         c_out = horizon - np.linalg.norm(centres - end, axis=1) / speed
         w_lo = np.maximum(t_a[k], c_in[box])
@@ -493,19 +512,24 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         if usable.any():
             c_centre = sum_rate(scenario, centres)
             wb, wk = box[usable], k[usable]
-            for t_w in (w_lo[usable], w_hi[usable]):
-                slot = np.clip(np.searchsorted(s_b, t_w, side="left"), wk * slots,
-                               wk * slots + slots - 1)
-                r = residual(scenario, potential, centres[wb], t_w, piece[wk], c_centre[wb])
-                best = np.full(n_slots, -np.inf)
-                np.maximum.at(best, slot, r)
-                better = best > lower
-                if better.any():
-                    order = np.lexsort((r, slot))
-                    tops = np.searchsorted(slot[order], np.arange(n_slots), side="right") - 1
-                    sel = better & (tops >= 0)
-                    witness[sel] = centres[wb[order[tops[sel]]]]
-                    lower = np.maximum(lower, best)
+            t_m = (w_lo[usable] + w_hi[usable]) / 2.0
+            r = residual(scenario, potential, centres[wb], t_m, piece[wk], c_centre[wb])
+            r -= speed * _gradient_norm_rate(potential, centres[wb], piece[wk], t_m) * (
+                w_hi[usable] - w_lo[usable]) / 2.0
+            w_first = np.clip(np.searchsorted(s_b, w_lo[usable], side="left"), wk * slots,
+                              wk * slots + slots - 1)
+            w_last = np.clip(np.searchsorted(s_a, w_hi[usable], side="right") - 1,
+                             wk * slots, wk * slots + slots - 1)
+            best = _range_max_scatter(n_slots, w_first, w_last, r)
+            better = best > lower
+            if better.any():
+                attains = np.nonzero(r >= _range_min(best, w_first, w_last))[0]
+                attains = attains[np.argsort(r[attains])]
+                for a in attains:  # the last written (the largest) wins
+                    span = slice(w_first[a], w_last[a] + 1)
+                    witness[span] = np.where(better[span, None], centres[wb[a]],
+                                             witness[span])
+                lower = np.maximum(lower, best)
         box_max = _range_max_scatter(n_slots, lo_slot, hi_slot, pair_bound)
         upper = np.maximum(np.maximum(box_max, dead_max), lower)
         value_now = _integral(boundary, s_a, s_b, upper)

@@ -35,6 +35,9 @@ from uavap.analysis.potential import (
 from uavap.model.channel import sum_rate
 from uavap.model.scenario import Scenario
 
+#: Cuts added per sub-interval and window end in each round (its worst samples).
+CUTS_PER_ROUND = 3
+
 
 @dataclass(frozen=True)
 class PotentialFit:
@@ -165,9 +168,6 @@ def fit_potential(scenario: Scenario, *, n_intervals: int = 24, per_interval: in
     -------
     PotentialFit
     """
-    from scipy.optimize import linprog  # loaded when a potential is fitted
-    from scipy.sparse import coo_matrix
-
     started = time.perf_counter()
     centre, scale = frame(scenario)
     nodes = np.linspace(0.0, scenario.horizon, n_intervals + 1)
@@ -197,29 +197,23 @@ def fit_potential(scenario: Scenario, *, n_intervals: int = 24, per_interval: in
     cost[:N_BASIS] = shape.basis(np.asarray(scenario.start, float)[None])[0]
     cost[n_coef - N_BASIS:n_coef] -= shape.basis(np.asarray(scenario.end, float)[None])[0]
     cost[n_coef:] = t_b - t_a
-    rows: list[np.ndarray] = []
-    cols: list[np.ndarray] = []
-    vals: list[np.ndarray] = []
-    rhs: list[np.ndarray] = []
-    n_rows = 0
+    bound = 50.0 * max(c_max, 1e-12) * scenario.horizon
+    lp = _CutLP(cost, np.r_[np.full(n_coef, -bound), np.full(n_sub, -np.inf)],
+                np.r_[np.full(n_coef, bound), np.full(n_sub, np.inf)])
 
     def add_cuts(s: _Samples, sel: np.ndarray, end_key: str, u: np.ndarray) -> None:
-        nonlocal n_rows
         i, k = s.point[sel], s.k[sel]
         m = piece[k]
         lk = s.lam[end_key][sel]
         gu = np.einsum("nji,ni->nj", s.g[i], u)  # (n, 5)
         lo_coef = -s.f[i] / width[m][:, None] + speed * (1 - lk)[:, None] * gu
         hi_coef = s.f[i] / width[m][:, None] + speed * lk[:, None] * gu
-        n = i.size
-        r = n_rows + np.arange(n)
         j = np.arange(N_BASIS)
-        rows.extend([np.repeat(r, N_BASIS), np.repeat(r, N_BASIS), r])
-        cols.extend([(m[:, None] * N_BASIS + j).ravel(), ((m + 1)[:, None] * N_BASIS + j).ravel(),
-                     n_coef + k])
-        vals.extend([lo_coef.ravel(), hi_coef.ravel(), -np.ones(n)])
-        rhs.append(-s.c[i])
-        n_rows += n
+        # Row r: the coefficients of interval m, those of m + 1, then z_k.
+        cols = np.concatenate([m[:, None] * N_BASIS + j, (m + 1)[:, None] * N_BASIS + j,
+                               (n_coef + k)[:, None]], axis=1)
+        vals = np.concatenate([lo_coef, hi_coef, -np.ones((i.size, 1))], axis=1)
+        lp.add(cols, vals, -s.c[i])
 
     # Start: each sub-interval's best-C samples, gradients in eight directions.
     angles = np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False)
@@ -235,23 +229,18 @@ def fit_potential(scenario: Scenario, *, n_intervals: int = 24, per_interval: in
             u = np.tile([math.cos(a), math.sin(a)], (sel.size, 1))
             for key in ("a", "b"):
                 add_cuts(s, sel, key, u)
-    bound = 50.0 * max(c_max, 1e-12) * scenario.horizon
     coefficients = np.zeros((nodes.size, N_BASIS))
     z = np.full(n_sub, -np.inf)
     lp_value, sampled = -math.inf, math.inf
     iterations = 0
     while iterations < max_iterations:
-        matrix = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                            shape=(n_rows, n_var)).tocsr()
-        res = linprog(cost, A_ub=matrix, b_ub=np.concatenate(rhs),
-                      bounds=[(-bound, bound)] * n_coef + [(None, None)] * n_sub,
-                      method="highs")
+        solution = lp.solve()
         iterations += 1
-        if res.status != 0 or res.x is None:
+        if solution is None:
             break
-        coefficients = res.x[:n_coef].reshape(nodes.size, N_BASIS)
-        z = res.x[n_coef:]
-        lp_value = float(res.fun)
+        x, lp_value = solution
+        coefficients = x[:n_coef].reshape(nodes.size, N_BASIS)
+        z = x[n_coef:]
         potential = QuadraticPotential(nodes, coefficients, centre, scale)
         worst = np.full(n_sub, -np.inf)
         added = 0
@@ -263,19 +252,87 @@ def fit_potential(scenario: Scenario, *, n_intervals: int = 24, per_interval: in
                 hit = excess > tol * c_max
                 if not hit.any():
                     continue
-                # The three worst per sub-interval.
+                # The worst few per sub-interval.
                 idx = np.nonzero(hit)[0]
                 order = idx[np.lexsort((-excess[idx], s.k[idx]))]
                 ks = s.k[order]
                 rank = np.arange(order.size) - np.searchsorted(ks, ks, side="left")
-                pick = order[rank < 3]
+                pick = order[rank < CUTS_PER_ROUND]
                 add_cuts(s, pick, key, u[pick])
                 added += pick.size
-        sampled = float(cost[:n_coef] @ res.x[:n_coef] + (t_b - t_a) @ worst)
+        sampled = float(cost[:n_coef] @ x[:n_coef] + (t_b - t_a) @ worst)
         if not added or (deadline is not None and time.perf_counter() > deadline):
             break
     return PotentialFit(QuadraticPotential(nodes, coefficients, centre, scale), lp_value,
-                        sampled, iterations, n_rows, time.perf_counter() - started)
+                        sampled, iterations, lp.n_rows, time.perf_counter() - started)
+
+
+class _CutLP:
+    """``min cost . x`` s.t. ``A x <= b``, bounds, for rows that arrive in batches.
+
+    With HiGHS's own interface (highspy) the rows are added to the solved model, so each
+    solve starts from the last basis (dual simplex: a few pivots per batch); without it,
+    scipy's ``linprog(method="highs")`` solves every LP from scratch.
+    """
+
+    def __init__(self, cost: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
+        self.cost, self.lower, self.upper = cost, lower, upper
+        self.n_rows = 0
+        self._batches: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._sent = 0
+        try:
+            import highspy
+        except ImportError:  # pragma: no cover - highspy is a dependency
+            self._highs = None
+            return
+        self._inf = highspy.kHighsInf
+        self._highs = highspy.Highs()
+        self._highs.setOptionValue("output_flag", False)
+        n = cost.size
+        self._highs.addCols(n, cost, np.where(np.isfinite(lower), lower, -self._inf),
+                            np.where(np.isfinite(upper), upper, self._inf), 0,
+                            np.zeros(n, dtype=np.int32), np.zeros(0, dtype=np.int32),
+                            np.zeros(0))
+        self._optimal = highspy.HighsModelStatus.kOptimal
+
+    def add(self, cols: np.ndarray, vals: np.ndarray, rhs: np.ndarray) -> None:
+        """Rows ``sum_j vals[r, j] x[cols[r, j]] <= rhs[r]`` (equal-length rows)."""
+        self._batches.append((cols, vals, rhs))
+        self.n_rows += rhs.size
+
+    def solve(self) -> tuple[np.ndarray, float] | None:
+        """The optimum ``(x, value)`` over all rows added so far (None: no optimum)."""
+        if self._highs is None:
+            return self._solve_scipy()
+        for cols, vals, rhs in self._batches[self._sent:]:
+            n, width = cols.shape
+            self._highs.addRows(n, np.full(n, -self._inf), rhs, n * width,
+                                (np.arange(n) * width).astype(np.int32),
+                                cols.ravel().astype(np.int32), vals.ravel())
+        self._sent = len(self._batches)
+        self._highs.run()
+        if self._highs.getModelStatus() != self._optimal:
+            return None
+        x = np.asarray(self._highs.getSolution().col_value, dtype=float)
+        return x, float(self.cost @ x)
+
+    def _solve_scipy(self) -> tuple[np.ndarray, float] | None:  # pragma: no cover
+        from scipy.optimize import linprog
+        from scipy.sparse import csr_matrix
+
+        cols = np.concatenate([c.ravel() for c, _, _ in self._batches])
+        vals = np.concatenate([v.ravel() for _, v, _ in self._batches])
+        widths = np.concatenate([np.full(c.shape[0], c.shape[1]) for c, _, _ in self._batches])
+        starts = np.r_[0, np.cumsum(widths)]
+        matrix = csr_matrix((vals, cols, starts), shape=(self.n_rows, self.cost.size))
+        bounds = [(None if not np.isfinite(lo) else lo, None if not np.isfinite(hi) else hi)
+                  for lo, hi in zip(self.lower, self.upper, strict=True)]
+        res = linprog(self.cost, A_ub=matrix,
+                      b_ub=np.concatenate([b for _, _, b in self._batches]), bounds=bounds,
+                      method="highs")
+        if res.status != 0 or res.x is None:
+            return None
+        return res.x, float(res.fun)
 
 
 def _residuals(potential: QuadraticPotential, s: _Samples, piece: np.ndarray,
@@ -324,7 +381,7 @@ class PotentialRun:
 
 def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
                           n_intervals: int = 16, per_interval: int = 4, slots: int = 8,
-                          grid_points: int = 1000, refits: int = 3,
+                          grid_points: int = 10_000, per_arc: int = 32, refits: int = 3,
                           weights: np.ndarray | None = None) -> PotentialRun:
     """Fit a potential, bound it rigorously, and refit with the points that set the bound.
 
@@ -342,6 +399,8 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
         Coefficient intervals, sub-intervals in each, time slots in each sub-interval.
     grid_points : int
         The LP's grid samples.
+    per_arc : int
+        The LP's samples on each lens arc of each sub-interval.
     refits : int
     weights : ndarray, optional
         Non-negative rate weights (default the scenario's).
@@ -362,7 +421,8 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
         if time.perf_counter() >= deadline:
             break
         fit = fit_potential(scenario, n_intervals=n_intervals, per_interval=per_interval,
-                            grid_points=grid_points, extra_points=extra, tol=1e-4,
+                            grid_points=grid_points, per_arc=per_arc, extra_points=extra,
+                            tol=1e-4,
                             deadline=started + 0.6 * time_limit if not fits else deadline)
         fits.append(fit)
         bound = potential_bound(scenario, fit.potential, per_interval=per_interval,

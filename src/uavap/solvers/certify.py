@@ -64,7 +64,7 @@ PROBE_SHARE = 0.1
 #: (1.06 T_min) it gave 1.54 % in 8 s where the lattice gives 2.73 % in 10 s; at T = 20
 #: (1.77 T_min) 1.12 % in 8 s against the lattice's 0.24 %.
 POTENTIAL_MAX_STRETCH = 1.25
-POTENTIAL_SHARE = 0.5
+POTENTIAL_SHARE = 0.85
 #: A relaxed path farther than this (in altitudes) from the plan at some time seeds the NLP.
 SEED_DISTANCE = 0.5
 #: A re-seeded plan replaces the answer only when it is better by this relative margin: the
