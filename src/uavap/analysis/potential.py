@@ -418,7 +418,8 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
     max_boxes : int
         No round is started that could bring the live boxes above this.
     deadline : float, optional
-        ``time.perf_counter()`` after which no round is started.
+        ``time.perf_counter()`` after which no round is started; nor one predicted to end
+        after it (twice the last round's time: the boxes at most quadruple, most stay).
     rtol : float
         Stop refining once ``(value - lower) / |value|`` is below this.
 
@@ -466,6 +467,8 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         witness[sel] = arc[order[tops[sel]]]
         lower = np.maximum(lower, best)
     rounds = 0
+    round_started = time.perf_counter()
+    last_round = 0.0
     while True:
         first, last = _time_ranges(scenario, centres, half, t_a, t_b)
         box, k = _pairs(first, last)
@@ -543,7 +546,8 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
                 n_slots, lo_slot[dead_pairs], hi_slot[dead_pairs], pair_bound[dead_pairs]))
         gap = value_now - lower_now
         done = (rounds >= refine_rounds or gap <= rtol * max(abs(value_now), 1e-300)
-                or (deadline is not None and time.perf_counter() > deadline)
+                or (deadline is not None
+                    and time.perf_counter() + 2.0 * last_round > deadline)
                 or 4 * int(live_box.sum()) > max_boxes)
         if done:
             break
@@ -560,6 +564,8 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         centres = np.concatenate([centres[keep], child_c[ok]])
         half = np.concatenate([half[keep], child_h[ok]])
         rounds += 1
+        now = time.perf_counter()
+        last_round, round_started = now - round_started, now
     setters = np.full((n_slots, 2), np.nan)
     # The box of each slot's largest bound: among the pairs that reach the smallest slot
     # maximum of their range, the last written (in increasing order) wins.

@@ -233,6 +233,7 @@ def fit_potential(scenario: Scenario, *, n_intervals: int = 24, per_interval: in
     z = np.full(n_sub, -np.inf)
     lp_value, sampled = -math.inf, math.inf
     iterations = 0
+    last_iteration, iteration_started = 0.0, time.perf_counter()
     while iterations < max_iterations:
         solution = lp.solve()
         iterations += 1
@@ -261,7 +262,9 @@ def fit_potential(scenario: Scenario, *, n_intervals: int = 24, per_interval: in
                 add_cuts(s, pick, key, u[pick])
                 added += pick.size
         sampled = float(cost[:n_coef] @ x[:n_coef] + (t_b - t_a) @ worst)
-        if not added or (deadline is not None and time.perf_counter() > deadline):
+        now = time.perf_counter()
+        last_iteration, iteration_started = now - iteration_started, now
+        if not added or (deadline is not None and now + last_iteration > deadline):
             break
     return PotentialFit(QuadraticPotential(nodes, coefficients, centre, scale), lp_value,
                         sampled, iterations, lp.n_rows, time.perf_counter() - started)
@@ -387,8 +390,9 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
 
     Each refit adds, per time slot, the centre of the box that set the slot's value and the
     best witness point as samples (where the last potential was weakest), so the next LP
-    sees them. Stops after ``refits`` refits or when the time is up (a bound is always
-    finished once started: its refine rounds stop at the deadline).
+    sees them. Stops after ``refits`` refits or when the next would not end in time (as
+    long as the last took); the LP and the refine rounds stop where the next would end
+    past the limit.
 
     Parameters
     ----------
@@ -417,13 +421,14 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
     values: list[float] = []
     best: PotentialBound | None = None
     extra: list[tuple[np.ndarray, np.ndarray]] = []
+    last_pass = 0.0
     for _ in range(refits + 1):
-        if time.perf_counter() >= deadline:
+        pass_started = time.perf_counter()
+        if pass_started + last_pass >= deadline:  # a refit that would not end in time
             break
         fit = fit_potential(scenario, n_intervals=n_intervals, per_interval=per_interval,
                             grid_points=grid_points, per_arc=per_arc, extra_points=extra,
-                            tol=1e-4,
-                            deadline=started + 0.6 * time_limit if not fits else deadline)
+                            tol=1e-4, deadline=pass_started + 0.6 * (deadline - pass_started))
         fits.append(fit)
         bound = potential_bound(scenario, fit.potential, per_interval=per_interval,
                                 slots=slots, deadline=deadline)
@@ -432,6 +437,7 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
             best = bound
         ks = np.arange(bound.t_a.size) // slots
         extra += [(bound.setters, ks), (bound.witness, ks)]
+        last_pass = time.perf_counter() - pass_started
     return PotentialRun(best, tuple(fits), tuple(values), time.perf_counter() - started)
 
 
