@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -146,3 +147,27 @@ def test_certify_uses_the_potential_on_a_short_horizon() -> None:
     assert record["potential"]["value"] >= result.throughput
     assert result.upper_bound <= record["potential"]["value"] + 1e-12
     assert result.upper_bound >= result.throughput
+
+
+def test_the_cut_lp_agrees_with_linprog(monkeypatch) -> None:
+    # The incremental HiGHS model and scipy's linprog (the fallback) reach the same optimum
+    # after every batch of rows.
+    from uavap.analysis import potential_fit
+
+    rng = np.random.default_rng(7)
+    n = 6
+    cost = rng.normal(size=n)
+    lower, upper = np.full(n, -5.0), np.full(n, 5.0)
+    batches = [(np.tile(np.arange(n), (4, 1)), rng.normal(size=(4, n)),
+                rng.uniform(0.5, 2.0, 4)) for _ in range(3)]
+    fast = potential_fit._CutLP(cost, lower, upper)
+    with monkeypatch.context() as patch:
+        patch.setitem(sys.modules, "highspy", None)  # the import fails
+        slow = potential_fit._CutLP(cost, lower, upper)
+    assert slow._highs is None and fast._highs is not None
+    for cols, vals, rhs in batches:
+        fast.add(cols, vals, rhs)
+        slow.add(cols, vals, rhs)
+        (x_fast, v_fast), (_, v_slow) = fast.solve(), slow.solve()
+        assert v_fast == pytest.approx(v_slow, abs=1e-7)
+        assert np.all(vals @ x_fast <= rhs + 1e-7)

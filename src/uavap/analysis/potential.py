@@ -294,7 +294,10 @@ def residual(scenario: Scenario, potential: QuadraticPotential, points: np.ndarr
 def _taylor_pair_bound(scenario: Scenario, potential: QuadraticPotential,
                        centres: np.ndarray, half: np.ndarray, rate: np.ndarray,
                        coef: np.ndarray, value_c: np.ndarray, grad_c: np.ndarray,
-                       curv_c: np.ndarray) -> np.ndarray:
+                       curv_c: np.ndarray,
+                       lens_terms: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                         np.ndarray] | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
     """Second-order bound of r over each box at one time (coefficients ``coef`` (n, 5)).
 
     Over the disk of radius rho around the centre: ``r(c) + |grad r(c)| rho + max(M, 0)
@@ -302,6 +305,13 @@ def _taylor_pair_bound(scenario: Scenario, potential: QuadraticPotential,
     ``sigma(A)^2 / min |grad phi|``, A the (constant) Hessian of phi: the Hessian of
     ``|g0 + A d|`` is ``A (I - n n^T) A / |g|``. Infinite where grad phi may vanish.
     ``value_c``, ``grad_c``, ``curv_c``: C, grad C and the curvature bound at the centres.
+
+    ``lens_terms`` ``(mu, nu, slack_start, slack_end, direction)``: the bound of
+    ``r + mu (V t - |x - start|) + nu (V (T - t) - |x - end|)`` instead, with mu, nu >= 0,
+    the slacks ``V t - |c - start|`` and ``V (T - t) - |c - end|`` at this time, and the
+    gradient of ``mu |x - start| + nu |x - end|`` at c: >= r wherever x is in L(t), and
+    flatter where r rises out of the lens (the terms are concave: no curvature added).
+    Returns the bound and grad r at the centres.
     """
     s = potential.scale
     speed = scenario.uav.max_speed
@@ -324,13 +334,20 @@ def _taylor_pair_bound(scenario: Scenario, potential: QuadraticPotential,
                       1)
     grad_r = grad_c + q_grad + speed * a_unit
     value = value_c + q_val + speed * g_norm
+    grad_plain = grad_r
+    extra = 0.0
+    if lens_terms is not None:
+        mu, nu, slack_start, slack_end, direction = lens_terms
+        value = value + mu * slack_start + nu * slack_end
+        grad_r = grad_r - direction
+        extra = mu * np.abs(slack_start) + nu * np.abs(slack_end)
     with np.errstate(divide="ignore", invalid="ignore"):
         norm_curv = np.where(g_min > 0, speed * sigma**2 / g_min, np.inf)
     curvature = np.maximum(curv_c + lam_q + norm_curv, 0.0)
     bound = value + np.hypot(grad_r[:, 0], grad_r[:, 1]) * rho + curvature * rho**2 / 2.0
-    scale = (np.abs(value_c) + np.abs(q_val) + speed * g_norm
+    scale = (np.abs(value_c) + np.abs(q_val) + speed * g_norm + extra
              + np.hypot(grad_r[:, 0], grad_r[:, 1]) * rho + curvature * rho**2)
-    return np.where(g_min > 0, bound + 1e-9 * scale, np.inf)
+    return np.where(g_min > 0, bound + 1e-9 * scale, np.inf), grad_plain
 
 
 def lens_boundary_points(scenario: Scenario, times: np.ndarray, per_arc: int
@@ -499,11 +516,34 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         rho_box = half * math.sqrt(2.0) * (1 + 1e-12)
         curv_box = curvature_terms(scenario, to_c, rho_box[:, None]).sum(axis=1)
         v_c, g_c = value_k.sum(axis=1), grad_k.sum(axis=1)
-        second = np.maximum(*(
-            _taylor_pair_bound(scenario, potential, centres[box], half[box], rate[piece[k]],
-                               _coef_at(potential, piece[k], t_end), v_c[box], g_c[box],
-                               curv_box[box]) for t_end in (lo_c, hi_c)))
-        pair_bound = np.minimum(pair_bound, second)
+        args = (scenario, potential, centres[box], half[box], rate[piece[k]])
+        ends = [_taylor_pair_bound(*args, _coef_at(potential, piece[k], t_end), v_c[box],
+                                   g_c[box], curv_box[box]) for t_end in (lo_c, hi_c)]
+        pair_bound = np.minimum(pair_bound, np.maximum(ends[0][0], ends[1][0]))
+        # Where a box crosses the lens's edge and r rises out of it, multipliers of the two
+        # disk constraints (from r's slope at the centre) flatten r along the edge: the
+        # Taylor bound then converges at second order there too.
+        to_s, to_e = centres[box] - start, centres[box] - end
+        d_s, d_e = np.hypot(to_s[:, 0], to_s[:, 1]), np.hypot(to_e[:, 0], to_e[:, 1])
+        n_s = to_s / np.maximum(d_s, 1e-300)[:, None] * (d_s > 0)[:, None]
+        n_e = to_e / np.maximum(d_e, 1e-300)[:, None] * (d_e > 0)[:, None]
+        rho_pair = rho_box[box]
+        edge = (d_s + rho_pair > speed * lo_c) | (d_e + rho_pair > speed * (horizon - hi_c))
+        if edge.any():
+            grad_lo = ends[0][1][edge]
+            mu = np.maximum(np.einsum("ni,ni->n", grad_lo, n_s[edge]), 0.0)
+            nu = np.maximum(np.einsum("ni,ni->n", grad_lo, n_e[edge]), 0.0)
+            direction = mu[:, None] * n_s[edge] + nu[:, None] * n_e[edge]
+            sub = (scenario, potential, centres[box][edge], half[box][edge],
+                   rate[piece[k]][edge])
+            with_lens = [
+                _taylor_pair_bound(
+                    *sub, _coef_at(potential, piece[k][edge], t_end[edge]), v_c[box][edge],
+                    g_c[box][edge], curv_box[box][edge],
+                    (mu, nu, speed * t_end[edge] - d_s[edge],
+                     speed * (horizon - t_end[edge]) - d_e[edge], direction))[0]
+                for t_end in (lo_c, hi_c)]
+            pair_bound[edge] = np.minimum(pair_bound[edge], np.maximum(*with_lens))
         # Witnesses: a box centre c during the window it is itself reachable in. r(c, t) is
         # convex in t, so above its tangent at the window's middle t_m: every slot the
         # window meets holds a feasible (c, t) with r >= r(c, t_m) - |r_t(c, t_m)| w / 2.

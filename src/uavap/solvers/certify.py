@@ -8,9 +8,13 @@
   path, the NLP is started from it (a plan the seeds missed), and a better plan replaces
   the answer and raises the pruning threshold.
 
-``stats["bound"]`` records which bound is attached (``method``: ``"lens"`` or
-``"relaxed lattice"``), both values and the lattice's resolution; ``stats["certify"]`` the
-tolerance, the achieved gap, whether it was met, the time spent and the NLP re-seeds.
+On short horizons (T <= 1.25 T_min, a thin lens) it first spends most of its time on the
+potential bound (:mod:`uavap.analysis.potential`, no relaxed speed) and keeps the smaller.
+
+``stats["bound"]`` records which bound is attached (``method``: ``"lens"``, ``"relaxed
+lattice"`` or ``"potential"``), the values and the lattice's resolution; ``stats["certify"]``
+the tolerance, the achieved gap, whether it was met, the time spent, the NLP re-seeds and
+(``"potential"``) the potential bound's values.
 """
 
 from __future__ import annotations
