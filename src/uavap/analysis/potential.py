@@ -436,7 +436,7 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         No round is started that could bring the live boxes above this.
     deadline : float, optional
         ``time.perf_counter()`` after which no round is started; nor one predicted to end
-        after it (twice the last round's time: the boxes at most quadruple, most stay).
+        after it (this round's time, scaled by the growth of the boxes).
     rtol : float
         Stop refining once ``(value - lower) / |value|`` is below this.
 
@@ -485,7 +485,6 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         lower = np.maximum(lower, best)
     rounds = 0
     round_started = time.perf_counter()
-    last_round = 0.0
     while True:
         first, last = _time_ranges(scenario, centres, half, t_a, t_b)
         box, k = _pairs(first, last)
@@ -585,11 +584,8 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
             dead_max = np.maximum(dead_max, _range_max_scatter(
                 n_slots, lo_slot[dead_pairs], hi_slot[dead_pairs], pair_bound[dead_pairs]))
         gap = value_now - lower_now
-        done = (rounds >= refine_rounds or gap <= rtol * max(abs(value_now), 1e-300)
-                or (deadline is not None
-                    and time.perf_counter() + 2.0 * last_round > deadline)
-                or 4 * int(live_box.sum()) > max_boxes)
-        if done:
+        if (rounds >= refine_rounds or gap <= rtol * max(abs(value_now), 1e-300)
+                or 4 * int(live_box.sum()) > max_boxes):
             break
         # Split the live boxes that come within half the gap of some slot's value.
         target = np.where(np.isfinite(lower), upper - SPLIT_SHARE * (upper - lower), upper)
@@ -597,6 +593,11 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         split = np.zeros(centres.shape[0], dtype=bool)
         split[box[decides]] = True
         keep = live_box & ~split
+        # The next round's work grows with its boxes: predicted from this round's.
+        growth = (int(keep.sum()) + 4 * int(split.sum())) / max(centres.shape[0], 1)
+        now = time.perf_counter()
+        if deadline is not None and now + (now - round_started) * growth > deadline:
+            break
         child_c = (centres[split, None, :] + (half[split, None, None] / 2.0) * _CORNERS
                    ).reshape(-1, 2)
         child_h = np.repeat(half[split] / 2.0, 4)
@@ -604,8 +605,7 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         centres = np.concatenate([centres[keep], child_c[ok]])
         half = np.concatenate([half[keep], child_h[ok]])
         rounds += 1
-        now = time.perf_counter()
-        last_round, round_started = now - round_started, now
+        round_started = time.perf_counter()
     setters = np.full((n_slots, 2), np.nan)
     # The box of each slot's largest bound: among the pairs that reach the smallest slot
     # maximum of their range, the last written (in increasing order) wins.

@@ -35,6 +35,8 @@ from uavap.analysis.potential import (
 from uavap.model.channel import sum_rate
 from uavap.model.scenario import Scenario
 
+#: A cut slack by more than its LP's drop_slack in this many solves in a row is dropped.
+DROP_AFTER = 3
 #: Cuts added per sub-interval and window end in each round (its worst samples).
 CUTS_PER_ROUND = 3
 
@@ -199,7 +201,8 @@ def fit_potential(scenario: Scenario, *, n_intervals: int = 24, per_interval: in
     cost[n_coef:] = t_b - t_a
     bound = 50.0 * max(c_max, 1e-12) * scenario.horizon
     lp = _CutLP(cost, np.r_[np.full(n_coef, -bound), np.full(n_sub, -np.inf)],
-                np.r_[np.full(n_coef, bound), np.full(n_sub, np.inf)])
+                np.r_[np.full(n_coef, bound), np.full(n_sub, np.inf)],
+                drop_slack=0.01 * c_max)
 
     def add_cuts(s: _Samples, sel: np.ndarray, end_key: str, u: np.ndarray) -> None:
         i, k = s.point[sel], s.k[sel]
@@ -278,8 +281,10 @@ class _CutLP:
     scipy's ``linprog(method="highs")`` solves every LP from scratch.
     """
 
-    def __init__(self, cost: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
+    def __init__(self, cost: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                 drop_slack: float = math.inf) -> None:
         self.cost, self.lower, self.upper = cost, lower, upper
+        self.drop_slack = drop_slack
         self.n_rows = 0
         self._batches: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._sent = 0
@@ -291,12 +296,18 @@ class _CutLP:
         self._inf = highspy.kHighsInf
         self._highs = highspy.Highs()
         self._highs.setOptionValue("output_flag", False)
+        self._highs.setOptionValue("presolve", "off")  # keep the basis between solves
+        # No scaling: the rows are of similar size, and rescaling at every solve took a
+        # third of the fits' time (T = 12, M = 64: 9.3 -> 6.2 s)
+        self._highs.setOptionValue("simplex_scale_strategy", 0)
         n = cost.size
         self._highs.addCols(n, cost, np.where(np.isfinite(lower), lower, -self._inf),
                             np.where(np.isfinite(upper), upper, self._inf), 0,
                             np.zeros(n, dtype=np.int32), np.zeros(0, dtype=np.int32),
                             np.zeros(0))
         self._optimal = highspy.HighsModelStatus.kOptimal
+        self._rhs = np.zeros(0)
+        self._age = np.zeros(0, dtype=int)
 
     def add(self, cols: np.ndarray, vals: np.ndarray, rhs: np.ndarray) -> None:
         """Rows ``sum_j vals[r, j] x[cols[r, j]] <= rhs[r]`` (equal-length rows)."""
@@ -312,11 +323,23 @@ class _CutLP:
             self._highs.addRows(n, np.full(n, -self._inf), rhs, n * width,
                                 (np.arange(n) * width).astype(np.int32),
                                 cols.ravel().astype(np.int32), vals.ravel())
+            self._rhs = np.concatenate([self._rhs, rhs])
+            self._age = np.concatenate([self._age, np.zeros(n, dtype=int)])
         self._sent = len(self._batches)
         self._highs.run()
         if self._highs.getModelStatus() != self._optimal:
             return None
-        x = np.asarray(self._highs.getSolution().col_value, dtype=float)
+        solution = self._highs.getSolution()
+        x = np.asarray(solution.col_value, dtype=float)
+        # Rows slack for DROP_AFTER solves in a row leave the model (Kelley's method keeps
+        # every cut; the simplex's pivots cost in proportion to the rows it holds).
+        slack = self._rhs - np.asarray(solution.row_value, dtype=float)
+        self._age = np.where(slack > self.drop_slack, self._age + 1, 0)
+        old = np.nonzero(self._age >= DROP_AFTER)[0]
+        if old.size:
+            self._highs.deleteRows(old.size, old.astype(np.int32))
+            keep = self._age < DROP_AFTER
+            self._rhs, self._age = self._rhs[keep], self._age[keep]
         return x, float(self.cost @ x)
 
     def _solve_scipy(self) -> tuple[np.ndarray, float] | None:  # pragma: no cover
@@ -383,7 +406,7 @@ class PotentialRun:
 
 
 def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
-                          n_intervals: int = 16, per_interval: int = 4, slots: int = 8,
+                          n_intervals: int = 48, per_interval: int = 2, slots: int = 16,
                           grid_points: int = 10_000, per_arc: int = 32, refits: int = 3,
                           weights: np.ndarray | None = None) -> PotentialRun:
     """Fit a potential, bound it rigorously, and refit with the points that set the bound.
@@ -424,7 +447,7 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
     last_pass = 0.0
     for _ in range(refits + 1):
         pass_started = time.perf_counter()
-        if pass_started + last_pass >= deadline:  # a refit that would not end in time
+        if pass_started + 1.5 * last_pass >= deadline:  # a refit that would not end in time
             break
         fit = fit_potential(scenario, n_intervals=n_intervals, per_interval=per_interval,
                             grid_points=grid_points, per_arc=per_arc, extra_points=extra,
