@@ -75,7 +75,9 @@ alone, 2.68 % with the default solve's bound (max 17.0 %), 0.90 % after certify 
 the answer in 1; two earlier runs with the same certify schedules, and 8 lens rounds in
 the default solve, gave 0.79 %: the limit is in seconds, so the machine's speed moves
 it). Before an improvement had to beat round-off (1e-9), 8 such re-seeds were counted as
-improvements.
+improvements. With the potential bound on short horizons (T <= 1.25 T_min: cases 8 and
+13; 2-core machine, 303 s): median 0.76 %, max 4.62 % (case 1, the lattice's; 3.80 % in an
+earlier run: the limit is in seconds), case 8 6.85 -> 0.74 %, TOL met in 12.
 
 Other objectives
 ----------------

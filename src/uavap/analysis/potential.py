@@ -350,20 +350,22 @@ def _taylor_pair_bound(scenario: Scenario, potential: QuadraticPotential,
     return np.where(g_min > 0, bound + 1e-9 * scale, np.inf), grad_plain
 
 
-def lens_boundary_points(scenario: Scenario, times: np.ndarray, per_arc: int
-                         ) -> tuple[np.ndarray, np.ndarray]:
-    """Points on the boundary of L(t) for each time (and the time's index), per_arc per arc."""
-    speed, horizon = scenario.uav.max_speed, scenario.horizon
+def lens_boundary_points(scenario: Scenario, radius_start: np.ndarray,
+                         radius_end: np.ndarray, per_arc: int) -> tuple[np.ndarray, np.ndarray]:
+    """Points on the boundary of each ``D(start, radius_start) ∩ D(end, radius_end)``.
+
+    ``per_arc`` (at most) on each of the two arcs, evenly, just inside both disks; returns
+    the points and the index of the lens each lies on.
+    """
     start, end = np.asarray(scenario.start, float), np.asarray(scenario.end, float)
     angles = np.linspace(0.0, 2.0 * math.pi, 8 * per_arc, endpoint=False)
     unit = np.stack([np.cos(angles), np.sin(angles)], 1)
     points, owner = [], []
-    for i, t in enumerate(times):
-        ra, rb = speed * t, speed * (horizon - t)
+    for i, (ra, rb) in enumerate(zip(radius_start, radius_end, strict=True)):
         for centre, radius, other, other_radius in ((start, ra, end, rb), (end, rb, start, ra)):
             q = centre + radius * (1 - 1e-9) * unit
             q = q[np.linalg.norm(q - other, axis=1) <= other_radius * (1 - 1e-9)]
-            if q.shape[0] > per_arc:  # per_arc of them, evenly
+            if q.shape[0] > per_arc:
                 q = q[np.linspace(0, q.shape[0] - 1, per_arc).astype(int)]
             points.append(q)
             owner.append(np.full(q.shape[0], i))
@@ -470,7 +472,7 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         better = ok & (r > lower)
         lower[better], witness[better] = r[better], point
     # And points on the boundary of L(t) at each slot's middle, where r often peaks.
-    arc, arc_slot = lens_boundary_points(scenario, mid, 24)
+    arc, arc_slot = lens_boundary_points(scenario, speed * mid, speed * (horizon - mid), 24)
     if arc.size:
         r = residual(scenario, potential, arc, mid[arc_slot], slot_piece[arc_slot])
         blocked_arc = boxes_blocked(scenario, arc, arc)

@@ -29,6 +29,7 @@ from uavap.analysis.potential import (
     PotentialBound,
     QuadraticPotential,
     frame,
+    lens_boundary_points,
     potential_bound,
     sub_intervals,
 )
@@ -63,29 +64,6 @@ class PotentialFit:
     iterations: int
     cuts: int
     time_s: float
-
-
-def _lens_boundary(scenario: Scenario, t_a: np.ndarray, t_b: np.ndarray, per_arc: int
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """Points on the boundary of each sub-interval's D(start, V t_b) ∩ D(end, V (T - t_a)).
-
-    Returns the points and the sub-interval each belongs to.
-    """
-    speed, horizon = scenario.uav.max_speed, scenario.horizon
-    start, end = np.asarray(scenario.start, float), np.asarray(scenario.end, float)
-    angles = np.linspace(0.0, 2.0 * math.pi, 8 * per_arc, endpoint=False)
-    unit = np.stack([np.cos(angles), np.sin(angles)], 1)
-    points, owner = [], []
-    for k in range(t_a.size):
-        ra, rb = speed * t_b[k], speed * (horizon - t_a[k])
-        for centre, radius, other, other_radius in ((start, ra, end, rb), (end, rb, start, ra)):
-            q = centre + radius * (1 - 1e-9) * unit
-            q = q[np.linalg.norm(q - other, axis=1) <= other_radius]
-            if q.shape[0] > per_arc:  # keep per_arc of them, evenly
-                q = q[np.linspace(0, q.shape[0] - 1, per_arc).astype(int)]
-            points.append(q)
-            owner.append(np.full(q.shape[0], k))
-    return np.concatenate(points), np.concatenate(owner)
 
 
 def _grid(scenario: Scenario, n_points: int) -> np.ndarray:
@@ -177,7 +155,8 @@ def fit_potential(scenario: Scenario, *, n_intervals: int = 24, per_interval: in
     n_sub, speed = t_a.size, scenario.uav.max_speed
     shape = QuadraticPotential(nodes, np.zeros((nodes.size, N_BASIS)), centre, scale)
     sets = [_Samples(scenario, shape, _grid(scenario, grid_points), None, t_a, t_b, nodes, piece)]
-    boundary, owner = _lens_boundary(scenario, t_a, t_b, per_arc)
+    boundary, owner = lens_boundary_points(scenario, speed * t_b,
+                                           speed * (scenario.horizon - t_a), per_arc)
     sets.append(_Samples(scenario, shape, boundary, owner, t_a, t_b, nodes, piece))
     for points, ks in extra_points or []:
         points = np.asarray(points, float).reshape(-1, 2)

@@ -63,10 +63,12 @@ SCHEDULES: tuple[dict[str, Any], ...] = (
 #: it last), median and max unchanged (0.79 and 6.85 %).
 PROBE_SHARE = 0.1
 #: On short horizons (T at most this times the direct flight's time: a thin lens, where the
-#: lattice's relaxed speed decides) certify first spends this share of its time on the
-#: potential bound (:mod:`uavap.analysis.potential`): on the default scenario at T = 12
-#: (1.06 T_min) it gave 1.54 % in 8 s where the lattice gives 2.73 % in 10 s; at T = 20
-#: (1.77 T_min) 1.12 % in 8 s against the lattice's 0.24 %.
+#: lattice's relaxed speed decides) certify first spends POTENTIAL_SHARE of its time on the
+#: potential bound (:mod:`uavap.analysis.potential`) and keeps the smaller bound: on the
+#: default scenario at T = 12 (1.06 T_min) 0.34-0.37 % in 10 s where the lattice gives
+#: 2.73 %; quality.py's case 8 (1.11 T_min) 6.85 -> 0.74 %, case 13 0.40 -> 0.11 %. At larger
+#: stretch the lattice wins (the potential alone: case 16, 1.72 T_min, 1.04 against 0.57 %;
+#: docs/theory.md).
 POTENTIAL_MAX_STRETCH = 1.25
 POTENTIAL_SHARE = 0.85
 #: A relaxed path farther than this (in altitudes) from the plan at some time seeds the NLP.
