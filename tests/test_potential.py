@@ -22,6 +22,8 @@ from uavap.analysis.potential import (
     sub_intervals,
 )
 from uavap.analysis.potential_fit import fit_potential, potential_upper_bound
+from uavap.analysis.zonecells import boxes_blocked
+from uavap.errors import ValidationError
 from uavap.model.scenario import Scenario as ScenarioType
 
 
@@ -98,12 +100,88 @@ def test_the_residual_is_the_identity_along_a_plan() -> None:
 
 def test_the_fitted_potential_beats_the_lens_on_a_thin_lens() -> None:
     # T = 12 on the default scenario (1.06 times the direct flight): the lens bound is
-    # 2.6 % above the answer (8.620); the fitted potential's rigorous bound is well below it.
+    # 2.6 % above the answer (8.620); a fitted potential's rigorous bound is well below it
+    # (fixed work, no time limit: 8.689 when measured, the LP's own value 8.670).
     sc = default_t(12.0)
-    run = potential_upper_bound(sc, time_limit=6.0)
-    assert 8.620 <= run.value < 8.80
-    assert run.bound is not None and run.bound.lower <= run.value
-    assert run.fits[0].lp_value <= run.fits[0].sampled_value + 1e-6
+    fit = fit_potential(sc, n_intervals=16, per_interval=4)
+    assert 8.620 <= fit.sampled_value <= 8.69
+    assert fit.lp_value <= fit.sampled_value + 1e-6
+    bound = potential_bound(sc, fit.potential, per_interval=4, slots=8, refine_rounds=6)
+    assert 8.620 <= bound.lower <= bound.value < 8.72
+
+
+def _lens_samples(scenario: ScenarioType, t: float, n_grid: int = 50,
+                  n_arc: int = 160) -> np.ndarray:
+    """A grid over L(t) (minus zones), both of its arcs, the start and the end."""
+    speed, horizon = scenario.uav.max_speed, scenario.horizon
+    s, e = np.asarray(scenario.start, float), np.asarray(scenario.end, float)
+    ra, rb = speed * t, speed * (horizon - t)
+    lo, hi = np.maximum(s - ra, e - rb), np.minimum(s + ra, e + rb)
+    if np.any(lo > hi):
+        return np.zeros((0, 2))
+    grid = np.stack(np.meshgrid(np.linspace(lo[0], hi[0], n_grid),
+                                np.linspace(lo[1], hi[1], n_grid), indexing="ij"), -1)
+    angles = np.linspace(0, 2 * np.pi, n_arc, endpoint=False)
+    unit = np.stack([np.cos(angles), np.sin(angles)], 1)
+    points = np.concatenate([grid.reshape(-1, 2), s + ra * (1 - 1e-12) * unit,
+                             e + rb * (1 - 1e-12) * unit, s[None], e[None]])
+    inside = (np.linalg.norm(points - s, axis=1) <= ra) & (
+        np.linalg.norm(points - e, axis=1) <= rb)
+    points = points[inside]
+    return points[~boxes_blocked(scenario, points, points)] if points.size else points
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios(), st.integers(0, 2**32 - 1), st.sampled_from([0.3, 3.0, 30.0]),
+       st.booleans())
+def test_every_slot_bounds_the_residual_it_covers(scenario, seed, size, zoned) -> None:
+    # The relaxation itself, not just one plan: each time slot's value is >= r at every
+    # sampled feasible (x, t) of the slot (a grid over the lens, its arcs, start, end),
+    # for random potentials, with and without a no-fly zone.
+    if zoned:
+        s, e = np.asarray(scenario.start, float), np.asarray(scenario.end, float)
+        centre = (s + e) / 2 + 0.3
+        radius = 0.4 * float(min(np.linalg.norm(centre - s), np.linalg.norm(centre - e)))
+        try:
+            scenario = ScenarioType.from_dict({**scenario.to_dict(), "constraints": [
+                {"kind": "no_fly_zone", "circle": {"center": centre.tolist(),
+                                                   "radius": radius}}]})
+        except ValidationError:
+            return
+    pot = _random_potential(scenario, np.random.default_rng(seed), 3, size)
+    slots = 3
+    bound = potential_bound(scenario, pot, per_interval=2, slots=slots, refine_rounds=4,
+                            target_boxes=400)
+    for i in range(bound.t_a.size):
+        for t in np.linspace(bound.t_a[i], bound.t_b[i], 5):
+            points = _lens_samples(scenario, t)
+            if not points.size:
+                continue
+            r = residual(scenario, pot, points, np.full(len(points), t),
+                         np.full(len(points), i // (2 * slots)))
+            assert r.max() <= bound.per_interval[i] + 1e-9 * max(1.0, abs(r.max()))
+
+
+def test_potential_nodes_must_span_the_horizon() -> None:
+    # A potential on [0, 6] of a 12-long horizon would integrate half of it (a value
+    # below the plan's): refused.
+    sc = default_t(12.0)
+    centre, scale = frame(sc)
+    for nodes in (np.linspace(0, 6, 5), np.linspace(3, 12, 5)):
+        pot = QuadraticPotential(nodes, np.zeros((5, N_BASIS)), centre, scale)
+        with pytest.raises(ValueError, match="nodes"):
+            potential_bound(sc, pot)
+
+
+def test_a_lens_of_no_width_is_bounded_without_blowing_up() -> None:
+    # T = T_min: the ellipse is a segment; the box tiling and the LP's grid stay small.
+    sc = default_t(12.0)
+    sc = sc.with_horizon(sc.min_horizon * (1 + 1e-9))
+    best = solve(sc, method="straight").throughput
+    run = potential_upper_bound(sc, time_limit=3.0, n_intervals=8, per_interval=2, slots=4)
+    assert run.value >= best * (1 - 1e-9)
+    result = solve(sc, certify=0.002, time_limit=6.0)
+    assert result.upper_bound >= result.throughput
 
 
 def test_a_zone_only_removes_boxes() -> None:
@@ -141,12 +219,13 @@ def test_bad_potentials_are_refused(bad) -> None:
 
 def test_certify_uses_the_potential_on_a_short_horizon() -> None:
     sc = default_t(12.0)
-    result = solve(sc, certify=0.002, time_limit=6.0)
+    result = solve(sc, certify=0.002, time_limit=10.0)
     record = result.stats["certify"]
     assert "potential" in record
     assert record["potential"]["value"] >= result.throughput
     assert result.upper_bound <= record["potential"]["value"] + 1e-12
     assert result.upper_bound >= result.throughput
+    assert record["time_s"] <= 10.0 * 1.15  # the limit holds (up to one NLP re-start)
 
 
 def test_the_cut_lp_agrees_with_linprog(monkeypatch) -> None:
@@ -159,8 +238,8 @@ def test_the_cut_lp_agrees_with_linprog(monkeypatch) -> None:
     cost = rng.normal(size=n)
     lower, upper = np.full(n, -5.0), np.full(n, 5.0)
     batches = [(np.tile(np.arange(n), (4, 1)), rng.normal(size=(4, n)),
-                rng.uniform(0.5, 2.0, 4)) for _ in range(3)]
-    fast = potential_fit._CutLP(cost, lower, upper)
+                rng.uniform(0.5, 2.0, 4)) for _ in range(8)]
+    fast = potential_fit._CutLP(cost, lower, upper, drop_slack=0.05)
     with monkeypatch.context() as patch:
         patch.setitem(sys.modules, "highspy", None)  # the import fails
         slow = potential_fit._CutLP(cost, lower, upper)
@@ -169,5 +248,10 @@ def test_the_cut_lp_agrees_with_linprog(monkeypatch) -> None:
         fast.add(cols, vals, rhs)
         slow.add(cols, vals, rhs)
         (x_fast, v_fast), (_, v_slow) = fast.solve(), slow.solve()
-        assert v_fast == pytest.approx(v_slow, abs=1e-7)
+        # Dropping slack rows may only lower the value (Kelley's LP is a relaxation); the
+        # rows HiGHS still holds are the ones the class thinks it holds.
+        assert v_fast <= v_slow + 1e-7
+        held = np.asarray(fast._highs.getLp().row_upper_)
+        assert np.array_equal(held, fast._rhs)
         assert np.all(vals @ x_fast <= rhs + 1e-7)
+    assert fast._rhs.size < fast.n_rows  # some rows were dropped

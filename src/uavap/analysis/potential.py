@@ -48,6 +48,7 @@ from uavap.model.scenario import Scenario
 N_BASIS = 5  # u, v, u^2, u v, v^2 of the scaled coordinates
 _ROUND = 1e-10
 SPLIT_SHARE = 0.5
+MAX_ACROSS = 1000
 
 
 @dataclass(frozen=True)
@@ -177,7 +178,7 @@ class PotentialBound:
     rounds : int
         Refine rounds done.
     boxes : int
-        Boxes at the end (those left live).
+        Boxes at the end (the last round's, dropped ones included).
     witness : ndarray
         Per sub-interval, a feasible point with the largest residual found, (n, 2).
     setters : ndarray
@@ -380,7 +381,9 @@ def _initial_boxes(scenario: Scenario, target_boxes: int) -> tuple[np.ndarray, f
     semi = reach / 2.0
     area = math.pi * semi * math.sqrt(max(semi**2 - (np.linalg.norm(end - start) / 2) ** 2,
                                           1e-12))
-    side = max(math.sqrt(area / max(target_boxes, 1)), 1e-6)
+    # At most MAX_ACROSS boxes across the bounding square: a thin ellipse (T near T_min)
+    # would otherwise ask for boxes of its width across its whole length.
+    side = max(math.sqrt(area / max(target_boxes, 1)), 2 * semi / MAX_ACROSS, 1e-9)
     n = math.ceil(2 * semi / side) + 1
     offs = (np.arange(n) - (n - 1) / 2.0) * side
     xs, ys = np.meshgrid(centre[0] + offs, centre[1] + offs, indexing="ij")
@@ -448,6 +451,10 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         Its ``per_interval``, ``t_a``, ``t_b``, ``witness`` and ``setters`` are per slot.
     """
     started = time.perf_counter()
+    nodes = potential.nodes
+    if nodes[0] != 0.0 or not math.isclose(nodes[-1], scenario.horizon, rel_tol=1e-12):
+        raise ValueError(f"potential nodes must run from 0 to the horizon {scenario.horizon}, "
+                         f"got {nodes[0]} .. {nodes[-1]}")
     s_a, s_b, slot_piece = sub_intervals(potential.nodes, per_interval * slots)
     n_slots = s_a.size
     t_a, t_b = s_a[::slots], s_b[slots - 1 :: slots]

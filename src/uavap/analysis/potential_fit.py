@@ -9,11 +9,11 @@ takes it). ``phi_t`` and ``grad phi`` are linear in a, so ``r`` is convex in a a
 convex: over a finite set of sample points it is a linear program in epigraph form,
 ``z_k >= C(x) + phi_t(x) + V u . grad phi(x, t)`` for unit vectors u (``|g| = max_u u . g``).
 Kelley's cutting planes add, per sub-interval, the sample points where the residual most
-exceeds ``z_k``, each with u along its gradient, until none does (scipy's HiGHS solves
-each LP). The samples are a grid over the reachable ellipse, points on each sub-interval's
-lens boundary and any given points (the boxes that set the rigorous bound's values). The
-LP only chooses phi: the bound is whatever :func:`uavap.analysis.potential.potential_bound`
-proves for it.
+exceeds ``z_k``, each with u along its gradient, until none does (HiGHS through highspy
+keeps the model between LPs; scipy's linprog is the fallback). The samples are a grid over
+the reachable ellipse, points on each sub-interval's lens boundary and any given points
+(the boxes that set the rigorous bound's values). The LP only chooses phi: the bound is
+whatever :func:`uavap.analysis.potential.potential_bound` proves for it.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavap.analysis.potential import (
+    MAX_ACROSS,
     N_BASIS,
     PotentialBound,
     QuadraticPotential,
@@ -55,6 +56,7 @@ class PotentialFit:
         B(a) over all the samples (not rigorous: points between samples are not seen).
     iterations : int
     cuts : int
+        Rows ever added (slack ones are dropped from the LP as it goes).
     time_s : float
     """
 
@@ -72,7 +74,7 @@ def _grid(scenario: Scenario, n_points: int) -> np.ndarray:
     reach = scenario.uav.max_speed * scenario.horizon
     semi = reach / 2.0
     minor = math.sqrt(max(semi**2 - (np.linalg.norm(end - start) / 2) ** 2, 1e-12))
-    step = math.sqrt(math.pi * semi * minor / max(n_points, 1))
+    step = max(math.sqrt(math.pi * semi * minor / max(n_points, 1)), 2 * semi / MAX_ACROSS)
     centre = (start + end) / 2.0
     offs = np.arange(-semi, semi + step, step)
     xs, ys = np.meshgrid(centre[0] + offs, centre[1] + offs, indexing="ij")
@@ -387,7 +389,8 @@ class PotentialRun:
 def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
                           n_intervals: int = 48, per_interval: int = 2, slots: int = 16,
                           grid_points: int = 10_000, per_arc: int = 32, refits: int = 3,
-                          weights: np.ndarray | None = None) -> PotentialRun:
+                          weights: np.ndarray | None = None,
+                          ceiling: float | None = None) -> PotentialRun:
     """Fit a potential, bound it rigorously, and refit with the points that set the bound.
 
     Each refit adds, per time slot, the centre of the box that set the slot's value and the
@@ -410,6 +413,9 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
     refits : int
     weights : ndarray, optional
         Non-negative rate weights (default the scenario's).
+    ceiling : float, optional
+        A bound already known: a fit whose sampled value (at most its rigorous bound) is
+        above it is not bounded rigorously (a fit cut short by the time can be poor).
 
     Returns
     -------
@@ -432,6 +438,10 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
                             grid_points=grid_points, per_arc=per_arc, extra_points=extra,
                             tol=1e-4, deadline=pass_started + 0.6 * (deadline - pass_started))
         fits.append(fit)
+        if ceiling is not None and fit.sampled_value > ceiling:
+            values.append(math.inf)
+            last_pass = time.perf_counter() - pass_started
+            continue
         bound = potential_bound(scenario, fit.potential, per_interval=per_interval,
                                 slots=slots, deadline=deadline)
         values.append(bound.value)

@@ -71,6 +71,9 @@ PROBE_SHARE = 0.1
 #: docs/theory.md).
 POTENTIAL_MAX_STRETCH = 1.25
 POTENTIAL_SHARE = 0.85
+#: Seconds left below which the potential is not tried (a fit cut short gives a poor phi:
+#: at T = 12 the bound was 13.2 in 2.3 s and 8.65 in 8.5 s).
+POTENTIAL_MIN_TIME = 4.0
 #: A relaxed path farther than this (in altitudes) from the plan at some time seeds the NLP.
 SEED_DISTANCE = 0.5
 #: A re-seeded plan replaces the answer only when it is better by this relative margin: the
@@ -176,10 +179,11 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
     if lattice_applies(sc) and _stretch(sc) <= POTENTIAL_MAX_STRETCH:
         remaining = limit - (time.perf_counter() - started)
         gap = _gap(best, best.upper_bound)
-        if remaining > 0 and (gap is None or gap > tol):
+        if remaining >= POTENTIAL_MIN_TIME and (gap is None or gap > tol):
             potential = potential_upper_bound(
                 sc, time_limit=POTENTIAL_SHARE * remaining,
-                weights=np.asarray(sc.objective.rate_weights(sc), dtype=float))
+                weights=np.asarray(sc.objective.rate_weights(sc), dtype=float),
+                ceiling=best.upper_bound)
             record["potential"] = {
                 "value": potential.value, "values": list(potential.values),
                 "lp_values": [fit.lp_value for fit in potential.fits],
