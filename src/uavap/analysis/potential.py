@@ -532,11 +532,11 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         # disk constraints (from r's slope at the centre) flatten r along the edge: the
         # Taylor bound then converges at second order there too.
         to_s, to_e = centres[box] - start, centres[box] - end
-        d_s, d_e = np.hypot(to_s[:, 0], to_s[:, 1]), np.hypot(to_e[:, 0], to_e[:, 1])
-        n_s = to_s / np.maximum(d_s, 1e-300)[:, None] * (d_s > 0)[:, None]
-        n_e = to_e / np.maximum(d_e, 1e-300)[:, None] * (d_e > 0)[:, None]
+        c_to_s, c_to_e = np.hypot(to_s[:, 0], to_s[:, 1]), np.hypot(to_e[:, 0], to_e[:, 1])
+        n_s = to_s / np.maximum(c_to_s, 1e-300)[:, None] * (c_to_s > 0)[:, None]
+        n_e = to_e / np.maximum(c_to_e, 1e-300)[:, None] * (c_to_e > 0)[:, None]
         rho_pair = rho_box[box]
-        edge = (d_s + rho_pair > speed * lo_c) | (d_e + rho_pair > speed * (horizon - hi_c))
+        edge = (c_to_s + rho_pair > speed * lo_c) | (c_to_e + rho_pair > speed * (horizon - hi_c))
         if edge.any():
             grad_lo = ends[0][1][edge]
             mu = np.maximum(np.einsum("ni,ni->n", grad_lo, n_s[edge]), 0.0)
@@ -548,8 +548,8 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
                 _taylor_pair_bound(
                     *sub, _coef_at(potential, piece[k][edge], t_end[edge]), v_c[box][edge],
                     g_c[box][edge], curv_box[box][edge],
-                    (mu, nu, speed * t_end[edge] - d_s[edge],
-                     speed * (horizon - t_end[edge]) - d_e[edge], direction))[0]
+                    (mu, nu, speed * t_end[edge] - c_to_s[edge],
+                     speed * (horizon - t_end[edge]) - c_to_e[edge], direction))[0]
                 for t_end in (lo_c, hi_c)]
             pair_bound[edge] = np.minimum(pair_bound[edge], np.maximum(*with_lens))
         # Witnesses: a box centre c during the window it is itself reachable in. r(c, t) is
