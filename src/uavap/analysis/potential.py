@@ -226,13 +226,28 @@ def _pairs(first: np.ndarray, last: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return box, k
 
 
+def _gradient(potential: QuadraticPotential, points: np.ndarray, coef: np.ndarray
+              ) -> np.ndarray:
+    """``grad_x (coef . f)`` at ``points`` (n, ..., 2), coefficients ``coef`` (n, 5)."""
+    u = (points - potential.centre) / potential.scale
+    c = coef.reshape(coef.shape[:1] + (1,) * (u.ndim - 2) + (N_BASIS,))
+    gx = c[..., 0] + 2.0 * c[..., 2] * u[..., 0] + c[..., 3] * u[..., 1]
+    gy = c[..., 1] + c[..., 3] * u[..., 0] + 2.0 * c[..., 4] * u[..., 1]
+    return np.stack([gx, gy], -1) / potential.scale
+
+
+def _hessian(potential: QuadraticPotential, coef: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The (constant) Hessian of ``coef . f`` per row of ``coef``: (H11, H12, H22)."""
+    s2 = potential.scale**2
+    return 2.0 * coef[:, 2] / s2, coef[:, 3] / s2, 2.0 * coef[:, 4] / s2
+
+
 def _gradient_norm_max(potential: QuadraticPotential, corners: np.ndarray,
                        coef: np.ndarray) -> np.ndarray:
     """The largest ``|grad phi|`` over corners (n, 4, 2), coefficients ``coef`` (n, 5)."""
-    u = (corners - potential.centre) / potential.scale
-    gx = coef[:, None, 0] + 2.0 * coef[:, None, 2] * u[..., 0] + coef[:, None, 3] * u[..., 1]
-    gy = coef[:, None, 1] + coef[:, None, 3] * u[..., 0] + 2.0 * coef[:, None, 4] * u[..., 1]
-    return np.hypot(gx, gy).max(axis=1) / potential.scale
+    grad = _gradient(potential, corners, coef)
+    return np.hypot(grad[..., 0], grad[..., 1]).max(axis=1)
 
 
 def _gradient_norm_rate(potential: QuadraticPotential, points: np.ndarray,
@@ -259,13 +274,9 @@ def _quadratic_max(potential: QuadraticPotential, centres: np.ndarray, half: np.
     Centre value + half (|q_x| + |q_y|) + half^2 (max(H11, 0) + 2 |H12| + max(H22, 0)) / 2:
     the quadratic's exact expansion with each term bounded over the box.
     """
-    s = potential.scale
-    f = potential.basis(centres)
-    u = (centres - potential.centre) / s
-    value = np.einsum("nj,nj->n", rate, f)
-    qx = (rate[:, 0] + 2.0 * rate[:, 2] * u[:, 0] + rate[:, 3] * u[:, 1]) / s
-    qy = (rate[:, 1] + rate[:, 3] * u[:, 0] + 2.0 * rate[:, 4] * u[:, 1]) / s
-    h11, h12, h22 = 2.0 * rate[:, 2] / s**2, rate[:, 3] / s**2, 2.0 * rate[:, 4] / s**2
+    value = np.einsum("nj,nj->n", rate, potential.basis(centres))
+    qx, qy = _gradient(potential, centres, rate).T
+    h11, h12, h22 = _hessian(potential, rate)
     curv = np.maximum(h11, 0.0) + 2.0 * np.abs(h12) + np.maximum(h22, 0.0)
     out = value + half * (np.abs(qx) + np.abs(qy)) + half**2 * curv / 2.0
     scale = np.abs(value) + half * (np.abs(qx) + np.abs(qy)) + half**2 * curv
@@ -314,19 +325,14 @@ def _taylor_pair_bound(scenario: Scenario, potential: QuadraticPotential,
     flatter where r rises out of the lens (the terms are concave: no curvature added).
     Returns the bound and grad r at the centres.
     """
-    s = potential.scale
     speed = scenario.uav.max_speed
     rho = half * math.sqrt(2.0) * (1 + 1e-12)
-    u = (centres - potential.centre) / s
-    f = potential.basis(centres)
-    q_val = np.einsum("nj,nj->n", rate, f)
-    q_grad = np.stack([rate[:, 0] + 2.0 * rate[:, 2] * u[:, 0] + rate[:, 3] * u[:, 1],
-                       rate[:, 1] + rate[:, 3] * u[:, 0] + 2.0 * rate[:, 4] * u[:, 1]], 1) / s
-    g = np.stack([coef[:, 0] + 2.0 * coef[:, 2] * u[:, 0] + coef[:, 3] * u[:, 1],
-                  coef[:, 1] + coef[:, 3] * u[:, 0] + 2.0 * coef[:, 4] * u[:, 1]], 1) / s
-    a11, a12, a22 = 2.0 * coef[:, 2] / s**2, coef[:, 3] / s**2, 2.0 * coef[:, 4] / s**2
+    q_val = np.einsum("nj,nj->n", rate, potential.basis(centres))
+    q_grad = _gradient(potential, centres, rate)
+    g = _gradient(potential, centres, coef)
+    a11, a12, a22 = _hessian(potential, coef)
     sigma = np.abs((a11 + a22) / 2.0) + np.hypot((a11 - a22) / 2.0, a12)
-    h11, h12, h22 = 2.0 * rate[:, 2] / s**2, rate[:, 3] / s**2, 2.0 * rate[:, 4] / s**2
+    h11, h12, h22 = _hessian(potential, rate)
     lam_q = (h11 + h22) / 2.0 + np.hypot((h11 - h22) / 2.0, h12)
     g_norm = np.hypot(g[:, 0], g[:, 1])
     g_min = g_norm - sigma * rho
