@@ -200,20 +200,25 @@ class PotentialBound:
     time_s: float
 
 
-def _time_ranges(scenario: Scenario, centres: np.ndarray, half: np.ndarray, t_a: np.ndarray,
-                 t_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """First and last sub-interval each box counts for (first > last: none).
+def _reach_windows(scenario: Scenario, centres: np.ndarray, half: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """When each box can hold the plan: ``[d(box, start) / V, T - d(box, end) / V]``.
 
-    A box counts for [t_a, t_b] when it meets D(start, V t_b) and D(end, V (T - t_a)); the
-    distances are shrunk against rounding, so a box is never left out wrongly.
+    Widened against rounding, so a box is never left out of a time it can be reached at.
     """
     speed, horizon = scenario.uav.max_speed, scenario.horizon
-    dists = []
-    for point in (scenario.start, scenario.end):
-        gap = np.maximum(np.abs(centres - np.asarray(point, float)) - half[:, None], 0.0)
-        dists.append(np.hypot(gap[:, 0], gap[:, 1]) * (1 - 1e-12) - 1e-12)
-    first = np.searchsorted(t_b, dists[0] / speed, side="left")
-    last = np.searchsorted(t_a, horizon - dists[1] / speed, side="right") - 1
+    d_s, d_e = (np.hypot(*np.maximum(np.abs(centres - np.asarray(p, float))
+                                     - half[:, None], 0.0).T)
+                for p in (scenario.start, scenario.end))
+    return (d_s * (1 - 1e-12) / speed - 1e-12,
+            horizon - d_e * (1 - 1e-12) / speed + 1e-12)
+
+
+def _time_ranges(t_in: np.ndarray, t_out: np.ndarray, t_a: np.ndarray, t_b: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """First and last sub-interval [t_a, t_b] meeting each window (first > last: none)."""
+    first = np.searchsorted(t_b, t_in, side="left")
+    last = np.searchsorted(t_a, t_out, side="right") - 1
     return first, last
 
 
@@ -501,13 +506,8 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
     rounds = 0
     round_started = time.perf_counter()
     while True:
-        first, last = _time_ranges(scenario, centres, half, t_a, t_b)
-        box, k = _pairs(first, last)
-        # When each box can hold the plan: [dist to start / V, T - dist to end / V].
-        d_s, d_e = (np.hypot(*np.maximum(np.abs(centres - p) - half[:, None], 0.0).T)
-                    for p in (start, end))
-        t_in = d_s * (1 - 1e-12) / speed - 1e-12
-        t_out = horizon - d_e * (1 - 1e-12) / speed + 1e-12
+        t_in, t_out = _reach_windows(scenario, centres, half)
+        box, k = _pairs(*_time_ranges(t_in, t_out, t_a, t_b))
         lo_t = np.maximum(t_a[k], t_in[box])
         hi_t = np.minimum(t_b[k], t_out[box])
         lo_slot = np.maximum(np.searchsorted(s_b, lo_t, side="left"), k * slots)

@@ -29,6 +29,8 @@ from uavap.analysis.potential import (
     N_BASIS,
     PotentialBound,
     QuadraticPotential,
+    _pairs,
+    _time_ranges,
     frame,
     lens_boundary_points,
     potential_bound,
@@ -95,23 +97,17 @@ class _Samples:
         self.c = sum_rate(scenario, points)
         self.f = potential.basis(points)
         self.g = potential.basis_gradient(points)
+        t_in = np.linalg.norm(points - np.asarray(scenario.start, float), axis=1) / speed
+        t_out = horizon - np.linalg.norm(points - np.asarray(scenario.end, float),
+                                         axis=1) / speed
         if owner is None:  # every sub-interval whose swept lens holds the point
-            d_s = np.linalg.norm(points - np.asarray(scenario.start, float), axis=1)
-            d_e = np.linalg.norm(points - np.asarray(scenario.end, float), axis=1)
-            first = np.searchsorted(t_b, d_s / speed, side="left")
-            last = np.searchsorted(t_a, horizon - d_e / speed, side="right") - 1
-            count = np.maximum(last - first + 1, 0)
-            self.point = np.repeat(np.arange(points.shape[0]), count)
-            self.k = np.arange(self.point.size) + np.repeat(first - np.cumsum(count) + count,
-                                                            count)
+            self.point, self.k = _pairs(*_time_ranges(t_in, t_out, t_a, t_b))
         else:
             self.point, self.k = np.arange(points.shape[0]), owner
         # The window of each pair: the times in its sub-interval the point can be held at
         # (r is convex in t there, so its ends are where to sample it).
-        d_s = np.linalg.norm(points - np.asarray(scenario.start, float), axis=1)[self.point]
-        d_e = np.linalg.norm(points - np.asarray(scenario.end, float), axis=1)[self.point]
-        lo = np.maximum(t_a[self.k], d_s / speed)
-        hi = np.minimum(t_b[self.k], horizon - d_e / speed)
+        lo = np.maximum(t_a[self.k], t_in[self.point])
+        hi = np.minimum(t_b[self.k], t_out[self.point])
         ok = lo <= hi
         self.point, self.k, lo, hi = self.point[ok], self.k[ok], lo[ok], hi[ok]
         m = piece[self.k]
