@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from catalogue import default_t
 from uavap import Channel, Scenario, Uav, User, solve
+from uavap.analysis import potential
 from uavap.analysis.lens import upper_bound
 from uavap.analysis.potential import (
     N_BASIS,
@@ -108,6 +109,16 @@ def test_the_fitted_potential_beats_the_lens_on_a_thin_lens() -> None:
     assert fit.lp_value <= fit.sampled_value + 1e-6
     bound = potential_bound(sc, fit.potential, per_interval=4, slots=8, refine_rounds=6)
     assert 8.620 <= bound.lower <= bound.value < 8.72
+    # The rounds' boxes split over threads give the same bound as one thread.
+    chunked = potential_bound(sc, fit.potential, per_interval=4, slots=8, refine_rounds=6,
+                              workers=3)
+    alone = potential_bound(sc, fit.potential, per_interval=4, slots=8, refine_rounds=6,
+                            workers=1)
+    assert chunked.boxes >= 3 * potential.MIN_CHUNK
+    for name in ("value", "lower", "boxes", "rounds"):
+        assert getattr(chunked, name) == getattr(alone, name)
+    for name in ("per_interval", "witness", "setters"):
+        np.testing.assert_array_equal(getattr(chunked, name), getattr(alone, name))
 
 
 def _lens_samples(scenario: ScenarioType, t: float, n_grid: int = 50,
@@ -251,7 +262,7 @@ def test_the_cut_lp_agrees_with_linprog(monkeypatch) -> None:
         # Dropping slack rows may only lower the value (Kelley's LP is a relaxation); the
         # rows HiGHS still holds are the ones the class thinks it holds.
         assert v_fast <= v_slow + 1e-7
-        held = np.asarray(fast._highs.getLp().row_upper_)
+        held = np.asarray(fast._highs.getLp().col_cost_)[fast._n_bounds:]
         assert np.array_equal(held, fast._rhs)
         assert np.all(vals @ x_fast <= rhs + 1e-7)
     assert fast._rhs.size < fast.n_rows  # some rows were dropped

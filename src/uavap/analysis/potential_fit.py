@@ -29,20 +29,19 @@ from uavap.analysis.potential import (
     N_BASIS,
     PotentialBound,
     QuadraticPotential,
-    _pairs,
-    _time_ranges,
     frame,
     lens_boundary_points,
     potential_bound,
     sub_intervals,
 )
+from uavap.analysis.potential_boxes import _pairs, _time_ranges
 from uavap.model.channel import sum_rate
 from uavap.model.scenario import Scenario
 
 #: A cut slack by more than its LP's drop_slack in this many solves in a row is dropped.
 DROP_AFTER = 3
 #: Cuts added per sub-interval and window end in each round (its worst samples).
-CUTS_PER_ROUND = 3
+CUTS_PER_ROUND = 1
 
 
 @dataclass(frozen=True)
@@ -253,9 +252,14 @@ def fit_potential(scenario: Scenario, *, n_intervals: int = 24, per_interval: in
 class _CutLP:
     """``min cost . x`` s.t. ``A x <= b``, bounds, for rows that arrive in batches.
 
-    With HiGHS's own interface (highspy) the rows are added to the solved model, so each
-    solve starts from the last basis (dual simplex: a few pivots per batch); without it,
-    scipy's ``linprog(method="highs")`` solves every LP from scratch.
+    With HiGHS's own interface (highspy) the LP is held as its dual,
+    ``min b . w + u . p - l . q`` s.t. ``A^T w + p - q = -cost``, ``w, p, q >= 0`` (one
+    column per cut, per finite bound): a cut arrives as a column, the basis stays primal
+    feasible, and the primal simplex goes on from it; its basis has one row per variable of
+    x (hundreds) instead of one per cut (thousands). x is the dual of the equality rows. On
+    the fit of T = 12, M = 64 the LPs took 3.4 s this way and 6.8 s as the primal with
+    dual simplex. Without highspy, scipy's ``linprog(method="highs")`` solves every LP from
+    scratch.
     """
 
     def __init__(self, cost: np.ndarray, lower: np.ndarray, upper: np.ndarray,
@@ -274,15 +278,26 @@ class _CutLP:
         self._highs = highspy.Highs()
         self._highs.setOptionValue("output_flag", False)
         self._highs.setOptionValue("presolve", "off")  # keep the basis between solves
+        self._highs.setOptionValue("simplex_strategy", 4)  # primal: new columns keep it
         # No scaling: the rows are of similar size, and rescaling at every solve took a
-        # third of the fits' time (T = 12, M = 64: 9.3 -> 6.2 s)
+        # third of the fits' time (T = 12, M = 64, as the primal LP: 9.3 -> 6.2 s).
         self._highs.setOptionValue("simplex_scale_strategy", 0)
         n = cost.size
-        self._highs.addCols(n, cost, np.where(np.isfinite(lower), lower, -self._inf),
-                            np.where(np.isfinite(upper), upper, self._inf), 0,
-                            np.zeros(n, dtype=np.int32), np.zeros(0, dtype=np.int32),
-                            np.zeros(0))
+        self._highs.addRows(n, -cost, -cost, 0, np.zeros(n, dtype=np.int32),
+                            np.zeros(0, dtype=np.int32), np.zeros(0))
+        # The bounds' columns: +1 (x_j <= u_j, cost u_j) and -1 (x_j >= l_j, cost -l_j).
+        upper_rows = np.nonzero(np.isfinite(upper))[0]
+        lower_rows = np.nonzero(np.isfinite(lower))[0]
+        rows = np.r_[upper_rows, lower_rows].astype(np.int32)
+        n_bounds = rows.size
+        self._highs.addCols(n_bounds, np.r_[upper[upper_rows], -lower[lower_rows]],
+                            np.zeros(n_bounds), np.full(n_bounds, self._inf), n_bounds,
+                            np.arange(n_bounds, dtype=np.int32), rows,
+                            np.r_[np.ones(upper_rows.size), -np.ones(lower_rows.size)])
+        self._n_bounds = n_bounds
         self._optimal = highspy.HighsModelStatus.kOptimal
+        self._cols = np.zeros((0, 0), dtype=np.int64)  # the held cuts, zero-padded
+        self._vals = np.zeros((0, 0))
         self._rhs = np.zeros(0)
         self._age = np.zeros(0, dtype=int)
 
@@ -291,31 +306,40 @@ class _CutLP:
         self._batches.append((cols, vals, rhs))
         self.n_rows += rhs.size
 
+    def _hold(self, cols: np.ndarray, vals: np.ndarray, rhs: np.ndarray) -> None:
+        width = max(self._cols.shape[1], cols.shape[1])
+        pad = lambda a, w: np.pad(a, ((0, 0), (0, w - a.shape[1])))  # noqa: E731
+        self._cols = np.concatenate([pad(self._cols, width), pad(cols, width)])
+        self._vals = np.concatenate([pad(self._vals, width), pad(vals, width)])
+        self._rhs = np.concatenate([self._rhs, rhs])
+        self._age = np.concatenate([self._age, np.zeros(rhs.size, dtype=int)])
+
     def solve(self) -> tuple[np.ndarray, float] | None:
         """The optimum ``(x, value)`` over all rows added so far (None: no optimum)."""
         if self._highs is None:
             return self._solve_scipy()
         for cols, vals, rhs in self._batches[self._sent:]:
             n, width = cols.shape
-            self._highs.addRows(n, np.full(n, -self._inf), rhs, n * width,
+            self._highs.addCols(n, rhs, np.zeros(n), np.full(n, self._inf), n * width,
                                 (np.arange(n) * width).astype(np.int32),
                                 cols.ravel().astype(np.int32), vals.ravel())
-            self._rhs = np.concatenate([self._rhs, rhs])
-            self._age = np.concatenate([self._age, np.zeros(n, dtype=int)])
+            self._hold(cols, vals, rhs)
         self._sent = len(self._batches)
         self._highs.run()
         if self._highs.getModelStatus() != self._optimal:
             return None
-        solution = self._highs.getSolution()
-        x = np.asarray(solution.col_value, dtype=float)
-        # Rows slack for DROP_AFTER solves in a row leave the model (Kelley's method keeps
-        # every cut; the simplex's pivots cost in proportion to the rows it holds).
-        slack = self._rhs - np.asarray(solution.row_value, dtype=float)
+        # HiGHS's duals: reduced cost = cost - A^T y; a cut's column has b_i - a_i . y >= 0,
+        # i.e. y is x (feasible for every held cut).
+        x = np.asarray(self._highs.getSolution().row_dual, dtype=float)
+        # Cuts slack for DROP_AFTER solves in a row leave the model (Kelley's method keeps
+        # every cut; the simplex's pricing costs in proportion to the cuts it holds).
+        slack = self._rhs - np.einsum("rw,rw->r", x[self._cols], self._vals)
         self._age = np.where(slack > self.drop_slack, self._age + 1, 0)
         old = np.nonzero(self._age >= DROP_AFTER)[0]
         if old.size:
-            self._highs.deleteRows(old.size, old.astype(np.int32))
+            self._highs.deleteCols(old.size, (self._n_bounds + old).astype(np.int32))
             keep = self._age < DROP_AFTER
+            self._cols, self._vals = self._cols[keep], self._vals[keep]
             self._rhs, self._age = self._rhs[keep], self._age[keep]
         return x, float(self.cost @ x)
 
@@ -383,7 +407,8 @@ class PotentialRun:
 
 
 def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
-                          n_intervals: int = 48, per_interval: int = 2, slots: int = 16,
+                          n_intervals: int = 64, per_interval: int = 2,
+                          bound_per_interval: int = 8, slots: int = 2,
                           grid_points: int = 10_000, per_arc: int = 32, refits: int = 3,
                           weights: np.ndarray | None = None,
                           ceiling: float | None = None) -> PotentialRun:
@@ -400,8 +425,12 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
     scenario : Scenario
     time_limit : float
         Seconds.
-    n_intervals, per_interval, slots : int
-        Coefficient intervals, sub-intervals in each, time slots in each sub-interval.
+    n_intervals, per_interval : int
+        Coefficient intervals and the LP's sub-intervals in each.
+    bound_per_interval, slots : int
+        The rigorous bound's sub-intervals in each coefficient interval (a box is bounded
+        once per sub-interval: finer than the LP's, since the bound's slack in time is
+        the LP's only through the sub-interval ends), and time slots in each.
     grid_points : int
         The LP's grid samples.
     per_arc : int
@@ -426,6 +455,9 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
     best: PotentialBound | None = None
     extra: list[tuple[np.ndarray, np.ndarray]] = []
     last_pass = 0.0
+    lp_ends = sub_intervals(np.linspace(0.0, scenario.horizon, n_intervals + 1),
+                            per_interval)[1]
+    n_lp = lp_ends.size
     for _ in range(refits + 1):
         pass_started = time.perf_counter()
         if pass_started + 1.5 * last_pass >= deadline:  # a refit that would not end in time
@@ -438,12 +470,13 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
             values.append(math.inf)
             last_pass = time.perf_counter() - pass_started
             continue
-        bound = potential_bound(scenario, fit.potential, per_interval=per_interval,
+        bound = potential_bound(scenario, fit.potential, per_interval=bound_per_interval,
                                 slots=slots, deadline=deadline)
         values.append(bound.value)
         if best is None or bound.value < best.value:
             best = bound
-        ks = np.arange(bound.t_a.size) // slots
+        # Each slot's points go to the LP's sub-interval holding the slot.
+        ks = np.minimum(np.searchsorted(lp_ends, (bound.t_a + bound.t_b) / 2.0), n_lp - 1)
         extra += [(bound.setters, ks), (bound.witness, ks)]
         last_pass = time.perf_counter() - pass_started
     return PotentialRun(best, tuple(fits), tuple(values), time.perf_counter() - started)

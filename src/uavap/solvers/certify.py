@@ -65,8 +65,8 @@ PROBE_SHARE = 0.1
 #: On short horizons (T at most this times the direct flight's time: a thin lens, where the
 #: lattice's relaxed speed decides) certify first spends POTENTIAL_SHARE of its time on the
 #: potential bound (:mod:`uavap.analysis.potential`) and keeps the smaller bound: on the
-#: default scenario at T = 12 (1.06 T_min) 0.34-0.37 % in 10 s where the lattice gives
-#: 2.73 %; quality.py's case 8 (1.11 T_min) 6.85 -> 0.74 %, case 13 0.40 -> 0.11 %. At larger
+#: default scenario at T = 12 (1.06 T_min) 0.15-0.16 % in 10 s where the lattice gives
+#: 2.73 %; quality.py's case 8 (1.11 T_min) 6.85 -> 0.66 %, case 13 0.40 -> 0.12 %. At larger
 #: stretch the lattice wins (the potential alone: case 16, 1.72 T_min, 1.04 against 0.57 %;
 #: docs/theory.md).
 POTENTIAL_MAX_STRETCH = 1.25
