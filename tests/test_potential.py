@@ -239,6 +239,38 @@ def test_certify_uses_the_potential_on_a_short_horizon() -> None:
     assert record["time_s"] <= 10.0 * 1.15  # the limit holds (up to one NLP re-start)
 
 
+def test_certify_runs_the_potential_beside_the_lattice() -> None:
+    # T = 1.5 T_min: the potential on a thread of its own while the lattice runs; both
+    # bounds are recorded and the tighter one is attached.
+    base = default_t(12.0)
+    direct = float(np.linalg.norm(np.subtract(base.end, base.start))) / base.uav.max_speed
+    sc = default_t(1.5 * direct)
+    result = solve(sc, certify=1e-4, time_limit=8.0)  # not met: both run to the end
+    record = result.stats["certify"]
+    assert "potential" in record and record.get("schedules")
+    assert result.upper_bound >= result.throughput
+    assert result.upper_bound <= record["potential"]["value"] + 1e-12
+    assert all(s["value"] >= result.upper_bound - 1e-12 for s in record["schedules"])
+    assert record["time_s"] <= 8.0 * 1.15
+
+
+def test_a_set_stop_ends_the_bounds_at_once() -> None:
+    import threading
+
+    from uavap.analysis.cellbound import relaxed_lattice_bound
+
+    stop = threading.Event()
+    stop.set()
+    sc = default_t(12.0)
+    run = potential_upper_bound(sc, time_limit=30.0, stop=stop)
+    assert run.fits == () and run.value == math.inf
+    lattice = relaxed_lattice_bound(sc, threshold=8.6, stop=stop)
+    assert not lattice.levels and lattice.value == math.inf
+    # Unset, the same calls do their work.
+    lattice = relaxed_lattice_bound(sc, threshold=8.6, max_levels=2)
+    assert lattice.levels and 8.6 <= lattice.value < math.inf
+
+
 def test_the_cut_lp_agrees_with_linprog(monkeypatch) -> None:
     # The incremental HiGHS model and scipy's linprog (the fallback) reach the same optimum
     # after every batch of rows.

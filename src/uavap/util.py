@@ -16,9 +16,17 @@ import os
 import sys
 import time
 from collections.abc import Iterable, Iterator, Mapping
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
+
+
+class Stop(Protocol):
+    """What a ``stop`` argument needs of a :class:`threading.Event`: set, the work ends early."""
+
+    def is_set(self) -> bool:
+        """Whether to stop."""
+        ...
 
 
 def suggestion(key: Any, choices: Iterable[str], *, listing: str = "valid") -> str:

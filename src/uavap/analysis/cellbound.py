@@ -61,6 +61,7 @@ from uavap.analysis.taylor import centre_terms, curvature_terms, taylor_sum
 from uavap.model.channel import _CHUNK_ENTRIES, user_rate_profile
 from uavap.model.limits import check_memory
 from uavap.model.scenario import Scenario
+from uavap.util import Stop
 
 _SAFETY = 1e-12
 _MARGIN = 1e-10
@@ -232,7 +233,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
                  threshold: float | Callable[[], float],
                  cap: float, lens_caps: bool = True, lens_boxes: tuple[int, int] = (20_000, 8),
                  tiling: list[LensBoxes] | None = None, deadline: float = math.inf,
-                 lens_second_order: bool = True,
+                 lens_second_order: bool = True, stop: Stop | None = None,
                  ) -> tuple[float, list[np.ndarray], int, np.ndarray, float, float]:
     """Forward and backward DP: value, kept masks, nodes, best path, its value, lens time.
 
@@ -243,6 +244,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
     left in its place for the next level); empty or None: start uniform. Past
     ``deadline`` (``time.perf_counter()``) the passes stop with :class:`_OutOfTime`.
     ``threshold`` may be a function: it is called only for the kept masks, after the passes.
+    ``stop`` set stops the passes like the deadline.
     """
     grid, n = state.grid, state.n_steps
     horizon, speed = scenario.horizon, scenario.uav.max_speed
@@ -300,7 +302,8 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
         rewards[j] = np.where(windows[j].mask, value, -np.inf)
 
     def check_time(j: int, value: float | None = None) -> None:
-        if j % 8 == 0 and time.perf_counter() > deadline:
+        if j % 8 == 0 and (time.perf_counter() > deadline
+                           or (stop is not None and stop.is_set())):
             raise _OutOfTime(None if value is None else value * (1 + _FINAL))
 
     check_time(0)
@@ -408,6 +411,7 @@ def relaxed_lattice_bound(
     lens_boxes: tuple[int, int] = (20_000, 8),
     lens_second_order: bool = True,
     weights: np.ndarray | None = None,
+    stop: Stop | None = None,
 ) -> LatticeBound:
     """A rigorous upper bound of ``sum_k w_k b_k`` from the relaxed lattice (module docstring).
 
@@ -463,6 +467,8 @@ def relaxed_lattice_bound(
         bound (:mod:`uavap.analysis.taylor`): tighter caps for the same rounds.
     weights : ndarray, optional
         Non-negative rate weights (default the scenario's).
+    stop : threading.Event, optional
+        Once set, the lattice ends as at the time limit (another bound settled the gap).
 
     Returns
     -------
@@ -518,6 +524,8 @@ def relaxed_lattice_bound(
         if levels and total_nodes is not None and (
                 sum(level.nodes for level in levels) + nodes > total_nodes):
             break
+        if levels and stop is not None and stop.is_set():
+            break
         if levels and time_limit is not None:
             predicted = _predicted_time(levels, state.n_steps, nodes)
             if time.perf_counter() - started + predicted > time_limit:
@@ -527,7 +535,7 @@ def relaxed_lattice_bound(
             dp_value, kept, nodes, level_path, path_in_cells, lens_time = _solve_level(
                 scenario, state, substeps, resolved, cap, lens_caps, lens_boxes, tiling,
                 deadline=math.inf if time_limit is None else started + time_limit,
-                lens_second_order=lens_second_order)
+                lens_second_order=lens_second_order, stop=stop)
         except _OutOfTime as out:  # the limit is firm: the level stops here
             theta = resolved()
             if out.value is not None and max(out.value, theta) < best:

@@ -54,6 +54,7 @@ from uavap.analysis.potential_boxes import (
 )
 from uavap.analysis.zonecells import boxes_blocked
 from uavap.model.scenario import Scenario
+from uavap.util import Stop
 
 SPLIT_SHARE = 0.5
 MAX_ACROSS = 1000
@@ -260,7 +261,7 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
                     per_interval: int = 4, slots: int = 8, target_boxes: int = 4000,
                     refine_rounds: int = 12, max_boxes: int = 400_000,
                     deadline: float | None = None, rtol: float = 1e-5,
-                    workers: int | None = None) -> PotentialBound:
+                    workers: int | None = None, stop: Stop | None = None) -> PotentialBound:
     """The rigorous bound of the module docstring for ``potential``.
 
     Parameters
@@ -289,6 +290,8 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
     workers : int, optional
         Threads a round's boxes are split over (default: the machine's cores). The value
         does not depend on it.
+    stop : threading.Event, optional
+        Once set, no further round is started.
 
     Returns
     -------
@@ -382,6 +385,8 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         growth = (int(keep.sum()) + 4 * int(split.sum())) / max(centres.shape[0], 1)
         now = time.perf_counter()
         if deadline is not None and now + (now - round_started) * growth > deadline:
+            break
+        if stop is not None and stop.is_set():
             break
         child_c = (centres[split, None, :] + (half[split, None, None] / 2.0) * _CORNERS
                    ).reshape(-1, 2)

@@ -37,6 +37,7 @@ from uavap.analysis.potential import (
 from uavap.analysis.potential_boxes import _pairs, _time_ranges
 from uavap.model.channel import sum_rate
 from uavap.model.scenario import Scenario
+from uavap.util import Stop
 
 #: A cut slack by more than its LP's drop_slack in this many solves in a row is dropped.
 DROP_AFTER = 3
@@ -118,7 +119,7 @@ def fit_potential(scenario: Scenario, *, n_intervals: int = 24, per_interval: in
                   grid_points: int = 2500, per_arc: int = 12,
                   extra_points: list[tuple[np.ndarray, np.ndarray]] | None = None,
                   max_iterations: int = 60, tol: float = 1e-5,
-                  deadline: float | None = None) -> PotentialFit:
+                  deadline: float | None = None, stop: Stop | None = None) -> PotentialFit:
     """Kelley's cutting planes for the LP of the module docstring.
 
     Parameters
@@ -140,6 +141,8 @@ def fit_potential(scenario: Scenario, *, n_intervals: int = 24, per_interval: in
         ``tol * max C`` (the LP and sampled values then agree to about T times that).
     deadline : float, optional
         ``time.perf_counter()`` after which no further LP is solved.
+    stop : threading.Event, optional
+        Once set, no further LP is solved (another bound has settled the question).
 
     Returns
     -------
@@ -243,7 +246,8 @@ def fit_potential(scenario: Scenario, *, n_intervals: int = 24, per_interval: in
         sampled = float(cost[:n_coef] @ x[:n_coef] + (t_b - t_a) @ worst)
         now = time.perf_counter()
         last_iteration, iteration_started = now - iteration_started, now
-        if not added or (deadline is not None and now + last_iteration > deadline):
+        if (not added or (deadline is not None and now + last_iteration > deadline)
+                or (stop is not None and stop.is_set())):
             break
     return PotentialFit(QuadraticPotential(nodes, coefficients, centre, scale), lp_value,
                         sampled, iterations, lp.n_rows, time.perf_counter() - started)
@@ -410,8 +414,9 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
                           n_intervals: int = 64, per_interval: int = 2,
                           bound_per_interval: int = 8, slots: int = 2,
                           grid_points: int = 10_000, per_arc: int = 32, refits: int = 3,
-                          weights: np.ndarray | None = None,
-                          ceiling: float | None = None) -> PotentialRun:
+                          weights: np.ndarray | None = None, ceiling: float | None = None,
+                          workers: int | None = None, stop: Stop | None = None,
+                          ) -> PotentialRun:
     """Fit a potential, bound it rigorously, and refit with the points that set the bound.
 
     Each refit adds, per time slot, the centre of the box that set the slot's value and the
@@ -441,6 +446,11 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
     ceiling : float, optional
         A bound already known: a fit whose sampled value (at most its rigorous bound) is
         above it is not bounded rigorously (a fit cut short by the time can be poor).
+    workers : int, optional
+        Threads of the rigorous bound (:func:`~uavap.analysis.potential.potential_bound`).
+    stop : threading.Event, optional
+        Once set, no further LP, refine round or refit is started (the best bound so far
+        is returned).
 
     Returns
     -------
@@ -462,16 +472,21 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
         pass_started = time.perf_counter()
         if pass_started + 1.5 * last_pass >= deadline:  # a refit that would not end in time
             break
+        if stop is not None and stop.is_set():
+            break
         fit = fit_potential(scenario, n_intervals=n_intervals, per_interval=per_interval,
                             grid_points=grid_points, per_arc=per_arc, extra_points=extra,
-                            tol=1e-4, deadline=pass_started + 0.6 * (deadline - pass_started))
+                            tol=1e-4, deadline=pass_started + 0.6 * (deadline - pass_started),
+                            stop=stop)
         fits.append(fit)
+        if stop is not None and stop.is_set():  # a fit cut short: not worth its bound
+            break
         if ceiling is not None and fit.sampled_value > ceiling:
             values.append(math.inf)
             last_pass = time.perf_counter() - pass_started
             continue
         bound = potential_bound(scenario, fit.potential, per_interval=bound_per_interval,
-                                slots=slots, deadline=deadline)
+                                slots=slots, deadline=deadline, workers=workers, stop=stop)
         values.append(bound.value)
         if best is None or bound.value < best.value:
             best = bound

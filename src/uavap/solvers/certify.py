@@ -8,8 +8,10 @@
   path, the NLP is started from it (a plan the seeds missed), and a better plan replaces
   the answer and raises the pruning threshold.
 
-On short horizons (T <= 1.25 T_min, a thin lens) it first spends most of its time on the
-potential bound (:mod:`uavap.analysis.potential`, no relaxed speed) and keeps the smaller.
+It also runs the potential bound (:mod:`uavap.analysis.potential`, no relaxed speed) and
+keeps the smaller: on short horizons (T <= 1.25 T_min, a thin lens) first, with most of the
+time and every core; up to 3 T_min on a thread of its own beside the lattice (each with all
+the time left; the first to meet the tolerance stops the other).
 
 ``stats["bound"]`` records which bound is attached (``method``: ``"lens"``, ``"relaxed
 lattice"`` or ``"potential"``), the values and the lattice's resolution; ``stats["certify"]``
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 import time
 from typing import Any
 
@@ -64,13 +67,16 @@ SCHEDULES: tuple[dict[str, Any], ...] = (
 PROBE_SHARE = 0.1
 #: On short horizons (T at most this times the direct flight's time: a thin lens, where the
 #: lattice's relaxed speed decides) certify first spends POTENTIAL_SHARE of its time on the
-#: potential bound (:mod:`uavap.analysis.potential`) and keeps the smaller bound: on the
-#: default scenario at T = 12 (1.06 T_min) 0.15-0.16 % in 10 s where the lattice gives
-#: 2.73 %; quality.py's case 8 (1.11 T_min) 6.85 -> 0.66 %, case 13 0.40 -> 0.12 %. At larger
-#: stretch the lattice wins (the potential alone: case 16, 1.72 T_min, 1.04 against 0.57 %;
-#: docs/theory.md).
+#: potential bound (:mod:`uavap.analysis.potential`, all cores) and keeps the smaller bound:
+#: on the default scenario at T = 12 (1.06 T_min) 0.15-0.16 % in 10 s where the lattice
+#: gives 2.73 %; quality.py's case 8 (1.11 T_min) 6.85 -> 0.66 %, case 13 0.40 -> 0.12 %.
+#: Up to POTENTIAL_BESIDE_STRETCH it runs on one core beside the lattice (which uses one),
+#: both with all the time: quality.py's case 2 (1.51 T_min) 3.98 -> 1.14 %, case 24 (1.26)
+#: 2.80 -> 2.33 %, case 1 (2.18) 4.62 -> 3.87 %; cases 0, 3, 16, 22, 27 (1.47-2.58) stay
+#: the lattice's (measured with --jobs 1; the 0.66 -> 0.56 % of case 16 is that alone).
 POTENTIAL_MAX_STRETCH = 1.25
 POTENTIAL_SHARE = 0.85
+POTENTIAL_BESIDE_STRETCH = 3.0
 #: Seconds left below which the potential is not tried (a fit cut short gives a poor phi:
 #: at T = 12 the bound was 13.2 in 2.3 s and 8.65 in 8.5 s).
 POTENTIAL_MIN_TIME = 4.0
@@ -174,20 +180,55 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
     lens = prior.get("lens", result.upper_bound)  # the lens bound, before any lattice
     record: dict[str, Any] = {"tol": tol, "time_limit": limit, "reseeds": []}
     lattice: LatticeBound | None = None
-    potential: PotentialRun | None = None
     best = result
-    if lattice_applies(sc) and _stretch(sc) <= POTENTIAL_MAX_STRETCH:
+    # The potential bound runs on a thread of its own beside the lattice (both hold the
+    # GIL only between numpy's loops and HiGHS's LPs), each with all the time left; the
+    # first to meet the tolerance stops the other.
+    potential_done, lattice_stop = threading.Event(), threading.Event()
+    potential_runs: list[PotentialRun] = []
+    potential_errors: list[BaseException] = []
+    potential_thread: threading.Thread | None = None
+    stretch = _stretch(sc)
+    alone = stretch <= POTENTIAL_MAX_STRETCH  # a thin lens: the potential first, all cores
+    if lattice_applies(sc) and stretch <= POTENTIAL_BESIDE_STRETCH:
         remaining = limit - (time.perf_counter() - started)
         gap = _gap(best, best.upper_bound)
         if remaining >= POTENTIAL_MIN_TIME and (gap is None or gap > tol):
-            potential = potential_upper_bound(
-                sc, time_limit=POTENTIAL_SHARE * remaining,
-                weights=np.asarray(sc.objective.rate_weights(sc), dtype=float),
-                ceiling=best.upper_bound)
-            record["potential"] = {
-                "value": potential.value, "values": list(potential.values),
-                "lp_values": [fit.lp_value for fit in potential.fits],
-                "time_s": potential.time_s}
+            weights = np.asarray(sc.objective.rate_weights(sc), dtype=float)
+
+            def potential_job() -> None:
+                try:
+                    run = potential_upper_bound(
+                        sc, time_limit=(POTENTIAL_SHARE if alone else 0.95) * remaining,
+                        weights=weights, ceiling=best.upper_bound, workers=None if alone else 1,
+                        stop=potential_done)
+                    potential_runs.append(run)
+                    met = _gap(best, _tightest(best.upper_bound, run))
+                    if met is not None and met <= tol:
+                        lattice_stop.set()
+                except BaseException as err:  # re-raised at the join
+                    potential_errors.append(err)
+                    lattice_stop.set()
+
+            potential_thread = threading.Thread(target=potential_job, daemon=True,
+                                                name="uavap-certify-potential")
+            potential_thread.start()
+            if alone:
+                potential_thread.join()
+
+    def join_potential(stop_it: bool) -> PotentialRun | None:
+        # ``stop_it``: the lattice met the tolerance (else the potential has its time).
+        if stop_it:
+            potential_done.set()
+        if potential_thread is not None:
+            potential_thread.join()
+        if potential_errors:
+            raise potential_errors[0]
+        return potential_runs[0] if potential_runs else None
+
+    def potential_so_far() -> PotentialRun | None:
+        return potential_runs[0] if potential_runs else None
+
     if lattice_applies(sc):
         nlp = get_method("nlp")
         can_seed = nlp.accepts(sc) is None
@@ -198,7 +239,8 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
             # the threshold; a probe's path is a coarse one, and its final run follows).
             nonlocal best, lattice
             lattice_now = objective_lattice_bound(
-                sc, threshold_of(best), rtol=tol, time_limit=share, max_levels=14, **schedule)
+                sc, threshold_of(best), rtol=tol, time_limit=share, max_levels=14,
+                stop=lattice_stop, **schedule)
             if lattice_now is None or not lattice_now.levels:  # no time for a level
                 return None
             if lattice is None or lattice_now.value < lattice.value:
@@ -206,7 +248,7 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
             record.setdefault("schedules", []).append(
                 {**schedule, "stage": stage, "value": lattice_now.value,
                  "levels": len(lattice_now.levels), "grid_step": lattice_now.grid_step})
-            gap = _gap(best, _tightest(combined(best, lattice), potential))
+            gap = _gap(best, _tightest(combined(best, lattice), potential_so_far()))
             if (gap is not None and gap <= tol) or not can_seed or stage != "final":
                 return lattice_now
             seed = _seed_from(best, lattice_now)
@@ -225,10 +267,11 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
             return lattice_now
 
         def time_left() -> float | None:
-            # None once the gap is met or the time is up.
-            gap = _gap(best, _tightest(combined(best, lattice), potential))
+            # None once the gap is met (by either bound) or the time is up.
+            gap = _gap(best, _tightest(combined(best, lattice), potential_so_far()))
             remaining = limit - (time.perf_counter() - started)
-            return None if (gap is not None and gap <= tol) or remaining <= 0 else remaining
+            done = (gap is not None and gap <= tol) or lattice_stop.is_set()
+            return None if done or remaining <= 0 else remaining
 
         # Each refinement schedule first runs in a share of the time (its coarse levels
         # cost little); then, best first, they run again with all the time left (their
@@ -247,6 +290,13 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
             if remaining is None:
                 break
             run(SCHEDULES[index], remaining, "final")
+    lattice_gap = _gap(best, combined(best, lattice))
+    potential = join_potential(lattice_gap is not None and lattice_gap <= tol)
+    if potential is not None:
+        record["potential"] = {
+            "value": potential.value, "values": list(potential.values),
+            "lp_values": [fit.lp_value for fit in potential.fits],
+            "time_s": potential.time_s}
     bound = _tightest(combined(best, lattice), potential)
     gap = _gap(best, bound)
     record.update(gap=gap, met=gap is not None and gap <= tol,
