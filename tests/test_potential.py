@@ -239,9 +239,13 @@ def test_certify_uses_the_potential_on_a_short_horizon() -> None:
     assert record["time_s"] <= 10.0 * 1.15  # the limit holds (up to one NLP re-start)
 
 
-def test_certify_runs_the_potential_beside_the_lattice() -> None:
+def test_certify_runs_the_potential_beside_the_lattice(monkeypatch) -> None:
     # T = 1.5 T_min: the potential on a thread of its own while the lattice runs; both
-    # bounds are recorded and the tighter one is attached.
+    # bounds are recorded and the tighter one is attached (in 8 s, not the 15 s certify
+    # asks before it tries: fixed work is not the point here).
+    from uavap.solvers import certify
+
+    monkeypatch.setattr(certify, "POTENTIAL_BESIDE_MIN_TIME", 4.0)
     base = default_t(12.0)
     direct = float(np.linalg.norm(np.subtract(base.end, base.start))) / base.uav.max_speed
     sc = default_t(1.5 * direct)
@@ -266,6 +270,10 @@ def test_a_set_stop_ends_the_bounds_at_once() -> None:
     assert run.fits == () and run.value == math.inf
     lattice = relaxed_lattice_bound(sc, threshold=8.6, stop=stop)
     assert not lattice.levels and lattice.value == math.inf
+    # A bound that is good enough ends the refinement after the first round.
+    enough = potential_bound(sc, QuadraticPotential.zero(sc), per_interval=2, slots=2,
+                             refine_rounds=6, enough=lambda value: True)
+    assert enough.rounds == 0 and math.isfinite(enough.value)
     # Unset, the same calls do their work.
     lattice = relaxed_lattice_bound(sc, threshold=8.6, max_levels=2)
     assert lattice.levels and 8.6 <= lattice.value < math.inf

@@ -36,6 +36,7 @@ import itertools
 import math
 import os
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -261,7 +262,8 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
                     per_interval: int = 4, slots: int = 8, target_boxes: int = 4000,
                     refine_rounds: int = 12, max_boxes: int = 400_000,
                     deadline: float | None = None, rtol: float = 1e-5,
-                    workers: int | None = None, stop: Stop | None = None) -> PotentialBound:
+                    workers: int | None = None, stop: Stop | None = None,
+                    enough: Callable[[float], bool] | None = None) -> PotentialBound:
     """The rigorous bound of the module docstring for ``potential``.
 
     Parameters
@@ -292,6 +294,9 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         does not depend on it.
     stop : threading.Event, optional
         Once set, no further round is started.
+    enough : callable, optional
+        ``enough(value)`` true: the bound is good enough (say, it meets a tolerance), no
+        further round is started.
 
     Returns
     -------
@@ -373,7 +378,8 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
                 n_slots, lo_slot[dead_pairs], hi_slot[dead_pairs], pair_bound[dead_pairs]))
         gap = value_now - lower_now
         if (rounds >= refine_rounds or gap <= rtol * max(abs(value_now), 1e-300)
-                or 4 * int(live_box.sum()) > max_boxes):
+                or 4 * int(live_box.sum()) > max_boxes
+                or (enough is not None and math.isfinite(value_now) and enough(value_now))):
             break
         # Split the live boxes that come within half the gap of some slot's value.
         target = np.where(np.isfinite(lower), upper - SPLIT_SHARE * (upper - lower), upper)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -311,10 +312,14 @@ class _CutLP:
         self.n_rows += rhs.size
 
     def _hold(self, cols: np.ndarray, vals: np.ndarray, rhs: np.ndarray) -> None:
+        # The cuts' rows as HiGHS holds them (zero-padded to one width), for their slacks.
         width = max(self._cols.shape[1], cols.shape[1])
-        pad = lambda a, w: np.pad(a, ((0, 0), (0, w - a.shape[1])))  # noqa: E731
-        self._cols = np.concatenate([pad(self._cols, width), pad(cols, width)])
-        self._vals = np.concatenate([pad(self._vals, width), pad(vals, width)])
+
+        def pad(a: np.ndarray) -> np.ndarray:
+            return np.pad(a, ((0, 0), (0, width - a.shape[1])))
+
+        self._cols = np.concatenate([pad(self._cols), pad(cols)])
+        self._vals = np.concatenate([pad(self._vals), pad(vals)])
         self._rhs = np.concatenate([self._rhs, rhs])
         self._age = np.concatenate([self._age, np.zeros(rhs.size, dtype=int)])
 
@@ -416,7 +421,7 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
                           grid_points: int = 10_000, per_arc: int = 32, refits: int = 3,
                           weights: np.ndarray | None = None, ceiling: float | None = None,
                           workers: int | None = None, stop: Stop | None = None,
-                          ) -> PotentialRun:
+                          enough: Callable[[float], bool] | None = None) -> PotentialRun:
     """Fit a potential, bound it rigorously, and refit with the points that set the bound.
 
     Each refit adds, per time slot, the centre of the box that set the slot's value and the
@@ -451,6 +456,9 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
     stop : threading.Event, optional
         Once set, no further LP, refine round or refit is started (the best bound so far
         is returned).
+    enough : callable, optional
+        ``enough(value)`` true: a bound this low is good enough (it meets a tolerance);
+        no further refine round or refit is started once it is reached.
 
     Returns
     -------
@@ -486,7 +494,8 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
             last_pass = time.perf_counter() - pass_started
             continue
         bound = potential_bound(scenario, fit.potential, per_interval=bound_per_interval,
-                                slots=slots, deadline=deadline, workers=workers, stop=stop)
+                                slots=slots, deadline=deadline, workers=workers, stop=stop,
+                                enough=enough)
         values.append(bound.value)
         if best is None or bound.value < best.value:
             best = bound
@@ -494,6 +503,8 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
         ks = np.minimum(np.searchsorted(lp_ends, (bound.t_a + bound.t_b) / 2.0), n_lp - 1)
         extra += [(bound.setters, ks), (bound.witness, ks)]
         last_pass = time.perf_counter() - pass_started
+        if enough is not None and math.isfinite(best.value) and enough(best.value):
+            break
     return PotentialRun(best, tuple(fits), tuple(values), time.perf_counter() - started)
 
 

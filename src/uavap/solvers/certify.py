@@ -77,6 +77,13 @@ PROBE_SHARE = 0.1
 POTENTIAL_MAX_STRETCH = 1.25
 POTENTIAL_SHARE = 0.85
 POTENTIAL_BESIDE_STRETCH = 3.0
+#: Beside the lattice, the potential's share of the time left (its rounds and refits are
+#: predicted to end within it; the rest is the join's margin).
+POTENTIAL_BESIDE_SHARE = 0.95
+#: Seconds left below which the potential is not run beside the lattice: on a wide lens its
+#: fit alone takes 5-15 s (default scenario, T = 20: 15 s at M = 64), and in 10 s it only
+#: took a core from the lattice (T = 20: 0.243 -> 0.268 %).
+POTENTIAL_BESIDE_MIN_TIME = 15.0
 #: Seconds left below which the potential is not tried (a fit cut short gives a poor phi:
 #: at T = 12 the bound was 13.2 in 2.3 s and 8.65 in 8.5 s).
 POTENTIAL_MIN_TIME = 4.0
@@ -184,7 +191,7 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
     # The potential bound runs on a thread of its own beside the lattice (both hold the
     # GIL only between numpy's loops and HiGHS's LPs), each with all the time left; the
     # first to meet the tolerance stops the other.
-    potential_done, lattice_stop = threading.Event(), threading.Event()
+    potential_stop, lattice_stop = threading.Event(), threading.Event()
     potential_runs: list[PotentialRun] = []
     potential_errors: list[BaseException] = []
     potential_thread: threading.Thread | None = None
@@ -193,15 +200,21 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
     if lattice_applies(sc) and stretch <= POTENTIAL_BESIDE_STRETCH:
         remaining = limit - (time.perf_counter() - started)
         gap = _gap(best, best.upper_bound)
-        if remaining >= POTENTIAL_MIN_TIME and (gap is None or gap > tol):
+        needed = POTENTIAL_MIN_TIME if alone else POTENTIAL_BESIDE_MIN_TIME
+        if remaining >= needed and (gap is None or gap > tol):
             weights = np.asarray(sc.objective.rate_weights(sc), dtype=float)
+            share = POTENTIAL_SHARE if alone else POTENTIAL_BESIDE_SHARE
+
+            def meets(value: float) -> bool:
+                gap = _gap(best, value)
+                return gap is not None and gap <= tol
 
             def potential_job() -> None:
                 try:
                     run = potential_upper_bound(
-                        sc, time_limit=(POTENTIAL_SHARE if alone else 0.95) * remaining,
+                        sc, time_limit=share * remaining,
                         weights=weights, ceiling=best.upper_bound, workers=None if alone else 1,
-                        stop=potential_done)
+                        stop=potential_stop, enough=meets)
                     potential_runs.append(run)
                     met = _gap(best, _tightest(best.upper_bound, run))
                     if met is not None and met <= tol:
@@ -219,7 +232,7 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
     def join_potential(stop_it: bool) -> PotentialRun | None:
         # ``stop_it``: the lattice met the tolerance (else the potential has its time).
         if stop_it:
-            potential_done.set()
+            potential_stop.set()
         if potential_thread is not None:
             potential_thread.join()
         if potential_errors:
