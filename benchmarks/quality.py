@@ -77,7 +77,9 @@ the default solve, gave 0.79 %: the limit is in seconds, so the machine's speed 
 it). Before an improvement had to beat round-off (1e-9), 8 such re-seeds were counted as
 improvements. With the potential bound on short horizons (T <= 1.25 T_min: cases 8 and
 13; 2-core machine, 303 s): median 0.76 %, max 4.62 % (case 1, the lattice's; 3.80 % in an
-earlier run: the limit is in seconds), case 8 6.85 -> 0.74 %, TOL met in 12.
+earlier run: the limit is in seconds), case 8 6.85 -> 0.74 %, TOL met in 12. With the
+potential also beside the lattice up to 3 T_min (``--jobs 1``, 594 s): median 0.74 %, max
+3.80 % (case 1, now the potential's), case 2 3.98 -> 1.14 %, TOL met in 12.
 
 Other objectives
 ----------------
