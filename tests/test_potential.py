@@ -109,12 +109,19 @@ def test_the_fitted_potential_beats_the_lens_on_a_thin_lens() -> None:
     assert fit.lp_value <= fit.sampled_value + 1e-6
     bound = potential_bound(sc, fit.potential, per_interval=4, slots=8, refine_rounds=6)
     assert 8.620 <= bound.lower <= bound.value < 8.72
-    # The rounds' boxes split over threads give the same bound as one thread.
-    chunked = potential_bound(sc, fit.potential, per_interval=4, slots=8, refine_rounds=6,
-                              workers=3)
-    alone = potential_bound(sc, fit.potential, per_interval=4, slots=8, refine_rounds=6,
-                            workers=1)
-    assert chunked.boxes >= 3 * potential.MIN_CHUNK
+
+def test_the_bound_does_not_depend_on_the_threads(monkeypatch) -> None:
+    # Many chunks (small ones), bounded on three threads or one: the same bound, bit for
+    # bit, with 12 users (BLAS's blocking shows from 8 users on).
+    rng = np.random.default_rng(12)
+    users = [User(tuple(rng.uniform(0.0, 10.0, 2)), weight=float(rng.uniform(0.2, 1.0)))
+             for _ in range(12)]
+    sc = Scenario(users, Channel(1.0, 2.5), Uav((0.0, 1.0), (10.0, 8.0), 1.0, 1.0), 18.0)
+    monkeypatch.setattr(potential, "CHUNK_PAIRS", 3000)
+    pot = _random_potential(sc, np.random.default_rng(5), 4, 3.0)
+    chunked = potential_bound(sc, pot, per_interval=4, slots=2, refine_rounds=4, workers=3)
+    alone = potential_bound(sc, pot, per_interval=4, slots=2, refine_rounds=4, workers=1)
+    assert chunked.boxes > 5000  # tens of chunks in the last round
     for name in ("value", "lower", "boxes", "rounds"):
         assert getattr(chunked, name) == getattr(alone, name)
     for name in ("per_interval", "witness", "setters"):
@@ -256,6 +263,23 @@ def test_certify_runs_the_potential_beside_the_lattice(monkeypatch) -> None:
     assert result.upper_bound <= record["potential"]["value"] + 1e-12
     assert all(s["value"] >= result.upper_bound - 1e-12 for s in record["schedules"])
     assert record["time_s"] <= 8.0 * 1.15
+
+
+def test_the_potential_thread_ends_when_certify_fails(monkeypatch) -> None:
+    import threading
+
+    from uavap.solvers import certify
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("lattice failed")
+
+    monkeypatch.setattr(certify, "POTENTIAL_BESIDE_MIN_TIME", 4.0)
+    monkeypatch.setattr(certify, "objective_lattice_bound", broken)
+    base = default_t(12.0)
+    direct = float(np.linalg.norm(np.subtract(base.end, base.start))) / base.uav.max_speed
+    with pytest.raises(RuntimeError, match="lattice failed"):
+        solve(default_t(1.5 * direct), certify=1e-4, time_limit=8.0)
+    assert not any(t.name == "uavap-certify-potential" for t in threading.enumerate())
 
 
 def test_a_set_stop_ends_the_bounds_at_once() -> None:

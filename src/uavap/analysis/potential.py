@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import os
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -49,19 +48,27 @@ from uavap.analysis.potential_boxes import (
     N_BASIS,
     BoxPairs,
     BoxRound,
+    _reach_windows,
+    _time_ranges,
     concatenate_pairs,
     evaluate_boxes,
     residual,
 )
 from uavap.analysis.zonecells import boxes_blocked
 from uavap.model.scenario import Scenario
-from uavap.util import Stop
+from uavap.util import Stop, default_threads
 
 SPLIT_SHARE = 0.5
 MAX_ACROSS = 1000
-#: A round's boxes go to the cores in chunks of at least this many (numpy releases the GIL
-#: in its loops, so threads run side by side: two concurrent bounds took as long as one).
-MIN_CHUNK = 2000
+#: A round's boxes are evaluated in contiguous chunks of about this many (box, sub-interval)
+#: pairs (a pair's temporaries take about 740 bytes), as many chunks at a time as there are
+#: threads: numpy releases the GIL inside its loops, so threads run side by side (two
+#: concurrent bounds took as long as one). The chunks depend on the boxes alone, not on the
+#: threads: BLAS may round a row of a matrix product differently in batches of other sizes.
+CHUNK_PAIRS = 100_000
+#: No refine round is started that is predicted to hold more pairs than this (its results
+#: take about 80 bytes a pair).
+MAX_PAIRS = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -261,6 +268,7 @@ def _initial_boxes(scenario: Scenario, target_boxes: int) -> tuple[np.ndarray, f
 def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
                     per_interval: int = 4, slots: int = 8, target_boxes: int = 4000,
                     refine_rounds: int = 12, max_boxes: int = 400_000,
+                    max_pairs: int = MAX_PAIRS,
                     deadline: float | None = None, rtol: float = 1e-5,
                     workers: int | None = None, stop: Stop | None = None,
                     enough: Callable[[float], bool] | None = None) -> PotentialBound:
@@ -284,14 +292,16 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         At most this many rounds of splitting the boxes that set a slot's value.
     max_boxes : int
         No round is started that could bring the live boxes above this.
+    max_pairs : int
+        Nor one predicted (from this round's growth) to hold more (box, sub-interval) pairs.
     deadline : float, optional
         ``time.perf_counter()`` after which no round is started; nor one predicted to end
         after it (this round's time, scaled by the growth of the boxes).
     rtol : float
         Stop refining once ``(value - lower) / |value|`` is below this.
     workers : int, optional
-        Threads a round's boxes are split over (default: the machine's cores). The value
-        does not depend on it.
+        Threads a round's chunks of boxes are bounded on (default
+        :func:`uavap.util.default_threads`). The value does not depend on it.
     stop : threading.Event, optional
         Once set, no further round is started.
     enough : callable, optional
@@ -346,7 +356,7 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         witness[sel] = arc[order[tops[sel]]]
         lower = np.maximum(lower, best)
     setting = BoxRound(scenario, potential, rate, piece, t_a, t_b, s_a, s_b, slots)
-    workers = os.cpu_count() or 1 if workers is None else max(int(workers), 1)
+    workers = default_threads() if workers is None else max(int(workers), 1)
     rounds = 0
     round_started = time.perf_counter()
     while True:
@@ -392,7 +402,7 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
         now = time.perf_counter()
         if deadline is not None and now + (now - round_started) * growth > deadline:
             break
-        if stop is not None and stop.is_set():
+        if box.size * growth > max_pairs or (stop is not None and stop.is_set()):
             break
         child_c = (centres[split, None, :] + (half[split, None, None] / 2.0) * _CORNERS
                    ).reshape(-1, 2)
@@ -422,14 +432,23 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
 
 def _evaluate_chunks(setting: BoxRound, centres: np.ndarray, half: np.ndarray,
                      workers: int) -> BoxPairs:
-    """:func:`evaluate_boxes` on contiguous chunks of the boxes, one thread each."""
-    n_chunks = max(1, min(workers, centres.shape[0] // MIN_CHUNK))
-    if n_chunks == 1:
-        return evaluate_boxes(setting, centres, half)
-    cuts = np.linspace(0, centres.shape[0], n_chunks + 1).astype(int)
+    """:func:`evaluate_boxes` on contiguous chunks of about CHUNK_PAIRS pairs each."""
+    t_in, t_out = _reach_windows(setting.scenario, centres, half)
+    first, last = _time_ranges(t_in, t_out, setting.t_a, setting.t_b)
+    pairs = np.cumsum(np.maximum(last - first + 1, 0))
+    total = int(pairs[-1]) if pairs.size else 0
+    n_chunks = max(1, -(-total // CHUNK_PAIRS))
+    cuts = np.unique(np.r_[0, np.searchsorted(pairs, np.arange(1, n_chunks) * total / n_chunks),
+                           centres.shape[0]])
     parts = [(centres[a:b], half[a:b]) for a, b in itertools.pairwise(cuts)]
-    with ThreadPoolExecutor(n_chunks, thread_name_prefix="uavap-potential") as pool:
-        chunks = list(pool.map(lambda part: evaluate_boxes(setting, *part), parts))
+    if not parts:  # no boxes
+        return evaluate_boxes(setting, centres, half)
+    if len(parts) == 1 or workers == 1:
+        chunks = [evaluate_boxes(setting, *part) for part in parts]
+    else:
+        with ThreadPoolExecutor(min(workers, len(parts)),
+                                thread_name_prefix="uavap-potential") as pool:
+            chunks = list(pool.map(lambda part: evaluate_boxes(setting, *part), parts))
     return concatenate_pairs(chunks, [c.shape[0] for c, _ in parts])
 
 

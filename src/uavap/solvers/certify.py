@@ -203,7 +203,7 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
         needed = POTENTIAL_MIN_TIME if alone else POTENTIAL_BESIDE_MIN_TIME
         if remaining >= needed and (gap is None or gap > tol):
             weights = np.asarray(sc.objective.rate_weights(sc), dtype=float)
-            share = POTENTIAL_SHARE if alone else POTENTIAL_BESIDE_SHARE
+            budget = (POTENTIAL_SHARE if alone else POTENTIAL_BESIDE_SHARE) * remaining
 
             def meets(value: float) -> bool:
                 gap = _gap(best, value)
@@ -211,12 +211,11 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
 
             def potential_job() -> None:
                 try:
-                    run = potential_upper_bound(
-                        sc, time_limit=share * remaining,
-                        weights=weights, ceiling=best.upper_bound, workers=None if alone else 1,
-                        stop=potential_stop, enough=meets)
-                    potential_runs.append(run)
-                    met = _gap(best, _tightest(best.upper_bound, run))
+                    found = potential_upper_bound(
+                        sc, time_limit=budget, weights=weights, ceiling=best.upper_bound,
+                        workers=None if alone else 1, stop=potential_stop, enough=meets)
+                    potential_runs.append(found)
+                    met = _gap(best, _tightest(best.upper_bound, found))
                     if met is not None and met <= tol:
                         lattice_stop.set()
                 except BaseException as err:  # re-raised at the join
@@ -242,67 +241,74 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
     def potential_so_far() -> PotentialRun | None:
         return potential_runs[0] if potential_runs else None
 
-    if lattice_applies(sc):
-        nlp = get_method("nlp")
-        can_seed = nlp.accepts(sc) is None
+    # Whatever happens to the lattice, the potential's thread ends with certify.
+    try:
+        if lattice_applies(sc):
+            nlp = get_method("nlp")
+            can_seed = nlp.accepts(sc) is None
 
-        def run(schedule: dict[str, Any], share: float, stage: str) -> LatticeBound | None:
-            # One lattice within ``share`` seconds; after a final run, the NLP from its
-            # relaxed path if it leaves the plan (a better plan replaces the answer, raising
-            # the threshold; a probe's path is a coarse one, and its final run follows).
-            nonlocal best, lattice
-            lattice_now = objective_lattice_bound(
-                sc, threshold_of(best), rtol=tol, time_limit=share, max_levels=14,
-                stop=lattice_stop, **schedule)
-            if lattice_now is None or not lattice_now.levels:  # no time for a level
-                return None
-            if lattice is None or lattice_now.value < lattice.value:
-                lattice = lattice_now
-            record.setdefault("schedules", []).append(
-                {**schedule, "stage": stage, "value": lattice_now.value,
-                 "levels": len(lattice_now.levels), "grid_step": lattice_now.grid_step})
-            gap = _gap(best, _tightest(combined(best, lattice), potential_so_far()))
-            if (gap is not None and gap <= tol) or not can_seed or stage != "final":
+            def run(schedule: dict[str, Any], share: float, stage: str) -> LatticeBound | None:
+                # One lattice within ``share`` seconds; after a final run, the NLP from its
+                # relaxed path if it leaves the plan (a better plan replaces the answer, raising
+                # the threshold; a probe's path is a coarse one, and its final run follows).
+                nonlocal best, lattice
+                lattice_now = objective_lattice_bound(
+                    sc, threshold_of(best), rtol=tol, time_limit=share, max_levels=14,
+                    stop=lattice_stop, **schedule)
+                if lattice_now is None or not lattice_now.levels:  # no time for a level
+                    return None
+                if lattice is None or lattice_now.value < lattice.value:
+                    lattice = lattice_now
+                record.setdefault("schedules", []).append(
+                    {**schedule, "stage": stage, "value": lattice_now.value,
+                     "levels": len(lattice_now.levels), "grid_step": lattice_now.grid_step})
+                gap = _gap(best, _tightest(combined(best, lattice), potential_so_far()))
+                if (gap is not None and gap <= tol) or not can_seed or stage != "final":
+                    return lattice_now
+                seed = _seed_from(best, lattice_now)
+                if seed is None or time.perf_counter() - started >= limit:
+                    return lattice_now
+                trial = nlp.solve(sc, nlp.parse_options({"n_intervals": best.n_intervals,
+                                                         "init": seed}))
+                improved = _improves(trial, best)
+                record["reseeds"].append({"objective": float(trial.objective),
+                                          "status": trial.status, "improved": bool(improved)})
+                if improved:
+                    best = dataclasses.replace(
+                        trial, method=result.method, upper_bound=result.upper_bound,
+                        message=f"{result.message}; improved by the NLP from the bound's path",
+                        stats={**result.stats, "reseed_nlp": dict(trial.stats)})
                 return lattice_now
-            seed = _seed_from(best, lattice_now)
-            if seed is None or time.perf_counter() - started >= limit:
-                return lattice_now
-            trial = nlp.solve(sc, nlp.parse_options({"n_intervals": best.n_intervals,
-                                                     "init": seed}))
-            improved = _improves(trial, best)
-            record["reseeds"].append({"objective": float(trial.objective),
-                                      "status": trial.status, "improved": bool(improved)})
-            if improved:
-                best = dataclasses.replace(
-                    trial, method=result.method, upper_bound=result.upper_bound,
-                    message=f"{result.message}; improved by the NLP from the bound's path",
-                    stats={**result.stats, "reseed_nlp": dict(trial.stats)})
-            return lattice_now
 
-        def time_left() -> float | None:
-            # None once the gap is met (by either bound) or the time is up.
-            gap = _gap(best, _tightest(combined(best, lattice), potential_so_far()))
-            remaining = limit - (time.perf_counter() - started)
-            done = (gap is not None and gap <= tol) or lattice_stop.is_set()
-            return None if done or remaining <= 0 else remaining
+            def time_left() -> float | None:
+                # None once the gap is met (by either bound) or the time is up.
+                gap = _gap(best, _tightest(combined(best, lattice), potential_so_far()))
+                remaining = limit - (time.perf_counter() - started)
+                done = (gap is not None and gap <= tol) or lattice_stop.is_set()
+                return None if done or remaining <= 0 else remaining
 
-        # Each refinement schedule first runs in a share of the time (its coarse levels
-        # cost little); then, best first, they run again with all the time left (their
-        # coarse levels again, a small part of it): a run whose next level would not fit
-        # leaves its time to the next. A schedule whose probe ran no level comes last.
-        probes: list[tuple[float, int]] = []
-        total = time_left()
-        for index, schedule in enumerate(SCHEDULES):
-            remaining = time_left()
-            if remaining is None or total is None:
-                break
-            probe = run(schedule, min(total * PROBE_SHARE, remaining), "probe")
-            probes.append((math.inf if probe is None else probe.value, index))
-        for _, index in sorted(probes):
-            remaining = time_left()
-            if remaining is None:
-                break
-            run(SCHEDULES[index], remaining, "final")
+            # Each refinement schedule first runs in a share of the time (its coarse levels
+            # cost little); then, best first, they run again with all the time left (their
+            # coarse levels again, a small part of it): a run whose next level would not fit
+            # leaves its time to the next. A schedule whose probe ran no level comes last.
+            probes: list[tuple[float, int]] = []
+            total = time_left()
+            for index, schedule in enumerate(SCHEDULES):
+                remaining = time_left()
+                if remaining is None or total is None:
+                    break
+                probe = run(schedule, min(total * PROBE_SHARE, remaining), "probe")
+                probes.append((math.inf if probe is None else probe.value, index))
+            for _, index in sorted(probes):
+                remaining = time_left()
+                if remaining is None:
+                    break
+                run(SCHEDULES[index], remaining, "final")
+    except BaseException:
+        potential_stop.set()
+        if potential_thread is not None:
+            potential_thread.join()
+        raise
     lattice_gap = _gap(best, combined(best, lattice))
     potential = join_potential(lattice_gap is not None and lattice_gap <= tol)
     if potential is not None:
