@@ -383,7 +383,9 @@ def test_a_wide_default_gap_runs_the_adaptive_lattice_too():
     assert (record["plain_value"] - result.objective) / record["plain_value"] > ADAPTIVE_GAP
     again = objective_lattice_bound(sc, result.objective, total_nodes=budget_nodes(sc),
                                     **ADAPTIVE_OPTIONS)
-    assert result.upper_bound == again.value == record["value"]
+    assert again.value == record["value"]
+    # A thin lens (T = 1.1 T_min): the default solve's potential runs too; the smaller wins.
+    assert result.upper_bound == min(again.value, result.stats["bound"]["potential"])
     assert result.objective <= result.upper_bound < record["plain_value"]
     assert "adaptive" not in solve(default_scenario()).stats["bound"]
 

@@ -246,6 +246,19 @@ def test_certify_uses_the_potential_on_a_short_horizon() -> None:
     assert record["time_s"] <= 10.0 * 1.15  # the limit holds (up to one NLP re-start)
 
 
+def test_the_default_solve_fits_a_potential_on_a_thin_lens() -> None:
+    from uavap.solvers.lattice import default_potential
+
+    result = solve(default_t(12.0))  # 1.06 T_min
+    bound = result.stats["bound"]
+    assert bound["method"] == "potential" and result.upper_bound == bound["potential"]
+    assert result.throughput <= result.upper_bound < bound["lens"]
+    assert result.gap < 0.0125  # 0.98 % when measured; the lattice's was 2.73 %
+    # Fixed work, no clock: the same bound again.
+    assert default_potential(result.scenario).value == result.upper_bound
+    assert "potential" not in solve(default_t(24.0)).stats["bound"]  # 2.1 T_min
+
+
 def test_certify_runs_the_potential_beside_the_lattice(monkeypatch) -> None:
     # T = 1.5 T_min: the potential on a thread of its own while the lattice runs; both
     # bounds are recorded and the tighter one is attached (in 8 s, not the 15 s certify

@@ -419,7 +419,8 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
                           n_intervals: int = 64, per_interval: int = 2,
                           bound_per_interval: int = 8, slots: int = 2,
                           grid_points: int = 10_000, per_arc: int = 32, refits: int = 3,
-                          weights: np.ndarray | None = None, ceiling: float | None = None,
+                          refine_rounds: int = 12, weights: np.ndarray | None = None,
+                          ceiling: float | None = None,
                           workers: int | None = None, stop: Stop | None = None,
                           enough: Callable[[float], bool] | None = None) -> PotentialRun:
     """Fit a potential, bound it rigorously, and refit with the points that set the bound.
@@ -446,6 +447,8 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
     per_arc : int
         The LP's samples on each lens arc of each sub-interval.
     refits : int
+    refine_rounds : int
+        At most this many refine rounds of each rigorous bound.
     weights : ndarray, optional
         Non-negative rate weights (default the scenario's).
     ceiling : float, optional
@@ -495,7 +498,7 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
             continue
         bound = potential_bound(scenario, fit.potential, per_interval=bound_per_interval,
                                 slots=slots, deadline=deadline, workers=workers, stop=stop,
-                                enough=enough)
+                                enough=enough, refine_rounds=refine_rounds)
         values.append(bound.value)
         if best is None or bound.value < best.value:
             best = bound
@@ -508,4 +511,29 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
     return PotentialRun(best, tuple(fits), tuple(values), time.perf_counter() - started)
 
 
-__all__ = ["PotentialFit", "PotentialRun", "fit_potential", "potential_upper_bound"]
+def stretch(scenario: Scenario) -> float:
+    """T over the direct flight's time (inf when the start is the end): 1 is the thinnest lens."""
+    direct = float(np.linalg.norm(np.asarray(scenario.end) - np.asarray(scenario.start)))
+    return math.inf if direct <= 0 else scenario.horizon * scenario.uav.max_speed / direct
+
+
+#: The default solve's potential (fixed work, one thread, no time limit: deterministic):
+#: on the thin lenses where it runs, about 1 s on one core. Measured with these options
+#: (default solve's gap -> with the potential): the default scenario at T = 12 2.73 ->
+#: 0.98 %, quality.py's case 8 (1.11 T_min, 33 users) 11.67 -> 2.00 %, case 13 0.54 ->
+#: 0.19 %, case 24 (1.26 T_min) 8.13 -> 3.47 %; M = 16 with 2,500 grid points took half the
+#: time for 1.48, 2.47, 0.31, 4.24 %.
+QUICK_OPTIONS: dict[str, int] = {"n_intervals": 24, "per_interval": 2, "grid_points": 4000,
+                                 "per_arc": 16, "bound_per_interval": 4, "slots": 2,
+                                 "refits": 0, "refine_rounds": 3}
+
+
+def quick_potential_bound(scenario: Scenario, weights: np.ndarray | None = None
+                          ) -> PotentialRun:
+    """:func:`potential_upper_bound` with :data:`QUICK_OPTIONS`: fixed work, one thread."""
+    return potential_upper_bound(scenario, time_limit=math.inf, weights=weights, workers=1,
+                                 **QUICK_OPTIONS)
+
+
+__all__ = ["QUICK_OPTIONS", "PotentialFit", "PotentialRun", "fit_potential",
+           "potential_upper_bound", "quick_potential_bound", "stretch"]

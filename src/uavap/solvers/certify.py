@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from uavap.analysis.cellbound import LatticeBound, lattice_applies, objective_lattice_bound
-from uavap.analysis.potential_fit import PotentialRun, potential_upper_bound
+from uavap.analysis.potential_fit import PotentialRun, potential_upper_bound, stretch
 from uavap.errors import ValidationError
 from uavap.model.trajectory import Trajectory
 from uavap.result import Result
@@ -124,12 +124,6 @@ def _tightest(bound: float | None, potential: PotentialRun | None) -> float | No
     return potential.value if bound is None else min(bound, potential.value)
 
 
-def _stretch(scenario: Any) -> float:
-    """T over the direct flight's time (inf when the start is the end)."""
-    direct = float(np.linalg.norm(np.asarray(scenario.end) - np.asarray(scenario.start)))
-    return math.inf if direct <= 0 else scenario.horizon * scenario.uav.max_speed / direct
-
-
 def _gap(result: Result, bound: float | None) -> float | None:
     if bound is None:
         return None
@@ -195,9 +189,9 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
     potential_runs: list[PotentialRun] = []
     potential_errors: list[BaseException] = []
     potential_thread: threading.Thread | None = None
-    stretch = _stretch(sc)
-    alone = stretch <= POTENTIAL_MAX_STRETCH  # a thin lens: the potential first, all cores
-    if lattice_applies(sc) and stretch <= POTENTIAL_BESIDE_STRETCH:
+    thin = stretch(sc)
+    alone = thin <= POTENTIAL_MAX_STRETCH  # a thin lens: the potential first, all cores
+    if lattice_applies(sc) and thin <= POTENTIAL_BESIDE_STRETCH:
         remaining = limit - (time.perf_counter() - started)
         gap = _gap(best, best.upper_bound)
         needed = POTENTIAL_MIN_TIME if alone else POTENTIAL_BESIDE_MIN_TIME

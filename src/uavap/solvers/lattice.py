@@ -10,8 +10,14 @@ and the gap is still wide, it is run once more with the answer's value
 (:func:`repruned_lattice`; ``stats["bound"]["repruned"]``). Where the gap is then still
 above :data:`ADAPTIVE_GAP`, a lattice with the adaptive refinement runs too, pruned with the
 answer (:func:`adaptive_lattice`; ``stats["bound"]["adaptive"]``).
-``stats["bound"]`` records which bound is attached (``method``: ``"lens"`` or ``"relaxed
-lattice"``), both values and the lattice's resolution.
+``stats["bound"]`` records which bound is attached (``method``: ``"lens"``, ``"relaxed
+lattice"`` or ``"potential"``), the values and the lattice's resolution.
+
+On thin lenses (T at most :data:`DEFAULT_POTENTIAL_STRETCH` times the direct flight's
+time), where the lattice's relaxed speed is its whole slack, the default solve also fits a
+potential with fixed work (:func:`default_potential`,
+:func:`~uavap.analysis.potential_fit.quick_potential_bound`: about a second on one core,
+beside the solve) and keeps the smaller bound (:func:`with_potential_bound`).
 
 An objective that is not additive but lies below a plane ``a + c . b`` of the bits
 (:meth:`~uavap.model.objective.Objective.linear_majorant`: max-min, proportional fairness,
@@ -37,6 +43,7 @@ from uavap.analysis.cellbound import (
     objective_lattice_bound,
     relaxed_lattice_bound,
 )
+from uavap.analysis.potential_fit import PotentialRun, quick_potential_bound, stretch
 from uavap.model.objective import MaxMin, WeightedSumRate
 from uavap.result import Result
 
@@ -68,6 +75,9 @@ DEFAULT_OPTIONS: dict[str, Any] = {"lens_boxes": LENS_BOXES}
 ADAPTIVE_GAP = 1e-2
 ADAPTIVE_OPTIONS: dict[str, Any] = {**DEFAULT_OPTIONS, "refine_time_every": ADAPTIVE,
                                     "max_ratio": 16.0}
+#: The default solve fits a potential where T is at most this times the direct flight's
+#: time (as certify's first potential: :data:`uavap.solvers.certify.POTENTIAL_MAX_STRETCH`).
+DEFAULT_POTENTIAL_STRETCH = 1.25
 
 
 def bound_stats(result: Result, lens: float | None, lattice: LatticeBound | None,
@@ -279,7 +289,38 @@ def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, *,
     return dataclasses.replace(result, upper_bound=bound, stats=stats)
 
 
+def default_potential(scenario: Any) -> PotentialRun | None:
+    """The default solve's potential bound of ``scenario``; None where it does not run.
+
+    It runs for additive objectives on thin lenses (:data:`DEFAULT_POTENTIAL_STRETCH`),
+    with fixed work (deterministic, like the lattice's node budget).
+    """
+    if not lattice_applies(scenario) or stretch(scenario) > DEFAULT_POTENTIAL_STRETCH:
+        return None
+    weights = np.asarray(scenario.objective.rate_weights(scenario), dtype=float)
+    return quick_potential_bound(scenario, weights)
+
+
+def with_potential_bound(result: Result, run: PotentialRun | None) -> Result:
+    """``result`` with the potential's bound where it is the smaller.
+
+    ``stats["bound"]["potential"]`` records its value either way.
+    """
+    if run is None or not math.isfinite(run.value):
+        return result
+    record = dict(result.stats.get("bound") or {"lens": result.upper_bound,
+                                                 "method": "lens"})
+    record["potential"] = run.value
+    bound = result.upper_bound
+    if bound is None or run.value < bound:
+        bound = run.value
+        record.update(value=bound, method="potential")
+    return dataclasses.replace(result, upper_bound=bound,
+                               stats={**result.stats, "bound": record})
+
+
 __all__ = ["ADAPTIVE_GAP", "DEFAULT_BUDGET", "REPRUNE_GAP", "REPRUNE_RTOL", "adaptive_lattice",
            "bound_stats", "budget_nodes",
-           "combined", "default_lattice", "repruned_lattice", "supporting_lattice_bound",
-           "threshold_of", "with_lattice_bound"]
+           "combined", "default_lattice", "default_potential", "repruned_lattice",
+           "supporting_lattice_bound", "threshold_of", "with_lattice_bound",
+           "with_potential_bound"]

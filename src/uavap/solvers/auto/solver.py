@@ -35,7 +35,12 @@ from uavap.solvers.baselines import (
     time_sharing_tour,
     tour_trajectory,
 )
-from uavap.solvers.lattice import default_lattice, with_lattice_bound
+from uavap.solvers.lattice import (
+    default_lattice,
+    default_potential,
+    with_lattice_bound,
+    with_potential_bound,
+)
 from uavap.util import default_threads, progress_bar, with_progress
 
 
@@ -220,8 +225,11 @@ def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False
             in_background(lattice_job, threshold)
         lattice_started = True
 
+    potential: list[Any] = []
     if bound_wanted:
         in_background(scenario_upper_bound, scenario)  # cached for the result
+        # On a thin lens also a potential, with fixed work (None elsewhere).
+        in_background(lambda: potential.append(default_potential(scenario)))
         if workers > 1:
             in_background(lattice_job, waited_threshold)
 
@@ -412,4 +420,6 @@ def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False
     )
     if lattice and lattice[0] is not None:
         result = with_lattice_bound(with_upper_bound(result), lattice=lattice[0])
+    if potential and potential[0] is not None:
+        result = with_potential_bound(with_upper_bound(result), potential[0])
     return result
