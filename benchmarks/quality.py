@@ -433,6 +433,11 @@ def run_certify_case(args: tuple[int, int, int, int, float, float]) -> dict[str,
             "improved": any(x["improved"] for x in record["reseeds"])}
 
 
+def _short_method(method: str | None) -> str:
+    """The bound's method in a column: lens, lattice, potential."""
+    return {"relaxed lattice": "lattice"}.get(method or "lens", method or "lens")
+
+
 def print_certify_table(rows: list[dict[str, Any]], tol: float, limit: float) -> None:
     """One line per case, then the medians of the gaps."""
     head = (f"{'case':>4} {'K':>3} {'W':>6} {'rho':>5} {'N':>4} {'auto':>12} {'lens_gap':>8} "
@@ -443,7 +448,7 @@ def print_certify_table(rows: list[dict[str, Any]], tol: float, limit: float) ->
     for r in rows:
         print(f"{r['case']:>4} {r['K']:>3} {r['W']:>6.1f} {r['rho']:>5.2f} {r['N']:>4} "
               f"{r['auto']:>12.7g} {r['lens_gap']:>8.4f} {r['gap']:>8.4f} "
-              f"{'lattice' if r['bound_method'] == 'relaxed lattice' else 'lens':>8} "
+              f"{_short_method(r['bound_method']):>8} "
               f"{r['t_auto']:>6.2f} {r['cgap']:>8.4f} {'yes' if r['met'] else 'no':>4} "
               f"{r['t_cert']:>6.1f} {r['g'] if r['g'] is not None else math.nan:>8.3g} "
               f"{r['n'] if r['n'] is not None else 0:>5} {r['reseeds']}"

@@ -370,11 +370,14 @@ def test_adaptive_refinement_halves_only_the_cells_where_the_relaxed_speed_decid
     assert max(odd_ratios) <= 16.0 and max(odd_ratios) > 8.0
 
 
-def test_a_wide_default_gap_runs_the_adaptive_lattice_too():
+def test_a_wide_default_gap_runs_the_adaptive_lattice_too(monkeypatch):
     """Where the default lattice leaves a gap above ADAPTIVE_GAP, the adaptive one runs with
     the answer as threshold and the smaller bound is kept; the default scenario (0.45 %) does
-    not pay for it."""
+    not pay for it. (Without the default solve's potential, which this thin lens would get.)"""
+    from uavap.solvers import lattice as default_bounds
     from uavap.solvers.lattice import ADAPTIVE_GAP, ADAPTIVE_OPTIONS, budget_nodes
+
+    monkeypatch.setattr(default_bounds, "DEFAULT_POTENTIAL_STRETCH", 0.0)
 
     sc = _scenario([[-6.0, 5.0], [12.0, -4.0]], [0, 0], [6, 0], 6.6)
     result = solve(sc)
@@ -383,9 +386,8 @@ def test_a_wide_default_gap_runs_the_adaptive_lattice_too():
     assert (record["plain_value"] - result.objective) / record["plain_value"] > ADAPTIVE_GAP
     again = objective_lattice_bound(sc, result.objective, total_nodes=budget_nodes(sc),
                                     **ADAPTIVE_OPTIONS)
-    assert again.value == record["value"]
-    # A thin lens (T = 1.1 T_min): the default solve's potential runs too; the smaller wins.
-    assert result.upper_bound == min(again.value, result.stats["bound"]["potential"])
+    assert result.upper_bound == again.value == record["value"]
+    assert "potential" not in result.stats["bound"]
     assert result.objective <= result.upper_bound < record["plain_value"]
     assert "adaptive" not in solve(default_scenario()).stats["bound"]
 

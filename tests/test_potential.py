@@ -254,9 +254,25 @@ def test_the_default_solve_fits_a_potential_on_a_thin_lens() -> None:
     assert bound["method"] == "potential" and result.upper_bound == bound["potential"]
     assert result.throughput <= result.upper_bound < bound["lens"]
     assert result.gap < 0.0125  # 0.98 % when measured; the lattice's was 2.73 %
+    # Its gap (below ADAPTIVE_GAP) spares the adaptive lattice.
+    assert "adaptive" not in bound
     # Fixed work, no clock: the same bound again.
     assert default_potential(result.scenario).value == result.upper_bound
     assert "potential" not in solve(default_t(24.0)).stats["bound"]  # 2.1 T_min
+
+
+def test_without_a_coarse_plan_the_default_solve_still_has_its_lattice(monkeypatch) -> None:
+    # No seed: auto computes no lattice of its own; the front door's lattice is still
+    # there beside the potential, and the smaller bound is attached.
+    import uavap.solvers.auto.solver as auto
+
+    monkeypatch.setattr(auto, "_seeds", lambda *args, **kwargs: [])
+    result = solve(default_t(12.0))
+    bound = result.stats["bound"]
+    assert "lattice" in bound and "potential" in bound
+    assert result.upper_bound == bound["value"] == min(bound["lattice"], bound["potential"],
+                                                       bound["lens"])
+    assert result.upper_bound >= result.throughput
 
 
 def test_certify_runs_the_potential_beside_the_lattice(monkeypatch) -> None:

@@ -66,6 +66,9 @@ MAX_ACROSS = 1000
 #: concurrent bounds took as long as one). The chunks depend on the boxes alone, not on the
 #: threads: BLAS may round a row of a matrix product differently in batches of other sizes.
 CHUNK_PAIRS = 100_000
+#: ... and of at most about this many (box, user) terms (the rewards' temporaries, about 200
+#: bytes each: with hundreds of users a thin lens's boxes weigh more than their pairs).
+CHUNK_USER_TERMS = 400_000
 #: No refine round is started that is predicted to hold more pairs than this (its results
 #: take about 80 bytes a pair).
 MAX_PAIRS = 10_000_000
@@ -432,12 +435,15 @@ def potential_bound(scenario: Scenario, potential: QuadraticPotential, *,
 
 def _evaluate_chunks(setting: BoxRound, centres: np.ndarray, half: np.ndarray,
                      workers: int) -> BoxPairs:
-    """:func:`evaluate_boxes` on contiguous chunks of about CHUNK_PAIRS pairs each."""
+    """:func:`evaluate_boxes` on contiguous chunks (CHUNK_PAIRS, CHUNK_USER_TERMS)."""
     t_in, t_out = _reach_windows(setting.scenario, centres, half)
     first, last = _time_ranges(t_in, t_out, setting.t_a, setting.t_b)
-    pairs = np.cumsum(np.maximum(last - first + 1, 0))
-    total = int(pairs[-1]) if pairs.size else 0
-    n_chunks = max(1, -(-total // CHUNK_PAIRS))
+    # A box's weight in pair units: its pairs, and its users' terms.
+    weight = (np.maximum(last - first + 1, 0)
+              + setting.scenario.n_users * CHUNK_PAIRS / CHUNK_USER_TERMS)
+    pairs = np.cumsum(weight)
+    total = float(pairs[-1]) if pairs.size else 0.0
+    n_chunks = max(1, math.ceil(total / CHUNK_PAIRS))
     cuts = np.unique(np.r_[0, np.searchsorted(pairs, np.arange(1, n_chunks) * total / n_chunks),
                            centres.shape[0]])
     parts = [(centres[a:b], half[a:b]) for a, b in itertools.pairwise(cuts)]

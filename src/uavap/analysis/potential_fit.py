@@ -419,7 +419,8 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
                           n_intervals: int = 64, per_interval: int = 2,
                           bound_per_interval: int = 8, slots: int = 2,
                           grid_points: int = 10_000, per_arc: int = 32, refits: int = 3,
-                          refine_rounds: int = 12, weights: np.ndarray | None = None,
+                          refine_rounds: int = 12, max_boxes: int = 400_000,
+                          weights: np.ndarray | None = None,
                           ceiling: float | None = None,
                           workers: int | None = None, stop: Stop | None = None,
                           enough: Callable[[float], bool] | None = None) -> PotentialRun:
@@ -447,8 +448,9 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
     per_arc : int
         The LP's samples on each lens arc of each sub-interval.
     refits : int
-    refine_rounds : int
-        At most this many refine rounds of each rigorous bound.
+    refine_rounds, max_boxes : int
+        At most this many refine rounds of each rigorous bound, and no round that could
+        bring its live boxes above ``max_boxes``.
     weights : ndarray, optional
         Non-negative rate weights (default the scenario's).
     ceiling : float, optional
@@ -498,7 +500,8 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
             continue
         bound = potential_bound(scenario, fit.potential, per_interval=bound_per_interval,
                                 slots=slots, deadline=deadline, workers=workers, stop=stop,
-                                enough=enough, refine_rounds=refine_rounds)
+                                enough=enough, refine_rounds=refine_rounds,
+                                max_boxes=max_boxes)
         values.append(bound.value)
         if best is None or bound.value < best.value:
             best = bound
@@ -519,10 +522,11 @@ def stretch(scenario: Scenario) -> float:
 
 #: The default solve's potential (fixed work, one thread, no time limit: deterministic):
 #: on the thin lenses where it runs, about 1 s on one core. Measured with these options
-#: (default solve's gap -> with the potential): the default scenario at T = 12 2.73 ->
+#: (default solve's gap -> with the potential): the default scenario at T = 12 3.13 ->
 #: 0.98 %, quality.py's case 8 (1.11 T_min, 33 users) 11.67 -> 2.00 %, case 13 0.54 ->
 #: 0.19 %, case 24 (1.26 T_min) 8.13 -> 3.47 %; M = 16 with 2,500 grid points took half the
 #: time for 1.48, 2.47, 0.31, 4.24 %.
+QUICK_BOX_USERS = 2_000_000
 QUICK_OPTIONS: dict[str, int] = {"n_intervals": 24, "per_interval": 2, "grid_points": 4000,
                                  "per_arc": 16, "bound_per_interval": 4, "slots": 2,
                                  "refits": 0, "refine_rounds": 3}
@@ -530,9 +534,15 @@ QUICK_OPTIONS: dict[str, int] = {"n_intervals": 24, "per_interval": 2, "grid_poi
 
 def quick_potential_bound(scenario: Scenario, weights: np.ndarray | None = None
                           ) -> PotentialRun:
-    """:func:`potential_upper_bound` with :data:`QUICK_OPTIONS`: fixed work, one thread."""
+    """:func:`potential_upper_bound` with :data:`QUICK_OPTIONS`: fixed work, one thread.
+
+    The boxes are capped at :data:`QUICK_BOX_USERS` over the users (at least 10,000): the
+    work per box grows with them (200 users at T = 1.0001 T_min took 16 s and 1.5 GB
+    without a cap).
+    """
+    cap = max(10_000, QUICK_BOX_USERS // max(scenario.n_users, 1))
     return potential_upper_bound(scenario, time_limit=math.inf, weights=weights, workers=1,
-                                 **QUICK_OPTIONS)
+                                 max_boxes=cap, **QUICK_OPTIONS)
 
 
 __all__ = ["QUICK_OPTIONS", "PotentialFit", "PotentialRun", "fit_potential",

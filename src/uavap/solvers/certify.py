@@ -35,7 +35,13 @@ from uavap.errors import ValidationError
 from uavap.model.trajectory import Trajectory
 from uavap.result import Result
 from uavap.solvers.base import get_method
-from uavap.solvers.lattice import DEFAULT_BUDGET, bound_stats, combined, threshold_of
+from uavap.solvers.lattice import (
+    DEFAULT_BUDGET,
+    DEFAULT_POTENTIAL_STRETCH,
+    bound_stats,
+    combined,
+    threshold_of,
+)
 
 #: Default time limit of ``certify`` in seconds.
 DEFAULT_TIME_LIMIT = 60.0
@@ -74,7 +80,7 @@ PROBE_SHARE = 0.1
 #: both with all the time: quality.py's case 2 (1.51 T_min) 3.98 -> 1.14 %, case 24 (1.26)
 #: 2.80 -> 2.33 %, case 1 (2.18) 4.62 -> 3.87 %; cases 0, 3, 16, 22, 27 (1.47-2.58) stay
 #: the lattice's (measured with --jobs 1; the 0.66 -> 0.56 % of case 16 is that alone).
-POTENTIAL_MAX_STRETCH = 1.25
+POTENTIAL_MAX_STRETCH = DEFAULT_POTENTIAL_STRETCH  # the default solve's (solvers.lattice)
 POTENTIAL_SHARE = 0.85
 POTENTIAL_BESIDE_STRETCH = 3.0
 #: Beside the lattice, the potential's share of the time left (its rounds and refits are

@@ -76,7 +76,7 @@ ADAPTIVE_GAP = 1e-2
 ADAPTIVE_OPTIONS: dict[str, Any] = {**DEFAULT_OPTIONS, "refine_time_every": ADAPTIVE,
                                     "max_ratio": 16.0}
 #: The default solve fits a potential where T is at most this times the direct flight's
-#: time (as certify's first potential: :data:`uavap.solvers.certify.POTENTIAL_MAX_STRETCH`).
+#: time (certify's first potential uses the same: its POTENTIAL_MAX_STRETCH).
 DEFAULT_POTENTIAL_STRETCH = 1.25
 
 
@@ -196,7 +196,8 @@ def supporting_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, **opt
 
 
 def repruned_lattice(result: Result, lattice: LatticeBound | None,
-                     budget: int = DEFAULT_BUDGET) -> LatticeBound | None:
+                     budget: int = DEFAULT_BUDGET, known: float | None = None,
+                     ) -> LatticeBound | None:
     """The default solve's lattice again, pruned with the answer, when that can pay off.
 
     Returns None unless ``lattice`` was pruned with a threshold more than
@@ -204,6 +205,7 @@ def repruned_lattice(result: Result, lattice: LatticeBound | None,
     ``result``'s bound and the lattice's is above :data:`REPRUNE_GAP` (on the default
     scenario the threshold is within 3e-4 of the answer, so a default solve does not pay for
     it). Deterministic: both runs count nodes, and the thresholds are plan values.
+    ``known``: a bound from elsewhere (the potential's) that counts in the gap too.
     """
     threshold = threshold_of(result)
     if lattice is None or threshold is None or not lattice.levels:
@@ -212,7 +214,7 @@ def repruned_lattice(result: Result, lattice: LatticeBound | None,
         return None
     if threshold - lattice.threshold <= REPRUNE_RTOL * abs(threshold):
         return None
-    bound = combined(result, lattice)
+    bound = _smaller(combined(result, lattice), known)
     gap = None if bound is None else result.scenario.objective.gap(
         result.scenario, result.objective, bound)
     if gap is None or gap <= REPRUNE_GAP:
@@ -223,14 +225,16 @@ def repruned_lattice(result: Result, lattice: LatticeBound | None,
 
 
 def adaptive_lattice(result: Result, lattice: LatticeBound,
-                     budget: int = DEFAULT_BUDGET) -> LatticeBound | None:
+                     budget: int = DEFAULT_BUDGET, known: float | None = None,
+                     ) -> LatticeBound | None:
     """The adaptive lattice pruned with the answer, when the gap is above :data:`ADAPTIVE_GAP`.
 
     None otherwise (and for a plan without a value). Deterministic like the first run: it
     counts nodes, and its refinements are decided by the level values, not by the clock.
+    ``known``: a bound from elsewhere that counts in the gap too.
     """
     threshold = threshold_of(result)
-    bound = combined(result, lattice)
+    bound = _smaller(combined(result, lattice), known)
     if threshold is None or bound is None:
         return None
     gap = result.scenario.objective.gap(result.scenario, result.objective, bound)
@@ -241,8 +245,15 @@ def adaptive_lattice(result: Result, lattice: LatticeBound,
                                    **ADAPTIVE_OPTIONS)
 
 
+def _smaller(bound: float | None, other: float | None) -> float | None:
+    if other is None or not math.isfinite(other):
+        return bound
+    return other if bound is None else min(bound, other)
+
+
 def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, *,
-                       lattice: LatticeBound | None = None) -> Result:
+                       lattice: LatticeBound | None = None,
+                       potential: PotentialRun | None = None) -> Result:
     """``result`` with the smaller of its bound and a relaxed lattice of ``budget`` nodes.
 
     ``lattice``: one computed already (:func:`default_lattice`); else it is computed here,
@@ -251,7 +262,9 @@ def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, *,
     ``stats["bound"]["repruned"]["used"]``: the re-pruned lattice beat the first;
     ``["adaptive"]["used"]``: the adaptive one beat both (it is the one attached). An
     objective that is not additive gets :func:`supporting_lattice_bound` where it has a
-    plane above it.
+    plane above it. ``potential``: the default solve's potential bound
+    (:func:`default_potential`): it counts in the gaps that decide the further runs, and
+    is attached where it is the smallest (:func:`with_potential_bound`).
     """
     sc = result.scenario
     if not lattice_applies(sc):
@@ -268,13 +281,14 @@ def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, *,
                                           total_nodes=budget_nodes(sc, budget),
                                           **DEFAULT_OPTIONS)
     if lattice is None:
-        return result
+        return with_potential_bound(result, potential)
+    known = None if potential is None else potential.value
     first = lattice
-    again = repruned_lattice(result, lattice, budget)
+    again = repruned_lattice(result, lattice, budget, known)
     if again is not None and again.value < lattice.value:
         lattice = again
     plain = lattice
-    adaptive = adaptive_lattice(result, lattice, budget)
+    adaptive = adaptive_lattice(result, lattice, budget, known)
     if adaptive is not None and adaptive.value < lattice.value:
         lattice = adaptive
     bound = combined(result, lattice)
@@ -286,7 +300,8 @@ def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, *,
         record["adaptive"] = {"plain_value": plain.value, "value": adaptive.value,
                               "used": lattice is adaptive}
     stats = {**result.stats, "bound": record}
-    return dataclasses.replace(result, upper_bound=bound, stats=stats)
+    return with_potential_bound(dataclasses.replace(result, upper_bound=bound, stats=stats),
+                                potential)
 
 
 def default_potential(scenario: Any) -> PotentialRun | None:
@@ -298,7 +313,10 @@ def default_potential(scenario: Any) -> PotentialRun | None:
     if not lattice_applies(scenario) or stretch(scenario) > DEFAULT_POTENTIAL_STRETCH:
         return None
     weights = np.asarray(scenario.objective.rate_weights(scenario), dtype=float)
-    return quick_potential_bound(scenario, weights)
+    try:
+        return quick_potential_bound(scenario, weights)
+    except MemoryError:  # an extra bound: the solve goes on without it
+        return None
 
 
 def with_potential_bound(result: Result, run: PotentialRun | None) -> Result:
@@ -312,6 +330,7 @@ def with_potential_bound(result: Result, run: PotentialRun | None) -> Result:
                                                  "method": "lens"})
     record["potential"] = run.value
     bound = result.upper_bound
+    record.setdefault("value", bound)
     if bound is None or run.value < bound:
         bound = run.value
         record.update(value=bound, method="potential")

@@ -35,12 +35,7 @@ from uavap.solvers.baselines import (
     time_sharing_tour,
     tour_trajectory,
 )
-from uavap.solvers.lattice import (
-    default_lattice,
-    default_potential,
-    with_lattice_bound,
-    with_potential_bound,
-)
+from uavap.solvers.lattice import default_lattice, default_potential, with_lattice_bound
 from uavap.util import default_threads, progress_bar, with_progress
 
 
@@ -418,8 +413,10 @@ def _solve_auto(scenario: Scenario, options: AutoOptions, *, bound: bool = False
         best, method="auto", stats=stats,
         message=f"best of {len(candidates)} seeds: {record['seed']} ({best.message})",
     )
+    found = potential[0] if potential else None
     if lattice and lattice[0] is not None:
-        result = with_lattice_bound(with_upper_bound(result), lattice=lattice[0])
-    if potential and potential[0] is not None:
-        result = with_potential_bound(with_upper_bound(result), potential[0])
+        result = with_lattice_bound(with_upper_bound(result), lattice=lattice[0],
+                                    potential=found)
+    elif found is not None:  # the lattice the front door adds where auto has none, here
+        result = with_lattice_bound(with_upper_bound(result), potential=found)
     return result
