@@ -261,6 +261,18 @@ def test_the_default_solve_fits_a_potential_on_a_thin_lens() -> None:
     assert "potential" not in solve(default_t(24.0)).stats["bound"]  # 2.1 T_min
 
 
+def test_a_zone_away_from_the_plan_keeps_the_default_potential() -> None:
+    # With zones auto solves without them first; the front door's bound then removes the
+    # zone's boxes: a zone the plan never comes near leaves the bound as it was.
+    sc = default_t(12.0)
+    zoned = ScenarioType.from_dict({**sc.to_dict(), "constraints": [
+        {"kind": "no_fly_zone", "circle": {"center": [4.0, 4.0], "radius": 0.3}}]})
+    plain, with_zone = solve(sc), solve(zoned)
+    assert with_zone.stats["bound"]["method"] == "potential"
+    assert with_zone.upper_bound == plain.upper_bound
+    assert with_zone.throughput <= with_zone.upper_bound
+
+
 def test_without_a_coarse_plan_the_default_solve_still_has_its_lattice(monkeypatch) -> None:
     # No seed: auto computes no lattice of its own; the front door's lattice is still
     # there beside the potential, and the smaller bound is attached.

@@ -25,7 +25,7 @@ from uavap.errors import UnsupportedProblemError, ValidationError
 from uavap.model.limits import check_intervals_size
 from uavap.model.scenario import Scenario
 from uavap.result import Result
-from uavap.solvers.lattice import with_lattice_bound
+from uavap.solvers.lattice import default_potential, with_lattice_bound
 from uavap.util import suggestion
 
 OptionsT = TypeVar("OptionsT")
@@ -184,8 +184,9 @@ def run(scenario: Scenario, method: str, options: Mapping[str, Any] | None) -> R
     result = finish(result, time.perf_counter() - started)
     if entry.name == "auto" and "bound" not in result.stats:
         # The default solve: the relaxed lattice within a small budget (auto usually
-        # computes it itself, side by side with its last NLP solves).
-        result = with_lattice_bound(result)
+        # computes it itself, side by side with its last NLP solves), and on a thin lens
+        # the potential (auto skips both with no-fly zones, whose boxes they remove).
+        result = with_lattice_bound(result, potential=default_potential(scenario))
     return result
 
 
