@@ -202,6 +202,17 @@ def test_a_lens_of_no_width_is_bounded_without_blowing_up() -> None:
     assert result.upper_bound >= result.throughput
 
 
+def test_a_segment_lens_without_witnesses_has_an_infinite_lower_sum() -> None:
+    # T exactly T_min (found by hypothesis): no box centre or arc point lies on the segment
+    # at some slots, so they have no witness; their lower sum is -inf (it was nan).
+    sc = Scenario([User((0.0, 0.0))], Channel(1.0, 2.0), Uav((0.0, 0.0), (1.0, 2.5), 1.0, 1.0),
+                  math.hypot(1.0, 2.5))
+    bound = potential_bound(sc, QuadraticPotential.zero(sc, 4), per_interval=2, slots=4,
+                            refine_rounds=3, target_boxes=800)
+    assert not math.isnan(bound.lower) and bound.lower <= bound.value
+    assert bound.value >= solve(sc, method="straight").throughput * (1 - 1e-9)
+
+
 def test_a_zone_only_removes_boxes() -> None:
     # The same potential bounds the zoned scenario no higher than the open one.
     sc = default_t(12.0)

@@ -459,9 +459,11 @@ def _evaluate_chunks(setting: BoxRound, centres: np.ndarray, half: np.ndarray,
 
 
 def _integral(boundary: float, t_a: np.ndarray, t_b: np.ndarray, values: np.ndarray) -> float:
-    """``boundary + sum (t_b - t_a) values``, rounded up."""
+    """``boundary + sum (t_b - t_a) values``, rounded up (infinite where a value is)."""
     terms = (t_b - t_a) * values
     total = boundary + float(terms.sum())
+    if not math.isfinite(total):  # a slot with no witness: the lower sum is -inf, not nan
+        return total
     return total + 4 * _ROUND * (abs(boundary) + float(np.abs(terms).sum()))
 
 
