@@ -39,6 +39,25 @@ def _scenario(users, start, end, horizon, alpha=2.0, gamma=1.0, weights=None) ->
     )
 
 
+def _brute_max_filter(x: np.ndarray, ratio: float) -> np.ndarray:
+    """The max over every allowed offset, one shifted copy each (outside: -inf / False)."""
+    empty = False if x.dtype == bool else -np.inf
+    want = np.full_like(x, empty)
+    reach = math.ceil(ratio) + 1
+    for di in range(-reach, reach + 1):
+        for dk in range(-reach, reach + 1):
+            if math.hypot(max(abs(di) - 1, 0), max(abs(dk) - 1, 0)) > ratio * (1 + 1e-9):
+                continue
+            shifted = np.full_like(x, empty)
+            src = x[max(0, -di): max(x.shape[0] - max(0, di), 0),
+                    max(0, -dk): max(x.shape[1] - max(0, dk), 0)]
+            if src.size:
+                shifted[max(0, di): max(0, di) + src.shape[0],
+                        max(0, dk): max(0, dk) + src.shape[1]] = src
+            want = np.maximum(want, shifted)
+    return want
+
+
 def test_max_filter_is_the_max_over_the_stencil():
     """The box-plus-disk filter equals the brute-force max over every allowed offset."""
     rng = np.random.default_rng(1)
@@ -49,19 +68,20 @@ def test_max_filter_is_the_max_over_the_stencil():
         core[rng.uniform(size=core.shape) < 0.3] = -np.inf
         x = np.full((9 + 2 * pad, 7 + 2 * pad), -np.inf)
         x[pad:-pad, pad:-pad] = core
-        got = _max_filter(x, rows)
-        want = np.full_like(x, -np.inf)
-        reach = math.ceil(ratio) + 1
-        for di in range(-reach, reach + 1):
-            for dk in range(-reach, reach + 1):
-                if math.hypot(max(abs(di) - 1, 0), max(abs(dk) - 1, 0)) > ratio:
-                    continue
-                shifted = np.full_like(x, -np.inf)
-                src = x[max(0, -di): x.shape[0] - max(0, di), max(0, -dk): x.shape[1] - max(0, dk)]
-                shifted[max(0, di): max(0, di) + src.shape[0],
-                        max(0, dk): max(0, dk) + src.shape[1]] = src
-                want = np.maximum(want, shifted)
-        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(_max_filter(x, rows), _brute_max_filter(x, ratio))
+
+
+@pytest.mark.parametrize("ratio", [0.3, 1.5, 4.0, 8.6, 16.0])
+@pytest.mark.parametrize("shape", [(1, 1), (1, 9), (12, 1), (2, 3), (17, 40), (33, 21)])
+def test_max_filter_matches_brute_force_at_any_shape(ratio, shape):
+    """Unpadded arrays (the outside counts as -inf), narrow ones, wide stencils, booleans."""
+    rng = np.random.default_rng(int(10 * ratio) + shape[0] * 100 + shape[1])
+    rows = _stencil_widths(ratio)
+    values = rng.normal(size=shape)
+    values[rng.uniform(size=shape) < 0.4] = -np.inf
+    np.testing.assert_array_equal(_max_filter(values, rows), _brute_max_filter(values, ratio))
+    cells = rng.uniform(size=shape) < 0.1
+    np.testing.assert_array_equal(_max_filter(cells, rows), _brute_max_filter(cells, ratio))
 
 
 def test_cell_bounds_are_above_c_on_the_dilated_cells():
@@ -200,16 +220,21 @@ def test_solve_certify_reports_the_gap_and_whether_it_was_met():
     assert record["time_s"] <= 4 + 3.0
 
 
-@pytest.mark.parametrize("limit", [0.05, 0.4, 1.0])
-def test_lattice_time_limit_is_firm_and_the_bound_stays_rigorous(limit):
-    """With no prediction to go by (the first level) or a wrong one, the limit still holds."""
+@pytest.mark.parametrize(("limit", "workers"), [(0.05, 1), (0.4, 1), (1.0, 1), (0.05, 2),
+                                               (0.4, 2), (1.0, 2)])
+def test_lattice_time_limit_is_firm_and_the_bound_stays_rigorous(limit, workers):
+    """With no prediction to go by (the first level) or a wrong one, the limit still holds.
+
+    With two threads the backward pass runs beside the forward one; a level cut by the
+    clock stops both (the forward value counts if that pass had ended).
+    """
     import time
 
     sc = default_scenario()
     answer = solve(sc, "nlp")
     started = time.perf_counter()
     bound = relaxed_lattice_bound(sc, threshold=answer.objective, max_levels=14,
-                                  time_limit=limit)
+                                  time_limit=limit, workers=workers)
     elapsed = time.perf_counter() - started
     # The lens caps and cell bounds before a level's passes are not interrupted (~0.1-0.3 s).
     assert elapsed <= limit + 0.6
@@ -291,6 +316,19 @@ def test_level_time_prediction_fits_steps_and_nodes():
              LatticeLevel(0.1, 512, 1.0, 1.0, 1_340_000, 0, 0.77, 0.552)]
     want = 0.552 * 2 + (0.77 - 0.552) * 8_380_000 / 1_340_000
     assert _predicted_time(timed, 1024, 8_380_000) == pytest.approx(1.15 * want, rel=1e-9)
+
+
+def test_two_threads_give_the_same_lattice_bit_for_bit():
+    """The backward pass beside the forward one, the cell bounds in chunks on threads."""
+    sc = dataclasses.replace(default_scenario(), horizon=30.0)
+    options = {"threshold": 36.0, "max_levels": 4, "refine_time_every": 2}
+    one = relaxed_lattice_bound(sc, workers=1, **options)
+    two = relaxed_lattice_bound(sc, workers=2, **options)
+    assert len(one.levels) == len(two.levels) == 4
+    assert one.value == two.value
+    for a, b in zip(one.levels, two.levels, strict=True):
+        assert (a.dp_value, a.nodes, a.kept) == (b.dp_value, b.nodes, b.kept)
+    np.testing.assert_array_equal(one.path, two.path)
 
 
 def test_threshold_given_later_gives_the_same_bound():

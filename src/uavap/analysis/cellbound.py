@@ -41,9 +41,12 @@ relative margin of 1e-9.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -162,7 +165,7 @@ class LatticeBound:
 
 
 def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
-                 radii: np.ndarray) -> np.ndarray:
+                 radii: np.ndarray, pool: ThreadPoolExecutor | None = None) -> np.ndarray:
     """Upper bounds of C over each square (centre, half-side) dilated by each radius: (P, m).
 
     The set lies in the disk of radius ``rho = half sqrt 2 + r`` around the centre c. Two
@@ -180,7 +183,8 @@ def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
     out = np.empty((n_cells, m))
     step = max(1, _CHUNK_ENTRIES // (4 * max(scenario.n_users, 1)))
     rho_all = (half * math.sqrt(2.0) + radii) * (1 + _SAFETY)
-    for lo in range(0, n_cells, step):
+
+    def chunk(lo: int) -> None:
         block = centres[lo : lo + step]
         diff = block[:, None, :] - users[None]
         gap = np.maximum(np.abs(diff) - half, 0.0)
@@ -196,6 +200,13 @@ def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
             curvature = curvature_terms(scenario, to_centre, rho).sum(axis=1)
             out[lo : lo + step, i] = np.minimum(
                 separable, taylor_sum(value, grad, curvature, rho))
+
+    starts = range(0, n_cells, step)
+    if pool is None or len(starts) < 2:
+        for lo in starts:
+            chunk(lo)
+    else:  # the same chunks, on threads (numpy releases the GIL inside its loops)
+        list(pool.map(chunk, starts))
     return out
 
 
@@ -221,6 +232,26 @@ def _distinct(linear: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return unique_linear, lookup[linear]
 
 
+_POOL_LOCK = threading.Lock()
+_POOL: list[ThreadPoolExecutor] = []
+
+
+def _backward_pool() -> ThreadPoolExecutor:
+    """The threads the backward passes run on (shared; created on first use)."""
+    with _POOL_LOCK:
+        if not _POOL:
+            _POOL.append(ThreadPoolExecutor(4, thread_name_prefix="uavap-lattice"))
+        return _POOL[0]
+
+
+def _wait_quietly(future: Future[Any]) -> None:
+    """Wait for a pass told to stop (the other pass's error is the one raised)."""
+    try:
+        future.result()
+    except BaseException:
+        pass
+
+
 class _OutOfTime(Exception):
     """A level passed its deadline; ``value``: its DP value if the forward pass had ended."""
 
@@ -234,6 +265,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
                  cap: float, lens_caps: bool = True, lens_boxes: tuple[int, int] = (20_000, 8),
                  tiling: list[LensBoxes] | None = None, deadline: float = math.inf,
                  lens_second_order: bool = True, stop: Stop | None = None,
+                 pool: ThreadPoolExecutor | None = None,
                  ) -> tuple[float, list[np.ndarray], int, np.ndarray, float, float]:
     """Forward and backward DP: value, kept masks, nodes, best path, its value, lens time.
 
@@ -244,7 +276,8 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
     left in its place for the next level); empty or None: start uniform. Past
     ``deadline`` (``time.perf_counter()``) the passes stop with :class:`_OutOfTime`.
     ``threshold`` may be a function: it is called only for the kept masks, after the passes.
-    ``stop`` set stops the passes like the deadline.
+    ``stop`` set stops the passes like the deadline. ``pool``: a thread for the backward
+    pass, beside the forward one (the same values: each max is exact).
     """
     grid, n = state.grid, state.n_steps
     horizon, speed = scenario.horizon, scenario.uav.max_speed
@@ -267,7 +300,8 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
     centres = grid.origin + grid.side * (unique + 0.5)
     radii = speed * delta * np.arange(1, substeps + 1) / (2 * substeps)
     piece = delta / (2 * substeps)
-    cell_bounds = np.minimum(_cell_bounds(scenario, centres, grid.side / 2.0, radii), cap)
+    cell_bounds = np.minimum(_cell_bounds(scenario, centres, grid.side / 2.0, radii, pool),
+                             cap)
     # Every piece [p h, (p + 1) h] of time is also capped by the lens bound of that piece.
     edges = np.linspace(0.0, horizon, 2 * substeps * n + 1)
     lens, lens_started = None, time.perf_counter()
@@ -301,27 +335,59 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
         value = piece * float((np.minimum(b, lens[side]) if lens is not None else b).sum())
         rewards[j] = np.where(windows[j].mask, value, -np.inf)
 
-    def check_time(j: int, value: float | None = None) -> None:
-        if j % 8 == 0 and (time.perf_counter() > deadline
+    aborted = threading.Event()  # one pass stopped: the other stops too
+
+    def check_time(j: int) -> None:
+        if j % 8 == 0 and (time.perf_counter() > deadline or aborted.is_set()
                            or (stop is not None and stop.is_set())):
-            raise _OutOfTime(None if value is None else value * (1 + _FINAL))
+            aborted.set()
+            raise _OutOfTime()
+
+    def forward_pass() -> list[np.ndarray]:
+        forward = [rewards[0].copy()]  # summed into in place below
+        for j in range(n):
+            check_time(j)
+            spread = _transfer(forward[j], windows[j], windows[j + 1], rows, pad)
+            forward.append(spread + rewards[j + 1])
+        return forward
+
+    def backward_pass() -> list[np.ndarray]:
+        # The backward values need no forward ones: each step's spread is kept for the
+        # through-values, so the passes may run side by side.
+        spreads: list[np.ndarray] = [np.empty(0)] * n
+        backward = rewards[-1]
+        for j in range(n - 1, -1, -1):
+            check_time(j)
+            spreads[j] = _transfer(backward, windows[j + 1], windows[j], rows, pad)
+            backward = spreads[j] + rewards[j]
+        return spreads
 
     check_time(0)
-    forward = [rewards[0]]
+    forward: list[np.ndarray] | None = None
+    if pool is None:
+        forward = forward_pass()
+        value = float(np.max(forward[-1]))
+        try:
+            spreads = backward_pass()
+        except _OutOfTime:  # the forward value is a bound already: kept if time is up
+            raise _OutOfTime(value * (1 + _FINAL)) from None
+    else:
+        later = pool.submit(backward_pass)
+        try:
+            forward = forward_pass()
+        except BaseException:
+            aborted.set()
+            _wait_quietly(later)
+            raise
+        value = float(np.max(forward[-1]))
+        try:
+            spreads = later.result()
+        except _OutOfTime:
+            raise _OutOfTime(value * (1 + _FINAL)) from None
+    through = forward  # the forward values plus the spread of the backward ones, in place
     for j in range(n):
-        check_time(j)
-        spread = _transfer(forward[j], windows[j], windows[j + 1], rows, pad)
-        forward.append(spread + rewards[j + 1])
-    value = float(np.max(forward[-1]))
-    backward = rewards[-1]
-    through: list[np.ndarray] = [np.empty(0)] * (n + 1)
-    through[n] = forward[n]
-    for j in range(n - 1, -1, -1):
-        check_time(j, value)  # the forward value is a bound already: kept if time is up
-        spread = _transfer(backward, windows[j + 1], windows[j], rows, pad)
-        backward = spread + rewards[j]
-        through[j] = forward[j] + spread
-    forward.clear()
+        through[j] += spreads[j]
+        spreads[j] = np.empty(0)
     if callable(threshold):
         threshold = threshold()
     kept, path = [], np.empty((n + 1, 2))
@@ -412,6 +478,7 @@ def relaxed_lattice_bound(
     lens_second_order: bool = True,
     weights: np.ndarray | None = None,
     stop: Stop | None = None,
+    workers: int = 1,
 ) -> LatticeBound:
     """A rigorous upper bound of ``sum_k w_k b_k`` from the relaxed lattice (module docstring).
 
@@ -469,6 +536,9 @@ def relaxed_lattice_bound(
         Non-negative rate weights (default the scenario's).
     stop : threading.Event, optional
         Once set, the lattice ends as at the time limit (another bound settled the gap).
+    workers : int
+        Threads: with 2 or more, each level's backward pass runs beside its forward pass
+        (the same bound, bit for bit; numpy releases the GIL inside its loops).
 
     Returns
     -------
@@ -535,7 +605,8 @@ def relaxed_lattice_bound(
             dp_value, kept, nodes, level_path, path_in_cells, lens_time = _solve_level(
                 scenario, state, substeps, resolved, cap, lens_caps, lens_boxes, tiling,
                 deadline=math.inf if time_limit is None else started + time_limit,
-                lens_second_order=lens_second_order, stop=stop)
+                lens_second_order=lens_second_order, stop=stop,
+                pool=_backward_pool() if workers > 1 else None)
         except _OutOfTime as out:  # the limit is firm: the level stops here
             theta = resolved()
             if out.value is not None and max(out.value, theta) < best:

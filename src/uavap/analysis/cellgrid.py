@@ -37,30 +37,41 @@ def _max_filter(x: np.ndarray, rows: list[tuple[int, int]]) -> np.ndarray:
 
     A boolean array (False padded) gives the dilation of the set by the stencil.
     """
-    y = x.copy()
-    np.maximum(y[1:], x[:-1], out=y[1:])
+    # Each shifted maximum writes into a fresh array (no copy first: two passes, not three).
+    if x.size == 0:
+        return x.copy()
+    y = np.empty_like(x)
+    np.maximum(x[1:], x[:-1], out=y[1:])
+    y[0] = x[0]
     np.maximum(y[:-1], x[1:], out=y[:-1])
-    z = y.copy()
-    np.maximum(z[:, 1:], y[:, :-1], out=z[:, 1:])
+    z = np.empty_like(x)
+    np.maximum(y[:, 1:], y[:, :-1], out=z[:, 1:])
+    z[:, 0] = y[:, 0]
     np.maximum(z[:, :-1], y[:, 1:], out=z[:, :-1])
     widest = max(w for _, w in rows)
     by_width = [z]
     current = z
     for w in range(1, widest + 1):
-        nxt = current.copy()
-        np.maximum(nxt[w:], z[:-w], out=nxt[w:])
-        np.maximum(nxt[:-w], z[w:], out=nxt[:-w])
+        nxt = np.empty_like(x)
+        if w < x.shape[0]:
+            np.maximum(current[w:], z[:-w], out=nxt[w:])
+            nxt[:w] = current[:w]
+            np.maximum(nxt[:-w], z[w:], out=nxt[:-w])
+        else:  # the shift leaves the array: nothing is added
+            nxt[:] = current
         by_width.append(nxt)
         current = nxt
-    out = np.zeros_like(x) if x.dtype == bool else np.full_like(x, -np.inf)
+    centre = [w for dk, w in rows if dk == 0]
+    out = by_width[centre[0]].copy() if centre else (
+        np.zeros_like(x) if x.dtype == bool else np.full_like(x, -np.inf))
     for dk, w in rows:
         src = by_width[w]
+        if dk == 0:
+            continue  # the copy above
         if dk > 0:
             np.maximum(out[:, dk:], src[:, :-dk], out=out[:, dk:])
-        elif dk < 0:
-            np.maximum(out[:, :dk], src[:, -dk:], out=out[:, :dk])
         else:
-            np.maximum(out, src, out=out)
+            np.maximum(out[:, :dk], src[:, -dk:], out=out[:, :dk])
     return out
 
 

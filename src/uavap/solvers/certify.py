@@ -42,6 +42,7 @@ from uavap.solvers.lattice import (
     combined,
     threshold_of,
 )
+from uavap.util import default_threads
 
 #: Default time limit of ``certify`` in seconds.
 DEFAULT_TIME_LIMIT = 60.0
@@ -252,9 +253,12 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
                 # relaxed path if it leaves the plan (a better plan replaces the answer, raising
                 # the threshold; a probe's path is a coarse one, and its final run follows).
                 nonlocal best, lattice
+                # Every core when the potential's thread is not running beside.
+                beside = potential_thread is not None and potential_thread.is_alive()
                 lattice_now = objective_lattice_bound(
                     sc, threshold_of(best), rtol=tol, time_limit=share, max_levels=14,
-                    stop=lattice_stop, **schedule)
+                    stop=lattice_stop, workers=1 if beside else default_threads(),
+                    **schedule)
                 if lattice_now is None or not lattice_now.levels:  # no time for a level
                     return None
                 if lattice is None or lattice_now.value < lattice.value:

@@ -46,6 +46,7 @@ from uavap.analysis.cellbound import (
 from uavap.analysis.potential_fit import PotentialRun, quick_potential_bound, stretch
 from uavap.model.objective import MaxMin, WeightedSumRate
 from uavap.result import Result
+from uavap.util import default_threads
 
 #: Work budget of the default solve's lattice (space-time nodes over all levels), per run: the
 #: re-pruned and the adaptive runs, where they happen, get the same.
@@ -186,6 +187,7 @@ def supporting_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, **opt
         return None
     plain = dataclasses.replace(sc, objective=WeightedSumRate())
     options.setdefault("total_nodes", budget_nodes(sc, budget))
+    options.setdefault("workers", default_threads())
     for key, value in DEFAULT_OPTIONS.items():
         options.setdefault(key, value)
     lattice = relaxed_lattice_bound(plain, threshold=float(weights @ bits), weights=weights,
@@ -221,7 +223,7 @@ def repruned_lattice(result: Result, lattice: LatticeBound | None,
         return None
     return objective_lattice_bound(result.scenario, threshold,
                                    total_nodes=budget_nodes(result.scenario, budget),
-                                   **DEFAULT_OPTIONS)
+                                   workers=default_threads(), **DEFAULT_OPTIONS)
 
 
 def adaptive_lattice(result: Result, lattice: LatticeBound,
@@ -242,7 +244,7 @@ def adaptive_lattice(result: Result, lattice: LatticeBound,
         return None
     return objective_lattice_bound(result.scenario, threshold,
                                    total_nodes=budget_nodes(result.scenario, budget),
-                                   **ADAPTIVE_OPTIONS)
+                                   workers=default_threads(), **ADAPTIVE_OPTIONS)
 
 
 def _smaller(bound: float | None, other: float | None) -> float | None:
@@ -279,7 +281,7 @@ def with_lattice_bound(result: Result, budget: int = DEFAULT_BUDGET, *,
     if lattice is None:
         lattice = objective_lattice_bound(sc, threshold_of(result),
                                           total_nodes=budget_nodes(sc, budget),
-                                          **DEFAULT_OPTIONS)
+                                          workers=default_threads(), **DEFAULT_OPTIONS)
     if lattice is None:
         return with_potential_bound(result, potential)
     known = None if potential is None else potential.value
