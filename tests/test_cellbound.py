@@ -12,6 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from uavap import solve
+from uavap.analysis import cellkernel
 from uavap.analysis.bounds import upper_bound
 from uavap.analysis.cellbound import (
     LatticeLevel,
@@ -21,7 +22,7 @@ from uavap.analysis.cellbound import (
     objective_lattice_bound,
     relaxed_lattice_bound,
 )
-from uavap.analysis.cellgrid import _max_filter, _stencil_widths
+from uavap.analysis.cellgrid import _max_filter, _stencil_widths, _transfer, _Window
 from uavap.errors import ValidationError
 from uavap.io import default_scenario
 from uavap.model.channel import sum_rate
@@ -329,6 +330,40 @@ def test_two_threads_give_the_same_lattice_bit_for_bit():
     for a, b in zip(one.levels, two.levels, strict=True):
         assert (a.dp_value, a.nodes, a.kept) == (b.dp_value, b.nodes, b.kept)
     np.testing.assert_array_equal(one.path, two.path)
+
+
+@pytest.mark.skipif(not cellkernel.available(), reason="numba is not installed")
+@pytest.mark.parametrize("ratio", [0.5, 1.5, 2.0, 4.3, 16.0])
+def test_compiled_transfer_is_the_numpy_transfer(ratio):
+    """The kernel's max over the stencil, between windows of other sizes and offsets."""
+    rng = np.random.default_rng(int(ratio * 10))
+    rows = _stencil_widths(ratio)
+    pad = max(w for _, w in rows) + 2
+    widths = cellkernel.column_widths(rows)
+    for _ in range(20):
+        shape = tuple(int(n) for n in rng.integers(1, 25, size=2))
+        values = rng.normal(size=shape)
+        values[rng.uniform(size=shape) < 0.3] = -np.inf
+        src = _Window(int(rng.integers(-5, 5)), int(rng.integers(-5, 5)),
+                      np.ones(shape, dtype=bool))
+        dst_shape = tuple(int(n) for n in rng.integers(1, 30, size=2))
+        dst = _Window(src.i0 + int(rng.integers(-8, 8)), src.k0 + int(rng.integers(-8, 8)),
+                      np.ones(dst_shape, dtype=bool))
+        want = _transfer(values, src, dst, rows, pad)
+        got = cellkernel.transfer(values, src.i0, src.k0, dst.i0, dst.k0, dst.shape, widths)
+        np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.skipif(not cellkernel.available(), reason="numba is not installed")
+def test_compiled_lattice_is_the_numpy_lattice_bit_for_bit():
+    sc = dataclasses.replace(default_scenario(), horizon=30.0)
+    options = {"threshold": 36.0, "max_levels": 4, "refine_time_every": 2}
+    plain = relaxed_lattice_bound(sc, compiled=False, **options)
+    fast = relaxed_lattice_bound(sc, compiled=True, workers=2, **options)
+    assert plain.value == fast.value
+    assert [(a.dp_value, a.nodes, a.kept) for a in plain.levels] == [
+        (b.dp_value, b.nodes, b.kept) for b in fast.levels]
+    np.testing.assert_array_equal(plain.path, fast.path)
 
 
 def test_threshold_given_later_gives_the_same_bound():

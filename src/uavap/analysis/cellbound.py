@@ -41,15 +41,14 @@ relative margin of 1e-9.
 from __future__ import annotations
 
 import math
-import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
-from typing import Any
 
 import numpy as np
 
+from uavap.analysis import cellkernel
 from uavap.analysis.bounds import max_over_ellipse
 from uavap.analysis.cellgrid import (
     _first_windows,
@@ -57,16 +56,14 @@ from uavap.analysis.cellgrid import (
     _LevelState,
     _refined_windows,
     _stencil_widths,
-    _transfer,
 )
+from uavap.analysis.cellpasses import OutOfTime, backward_pool, dp_passes
+from uavap.analysis.cellvalues import _cell_bounds
 from uavap.analysis.lens import LensBoxes, lens_interval_bounds_from
-from uavap.analysis.taylor import centre_terms, curvature_terms, taylor_sum
-from uavap.model.channel import _CHUNK_ENTRIES, user_rate_profile
 from uavap.model.limits import check_memory
 from uavap.model.scenario import Scenario
 from uavap.util import Stop
 
-_SAFETY = 1e-12
 _MARGIN = 1e-10
 _FINAL = 1e-9
 #: Default ratio ``V delta / g`` (stencil radius in cells).
@@ -161,55 +158,6 @@ class LatticeBound:
         return f"g={self.grid_step:.3g} n={self.n_steps} ({len(self.levels)} levels)"
 
 
-# ------------------------------------------------------------------ cell value bounds
-
-
-def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
-                 radii: np.ndarray, pool: ThreadPoolExecutor | None = None) -> np.ndarray:
-    """Upper bounds of C over each square (centre, half-side) dilated by each radius: (P, m).
-
-    The set lies in the disk of radius ``rho = half sqrt 2 + r`` around the centre c. Two
-    bounds, the smaller returned (rounded outward): the separable bound
-    ``sum_k w_k f_k(dist(u_k, set))`` and Taylor's ``C(c) + |grad C(c)| rho + max(M, 0)
-    rho^2 / 2`` with ``M = sum_k w_k M_k`` and ``M_k = 4 r_max^2 phi''_max + 2 phi'(z_max)``
-    bounding the largest eigenvalue of user k's Hessian over the disk
-    (:mod:`uavap.analysis.taylor`). Hybrids (the separable bound for the users within
-    ``kappa rho`` of c, Taylor's for the others; kappa = 1, 2, 4) were measured: 0.002 %
-    tighter on the default scenario at 3x the cost.
-    """
-    users = scenario.user_positions
-    weights = scenario.weights
-    n_cells, m = centres.shape[0], radii.size
-    out = np.empty((n_cells, m))
-    step = max(1, _CHUNK_ENTRIES // (4 * max(scenario.n_users, 1)))
-    rho_all = (half * math.sqrt(2.0) + radii) * (1 + _SAFETY)
-
-    def chunk(lo: int) -> None:
-        block = centres[lo : lo + step]
-        diff = block[:, None, :] - users[None]
-        gap = np.maximum(np.abs(diff) - half, 0.0)
-        to_cell = np.hypot(gap[..., 0], gap[..., 1])
-        to_centre, value_k, grad_k = centre_terms(scenario, diff)
-        value, grad = value_k.sum(axis=1), grad_k.sum(axis=1)
-        for i, radius in enumerate(radii):
-            rho = rho_all[i]
-            dist = np.maximum(to_cell * (1 - _SAFETY) - radius * (1 + _SAFETY)
-                              - _SAFETY * scenario.uav.altitude, 0.0)
-            separable = (user_rate_profile(scenario, dist) @ weights) * (1 + _MARGIN) * (
-                1 + 1e-12)
-            curvature = curvature_terms(scenario, to_centre, rho).sum(axis=1)
-            out[lo : lo + step, i] = np.minimum(
-                separable, taylor_sum(value, grad, curvature, rho))
-
-    starts = range(0, n_cells, step)
-    if pool is None or len(starts) < 2:
-        for lo in starts:
-            chunk(lo)
-    else:  # the same chunks, on threads (numpy releases the GIL inside its loops)
-        list(pool.map(chunk, starts))
-    return out
-
-
 # ------------------------------------------------------------------ one level
 
 
@@ -232,26 +180,6 @@ def _distinct(linear: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return unique_linear, lookup[linear]
 
 
-_POOL_LOCK = threading.Lock()
-_POOL: list[ThreadPoolExecutor] = []
-
-
-def _backward_pool() -> ThreadPoolExecutor:
-    """The threads the backward passes run on (shared; created on first use)."""
-    with _POOL_LOCK:
-        if not _POOL:
-            _POOL.append(ThreadPoolExecutor(4, thread_name_prefix="uavap-lattice"))
-        return _POOL[0]
-
-
-def _wait_quietly(future: Future[Any]) -> None:
-    """Wait for a pass told to stop (the other pass's error is the one raised)."""
-    try:
-        future.result()
-    except BaseException:
-        pass
-
-
 class _OutOfTime(Exception):
     """A level passed its deadline; ``value``: its DP value if the forward pass had ended."""
 
@@ -265,7 +193,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
                  cap: float, lens_caps: bool = True, lens_boxes: tuple[int, int] = (20_000, 8),
                  tiling: list[LensBoxes] | None = None, deadline: float = math.inf,
                  lens_second_order: bool = True, stop: Stop | None = None,
-                 pool: ThreadPoolExecutor | None = None,
+                 pool: ThreadPoolExecutor | None = None, compiled: bool = False,
                  ) -> tuple[float, list[np.ndarray], int, np.ndarray, float, float]:
     """Forward and backward DP: value, kept masks, nodes, best path, its value, lens time.
 
@@ -277,13 +205,13 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
     ``deadline`` (``time.perf_counter()``) the passes stop with :class:`_OutOfTime`.
     ``threshold`` may be a function: it is called only for the kept masks, after the passes.
     ``stop`` set stops the passes like the deadline. ``pool``: a thread for the backward
-    pass, beside the forward one (the same values: each max is exact).
+    pass, beside the forward one (the same values: each max is exact). ``compiled``: the
+    steps' max filter is :mod:`uavap.analysis.cellkernel`'s (the same values).
     """
     grid, n = state.grid, state.n_steps
     horizon, speed = scenario.horizon, scenario.uav.max_speed
     delta = horizon / n
     rows = _stencil_widths(speed * delta / grid.side)
-    pad = max(w for _, w in rows) + 2
     windows = state.windows
     # Rewards: the tilt-free ingredients once per distinct cell, then per node.
     # Cells as linear indices over the windows' bounding box (row-major, as the masks).
@@ -335,59 +263,11 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
         value = piece * float((np.minimum(b, lens[side]) if lens is not None else b).sum())
         rewards[j] = np.where(windows[j].mask, value, -np.inf)
 
-    aborted = threading.Event()  # one pass stopped: the other stops too
-
-    def check_time(j: int) -> None:
-        if j % 8 == 0 and (time.perf_counter() > deadline or aborted.is_set()
-                           or (stop is not None and stop.is_set())):
-            aborted.set()
-            raise _OutOfTime()
-
-    def forward_pass() -> list[np.ndarray]:
-        forward = [rewards[0].copy()]  # summed into in place below
-        for j in range(n):
-            check_time(j)
-            spread = _transfer(forward[j], windows[j], windows[j + 1], rows, pad)
-            forward.append(spread + rewards[j + 1])
-        return forward
-
-    def backward_pass() -> list[np.ndarray]:
-        # The backward values need no forward ones: each step's spread is kept for the
-        # through-values, so the passes may run side by side.
-        spreads: list[np.ndarray] = [np.empty(0)] * n
-        backward = rewards[-1]
-        for j in range(n - 1, -1, -1):
-            check_time(j)
-            spreads[j] = _transfer(backward, windows[j + 1], windows[j], rows, pad)
-            backward = spreads[j] + rewards[j]
-        return spreads
-
-    check_time(0)
-    forward: list[np.ndarray] | None = None
-    if pool is None:
-        forward = forward_pass()
-        value = float(np.max(forward[-1]))
-        try:
-            spreads = backward_pass()
-        except _OutOfTime:  # the forward value is a bound already: kept if time is up
-            raise _OutOfTime(value * (1 + _FINAL)) from None
-    else:
-        later = pool.submit(backward_pass)
-        try:
-            forward = forward_pass()
-        except BaseException:
-            aborted.set()
-            _wait_quietly(later)
-            raise
-        value = float(np.max(forward[-1]))
-        try:
-            spreads = later.result()
-        except _OutOfTime:
-            raise _OutOfTime(value * (1 + _FINAL)) from None
-    through = forward  # the forward values plus the spread of the backward ones, in place
-    for j in range(n):
-        through[j] += spreads[j]
-        spreads[j] = np.empty(0)
+    try:
+        value, through = dp_passes(rewards, windows, rows, deadline=deadline, stop=stop,
+                                   pool=pool, compiled=compiled)
+    except OutOfTime as out:
+        raise _OutOfTime(None if out.value is None else out.value * (1 + _FINAL)) from None
     if callable(threshold):
         threshold = threshold()
     kept, path = [], np.empty((n + 1, 2))
@@ -479,6 +359,7 @@ def relaxed_lattice_bound(
     weights: np.ndarray | None = None,
     stop: Stop | None = None,
     workers: int = 1,
+    compiled: bool | None = None,
 ) -> LatticeBound:
     """A rigorous upper bound of ``sum_k w_k b_k`` from the relaxed lattice (module docstring).
 
@@ -539,6 +420,10 @@ def relaxed_lattice_bound(
     workers : int
         Threads: with 2 or more, each level's backward pass runs beside its forward pass
         (the same bound, bit for bit; numpy releases the GIL inside its loops).
+    compiled : bool, optional
+        The steps' max filter compiled (:mod:`uavap.analysis.cellkernel`, numba; the same
+        bound, bit for bit). Default: where :func:`~uavap.analysis.cellkernel.wanted` says
+        so for ``time_limit`` (numba loaded already, or a lattice of a few seconds).
 
     Returns
     -------
@@ -587,6 +472,8 @@ def relaxed_lattice_bound(
         [0.0, horizon])
     state = None if windows is None else _LevelState(grid, n_steps, windows)
     tiling: list[LensBoxes] = []  # the lens caps' boxes, refined level after level
+    use_kernel = cellkernel.wanted(time_limit) if compiled is None else (
+        bool(compiled) and cellkernel.available())
     while state is not None and len(levels) < max_levels:
         nodes = sum(int(w.mask.sum()) for w in state.windows)
         if nodes > max_nodes:
@@ -606,7 +493,7 @@ def relaxed_lattice_bound(
                 scenario, state, substeps, resolved, cap, lens_caps, lens_boxes, tiling,
                 deadline=math.inf if time_limit is None else started + time_limit,
                 lens_second_order=lens_second_order, stop=stop,
-                pool=_backward_pool() if workers > 1 else None)
+                pool=backward_pool() if workers > 1 else None, compiled=use_kernel)
         except _OutOfTime as out:  # the limit is firm: the level stops here
             theta = resolved()
             if out.value is not None and max(out.value, theta) < best:

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from uavap.analysis.cellbound import _cell_bounds
+from uavap.analysis.cellvalues import _cell_bounds
 from uavap.analysis.taylor import centre_terms, curvature_terms
 from uavap.analysis.zonecells import boxes_blocked
 from uavap.model.channel import sum_rate

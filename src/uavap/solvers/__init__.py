@@ -37,6 +37,7 @@ from uavap.solvers.base import (
 )
 from uavap.solvers.certify import certify as certify_result
 from uavap.solvers.certify import check_certify
+from uavap.solvers.certify import prepare as prepare_certify
 from uavap.solvers.mission import solve_min_time
 
 DEFAULT_METHOD = "auto"
@@ -82,6 +83,8 @@ def solve(
     """
     tol, limit = check_certify(certify, time_limit)
     started = time.perf_counter()
+    if tol is not None:
+        prepare_certify(scenario, limit)
     if isinstance(scenario, Scenario) and scenario.objective.horizon_free:
         result = solve_min_time(scenario, method, options)
     else:

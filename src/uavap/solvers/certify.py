@@ -29,9 +29,11 @@ from typing import Any
 
 import numpy as np
 
+from uavap.analysis import cellkernel
 from uavap.analysis.cellbound import LatticeBound, lattice_applies, objective_lattice_bound
 from uavap.analysis.potential_fit import PotentialRun, potential_upper_bound, stretch
 from uavap.errors import ValidationError
+from uavap.model.scenario import Scenario
 from uavap.model.trajectory import Trajectory
 from uavap.result import Result
 from uavap.solvers.base import get_method
@@ -122,6 +124,25 @@ def check_certify(tol: Any, time_limit: Any) -> tuple[float | None, float | None
         raise ValidationError("time_limit", "is only used with certify (the tolerance)",
                               time_limit)
     return out[0], out[1]
+
+
+def prepare(scenario: Any, time_limit: float | None) -> None:
+    """Load the lattice's compiled kernel on a thread of its own, while the solve runs.
+
+    Certify's lattices run for seconds, worth numba's load (~0.6 s, :mod:`uavap.analysis.
+    cellkernel`); loaded during certify itself it held the GIL while the first probe ran
+    (the default scenario at T = 20: that probe got 1 level instead of 3, and the gap went
+    0.243 -> 0.372 %). Certify's lattices use the kernel once it is there. Not on thin
+    lenses, where the potential takes most of the time: the load during the solve delayed
+    it (T = 12: 0.196 -> 0.345 % in 10 s).
+    """
+    limit = DEFAULT_TIME_LIMIT if time_limit is None else time_limit
+    if not isinstance(scenario, Scenario) or not lattice_applies(scenario):
+        return
+    if stretch(scenario) <= POTENTIAL_MAX_STRETCH:
+        return
+    if not cellkernel.ready() and cellkernel.wanted(limit):
+        threading.Thread(target=cellkernel.warm_up, daemon=True, name="uavap-kernel").start()
 
 
 def _tightest(bound: float | None, potential: PotentialRun | None) -> float | None:
@@ -258,7 +279,7 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
                 lattice_now = objective_lattice_bound(
                     sc, threshold_of(best), rtol=tol, time_limit=share, max_levels=14,
                     stop=lattice_stop, workers=1 if beside else default_threads(),
-                    **schedule)
+                    compiled=cellkernel.ready(), **schedule)
                 if lattice_now is None or not lattice_now.levels:  # no time for a level
                     return None
                 if lattice is None or lattice_now.value < lattice.value:
@@ -356,4 +377,4 @@ def certify_line(result: Result) -> str | None:
             f"{100 * tol:.3g} %: {verdict} ({where}; {record.get('time_s', 0.0):.1f} s)")
 
 
-__all__ = ["DEFAULT_BUDGET", "certify", "certify_line", "check_certify"]
+__all__ = ["DEFAULT_BUDGET", "certify", "certify_line", "check_certify", "prepare"]

@@ -1,0 +1,187 @@
+"""Compiled step of the relaxed lattice's DP (numba): the max over the stencil.
+
+:func:`uavap.analysis.cellgrid._transfer` spreads a step's values over the stencil (the
+3x3 box plus an integer disk) with about ``5 V delta / g`` numpy operations over the padded
+window, each a pass through memory with a temporary. This kernel computes the same maxima
+one output row at a time: the column maxima over ``|di| <= W`` for ``W = 0, 1, ...`` (two
+comparisons per width, in a buffer that stays in the cache), then for each column offset
+``c`` the maximum of the column maxima of its width ``W(c)``. The set of offsets is the
+numpy filter's, and a maximum is exact, so the values are bit for bit those of
+:func:`~uavap.analysis.cellgrid._transfer` (tested). It holds no GIL (``nogil``): the
+backward pass on a thread of its own runs beside the forward one at full speed.
+
+:func:`available` is False when numba is not installed or does not import; the lattice
+then uses the numpy filter. numba is imported by :func:`available` (~0.5 s) and the kernel
+compiled (~1 s, then cached on disk in the ``__pycache__`` next to this file) on the first
+call; :func:`wanted` says whether a lattice should pay that, and :func:`warm_up` pays it
+on a thread of its own (certify: its first lattices use numpy meanwhile).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import threading
+from typing import Any
+
+import numpy as np
+
+#: Whether numba is installed (set False to force the numpy filter).
+AVAILABLE = importlib.util.find_spec("numba") is not None
+_compiled: Any = None
+_imports: bool | None = None
+_LOCK = threading.Lock()
+
+
+def available() -> bool:
+    """Whether the compiled kernel can run: numba installed and importable (tried once)."""
+    global _imports
+    if not AVAILABLE:
+        return False
+    if _imports is None:
+        try:
+            import numba  # noqa: F401
+        except Exception:  # pragma: no cover - depends on the installed versions
+            _imports = False
+        else:
+            _imports = True
+    return _imports
+
+
+def wanted(expected_s: float | None) -> bool:
+    """Whether a lattice expected to run ``expected_s`` seconds should use the kernel.
+
+    Always once numba is loaded in this process; otherwise only for lattices of a few
+    seconds or more (None: unknown, no), which pay its load (~0.5 s, and ~1 s for a first
+    compilation) back: the default solve's lattice (a fraction of a second) does not.
+    """
+    if not AVAILABLE:
+        return False
+    if "numba" in sys.modules and _imports is not False:
+        return available()
+    return expected_s is not None and expected_s >= LOAD_WORTH_S and available()
+
+
+#: A lattice expected to run at least this many seconds loads numba for the kernel.
+LOAD_WORTH_S = 3.0
+
+
+def column_widths(rows: list[tuple[int, int]]) -> np.ndarray:
+    """``W(c)`` for the column offsets ``c = -D .. D`` of the stencil (``D`` = top + 1).
+
+    The numpy filter takes the 3x3 box, then the disk rows ``(dk, w)``: the offsets
+    ``(a + e, dk + f)`` with ``|a| <= w(dk)``, ``|e|, |f| <= 1``. At column offset ``c`` the
+    row offsets reach ``1 + max w(dk)`` over the rows with ``|c - dk| <= 1``.
+    """
+    widths = dict(rows)
+    top = max(abs(dk) for dk in widths)
+    reach = top + 1
+    out = np.empty(2 * reach + 1, dtype=np.int64)
+    for c in range(-reach, reach + 1):
+        near = [widths[dk] for dk in (c - 1, c, c + 1) if dk in widths]
+        out[c + reach] = 1 + max(near)
+    return out
+
+
+def _transfer_rows(values: np.ndarray, src_i0: int, src_k0: int, dst_i0: int, dst_k0: int,
+                   out: np.ndarray, widths: np.ndarray,
+                   buffer: np.ndarray) -> None:  # pragma: no cover - compiled; tested
+    """``out[r, q]`` = max over the stencil of ``values`` (outside it: -inf).
+
+    ``values`` lies at global cells ``(src_i0 + i, src_k0 + k)``, ``out`` at
+    ``(dst_i0 + r, dst_k0 + q)``; ``widths``: :func:`column_widths`; ``buffer``: scratch
+    of shape ``(max(widths) + 1, values.shape[1])``.
+    """
+    ni, nk = values.shape
+    n_rows, n_cols = out.shape
+    reach = (widths.shape[0] - 1) // 2
+    widest = 0
+    for c in range(widths.shape[0]):
+        widest = max(widest, widths[c])
+    for r in range(n_rows):
+        centre = dst_i0 + r - src_i0  # the source row level with this output row
+        row_out = out[r]
+        for q in range(n_cols):
+            row_out[q] = -np.inf
+        if centre + widest < 0 or centre - widest >= ni:
+            continue
+        # Column maxima over |di| <= W, W = 0 .. widest.
+        first = buffer[0]
+        if 0 <= centre < ni:
+            for k in range(nk):
+                first[k] = values[centre, k]
+        else:
+            for k in range(nk):
+                first[k] = -np.inf
+        for w in range(1, widest + 1):
+            prev = buffer[w - 1]
+            cur = buffer[w]
+            below, above = centre - w, centre + w
+            if 0 <= below < ni and 0 <= above < ni:  # one pass over both rows
+                low, high = values[below], values[above]
+                for k in range(nk):
+                    v = prev[k]
+                    a = low[k]
+                    b = high[k]
+                    v = a if a > v else v
+                    cur[k] = b if b > v else v
+            elif 0 <= below < ni or 0 <= above < ni:
+                row = values[below] if 0 <= below < ni else values[above]
+                for k in range(nk):
+                    v = row[k]
+                    cur[k] = v if v > prev[k] else prev[k]
+            else:
+                for k in range(nk):
+                    cur[k] = prev[k]
+        # Column offset c: out[q] = cm_W(c)[k] with global column dst_k0 + q = src_k0 + k + c.
+        for c in range(-reach, reach + 1):
+            cm = buffer[widths[c + reach]]
+            shift = dst_k0 - src_k0 - c  # k = q + shift
+            lo = max(0, -shift)
+            hi = min(n_cols, nk - shift)
+            for q in range(lo, hi):
+                v = cm[q + shift]
+                row_out[q] = v if v > row_out[q] else row_out[q]
+
+
+def _kernel() -> Any:
+    """The compiled kernel, compiled (or loaded from the disk cache) and run once."""
+    global _compiled
+    if _compiled is None:
+        with _LOCK:  # one compilation, whichever thread asks first
+            if _compiled is None:
+                from numba import njit
+
+                kernel = njit(cache=True, nogil=True)(_transfer_rows)
+                # numba compiles at the first call: do it here, on a tiny array.
+                tiny = np.zeros((1, 1))
+                kernel(tiny, 0, 0, 0, 0, np.empty((1, 1)), np.ones(3, dtype=np.int64),
+                       np.empty((2, 1)))
+                _compiled = kernel
+    return _compiled
+
+
+def ready() -> bool:
+    """Whether the kernel is loaded in this process (no wait for it)."""
+    return _compiled is not None
+
+
+def warm_up() -> None:
+    """Load the kernel now (on a thread of its own, while other work runs): certify."""
+    if available():
+        _kernel()
+
+
+def transfer(values: np.ndarray, src_i0: int, src_k0: int, dst_i0: int, dst_k0: int,
+             dst_shape: tuple[int, int], widths: np.ndarray) -> np.ndarray:
+    """The compiled :func:`_transfer_rows` into a new array of ``dst_shape``."""
+    kernel = _kernel()
+    out = np.empty(dst_shape)
+    buffer = np.empty((int(widths.max()) + 1, values.shape[1]))
+    kernel(np.ascontiguousarray(values, dtype=np.float64), int(src_i0), int(src_k0),
+           int(dst_i0), int(dst_k0), out, widths, buffer)
+    return out
+
+
+__all__ = ["AVAILABLE", "LOAD_WORTH_S", "available", "column_widths", "ready", "transfer",
+           "wanted", "warm_up"]
