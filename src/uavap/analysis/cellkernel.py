@@ -20,7 +20,6 @@ on a thread of its own (certify: its first lattices use numpy meanwhile).
 from __future__ import annotations
 
 import importlib.util
-import sys
 import threading
 from typing import Any
 
@@ -31,6 +30,7 @@ AVAILABLE = importlib.util.find_spec("numba") is not None
 _compiled: Any = None
 _imports: bool | None = None
 _LOCK = threading.Lock()
+_WARMING = threading.Event()
 
 
 def available() -> bool:
@@ -51,15 +51,14 @@ def available() -> bool:
 def wanted(expected_s: float | None) -> bool:
     """Whether a lattice expected to run ``expected_s`` seconds should use the kernel.
 
-    Always once numba is loaded in this process; otherwise only for lattices of a few
+    Always once the kernel is loaded in this process; otherwise only for lattices of a few
     seconds or more (None: unknown, no), which pay its load (~0.5 s, and ~1 s for a first
     compilation) back: the default solve's lattice (a fraction of a second) does not.
     """
-    if not AVAILABLE:
-        return False
-    if "numba" in sys.modules and _imports is not False:
-        return available()
-    return expected_s is not None and expected_s >= LOAD_WORTH_S and available()
+    if ready():
+        return True
+    return (AVAILABLE and expected_s is not None and expected_s >= LOAD_WORTH_S
+            and available())
 
 
 #: A lattice expected to run at least this many seconds loads numba for the kernel.
@@ -167,9 +166,23 @@ def ready() -> bool:
 
 
 def warm_up() -> None:
-    """Load the kernel now (on a thread of its own, while other work runs): certify."""
-    if available():
+    """Load the kernel now (certify: on a thread of its own while the solve runs).
+
+    A kernel that does not compile leaves the lattices on the numpy filter.
+    """
+    global _imports
+    _WARMING.set()
+    if not available():
+        return
+    try:
         _kernel()
+    except Exception:  # pragma: no cover - depends on the installed numba
+        _imports = False
+
+
+def warming() -> bool:
+    """Whether :func:`warm_up` has been called in this process (it may still run)."""
+    return _WARMING.is_set()
 
 
 def transfer(values: np.ndarray, src_i0: int, src_k0: int, dst_i0: int, dst_k0: int,
@@ -184,4 +197,4 @@ def transfer(values: np.ndarray, src_i0: int, src_k0: int, dst_i0: int, dst_k0: 
 
 
 __all__ = ["AVAILABLE", "LOAD_WORTH_S", "available", "column_widths", "ready", "transfer",
-           "wanted", "warm_up"]
+           "wanted", "warm_up", "warming"]

@@ -96,6 +96,10 @@ POTENTIAL_BESIDE_MIN_TIME = 15.0
 #: Seconds left below which the potential is not tried (a fit cut short gives a poor phi:
 #: at T = 12 the bound was 13.2 in 2.3 s and 8.65 in 8.5 s).
 POTENTIAL_MIN_TIME = 4.0
+#: Seconds from which certify, called without the front door's :func:`prepare`, loads the
+#: lattice's compiled kernel itself before its probes (~0.6 s from numba's disk cache, ~1.5 s
+#: for a first compilation).
+KERNEL_MIN_TIME = 10.0
 #: A relaxed path farther than this (in altitudes) from the plan at some time seeds the NLP.
 SEED_DISTANCE = 0.5
 #: A re-seeded plan replaces the answer only when it is better by this relative margin: the
@@ -132,16 +136,16 @@ def prepare(scenario: Any, time_limit: float | None) -> None:
     Certify's lattices run for seconds, worth numba's load (~0.6 s, :mod:`uavap.analysis.
     cellkernel`); loaded during certify itself it held the GIL while the first probe ran
     (the default scenario at T = 20: that probe got 1 level instead of 3, and the gap went
-    0.243 -> 0.372 %). Certify's lattices use the kernel once it is there. Not on thin
-    lenses, where the potential takes most of the time: the load during the solve delayed
-    it (T = 12: 0.196 -> 0.345 % in 10 s).
+    0.243 -> 0.372 % in one run). Certify's lattices use the kernel once it is there
+    (:func:`certify` called on its own, with :data:`KERNEL_MIN_TIME` or more, loads it
+    before its probes). Not on thin lenses, where the potential takes most of the time.
     """
     limit = DEFAULT_TIME_LIMIT if time_limit is None else time_limit
     if not isinstance(scenario, Scenario) or not lattice_applies(scenario):
         return
     if stretch(scenario) <= POTENTIAL_MAX_STRETCH:
         return
-    if not cellkernel.ready() and cellkernel.wanted(limit):
+    if not cellkernel.ready() and not cellkernel.warming() and cellkernel.wanted(limit):
         threading.Thread(target=cellkernel.warm_up, daemon=True, name="uavap-kernel").start()
 
 
@@ -219,6 +223,9 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
     potential_thread: threading.Thread | None = None
     thin = stretch(sc)
     alone = thin <= POTENTIAL_MAX_STRETCH  # a thin lens: the potential first, all cores
+    if (not alone and lattice_applies(sc) and limit >= KERNEL_MIN_TIME
+            and not cellkernel.warming() and cellkernel.wanted(limit)):
+        cellkernel.warm_up()  # no solve ran beside (prepare): load it before the probes
     if lattice_applies(sc) and thin <= POTENTIAL_BESIDE_STRETCH:
         remaining = limit - (time.perf_counter() - started)
         gap = _gap(best, best.upper_bound)
