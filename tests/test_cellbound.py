@@ -366,6 +366,38 @@ def test_compiled_lattice_is_the_numpy_lattice_bit_for_bit():
     np.testing.assert_array_equal(plain.path, fast.path)
 
 
+def test_a_lattice_goes_on_from_where_it_stopped():
+    """resume=: the levels of a run stopped by max_levels or by the clock, then the rest."""
+    import time
+
+    sc = dataclasses.replace(default_scenario(), horizon=24.0)
+    threshold = 31.9
+    whole = relaxed_lattice_bound(sc, threshold=threshold, max_levels=4)
+    first = relaxed_lattice_bound(sc, threshold=threshold, max_levels=2, keep_state=True)
+    rest = relaxed_lattice_bound(sc, threshold=threshold, max_levels=4, resume=first)
+    assert [(a.dp_value, a.nodes, a.kept) for a in rest.levels] == [
+        (b.dp_value, b.nodes, b.kept) for b in whole.levels]
+    assert rest.value == whole.value
+    np.testing.assert_array_equal(rest.path, whole.path)
+
+    def slow_threshold():  # called after the first level's passes: the clock then runs out
+        time.sleep(1.0)
+        return threshold
+
+    cut = relaxed_lattice_bound(sc, threshold=slow_threshold, max_levels=4, time_limit=0.8,
+                                keep_state=True)
+    assert len(cut.levels) == 1 and cut.state is not None and cut.state.pending is not None
+    again = relaxed_lattice_bound(sc, threshold=threshold, max_levels=4, resume=cut)
+    assert [a.dp_value for a in again.levels] == [b.dp_value for b in whole.levels]
+    assert again.value == whole.value
+    # A result without its state starts over; other options are refused.
+    over = relaxed_lattice_bound(sc, threshold=threshold, max_levels=1, resume=whole)
+    assert (over.levels[0].dp_value, over.levels[0].nodes) == (
+        whole.levels[0].dp_value, whole.levels[0].nodes)
+    with pytest.raises(ValueError, match="resume"):
+        relaxed_lattice_bound(sc, threshold=threshold, max_levels=3, ratio=1.5, resume=first)
+
+
 def test_threshold_given_later_gives_the_same_bound():
     """auto starts the lattice before it knows its threshold: asked once, the same bound."""
     sc = default_scenario()

@@ -45,6 +45,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -117,6 +118,21 @@ class LatticeLevel:
     lens_time_s: float = 0.0
 
 
+@dataclass
+class _Resume:
+    """Where a lattice stopped: its levels, best so far, lens tiling and next level."""
+
+    options: tuple[Any, ...]
+    levels: list[LatticeLevel]
+    best: float
+    path: np.ndarray
+    times: np.ndarray
+    tiling: list[LensBoxes]
+    state: _LevelState | None
+    #: The last level's state, kept masks and time halving, when its refinement is due.
+    pending: tuple[_LevelState, list[np.ndarray], bool] | None = None
+
+
 @dataclass(frozen=True)
 class LatticeBound:
     """The relaxed-lattice bound and how it was reached.
@@ -134,6 +150,9 @@ class LatticeBound:
         Cell centres of a best relaxed path of the finest level (where the bound "flies").
     path_times : ndarray, shape (n + 1,)
         Its times.
+    state : object, optional
+        With ``keep_state=True``: what a later call needs to go on from here
+        (``relaxed_lattice_bound(..., resume=this)``).
     """
 
     value: float
@@ -141,6 +160,7 @@ class LatticeBound:
     levels: tuple[LatticeLevel, ...]
     path: np.ndarray = field(repr=False)
     path_times: np.ndarray = field(repr=False)
+    state: _Resume | None = field(default=None, repr=False, compare=False)
 
     @property
     def grid_step(self) -> float:
@@ -360,6 +380,8 @@ def relaxed_lattice_bound(
     stop: Stop | None = None,
     workers: int = 1,
     compiled: bool | None = None,
+    keep_state: bool = False,
+    resume: LatticeBound | None = None,
 ) -> LatticeBound:
     """A rigorous upper bound of ``sum_k w_k b_k`` from the relaxed lattice (module docstring).
 
@@ -424,6 +446,13 @@ def relaxed_lattice_bound(
         The steps' max filter compiled (:mod:`uavap.analysis.cellkernel`, numba; the same
         bound, bit for bit). Default: where :func:`~uavap.analysis.cellkernel.wanted` says
         so for ``time_limit`` (numba loaded already, or a lattice of a few seconds).
+    keep_state : bool
+        Keep in the result what ``resume`` needs (the next level's windows: memory).
+    resume : LatticeBound, optional
+        A result of this function for the same scenario, weights and refinement options,
+        with ``keep_state``: go on from where it stopped (its levels count as this call's;
+        its kept nodes were pruned with its own threshold, at most this one's, so they hold
+        every plan this threshold keeps). certify's final runs go on from their probes.
 
     Returns
     -------
@@ -466,14 +495,34 @@ def relaxed_lattice_bound(
     check_memory(40.0 * (cells + 4) ** 2 * (n_steps + 1), "cells", cells,
                  f"the relaxed lattice ({cells} cells across, {n_steps} steps)",
                  "use fewer cells")
-    windows = _first_windows(scenario, grid, n_steps)
-    levels: list[LatticeLevel] = []
-    best, path, times = math.inf, np.array([scenario.start, scenario.end]), np.array(
-        [0.0, horizon])
-    state = None if windows is None else _LevelState(grid, n_steps, windows)
-    tiling: list[LensBoxes] = []  # the lens caps' boxes, refined level after level
+    options = (cells, ratio, substeps, refine_time_every, max_ratio, lens_caps,
+               tuple(lens_boxes), lens_second_order, tuple(scenario.weights.tolist()))
+    to_refine = None
+    if resume is not None and resume.state is not None:
+        if resume.state.options != options:
+            raise ValueError("resume: a lattice of other options or weights")
+        earlier = resume.state
+        levels = list(earlier.levels)
+        best, path, times = earlier.best, earlier.path, earlier.times
+        tiling = list(earlier.tiling)
+        state, to_refine = earlier.state, earlier.pending
+    else:
+        windows = _first_windows(scenario, grid, n_steps)
+        levels = []
+        best, path, times = math.inf, np.array([scenario.start, scenario.end]), np.array(
+            [0.0, horizon])
+        state = None if windows is None else _LevelState(grid, n_steps, windows)
+        tiling = []  # the lens caps' boxes, refined level after level
+    if to_refine is not None:  # the refinement the earlier call did not do
+        state = _next_state(scenario, *to_refine)
+        to_refine = None
+        if state is None:
+            best = min(best, resolved())
     use_kernel = cellkernel.wanted(time_limit) if compiled is None else (
         bool(compiled) and cellkernel.available())
+    if use_kernel and not cellkernel.ready():
+        cellkernel.warm_up()  # here, not inside a level; one that fails leaves numpy
+        use_kernel = cellkernel.ready()
     while state is not None and len(levels) < max_levels:
         nodes = sum(int(w.mask.sum()) for w in state.windows)
         if nodes > max_nodes:
@@ -511,10 +560,10 @@ def relaxed_lattice_bound(
             path = level_path
             times = np.linspace(0.0, horizon, state.n_steps + 1)
         if rtol is not None and math.isfinite(theta) and best - theta <= rtol * abs(best):
+            state = None  # done: nothing to go on with
             break
         if n_kept == 0:
-            break
-        if time_limit is not None and time.perf_counter() - started > time_limit:
+            state = None
             break
         if refine_time_every == 0:
             # Cells alone double the ratio: not past max_ratio.
@@ -523,16 +572,30 @@ def relaxed_lattice_bound(
                           or _dilation_decides(value, path_in_cells, theta))
         else:
             halve_time = refine_time_every <= 1 or len(levels) % refine_time_every != 0
-        windows = _refined_windows(scenario, state, kept, halve_time)
-        if windows is None:  # some step keeps no cell: no relaxed plan reaches theta
+        if time_limit is not None and time.perf_counter() - started > time_limit:
+            to_refine = (state, kept, halve_time)  # a later call (resume) refines
+            state = None
+            break
+        state = _next_state(scenario, state, kept, halve_time)
+        if state is None:  # some step keeps no cell: no relaxed plan reaches theta
             best = min(best, theta)
-        state = None if windows is None else _LevelState(
-            _Grid(state.grid.origin, state.grid.side / 2.0),
-            2 * state.n_steps if halve_time else state.n_steps, windows)
     if not levels:  # nothing ran: no lattice bound
         best = math.inf
     theta = resolved()
-    return LatticeBound(best, theta, tuple(levels), path, times)
+    saved = None
+    if keep_state and levels:
+        saved = _Resume(options, levels, best, path, times, tiling, state, to_refine)
+    return LatticeBound(best, theta, tuple(levels), path, times, saved)
+
+
+def _next_state(scenario: Scenario, state: _LevelState, kept: list[np.ndarray],
+                halve_time: bool) -> _LevelState | None:
+    """The next level: the children of the kept nodes (None: some step keeps none)."""
+    windows = _refined_windows(scenario, state, kept, halve_time)
+    if windows is None:
+        return None
+    return _LevelState(_Grid(state.grid.origin, state.grid.side / 2.0),
+                       2 * state.n_steps if halve_time else state.n_steps, windows)
 
 
 def lattice_applies(scenario: Scenario) -> bool:

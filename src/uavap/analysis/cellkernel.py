@@ -55,10 +55,11 @@ def wanted(expected_s: float | None) -> bool:
     seconds or more (None: unknown, no), which pay its load (~0.5 s, and ~1 s for a first
     compilation) back: the default solve's lattice (a fraction of a second) does not.
     """
+    if not AVAILABLE:
+        return False
     if ready():
         return True
-    return (AVAILABLE and expected_s is not None and expected_s >= LOAD_WORTH_S
-            and available())
+    return expected_s is not None and expected_s >= LOAD_WORTH_S and available()
 
 
 #: A lattice expected to run at least this many seconds loads numba for the kernel.

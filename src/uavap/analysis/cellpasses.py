@@ -20,17 +20,21 @@ import numpy as np
 
 from uavap.analysis import cellkernel
 from uavap.analysis.cellgrid import _transfer, _Window
-from uavap.util import Stop
+from uavap.util import Stop, default_threads
 
 _POOL_LOCK = threading.Lock()
 _POOL: list[ThreadPoolExecutor] = []
 
 
 def backward_pool() -> ThreadPoolExecutor:
-    """The threads the backward passes and the cell bounds' chunks run on (shared)."""
+    """The threads the backward passes and the cell bounds' chunks run on (shared).
+
+    As many as :func:`~uavap.util.default_threads` (at least 2) when first asked for.
+    """
     with _POOL_LOCK:
         if not _POOL:
-            _POOL.append(ThreadPoolExecutor(4, thread_name_prefix="uavap-lattice"))
+            _POOL.append(ThreadPoolExecutor(max(2, default_threads()),
+                                            thread_name_prefix="uavap-lattice"))
         return _POOL[0]
 
 
@@ -42,12 +46,15 @@ class OutOfTime(Exception):
         self.value = value
 
 
-def _wait_quietly(future: Future[Any]) -> None:
-    """Wait for a pass told to stop (the other pass's error is the one raised)."""
+def _error_of(future: Future[Any]) -> BaseException | None:
+    """Wait for a pass told to stop; its error, unless that is the stop itself."""
     try:
         future.result()
-    except BaseException:
-        pass
+    except OutOfTime:
+        return None
+    except BaseException as err:  # returned: the caller decides which error is raised
+        return err
+    return None
 
 
 def dp_passes(rewards: list[np.ndarray], windows: list[_Window],
@@ -56,12 +63,40 @@ def dp_passes(rewards: list[np.ndarray], windows: list[_Window],
               compiled: bool = False) -> tuple[float, list[np.ndarray]]:
     """The DP's value (the best forward value at the end) and the values through the nodes.
 
-    Past ``deadline`` (``time.perf_counter()``), or once ``stop`` is set, the passes stop
-    with :class:`OutOfTime` (holding the value if the forward pass had ended: it is a bound
-    already). ``rewards[j]`` is -inf outside the cells of ``windows[j]``.
+    Parameters
+    ----------
+    rewards : list of ndarray
+        Node rewards per step, on the cells of ``windows[j]`` (-inf outside its mask).
+    windows : list of _Window
+        The steps' windows.
+    rows : list of (int, int)
+        The stencil's disk rows (:func:`~uavap.analysis.cellgrid._stencil_widths`).
+    deadline : float
+        ``time.perf_counter()`` past which the passes stop.
+    stop : threading.Event, optional
+        Once set, the passes stop as at the deadline.
+    pool : ThreadPoolExecutor, optional
+        Threads for the backward pass, beside the forward one.
+    compiled : bool
+        The spreads are :mod:`uavap.analysis.cellkernel`'s (not where a reward is NaN:
+        the kernel's comparisons would drop it where numpy's maximum spreads it).
+
+    Returns
+    -------
+    value : float
+    through : list of ndarray
+        Per step, the best relaxed value through each node.
+
+    Raises
+    ------
+    OutOfTime
+        Past the deadline or once stopped, holding the value if the forward pass had ended
+        (a bound already).
     """
     n = len(windows) - 1
     pad = max(w for _, w in rows) + 2
+    if compiled and any(bool(np.isnan(r).any()) for r in rewards):
+        compiled = False
     widths = cellkernel.column_widths(rows) if compiled else None
 
     def spread_of(values: np.ndarray, src: _Window, dst: _Window) -> np.ndarray:
@@ -72,8 +107,8 @@ def dp_passes(rewards: list[np.ndarray], windows: list[_Window],
     aborted = threading.Event()  # one pass stopped: the other stops too
 
     def check_time(j: int) -> None:
-        if j % 8 == 0 and (time.perf_counter() > deadline or aborted.is_set()
-                           or (stop is not None and stop.is_set())):
+        if aborted.is_set() or (j % 8 == 0 and (
+                time.perf_counter() > deadline or (stop is not None and stop.is_set()))):
             aborted.set()
             raise OutOfTime()
 
@@ -89,10 +124,14 @@ def dp_passes(rewards: list[np.ndarray], windows: list[_Window],
         # Each step's spread is kept for the through-values.
         spreads: list[np.ndarray] = [np.empty(0)] * n
         backward = rewards[-1]
-        for j in range(n - 1, -1, -1):
-            check_time(j)
-            spreads[j] = spread_of(backward, windows[j + 1], windows[j])
-            backward = spreads[j] + rewards[j]
+        try:
+            for j in range(n - 1, -1, -1):
+                check_time(j)
+                spreads[j] = spread_of(backward, windows[j + 1], windows[j])
+                backward = spreads[j] + rewards[j]
+        except BaseException:
+            aborted.set()  # the forward pass stops too
+            raise
         return spreads
 
     check_time(0)
@@ -107,15 +146,21 @@ def dp_passes(rewards: list[np.ndarray], windows: list[_Window],
         later = pool.submit(backward_pass)
         try:
             forward = forward_pass()
-        except BaseException:
+        except BaseException as err:
             aborted.set()
-            _wait_quietly(later)
+            other = _error_of(later)
+            if isinstance(err, OutOfTime) and other is not None:
+                raise other from None  # the backward pass failed: that stopped this one
             raise
         value = float(np.max(forward[-1]))
         try:
             spreads = later.result()
         except OutOfTime:
             raise OutOfTime(value) from None
+        except BaseException:  # an error there, or an interrupt while waiting here
+            aborted.set()
+            _error_of(later)
+            raise
     through = forward  # the forward values plus the spread of the backward ones, in place
     for j in range(n):
         through[j] += spreads[j]

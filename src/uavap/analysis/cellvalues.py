@@ -19,7 +19,6 @@ _SAFETY = 1e-12
 _MARGIN = 1e-10
 
 
-
 def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
                  radii: np.ndarray, pool: ThreadPoolExecutor | None = None) -> np.ndarray:
     """Upper bounds of C over each square (centre, half-side) dilated by each radius: (P, m).

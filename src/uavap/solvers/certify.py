@@ -96,9 +96,9 @@ POTENTIAL_BESIDE_MIN_TIME = 15.0
 #: Seconds left below which the potential is not tried (a fit cut short gives a poor phi:
 #: at T = 12 the bound was 13.2 in 2.3 s and 8.65 in 8.5 s).
 POTENTIAL_MIN_TIME = 4.0
-#: Seconds from which certify, called without the front door's :func:`prepare`, loads the
-#: lattice's compiled kernel itself before its probes (~0.6 s from numba's disk cache, ~1.5 s
-#: for a first compilation).
+#: Seconds from which certify loads the lattice's compiled kernel (:func:`prepare` during
+#: the solve; certify called on its own, before its probes): ~0.6 s from numba's disk
+#: cache, ~1.5 s for a first compilation.
 KERNEL_MIN_TIME = 10.0
 #: A relaxed path farther than this (in altitudes) from the plan at some time seeds the NLP.
 SEED_DISTANCE = 0.5
@@ -137,15 +137,18 @@ def prepare(scenario: Any, time_limit: float | None) -> None:
     cellkernel`); loaded during certify itself it held the GIL while the first probe ran
     (the default scenario at T = 20: that probe got 1 level instead of 3, and the gap went
     0.243 -> 0.372 % in one run). Certify's lattices use the kernel once it is there
-    (:func:`certify` called on its own, with :data:`KERNEL_MIN_TIME` or more, loads it
-    before its probes). Not on thin lenses, where the potential takes most of the time.
+    (:func:`certify` called on its own loads it before its probes). Only for time limits of
+    :data:`KERNEL_MIN_TIME` or more, and not on thin lenses, where the potential takes most
+    of the time. The thread may outlive the solve (a daemon: it never holds the process).
     """
     limit = DEFAULT_TIME_LIMIT if time_limit is None else time_limit
     if not isinstance(scenario, Scenario) or not lattice_applies(scenario):
         return
     if stretch(scenario) <= POTENTIAL_MAX_STRETCH:
         return
-    if not cellkernel.ready() and not cellkernel.warming() and cellkernel.wanted(limit):
+    # numba's import itself is the warm-up's: the solve does not wait for it.
+    if (cellkernel.AVAILABLE and limit >= KERNEL_MIN_TIME and not cellkernel.ready()
+            and not cellkernel.warming()):
         threading.Thread(target=cellkernel.warm_up, daemon=True, name="uavap-kernel").start()
 
 
@@ -276,17 +279,20 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
             nlp = get_method("nlp")
             can_seed = nlp.accepts(sc) is None
 
-            def run(schedule: dict[str, Any], share: float, stage: str) -> LatticeBound | None:
-                # One lattice within ``share`` seconds; after a final run, the NLP from its
-                # relaxed path if it leaves the plan (a better plan replaces the answer, raising
-                # the threshold; a probe's path is a coarse one, and its final run follows).
+            def run(schedule: dict[str, Any], share: float, stage: str,
+                    resume: LatticeBound | None = None) -> LatticeBound | None:
+                # One lattice within ``share`` seconds (a final run goes on from its probe);
+                # after a final run, the NLP from its relaxed path if it leaves the plan (a
+                # better plan replaces the answer, raising the threshold; a probe's path is
+                # a coarse one, and its final run follows).
                 nonlocal best, lattice
                 # Every core when the potential's thread is not running beside.
                 beside = potential_thread is not None and potential_thread.is_alive()
                 lattice_now = objective_lattice_bound(
                     sc, threshold_of(best), rtol=tol, time_limit=share, max_levels=14,
                     stop=lattice_stop, workers=1 if beside else default_threads(),
-                    compiled=cellkernel.ready(), **schedule)
+                    compiled=cellkernel.ready(), keep_state=stage == "probe",
+                    resume=resume, **schedule)
                 if lattice_now is None or not lattice_now.levels:  # no time for a level
                     return None
                 if lattice is None or lattice_now.value < lattice.value:
@@ -324,6 +330,7 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
             # coarse levels again, a small part of it): a run whose next level would not fit
             # leaves its time to the next. A schedule whose probe ran no level comes last.
             probes: list[tuple[float, int]] = []
+            probed: dict[int, LatticeBound] = {}
             total = time_left()
             for index, schedule in enumerate(SCHEDULES):
                 remaining = time_left()
@@ -331,11 +338,13 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
                     break
                 probe = run(schedule, min(total * PROBE_SHARE, remaining), "probe")
                 probes.append((math.inf if probe is None else probe.value, index))
+                if probe is not None:
+                    probed[index] = probe
             for _, index in sorted(probes):
                 remaining = time_left()
                 if remaining is None:
                     break
-                run(SCHEDULES[index], remaining, "final")
+                run(SCHEDULES[index], remaining, "final", resume=probed.pop(index, None))
     except BaseException:
         potential_stop.set()
         if potential_thread is not None:
