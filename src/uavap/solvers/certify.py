@@ -11,7 +11,10 @@
 It also runs the potential bound (:mod:`uavap.analysis.potential`, no relaxed speed) and
 keeps the smaller: on short horizons (T <= 1.25 T_min, a thin lens) first, with most of the
 time and every core; up to 3 T_min on a thread of its own beside the lattice (each with all
-the time left; the first to meet the tolerance stops the other).
+the time left; the first to meet the tolerance stops the other). Where the potential is
+not running beside it, the lattice uses every core (its backward passes beside its forward
+ones) and, once loaded, the compiled max filter (:func:`prepare`,
+:mod:`uavap.analysis.cellkernel`).
 
 ``stats["bound"]`` records which bound is attached (``method``: ``"lens"``, ``"relaxed
 lattice"`` or ``"potential"``), the values and the lattice's resolution; ``stats["certify"]``
@@ -72,7 +75,10 @@ SCHEDULES: tuple[dict[str, Any], ...] = (
 #: left to the third): the default scenario at T = 20 went 0.268 -> 0.243 % (T = 12, 24, 40
 #: unchanged); the random cases improved in 6 (case 1 4.6 -> 3.6 %, 17 2.0 -> 1.4 %, 26
 #: 3.1 -> 2.3 %), got worse in 1 (case 7, 2.2 -> 3.0 %, its first schedule's probe ranks
-#: it last), median and max unchanged (0.79 and 6.85 %).
+#: it last), median and max unchanged (0.79 and 6.85 %). A final run goes on from its probe
+#: (its levels, lens tiling and next level: ``relaxed_lattice_bound(..., resume=)``) instead
+#: of running the probe's levels again: the default scenario at T = 20 then fits its sixth
+#: level in 10 s in each of 3 runs (0.243 %), where it had flipped between 0.243 and 0.268 %.
 PROBE_SHARE = 0.1
 #: On short horizons (T at most this times the direct flight's time: a thin lens, where the
 #: lattice's relaxed speed decides) certify first spends POTENTIAL_SHARE of its time on the
@@ -326,9 +332,9 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
                 return None if done or remaining <= 0 else remaining
 
             # Each refinement schedule first runs in a share of the time (its coarse levels
-            # cost little); then, best first, they run again with all the time left (their
-            # coarse levels again, a small part of it): a run whose next level would not fit
-            # leaves its time to the next. A schedule whose probe ran no level comes last.
+            # cost little); then, best first, each goes on from its probe with all the time
+            # left: a run whose next level would not fit leaves its time to the next. A
+            # schedule whose probe ran no level comes last.
             probes: list[tuple[float, int]] = []
             probed: dict[int, LatticeBound] = {}
             total = time_left()
