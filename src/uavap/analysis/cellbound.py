@@ -61,7 +61,7 @@ from uavap.analysis.cellgrid import (
 from uavap.analysis.cellpasses import OutOfTime, backward_pool, dp_passes
 from uavap.analysis.cellvalues import _cell_bounds
 from uavap.analysis.lens import LensBoxes, lens_interval_bounds_from
-from uavap.model.limits import check_memory
+from uavap.model.limits import check_memory, memory_budget
 from uavap.model.scenario import Scenario
 from uavap.util import Stop
 
@@ -73,8 +73,20 @@ DEFAULT_RATIO = 2.0
 DEFAULT_SUBSTEPS = 4
 #: Cells across the reachable region at the coarsest level.
 DEFAULT_CELLS = 48
-#: Most nodes a level may hold (memory: ~40 bytes each).
-MAX_NODES = 30_000_000
+#: Most nodes a level may hold, whatever the memory.
+MAX_NODES = 200_000_000
+#: Peak bytes per node of a level (measured: 89-90 on quality.py's cases 16 and 19 at 12.7
+#: and 19.7 million nodes: windows, rewards, forward values, spreads, masks), and the share
+#: of the available memory (:func:`~uavap.model.limits.memory_budget`) a level may take:
+#: the default cap on a level's nodes. A fixed 30 million had stopped certify on cases 16
+#: and 19 with a third of its time left once the compiled filter made levels fast.
+BYTES_PER_NODE = 100
+MEMORY_SHARE = 0.5
+#: A level whose whole run would not end within the time limit runs its forward pass alone
+#: where that is predicted to end within it (from the last level's shares of time before
+#: its passes and up to its forward pass's end, the pass's halved when it is split over two
+#: threads): its DP value bounds every plan, and it is the last level.
+FORWARD_ONLY = True
 #: ``refine_time_every=ADAPTIVE``: every level halves the cells, and halves the time step
 #: only where the level's relaxed path says its rewards' time dilation is looser than its
 #: cells (:func:`_dilation_decides`), or once ``V delta / g`` reaches
@@ -106,6 +118,11 @@ class LatticeLevel:
     lens_time_s : float
         The part of it spent on the lens caps (their cost follows the time pieces, the
         rest the nodes).
+    forward_share : float
+        The share of ``time_s`` up to the end of its forward pass (what a level run for its
+        value alone takes: :data:`FORWARD_ONLY`).
+    prep_share : float
+        The share of ``time_s`` before its passes (lens caps, rewards).
     """
 
     grid_step: float
@@ -116,6 +133,8 @@ class LatticeLevel:
     kept: int
     time_s: float
     lens_time_s: float = 0.0
+    forward_share: float = 1.0
+    prep_share: float = 1.0
 
 
 @dataclass
@@ -214,6 +233,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
                  tiling: list[LensBoxes] | None = None, deadline: float = math.inf,
                  lens_second_order: bool = True, stop: Stop | None = None,
                  pool: ThreadPoolExecutor | None = None, compiled: bool = False,
+                 forward_only: bool = False, timings: dict[str, float] | None = None,
                  ) -> tuple[float, list[np.ndarray], int, np.ndarray, float, float]:
     """Forward and backward DP: value, kept masks, nodes, best path, its value, lens time.
 
@@ -227,6 +247,9 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
     ``stop`` set stops the passes like the deadline. ``pool``: a thread for the backward
     pass, beside the forward one (the same values: each max is exact). ``compiled``: the
     steps' max filter is :mod:`uavap.analysis.cellkernel`'s (the same values).
+    ``forward_only``: the forward pass alone, its value raised as :class:`_OutOfTime`
+    (a level run for its bound, with no next level). ``timings`` gets ``"forward_end"``,
+    ``time.perf_counter()`` when the forward pass ended.
     """
     grid, n = state.grid, state.n_steps
     horizon, speed = scenario.horizon, scenario.uav.max_speed
@@ -263,20 +286,23 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
     lens_time = time.perf_counter() - lens_started if lens_caps else 0.0
     offsets = np.arange(1, substeps + 1)
     ones = np.ones(substeps)  # sums over the pieces as a matrix-vector product (fast)
-    rewards: list[np.ndarray] = []
-    offset = 0
-    for j, win in enumerate(windows):
-        b = cell_bounds[inverse[offset : offset + counts[j]]]
-        offset += counts[j]
+    starts = np.concatenate([[0], np.cumsum(counts)])
+
+    def reward(j: int) -> np.ndarray:
+        b = cell_bounds[inverse[starts[j] : starts[j + 1]]]
         total = np.zeros(b.shape[0])
         for side in ((2 * substeps * j + offsets - 1) if j < n else None,
                      (2 * substeps * j - offsets) if j > 0 else None):
             if side is None:
                 continue
             total += (np.minimum(b, lens[side]) if lens is not None else b) @ ones
-        r = np.full(win.shape, -np.inf)
-        r[win.mask] = piece * total
-        rewards.append(r)
+        r = np.full(windows[j].shape, -np.inf)
+        r[windows[j].mask] = piece * total
+        return r
+
+    # Each step's rewards on their own: on threads with a pool (the same values).
+    steps = range(len(windows))
+    rewards = list(pool.map(reward, steps)) if pool is not None else [reward(j) for j in steps]
     for j, point in ((0, scenario.start), (n, scenario.end)):
         b = np.minimum(_cell_bounds(scenario, point[None, :], 0.0, radii), cap)[0]
         side = 2 * substeps * j + offsets - 1 if j == 0 else 2 * substeps * j - offsets
@@ -285,7 +311,8 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
 
     try:
         value, through = dp_passes(rewards, windows, rows, deadline=deadline, stop=stop,
-                                   pool=pool, compiled=compiled)
+                                   pool=pool, compiled=compiled, forward_only=forward_only,
+                                   timings=timings)
     except OutOfTime as out:
         raise _OutOfTime(None if out.value is None else out.value * (1 + _FINAL)) from None
     if callable(threshold):
@@ -369,7 +396,7 @@ def relaxed_lattice_bound(
     cells: int = DEFAULT_CELLS,
     ratio: float = DEFAULT_RATIO,
     substeps: int = DEFAULT_SUBSTEPS,
-    max_nodes: int = MAX_NODES,
+    max_nodes: int | None = None,
     total_nodes: int | None = None,
     refine_time_every: int = 1,
     max_ratio: float = ADAPTIVE_MAX_RATIO,
@@ -412,8 +439,10 @@ def relaxed_lattice_bound(
         ``V delta / g``: the stencil's radius in cells (>= 1).
     substeps : int
         Sub-steps per half step in the node reward (more: tighter, slower).
-    max_nodes : int
-        A level that would hold more space-time nodes is not run.
+    max_nodes : int, optional
+        A level that would hold more space-time nodes is not run (default: what
+        :data:`MEMORY_SHARE` of the available memory holds at :data:`BYTES_PER_NODE`, at
+        most :data:`MAX_NODES`).
     total_nodes : int, optional
         A deterministic work budget: no level is started that would bring the nodes of all
         levels above it (the first level always runs).
@@ -518,6 +547,8 @@ def relaxed_lattice_bound(
         to_refine = None
         if state is None:
             best = min(best, resolved())
+    node_cap = max_nodes if max_nodes is not None else min(
+        MAX_NODES, int(memory_budget() * MEMORY_SHARE / BYTES_PER_NODE))
     use_kernel = cellkernel.wanted(time_limit) if compiled is None else (
         bool(compiled) and cellkernel.available())
     if use_kernel and not cellkernel.ready():
@@ -525,24 +556,34 @@ def relaxed_lattice_bound(
         use_kernel = cellkernel.ready()
     while state is not None and len(levels) < max_levels:
         nodes = sum(int(w.mask.sum()) for w in state.windows)
-        if nodes > max_nodes:
+        if nodes > node_cap:
             break
         if levels and total_nodes is not None and (
                 sum(level.nodes for level in levels) + nodes > total_nodes):
             break
         if levels and stop is not None and stop.is_set():
             break
+        forward_only = False
         if levels and time_limit is not None:
             predicted = _predicted_time(levels, state.n_steps, nodes)
-            if time.perf_counter() - started + predicted > time_limit:
-                break
+            left = time_limit - (time.perf_counter() - started)
+            if predicted > left:
+                # Its forward pass alone may fit: the level's DP value is a bound too.
+                last = levels[-1]
+                split = 2.0 if workers > 1 and use_kernel else 1.0
+                share = last.prep_share + (last.forward_share - last.prep_share) / split
+                if not (FORWARD_ONLY and predicted * share <= left):
+                    break
+                forward_only = True
         level_start = time.perf_counter()
+        timings: dict[str, float] = {}
         try:
             dp_value, kept, nodes, level_path, path_in_cells, lens_time = _solve_level(
                 scenario, state, substeps, resolved, cap, lens_caps, lens_boxes, tiling,
                 deadline=math.inf if time_limit is None else started + time_limit,
                 lens_second_order=lens_second_order, stop=stop,
-                pool=backward_pool() if workers > 1 else None, compiled=use_kernel)
+                pool=backward_pool() if workers > 1 else None, compiled=use_kernel,
+                forward_only=forward_only, timings=timings)
         except _OutOfTime as out:  # the limit is firm: the level stops here
             theta = resolved()
             if out.value is not None and max(out.value, theta) < best:
@@ -553,8 +594,11 @@ def relaxed_lattice_bound(
         theta = resolved()
         value = max(dp_value, theta)
         n_kept = int(sum(int(k.sum()) for k in kept))
+        level_time = time.perf_counter() - level_start
+        shares = [min((timings.get(key, level_start + level_time) - level_start)
+                      / max(level_time, 1e-9), 1.0) for key in ("forward_end", "passes_start")]
         levels.append(LatticeLevel(state.grid.side, state.n_steps, value, dp_value, nodes,
-                                   n_kept, time.perf_counter() - level_start, lens_time))
+                                   n_kept, level_time, lens_time, *shares))
         if value < best:
             best = value
             path = level_path
@@ -576,7 +620,8 @@ def relaxed_lattice_bound(
             to_refine = (state, kept, halve_time)  # a later call (resume) refines
             state = None
             break
-        state = _next_state(scenario, state, kept, halve_time)
+        state = _next_state(scenario, state, kept, halve_time,
+                            backward_pool() if workers > 1 else None)
         if state is None:  # some step keeps no cell: no relaxed plan reaches theta
             best = min(best, theta)
     if not levels:  # nothing ran: no lattice bound
@@ -589,9 +634,10 @@ def relaxed_lattice_bound(
 
 
 def _next_state(scenario: Scenario, state: _LevelState, kept: list[np.ndarray],
-                halve_time: bool) -> _LevelState | None:
+                halve_time: bool, pool: ThreadPoolExecutor | None = None,
+                ) -> _LevelState | None:
     """The next level: the children of the kept nodes (None: some step keeps none)."""
-    windows = _refined_windows(scenario, state, kept, halve_time)
+    windows = _refined_windows(scenario, state, kept, halve_time, pool)
     if windows is None:
         return None
     return _LevelState(_Grid(state.grid.origin, state.grid.side / 2.0),

@@ -14,6 +14,7 @@ zone still moves between kept cells within ``V delta`` per step.
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -185,10 +186,12 @@ def _children(win: _Window) -> _Window:
 
 
 def _refined_windows(scenario: Scenario, coarse: _LevelState,
-                     kept: list[np.ndarray], halve_time: bool = True) -> list[_Window] | None:
+                     kept: list[np.ndarray], halve_time: bool = True,
+                     pool: ThreadPoolExecutor | None = None) -> list[_Window] | None:
     """Windows of the next level: children of kept nodes, and the cells between them.
 
     With ``halve_time`` False only the cells are halved (same times, ratio doubled).
+    ``pool``: threads for the windows' dilations (the same windows).
     """
     grid = _Grid(coarse.grid.origin, coarse.grid.side / 2.0)
     if not halve_time:
@@ -214,11 +217,14 @@ def _refined_windows(scenario: Scenario, coarse: _LevelState,
     if any(w is None for w in even):
         return None
     # Each even window dilated once by the stencil (boolean), over its bbox + pad.
-    dilated = []
-    for win in even:
+    def dilate(win: _Window) -> tuple[int, int, np.ndarray]:
         padded = np.zeros((win.shape[0] + 2 * pad, win.shape[1] + 2 * pad), dtype=bool)
         padded[pad:-pad, pad:-pad] = win.mask
-        dilated.append((win.i0 - pad, win.k0 - pad, _max_filter(padded, rows)))
+        return win.i0 - pad, win.k0 - pad, _max_filter(padded, rows)
+
+    windows = [w for w in even if w is not None]
+    dilated = list(pool.map(dilate, windows)) if pool is not None else [
+        dilate(w) for w in windows]
     out: list[_Window] = []
     for j in range(coarse.n_steps):
         out.append(even[j])

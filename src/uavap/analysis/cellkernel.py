@@ -189,13 +189,19 @@ def warming() -> bool:
 def transfer(values: np.ndarray, src_i0: int, src_k0: int, dst_i0: int, dst_k0: int,
              dst_shape: tuple[int, int], widths: np.ndarray) -> np.ndarray:
     """The compiled :func:`_transfer_rows` into a new array of ``dst_shape``."""
-    kernel = _kernel()
     out = np.empty(dst_shape)
-    buffer = np.empty((int(widths.max()) + 1, values.shape[1]))
-    kernel(np.ascontiguousarray(values, dtype=np.float64), int(src_i0), int(src_k0),
-           int(dst_i0), int(dst_k0), out, widths, buffer)
+    transfer_into(values, src_i0, src_k0, dst_i0, dst_k0, out, widths)
     return out
 
 
+def transfer_into(values: np.ndarray, src_i0: int, src_k0: int, dst_i0: int, dst_k0: int,
+                  out: np.ndarray, widths: np.ndarray) -> None:
+    """:func:`transfer` into ``out`` (C-contiguous rows: a band of a larger output)."""
+    kernel = _kernel()
+    buffer = np.empty((int(widths.max()) + 1, values.shape[1]))
+    kernel(np.ascontiguousarray(values, dtype=np.float64), int(src_i0), int(src_k0),
+           int(dst_i0), int(dst_k0), out, widths, buffer)
+
+
 __all__ = ["AVAILABLE", "LOAD_WORTH_S", "available", "column_widths", "ready", "transfer",
-           "wanted", "warm_up", "warming"]
+           "transfer_into", "wanted", "warm_up", "warming"]

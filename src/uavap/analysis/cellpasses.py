@@ -59,8 +59,9 @@ def _error_of(future: Future[Any]) -> BaseException | None:
 
 def dp_passes(rewards: list[np.ndarray], windows: list[_Window],
               rows: list[tuple[int, int]], *, deadline: float, stop: Stop | None = None,
-              pool: ThreadPoolExecutor | None = None,
-              compiled: bool = False) -> tuple[float, list[np.ndarray]]:
+              pool: ThreadPoolExecutor | None = None, compiled: bool = False,
+              forward_only: bool = False,
+              timings: dict[str, float] | None = None) -> tuple[float, list[np.ndarray]]:
     """The DP's value (the best forward value at the end) and the values through the nodes.
 
     Parameters
@@ -80,6 +81,12 @@ def dp_passes(rewards: list[np.ndarray], windows: list[_Window],
     compiled : bool
         The spreads are :mod:`uavap.analysis.cellkernel`'s (not where a reward is NaN:
         the kernel's comparisons would drop it where numpy's maximum spreads it).
+    forward_only : bool
+        The forward pass alone; its value is raised as :class:`OutOfTime` (with a pool and
+        the kernel, each step's spread is split over two threads by rows).
+    timings : dict, optional
+        Gets ``"passes_start"`` and ``"forward_end"``: ``time.perf_counter()`` when the
+        passes began and when the forward pass ended.
 
     Returns
     -------
@@ -99,10 +106,23 @@ def dp_passes(rewards: list[np.ndarray], windows: list[_Window],
         compiled = False
     widths = cellkernel.column_widths(rows) if compiled else None
 
+    split = forward_only and pool is not None and widths is not None
+
     def spread_of(values: np.ndarray, src: _Window, dst: _Window) -> np.ndarray:
         if widths is None:
             return _transfer(values, src, dst, rows, pad)
-        return cellkernel.transfer(values, src.i0, src.k0, dst.i0, dst.k0, dst.shape, widths)
+        if not split or dst.shape[0] < 8:
+            return cellkernel.transfer(values, src.i0, src.k0, dst.i0, dst.k0, dst.shape,
+                                       widths)
+        out = np.empty(dst.shape)
+        half = dst.shape[0] // 2
+        assert pool is not None
+        lower = pool.submit(cellkernel.transfer_into, values, src.i0, src.k0, dst.i0,
+                            dst.k0, out[:half], widths)
+        cellkernel.transfer_into(values, src.i0, src.k0, dst.i0 + half, dst.k0, out[half:],
+                                 widths)
+        lower.result()
+        return out
 
     aborted = threading.Event()  # one pass stopped: the other stops too
 
@@ -134,9 +154,18 @@ def dp_passes(rewards: list[np.ndarray], windows: list[_Window],
             raise
         return spreads
 
+    if timings is not None:
+        timings["passes_start"] = time.perf_counter()
     check_time(0)
+    if forward_only:
+        forward = forward_pass()
+        if timings is not None:
+            timings["forward_end"] = time.perf_counter()
+        raise OutOfTime(float(np.max(forward[-1])))
     if pool is None:
         forward = forward_pass()
+        if timings is not None:
+            timings["forward_end"] = time.perf_counter()
         value = float(np.max(forward[-1]))
         try:
             spreads = backward_pass()
@@ -152,6 +181,8 @@ def dp_passes(rewards: list[np.ndarray], windows: list[_Window],
             if isinstance(err, OutOfTime) and other is not None:
                 raise other from None  # the backward pass failed: that stopped this one
             raise
+        if timings is not None:
+            timings["forward_end"] = time.perf_counter()
         value = float(np.max(forward[-1]))
         try:
             spreads = later.result()
