@@ -398,6 +398,32 @@ def test_a_lattice_goes_on_from_where_it_stopped():
         relaxed_lattice_bound(sc, threshold=threshold, max_levels=3, ratio=1.5, resume=first)
 
 
+def test_a_level_run_for_its_forward_pass_alone_gives_its_dp_value(monkeypatch):
+    """Where only a level's forward pass fits, its DP value is the bound, and it is last."""
+    import uavap.analysis.cellbound as cellbound
+
+    sc = dataclasses.replace(default_scenario(), horizon=24.0)
+    whole = relaxed_lattice_bound(sc, threshold=31.9, max_levels=4)
+    monkeypatch.setattr(cellbound, "_what_fits", lambda levels, *args, **kwargs: (
+        "level" if len(levels) < 3 else "forward"))
+    cut = relaxed_lattice_bound(sc, threshold=31.9, max_levels=6, time_limit=1e6)
+    assert len(cut.levels) == 4 and cut.levels[-1].kept == 0
+    assert cut.levels[-1].dp_value == pytest.approx(whole.levels[3].dp_value, rel=1e-8)
+    assert cut.value == pytest.approx(whole.value, rel=1e-8) and cut.value >= whole.value
+
+
+def test_what_fits_a_level_its_forward_pass_or_nothing():
+    from uavap.analysis.cellbound import _what_fits
+
+    last = LatticeLevel(0.1, 96, 10.0, 10.0, 1000, 500, time_s=1.0, lens_time_s=0.0,
+                        forward_share=0.8, prep_share=0.4)
+    # Time per node: the next level of 4,000 nodes is predicted at 1.15 * 4 = 4.6 s.
+    assert _what_fits([last], 192, 4000, left=5.0, split=False) == "level"
+    assert _what_fits([last], 192, 4000, left=4.0, split=False) == "forward"  # 0.8 * 4.6
+    assert _what_fits([last], 192, 4000, left=3.0, split=False) is None
+    assert _what_fits([last], 192, 4000, left=3.0, split=True) == "forward"  # 0.6 * 4.6
+
+
 def test_threshold_given_later_gives_the_same_bound():
     """auto starts the lattice before it knows its threshold: asked once, the same bound."""
     sc = default_scenario()

@@ -565,16 +565,12 @@ def relaxed_lattice_bound(
             break
         forward_only = False
         if levels and time_limit is not None:
-            predicted = _predicted_time(levels, state.n_steps, nodes)
-            left = time_limit - (time.perf_counter() - started)
-            if predicted > left:
-                # Its forward pass alone may fit: the level's DP value is a bound too.
-                last = levels[-1]
-                split = 2.0 if workers > 1 and use_kernel else 1.0
-                share = last.prep_share + (last.forward_share - last.prep_share) / split
-                if not (FORWARD_ONLY and predicted * share <= left):
-                    break
-                forward_only = True
+            run = _what_fits(levels, state.n_steps, nodes,
+                             time_limit - (time.perf_counter() - started),
+                             split=workers > 1 and use_kernel)
+            if run is None:
+                break
+            forward_only = run == "forward"
         level_start = time.perf_counter()
         timings: dict[str, float] = {}
         try:
@@ -631,6 +627,22 @@ def relaxed_lattice_bound(
     if keep_state and levels:
         saved = _Resume(options, levels, best, path, times, tiling, state, to_refine)
     return LatticeBound(best, theta, tuple(levels), path, times, saved)
+
+
+def _what_fits(levels: list[LatticeLevel], n_steps: int, nodes: int, left: float,
+               split: bool) -> str | None:
+    """``"level"``, ``"forward"`` (its forward pass alone: :data:`FORWARD_ONLY`) or None.
+
+    The whole level is predicted by :func:`_predicted_time`; its forward pass alone by the
+    last level's shares of time before its passes and up to its forward pass's end (the
+    pass's share halved when it is ``split`` over two threads).
+    """
+    predicted = _predicted_time(levels, n_steps, nodes)
+    if predicted <= left:
+        return "level"
+    last = levels[-1]
+    share = last.prep_share + (last.forward_share - last.prep_share) / (2.0 if split else 1.0)
+    return "forward" if FORWARD_ONLY and predicted * share <= left else None
 
 
 def _next_state(scenario: Scenario, state: _LevelState, kept: list[np.ndarray],
