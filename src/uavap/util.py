@@ -125,6 +125,25 @@ def format_bit_rate(value: float, digits: int = 4) -> str:
     return format_si(value, "bit/s", digits)
 
 
+_NUMBA_IMPORTS: list[bool] = []
+
+
+def numba_imports() -> bool:
+    """Whether numba imports in this process (tried once, ~0.5 s the first time).
+
+    An installed numba that does not import (numba pins the numpy versions it supports)
+    gives False: the compiled kernels' callers then use their numpy versions.
+    """
+    if not _NUMBA_IMPORTS:
+        try:
+            import numba  # noqa: F401
+        except Exception:  # pragma: no cover - depends on the installed versions
+            _NUMBA_IMPORTS.append(False)
+        else:
+            _NUMBA_IMPORTS.append(True)
+    return _NUMBA_IMPORTS[0]
+
+
 def default_threads() -> int:
     """``UAVAP_THREADS`` if it is a positive integer, else the usable cores (at most 4).
 

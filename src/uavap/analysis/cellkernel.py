@@ -25,27 +25,22 @@ from typing import Any
 
 import numpy as np
 
+from uavap.util import numba_imports
+
 #: Whether numba is installed (set False to force the numpy filter).
 AVAILABLE = importlib.util.find_spec("numba") is not None
 _compiled: Any = None
-_imports: bool | None = None
+_broken = False  # the kernel did not compile: numpy from then on
 _LOCK = threading.Lock()
 _WARMING = threading.Event()
 
 
 def available() -> bool:
-    """Whether the compiled kernel can run: numba installed and importable (tried once)."""
-    global _imports
-    if not AVAILABLE:
-        return False
-    if _imports is None:
-        try:
-            import numba  # noqa: F401
-        except Exception:  # pragma: no cover - depends on the installed versions
-            _imports = False
-        else:
-            _imports = True
-    return _imports
+    """Whether the compiled kernel can run: numba installed and importable (tried once).
+
+    False too once the kernel failed to compile (:func:`warm_up`).
+    """
+    return AVAILABLE and not _broken and numba_imports()
 
 
 def wanted(expected_s: float | None) -> bool:
@@ -171,14 +166,14 @@ def warm_up() -> None:
 
     A kernel that does not compile leaves the lattices on the numpy filter.
     """
-    global _imports
+    global _broken
     _WARMING.set()
     if not available():
         return
     try:
         _kernel()
     except Exception:  # pragma: no cover - depends on the installed numba
-        _imports = False
+        _broken = True
 
 
 def warming() -> bool:

@@ -28,31 +28,23 @@ from typing import Any
 
 import numpy as np
 
+from uavap.util import numba_imports
+
 #: Whether numba is installed (set False to force the numpy kernels). numba is imported
 #: (0.2 s) by :func:`available` and the kernel compiled (1 s, then cached on disk) on the
 #: first :func:`backward_steps` call.
 AVAILABLE = importlib.util.find_spec("numba") is not None
 _compiled: Any = None
-_imports: bool | None = None
 
 
 def available() -> bool:
     """Whether the compiled kernel can run: numba installed and importable (tried once).
 
     An installed numba that does not import (numba pins the numpy versions it supports)
-    makes this False, so that the DP falls back to its numpy kernels.
+    makes this False, so that the DP falls back to its numpy kernels
+    (:func:`uavap.util.numba_imports`).
     """
-    global _imports
-    if not AVAILABLE:
-        return False
-    if _imports is None:
-        try:
-            import numba  # noqa: F401
-        except Exception:  # pragma: no cover - depends on the installed versions
-            _imports = False
-        else:
-            _imports = True
-    return _imports
+    return AVAILABLE and numba_imports()
 
 #: What a process pays before the first compiled step: importing numba (~0.5 s) and
 #: loading the cached kernel (0.1-0.3 s; a first compilation takes ~1 s more). Charged by
