@@ -78,8 +78,9 @@ MAX_NODES = 200_000_000
 #: Peak bytes per node of a level (measured: 89-90 on quality.py's cases 16 and 19 at 12.7
 #: and 19.7 million nodes: windows, rewards, forward values, spreads, masks), and the share
 #: of the available memory (:func:`~uavap.model.limits.memory_budget`) a level may take:
-#: the default cap on a level's nodes. A fixed 30 million had stopped certify on cases 16
-#: and 19 with a third of its time left once the compiled filter made levels fast.
+#: the default cap on a level's nodes. Once the compiled filter made levels fast, a fixed
+#: 30 million was what stopped certify's lattice on cases 16 and 19 with a third of its
+#: time left (now the time does: their next level is predicted at about 19 s).
 BYTES_PER_NODE = 100
 MEMORY_SHARE = 0.5
 #: A level whose whole run would not end within the time limit runs its forward pass alone

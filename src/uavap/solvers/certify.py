@@ -77,8 +77,8 @@ SCHEDULES: tuple[dict[str, Any], ...] = (
 #: 3.1 -> 2.3 %), got worse in 1 (case 7, 2.2 -> 3.0 %, its first schedule's probe ranks
 #: it last), median and max unchanged (0.79 and 6.85 %). A final run goes on from its probe
 #: (its levels, lens tiling and next level: ``relaxed_lattice_bound(..., resume=)``) instead
-#: of running the probe's levels again: the default scenario at T = 20 then fits its sixth
-#: level in 10 s in each of 3 runs (0.243 %), where it had flipped between 0.243 and 0.268 %.
+#: of running the probe's levels again, so the finals keep the probes' share of the time
+#: (the random cases: docs/theory.md, "Speed").
 PROBE_SHARE = 0.1
 #: On short horizons (T at most this times the direct flight's time: a thin lens, where the
 #: lattice's relaxed speed decides) certify first spends POTENTIAL_SHARE of its time on the
@@ -140,10 +140,9 @@ def prepare(scenario: Any, time_limit: float | None) -> None:
     """Load the lattice's compiled kernel on a thread of its own, while the solve runs.
 
     Certify's lattices run for seconds, worth numba's load (~0.6 s, :mod:`uavap.analysis.
-    cellkernel`); loaded during certify itself it held the GIL while the first probe ran
-    (the default scenario at T = 20: that probe got 1 level instead of 3, and the gap went
-    0.243 -> 0.372 % in one run). Certify's lattices use the kernel once it is there
-    (:func:`certify` called on its own loads it before its probes). Only for time limits of
+    cellkernel`); loaded during certify itself it takes that from certify's time, holding
+    the GIL. Certify's lattices use the kernel once it is there (:func:`certify` called on
+    its own loads it before its probes). Only for time limits of
     :data:`KERNEL_MIN_TIME` or more, and not on thin lenses, where the potential takes most
     of the time. The thread may outlive the solve (a daemon: it never holds the process).
     """
