@@ -220,14 +220,6 @@ def _distinct(linear: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return unique_linear, lookup[linear]
 
 
-class _OutOfTime(Exception):
-    """A level passed its deadline; ``value``: its DP value if the forward pass had ended."""
-
-    def __init__(self, value: float | None = None) -> None:
-        super().__init__()
-        self.value = value
-
-
 def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
                  threshold: float | Callable[[], float],
                  cap: float, lens_caps: bool = True, lens_boxes: tuple[int, int] = (20_000, 8),
@@ -243,12 +235,12 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
 
     ``tiling``: the lens caps' box tiling of the previous level (refined further here and
     left in its place for the next level); empty or None: start uniform. Past
-    ``deadline`` (``time.perf_counter()``) the passes stop with :class:`_OutOfTime`.
+    ``deadline`` (``time.perf_counter()``) the passes stop with :class:`OutOfTime`.
     ``threshold`` may be a function: it is called only for the kept masks, after the passes.
     ``stop`` set stops the passes like the deadline. ``pool``: a thread for the backward
     pass, beside the forward one (the same values: each max is exact). ``compiled``: the
     steps' max filter is :mod:`uavap.analysis.cellkernel`'s (the same values).
-    ``forward_only``: the forward pass alone, its value raised as :class:`_OutOfTime`
+    ``forward_only``: the forward pass alone, its value raised as :class:`OutOfTime`
     (a level run for its bound, with no next level). ``timings`` gets ``"forward_end"``,
     ``time.perf_counter()`` when the forward pass ended.
     """
@@ -315,7 +307,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
                                    pool=pool, compiled=compiled, forward_only=forward_only,
                                    timings=timings)
     except OutOfTime as out:
-        raise _OutOfTime(None if out.value is None else out.value * (1 + _FINAL)) from None
+        raise OutOfTime(None if out.value is None else out.value * (1 + _FINAL)) from None
     if callable(threshold):
         threshold = threshold()
     kept, path = [], np.empty((n + 1, 2))
@@ -581,7 +573,7 @@ def relaxed_lattice_bound(
                 lens_second_order=lens_second_order, stop=stop,
                 pool=backward_pool() if workers > 1 else None, compiled=use_kernel,
                 forward_only=forward_only, timings=timings)
-        except _OutOfTime as out:  # the limit is firm: the level stops here
+        except OutOfTime as out:  # the limit is firm: the level stops here
             theta = resolved()
             if out.value is not None and max(out.value, theta) < best:
                 best = max(out.value, theta)  # its forward pass ended: a bound already
