@@ -215,6 +215,60 @@ def test_taylor_disk_bound_is_above_c_over_the_disk(scenario, seed, rho):
     assert sum_rate(scenario, points).max() <= bound
 
 
+@settings(max_examples=200, deadline=None)
+@given(alpha=st.floats(2.0, 6.0), z=st.floats(1.0, 1e4), near=st.floats(0.0, 1.0),
+       far=st.floats(0.0, 3.0), altitude=st.floats(0.2, 1.0))
+def test_power_bounds_bracket_the_powers(alpha, z, near, far, altitude):
+    """Below z_near^b and above z_far^b, for any z_near <= z <= z_far (z_near >= h^2), and
+    within third order of them for 2 <= alpha <= 4 (the powers themselves otherwise)."""
+    from uavap.analysis.taylor import power_bounds
+
+    h2 = altitude**2
+    z = max(z, h2)
+    z_near, z_far = h2 + (z - h2) * near, z * (1.0 + far)
+    sc = Scenario([User((0.0, 0.0))], Channel(1.0, alpha), Uav((0.0, 0.0), (0.0, 0.0),
+                                                                altitude, 1.0), 1.0)
+    b = alpha / 2.0
+    low, high = power_bounds(sc, np.array(z), np.array(z**b), np.array(z_near), np.array(z_far))
+    exact_near, exact_far = z_near**b, z_far**b
+    assert low <= exact_near * (1 + 1e-13) and high >= exact_far * (1 - 1e-13)
+    if 1.0 <= b <= 2.0:
+        u_near, u_far = 1.0 - z_near / z, z_far / z - 1.0
+        assert exact_near - low <= z**b * (u_near**3 + 1e-12)
+        assert high - exact_far <= z**b * (u_far**3 + 1e-12)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenario=scenarios(), seed=st.integers(0, 2**32 - 1), half=st.floats(1e-3, 0.5))
+def test_cell_bounds_stay_at_the_exact_powers_and_the_full_minimum(scenario, seed, half):
+    """The relaxed lattice's cell bounds (powers bounded from the centre's, the separable
+    bound where a sample says it may win) are never below the bound with the exact powers
+    and both bounds everywhere, and above it by little (1e-6 in the median, 1e-3 at most)."""
+    from uavap.analysis.cellvalues import _cell_bounds
+    from uavap.analysis.taylor import centre_terms, curvature_terms, taylor_sum
+    from uavap.model.channel import user_rate_profile
+
+    rng = np.random.default_rng(seed)
+    centres = scenario.user_positions[rng.integers(scenario.n_users, size=200)] + rng.normal(
+        0, 2, (200, 2))
+    radii = np.array([0.0, 0.5, 2.0]) * half
+    got = _cell_bounds(scenario, centres, half, radii)
+    diff = centres[:, None, :] - scenario.user_positions[None]
+    gap = np.maximum(np.abs(diff) - half, 0.0)
+    to_cell = np.hypot(gap[..., 0], gap[..., 1])
+    to_centre, value_k, grad_k = centre_terms(scenario, diff)
+    for i, radius in enumerate(radii):
+        rho = (half * np.sqrt(2.0) + radius) * (1 + 1e-12)
+        taylor = taylor_sum(value_k.sum(1), grad_k.sum(1),
+                            curvature_terms(scenario, to_centre, rho).sum(1), rho)
+        separable = user_rate_profile(scenario, np.maximum(to_cell - radius, 0.0)) @ (
+            scenario.weights)
+        want = np.minimum(taylor, separable)
+        assert np.all(got[:, i] >= want * (1 - 1e-12))
+        excess = got[:, i] / want - 1.0
+        assert np.median(excess) <= 1e-6 and excess.max() <= 1e-3
+
+
 def test_taylor_disk_bound_is_second_order_where_c_is_flat():
     # Two equal users 2 apart, h = 1: C has a zero gradient at their midpoint. The
     # separable bound there exceeds C by a multiple of rho, the Taylor bound by rho^2.

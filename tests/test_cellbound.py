@@ -355,15 +355,37 @@ def test_compiled_transfer_is_the_numpy_transfer(ratio):
 
 
 @pytest.mark.skipif(not cellkernel.available(), reason="numba is not installed")
-def test_compiled_lattice_is_the_numpy_lattice_bit_for_bit():
+def test_compiled_lattice_is_the_numpy_lattice():
+    """The same levels and nodes; the values up to the curvature sums' last bits."""
     sc = dataclasses.replace(default_scenario(), horizon=30.0)
     options = {"threshold": 36.0, "max_levels": 4, "refine_time_every": 2}
     plain = relaxed_lattice_bound(sc, compiled=False, **options)
     fast = relaxed_lattice_bound(sc, compiled=True, workers=2, **options)
-    assert plain.value == fast.value
-    assert [(a.dp_value, a.nodes, a.kept) for a in plain.levels] == [
-        (b.dp_value, b.nodes, b.kept) for b in fast.levels]
+    assert fast.value == pytest.approx(plain.value, rel=1e-13)
+    assert [(a.nodes, a.kept) for a in plain.levels] == [(b.nodes, b.kept) for b in fast.levels]
+    for a, b in zip(plain.levels, fast.levels, strict=True):
+        assert b.dp_value == pytest.approx(a.dp_value, rel=1e-13)
     np.testing.assert_array_equal(plain.path, fast.path)
+
+
+@pytest.mark.skipif(not cellkernel.available(), reason="numba is not installed")
+@pytest.mark.parametrize("alpha", [2.0, 2.7, 4.0, 5.5])
+def test_compiled_curvature_sums_are_numpy_s(alpha):
+    """Polynomial powers (2 <= alpha <= 4) and the powers themselves (alpha > 4) alike."""
+    from uavap.analysis.taylor import curvature_sum
+
+    rng = np.random.default_rng(int(10 * alpha))
+    sc = _scenario(rng.uniform(0, 6, (7, 2)), [0, 0], [6, 6], 20.0, alpha=alpha,
+                   gamma=float(rng.uniform(0.5, 20)), weights=list(rng.uniform(0, 1, 7)))
+    centres = rng.uniform(-1, 7, (300, 2))
+    diff = centres[:, None, :] - sc.user_positions[None]
+    to_centre = np.hypot(diff[..., 0], diff[..., 1])
+    z = sc.uav.altitude**2 + to_centre**2
+    zb = z ** (alpha / 2.0)
+    rhos = np.array([1e-3, 0.05, 0.4, 3.0])
+    got = cellkernel.curvature_sums(sc, to_centre, z, zb, rhos)
+    want = np.column_stack([curvature_sum(sc, to_centre, z, zb, r) for r in rhos])
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14 * np.abs(want).max())
 
 
 def test_a_lattice_goes_on_from_where_it_stopped():

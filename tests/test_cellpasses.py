@@ -102,10 +102,10 @@ def test_the_deadline_keeps_the_forward_value_only_once_that_pass_ended(monkeypa
 
 
 def test_the_kernel_is_wanted_only_when_loaded_or_worth_its_load(monkeypatch):
-    monkeypatch.setattr(cellkernel, "_compiled", None)
+    monkeypatch.setattr(cellkernel, "_compiled", {})
     assert not cellkernel.wanted(None)
     assert not cellkernel.wanted(cellkernel.LOAD_WORTH_S / 2)
     assert cellkernel.wanted(cellkernel.LOAD_WORTH_S) == cellkernel.available()
     monkeypatch.setattr(cellkernel, "AVAILABLE", False)
-    monkeypatch.setattr(cellkernel, "_compiled", object())
+    monkeypatch.setattr(cellkernel, "_compiled", dict.fromkeys(cellkernel._KERNELS))
     assert not cellkernel.wanted(100.0)  # switched off, even once loaded

@@ -239,7 +239,8 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
     ``threshold`` may be a function: it is called only for the kept masks, after the passes.
     ``stop`` set stops the passes like the deadline. ``pool``: a thread for the backward
     pass, beside the forward one (the same values: each max is exact). ``compiled``: the
-    steps' max filter is :mod:`uavap.analysis.cellkernel`'s (the same values).
+    steps' max filter and the cells' curvature sums are :mod:`uavap.analysis.cellkernel`'s
+    (the same values; the sums up to their last bits).
     ``forward_only``: the forward pass alone, its value raised as :class:`OutOfTime`
     (a level run for its bound, with no next level). ``timings`` gets ``"forward_end"``,
     ``time.perf_counter()`` when the forward pass ended.
@@ -264,8 +265,8 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
     centres = grid.origin + grid.side * (unique + 0.5)
     radii = speed * delta * np.arange(1, substeps + 1) / (2 * substeps)
     piece = delta / (2 * substeps)
-    cell_bounds = np.minimum(_cell_bounds(scenario, centres, grid.side / 2.0, radii, pool),
-                             cap)
+    cell_bounds = np.minimum(_cell_bounds(scenario, centres, grid.side / 2.0, radii, pool,
+                                          compiled), cap)
     # Every piece [p h, (p + 1) h] of time is also capped by the lens bound of that piece.
     edges = np.linspace(0.0, horizon, 2 * substeps * n + 1)
     lens, lens_started = None, time.perf_counter()
@@ -465,9 +466,11 @@ def relaxed_lattice_bound(
         Threads: with 2 or more, each level's backward pass runs beside its forward pass
         (the same bound, bit for bit; numpy releases the GIL inside its loops).
     compiled : bool, optional
-        The steps' max filter compiled (:mod:`uavap.analysis.cellkernel`, numba; the same
-        bound, bit for bit). Default: where :func:`~uavap.analysis.cellkernel.wanted` says
-        so for ``time_limit`` (numba loaded already, or a lattice of a few seconds).
+        The steps' max filter and the cells' curvature sums compiled
+        (:mod:`uavap.analysis.cellkernel`, numba: the same filter bit for bit, the sums up
+        to their last bits, which their margin covers). Default: where
+        :func:`~uavap.analysis.cellkernel.wanted` says so for ``time_limit`` (numba loaded
+        already, or a lattice of a few seconds).
     keep_state : bool
         Keep in the result what ``resume`` needs (the next level's windows: memory).
     resume : LatticeBound, optional

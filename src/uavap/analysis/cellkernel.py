@@ -25,11 +25,14 @@ from typing import Any
 
 import numpy as np
 
+from uavap.analysis.taylor import _MARGIN, _POLY_ROUNDING, _SAFETY
+from uavap.model.scenario import Scenario
 from uavap.util import numba_imports
 
 #: Whether numba is installed (set False to force the numpy filter).
 AVAILABLE = importlib.util.find_spec("numba") is not None
-_compiled: Any = None
+_KERNELS = ("transfer", "curvature")
+_compiled: dict[str, Any] = {}
 _broken = False  # the kernel did not compile: numpy from then on
 _LOCK = threading.Lock()
 _WARMING = threading.Event()
@@ -139,26 +142,88 @@ def _transfer_rows(values: np.ndarray, src_i0: int, src_k0: int, dst_i0: int, ds
                 row_out[q] = v if v > row_out[q] else row_out[q]
 
 
-def _kernel() -> Any:
-    """The compiled kernel, compiled (or loaded from the disk cache) and run once."""
-    global _compiled
-    if _compiled is None:
-        with _LOCK:  # one compilation, whichever thread asks first
-            if _compiled is None:
-                from numba import njit
+def _curvature_rows(to_centre: np.ndarray, z: np.ndarray, zb: np.ndarray,
+                    gamma: np.ndarray, weights: np.ndarray, h2: float, b: float,
+                    polynomial: bool, floor: float, rhos: np.ndarray,
+                    out: np.ndarray) -> None:  # pragma: no cover - compiled; tested
+    """``out[p, i]``: :func:`uavap.analysis.taylor.curvature_sum` at cell p, radius i.
 
-                kernel = njit(cache=True, nogil=True)(_transfer_rows)
-                # numba compiles at the first call: do it here, on a tiny array.
-                tiny = np.zeros((1, 1))
-                kernel(tiny, 0, 0, 0, 0, np.empty((1, 1)), np.ones(3, dtype=np.int64),
-                       np.empty((2, 1)))
-                _compiled = kernel
-    return _compiled
+    The same bound term by term (``hessian_bounds`` with the powers bounded from the
+    centre's by ``power_bounds``, rounded alike; its two parts over one division), summed
+    in one pass with no temporaries: 5-10x the numpy version's speed. The sums differ from
+    numpy's in the last bits, which the margin ``_MARGIN * sum_k |w_k H_k|`` covers.
+    """
+    n_cells, n_users = to_centre.shape
+    n_radii = rhos.shape[0]
+    c0 = b / np.log(2.0)
+    half_b = b * (b - 1.0) / 2.0
+    total = np.empty(n_radii)
+    size = np.empty(n_radii)
+    for p in range(n_cells):
+        total[:] = 0.0
+        size[:] = 0.0
+        for k in range(n_users):
+            d = to_centre[p, k]
+            inv_z = 1.0 / z[p, k]
+            zb_centre = zb[p, k]
+            g = gamma[k]
+            for i in range(n_radii):
+                rho = rhos[i]
+                r_min = max(d * (1 - _SAFETY) - rho, 0.0)
+                r_max = (d + rho) * (1 + _SAFETY)
+                z_min = h2 + r_min * r_min
+                z_max = h2 + r_max * r_max
+                if polynomial:
+                    u = z_max * inv_z - 1.0  # >= 0
+                    zb_max = zb_centre * (1.0 + u * (b + half_b * u) + _POLY_ROUNDING * (
+                        1.0 + u * (b + half_b * u)))
+                    u = z_min * inv_z - 1.0  # <= 0
+                    zb_min = max(zb_centre * (1.0 + u * (b + half_b * u) - _POLY_ROUNDING * (
+                        1.0 - u * (b - half_b * u))), floor)
+                else:
+                    zb_max = z_max**b
+                    zb_min = z_min**b
+                near = z_min * (zb_min + g)
+                far = z_max * (zb_max + g)
+                # 4 r^2 phi''_max + 2 phi'(z_max), as one fraction.
+                term = c0 * g * (4.0 * r_max * r_max * ((b + 1.0) * zb_max + g) * far
+                                 - 2.0 * near * near) / (near * near * far)
+                total[i] += term * weights[k]
+                size[i] += abs(term) * weights[k]
+        for i in range(n_radii):
+            out[p, i] = total[i] + size[i] * _MARGIN
+
+
+def _compile(name: str) -> Any:
+    """One kernel, compiled (or loaded from the disk cache) and run once on tiny input."""
+    from numba import njit
+
+    if name == "transfer":
+        kernel = njit(cache=True, nogil=True)(_transfer_rows)
+        # numba compiles at the first call: do it here, on a tiny array.
+        tiny = np.zeros((1, 1))
+        kernel(tiny, 0, 0, 0, 0, np.empty((1, 1)), np.ones(3, dtype=np.int64),
+               np.empty((2, 1)))
+        return kernel
+    kernel = njit(cache=True, nogil=True)(_curvature_rows)
+    one = np.ones((1, 1))
+    kernel(one, 2.0 * one, 2.0 * one, np.ones(1), np.ones(1), 1.0, 1.0, True, 1.0,
+           np.ones(1), np.empty((1, 1)))
+    return kernel
+
+
+def _kernel(name: str = "transfer") -> Any:
+    """The compiled kernel ``name`` (``"transfer"`` or ``"curvature"``), loaded once."""
+    if name not in _compiled:
+        with _LOCK:  # one compilation, whichever thread asks first
+            if name not in _compiled:
+                _compiled[name] = _compile(name)
+    return _compiled[name]
 
 
 def ready() -> bool:
-    """Whether the kernel is loaded in this process (no wait for it)."""
-    return _compiled is not None
+    """Whether the kernels are loaded in this process (no wait for them)."""
+    return len(_compiled) == len(_KERNELS)
 
 
 def warm_up() -> None:
@@ -171,7 +236,8 @@ def warm_up() -> None:
     if not available():
         return
     try:
-        _kernel()
+        for name in _KERNELS:
+            _kernel(name)
     except Exception:  # pragma: no cover - depends on the installed numba
         _broken = True
 
@@ -198,5 +264,20 @@ def transfer_into(values: np.ndarray, src_i0: int, src_k0: int, dst_i0: int, dst
            int(dst_i0), int(dst_k0), out, widths, buffer)
 
 
-__all__ = ["AVAILABLE", "LOAD_WORTH_S", "available", "column_widths", "ready", "transfer",
-           "transfer_into", "wanted", "warm_up", "warming"]
+def curvature_sums(scenario: Scenario, to_centre: np.ndarray, z: np.ndarray, zb: np.ndarray,
+                   rhos: np.ndarray) -> np.ndarray:
+    """The compiled :func:`uavap.analysis.taylor.curvature_sum` for every radius: (P, m)."""
+    b = scenario.channel.path_loss_exponent / 2.0
+    h2 = scenario.uav.altitude**2
+    out = np.empty((to_centre.shape[0], rhos.size))
+    gamma = np.broadcast_to(np.asarray(scenario.snr_gains, dtype=float), (scenario.n_users,))
+    _kernel("curvature")(
+        np.ascontiguousarray(to_centre), np.ascontiguousarray(z), np.ascontiguousarray(zb),
+        np.ascontiguousarray(gamma), np.ascontiguousarray(scenario.weights, dtype=float),
+        float(h2), float(b), bool(1.0 <= b <= 2.0), float(h2**b * (1 - _SAFETY)),
+        np.ascontiguousarray(rhos, dtype=float), out)
+    return out
+
+
+__all__ = ["AVAILABLE", "LOAD_WORTH_S", "available", "column_widths", "curvature_sums", "ready",
+           "transfer", "transfer_into", "wanted", "warm_up", "warming"]
