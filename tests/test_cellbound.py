@@ -204,6 +204,24 @@ def test_other_additive_objectives_use_their_rate_weights():
     assert objective_lattice_bound(sc.with_objective("max_min")) is None
 
 
+def test_certify_ranks_the_probes_by_their_bound_at_equal_time():
+    """The finals' order: each probe's smallest value by the end of the shortest probe."""
+    from types import SimpleNamespace
+
+    from uavap.solvers.certify import _ranked
+
+    def probe(*levels):
+        return SimpleNamespace(levels=[SimpleNamespace(time_s=t, value=v) for t, v in levels])
+
+    quick = probe((0.2, 10.0), (0.2, 9.0))  # ended at 0.4 s with 9.0
+    longer = probe((0.1, 12.0), (0.2, 9.5), (0.5, 8.9))  # 9.5 by 0.4 s, 8.9 at 0.8 s
+    assert _ranked({0: longer, 1: quick}, 3) == [1, 0, 2]  # no probe for 2: last
+    # A probe whose first level took longer than the shortest probe: that level's value.
+    slow_start = probe((1.0, 9.2))
+    assert _ranked({0: slow_start, 1: quick, 2: longer}, 3) == [1, 0, 2]
+    assert _ranked({}, 2) == [0, 1]
+
+
 def test_solve_certify_reports_the_gap_and_whether_it_was_met():
     sc = default_scenario().with_horizon(20.0)
     loose = solve(sc, certify=0.05, time_limit=20)

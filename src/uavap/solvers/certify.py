@@ -182,6 +182,28 @@ def _seed_from(result: Result, lattice: LatticeBound) -> Trajectory | None:
     return Trajectory(times, path)
 
 
+def _ranked(probed: dict[int, LatticeBound], n_schedules: int) -> list[int]:
+    """The schedules in the order of their finals: the smallest bound at equal time first.
+
+    A probe ends where its next level would not fit in its share, so probes end at
+    different times; each is ranked by the smallest value its levels had reached by the
+    time the shortest probe ended. Schedules whose probe ran no level come last.
+    """
+    def value_by(lattice: LatticeBound, seconds: float) -> float:
+        spent, best = 0.0, math.inf
+        for level in lattice.levels:
+            spent += level.time_s
+            if spent > seconds * (1 + 1e-9) and math.isfinite(best):
+                break
+            best = min(best, level.value)
+        return best
+
+    common = min((sum(level.time_s for level in lattice.levels)
+                  for lattice in probed.values()), default=0.0)
+    key = {index: value_by(lattice, common) for index, lattice in probed.items()}
+    return sorted(range(n_schedules), key=lambda i: (key.get(i, math.inf), i))
+
+
 def _improves(trial: Result, best: Result) -> bool:
     """Whether ``trial`` is a successful plan better than ``best`` beyond round-off."""
     if not trial.success:
@@ -334,7 +356,6 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
             # cost little); then, best first, each goes on from its probe with all the time
             # left: a run whose next level would not fit leaves its time to the next. A
             # schedule whose probe ran no level comes last.
-            probes: list[tuple[float, int]] = []
             probed: dict[int, LatticeBound] = {}
             total = time_left()
             for index, schedule in enumerate(SCHEDULES):
@@ -342,10 +363,9 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
                 if remaining is None or total is None:
                     break
                 probe = run(schedule, min(total * PROBE_SHARE, remaining), "probe")
-                probes.append((math.inf if probe is None else probe.value, index))
                 if probe is not None:
                     probed[index] = probe
-            for _, index in sorted(probes):
+            for index in _ranked(probed, len(SCHEDULES)):
                 remaining = time_left()
                 if remaining is None:
                     break
