@@ -70,7 +70,8 @@ SCHEDULES: tuple[dict[str, Any], ...] = (
     {"refine_time_every": 2},
     {"refine_time_every": 0, "max_ratio": 64.0})
 #: Each schedule first runs in this share of certify's time (a probe: its coarse levels);
-#: then, the smallest bound first, each runs again with all the time left. Against the
+#: then, the smallest bound at equal time first (:func:`_ranked`), each runs again with
+#: all the time left. Against the
 #: schedules in turn (two thirds of the time to the first, the rest to the next, what that
 #: left to the third): the default scenario at T = 20 went 0.268 -> 0.243 % (T = 12, 24, 40
 #: unchanged); the random cases improved in 6 (case 1 4.6 -> 3.6 %, 17 2.0 -> 1.4 %, 26
