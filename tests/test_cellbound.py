@@ -496,6 +496,50 @@ def test_a_reseed_replaces_the_answer_only_beyond_round_off():
     assert _improves(best, dataclasses.replace(better, status="max_iter"))  # beats a failure
 
 
+def test_certify_restarts_the_nlp_within_the_time_limit_and_only_from_new_paths(monkeypatch):
+    """Each re-start gets IPOPT's max_wall_time of the time left; a final that added no
+    level to its probe (the probe's coarse path) starts none."""
+    import uavap.solvers.certify as certify_module
+    from uavap.solvers.base import get_method
+    from uavap.solvers.certify import certify
+
+    nlp = get_method("nlp")
+    started_with: list[float] = []
+
+    class Recording:
+        def accepts(self, scenario):
+            return nlp.accepts(scenario)
+
+        def parse_options(self, options):
+            started_with.append(options["ipopt_options"]["max_wall_time"])
+            return nlp.parse_options(options)
+
+        def solve(self, scenario, options):
+            return nlp.solve(scenario, options)
+
+    monkeypatch.setattr(certify_module, "get_method", lambda name: Recording())
+    # Every final's relaxed path counts as leaving the plan.
+    monkeypatch.setattr(certify_module, "_seed_from",
+                        lambda result, lattice: result.trajectory)
+    sc = default_scenario().with_horizon(16.0)
+    answer = solve(sc)
+    limit = 4.0
+    result = certify(answer, 1e-9, limit)
+    record = result.stats["certify"]
+    assert record["time_s"] <= limit + 0.5
+    assert started_with and all(0 < left <= limit for left in started_with)
+    levels = {}
+    new_paths = 0
+    for run in record["schedules"]:
+        key = tuple(sorted((k, str(v)) for k, v in run.items()
+                           if k not in ("stage", "value", "levels", "grid_step")))
+        if run["stage"] == "probe":
+            levels[key] = run["levels"]
+        elif run["levels"] > levels.get(key, 0):
+            new_paths += 1
+    assert len(record["reseeds"]) == len(started_with) <= new_paths
+
+
 def test_default_lattice_pruned_low_is_run_again_with_the_answer():
     """auto's lattice is pruned with a coarse plan's value; a clearly better answer re-prunes."""
     from uavap.solvers.base import with_upper_bound

@@ -109,6 +109,10 @@ POTENTIAL_MIN_TIME = 4.0
 KERNEL_MIN_TIME = 10.0
 #: A relaxed path farther than this (in altitudes) from the plan at some time seeds the NLP.
 SEED_DISTANCE = 0.5
+#: Seconds left below which no NLP re-start is tried. Each re-start runs under IPOPT's
+#: ``max_wall_time`` of the time left: quality.py's case 7 had started one with 0.95 s left
+#: that took 2.9 s (certify ended at 32 s of its 30).
+MIN_RESEED_TIME = 0.1
 #: A re-seeded plan replaces the answer only when it is better by this relative margin: the
 #: NLP from a path near the answer's returns the same optimum up to round-off (1e-15), which
 #: is no better plan (quality.py counted 8 such "improvements" in 30 cases).
@@ -331,11 +335,17 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
                 gap = _gap(best, _tightest(combined(best, lattice), potential_so_far()))
                 if (gap is not None and gap <= tol) or not can_seed or stage != "final":
                     return lattice_now
+                if resume is not None and len(lattice_now.levels) == len(resume.levels):
+                    return lattice_now  # no level beyond its probe's: the probe's coarse path
                 seed = _seed_from(best, lattice_now)
-                if seed is None or time.perf_counter() - started >= limit:
+                remaining = limit - (time.perf_counter() - started)
+                if seed is None or remaining < MIN_RESEED_TIME:
                     return lattice_now
-                trial = nlp.solve(sc, nlp.parse_options({"n_intervals": best.n_intervals,
-                                                         "init": seed}))
+                # IPOPT's own clock keeps the re-start within the time limit (a plan cut
+                # short is not a success and replaces nothing).
+                trial = nlp.solve(sc, nlp.parse_options(
+                    {"n_intervals": best.n_intervals, "init": seed,
+                     "ipopt_options": {"max_wall_time": remaining}}))
                 improved = _improves(trial, best)
                 record["reseeds"].append({"objective": float(trial.objective),
                                           "status": trial.status, "improved": bool(improved)})
