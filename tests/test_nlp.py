@@ -207,6 +207,18 @@ def test_max_iter_one_still_returns_a_result(default: Scenario) -> None:
     assert_feasible(result)  # the returned iterate is projected even when not converged
 
 
+def test_a_wall_time_limit_ends_like_an_iteration_limit(default: Scenario) -> None:
+    """``ipopt_options={"max_wall_time": S}`` (certify's NLP re-starts): not converged, the
+    projected last iterate, the status of an iteration limit."""
+    result = solve(default, "nlp", {"n_intervals": 2000, "init": "straight",
+                                    "multilevel": False,
+                                    "ipopt_options": {"max_wall_time": 1e-3}})
+    assert result.stats["ipopt_status"] == "Maximum_WallTime_Exceeded"
+    assert result.status == MAX_ITERATIONS and not result.success
+    assert result.verdict.startswith("not converged (iteration or time limit)")
+    assert_feasible(result)
+
+
 def test_status_mapping() -> None:
     assert _status_word("Solve_Succeeded") == "optimal"
     assert _status_word("Solved_To_Acceptable_Level") == "optimal_inaccurate"

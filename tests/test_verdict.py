@@ -48,7 +48,7 @@ def test_percentages_round_up_so_within_stays_true():
 def test_failures_and_infeasible_plans_are_named(results):
     nlp = results["nlp"]
     assert dataclasses.replace(nlp, status="max_iterations").verdict.startswith(
-        "not converged (iteration limit)")
+        "not converged (iteration or time limit)")
     assert dataclasses.replace(nlp, status="error").guarantee == "none"
     bad = dataclasses.replace(nlp, feasibility=dataclasses.replace(nlp.feasibility,
                                                                    feasible=False))

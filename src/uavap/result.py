@@ -46,7 +46,7 @@ _STATUS_WORDS = {
     (OPTIMAL_INACCURATE, LOCAL): "locally optimal, inaccurate",
     (OPTIMAL_INACCURATE, LATTICE): "lattice-optimal, inaccurate",
     (HEURISTIC, CONSTRUCTED): "heuristic",
-    (MAX_ITERATIONS, NO_GUARANTEE): "not converged (iteration limit)",
+    (MAX_ITERATIONS, NO_GUARANTEE): "not converged (iteration or time limit)",
     (INFEASIBLE, NO_GUARANTEE): "no feasible plan found",
     (ERROR, NO_GUARANTEE): "failed",
 }
@@ -205,7 +205,7 @@ class Result:
         """What is known about this plan, in words that do not overclaim.
 
         The status in words (``locally optimal``, ``lattice-optimal``, ``heuristic``, ``not
-        converged (iteration limit)``, ...), then what the upper bound proves: ``certified
+        converged (iteration or time limit)``, ...), then what the upper bound proves: ``certified
         within 0.87 % of the optimum`` when the gap is at most :data:`CERTIFIED_GAP`, else
         ``within 12 % of the upper bound`` (percentages rounded up). At the shortest
         horizon the straight line is the only feasible plan, hence ``optimal (the only

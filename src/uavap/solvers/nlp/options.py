@@ -41,6 +41,10 @@ IPOPT_STATUS = {
     "Solve_Succeeded": OPTIMAL,
     "Solved_To_Acceptable_Level": OPTIMAL_INACCURATE,
     "Maximum_Iterations_Exceeded": MAX_ITERATIONS,
+    # ``ipopt_options={"max_wall_time": S}`` (certify's NLP re-starts) or max_cpu_time: a
+    # limit like the iteration limit (the last iterate, not converged).
+    "Maximum_WallTime_Exceeded": MAX_ITERATIONS,
+    "Maximum_CpuTime_Exceeded": MAX_ITERATIONS,
     "Infeasible_Problem_Detected": INFEASIBLE,
 }
 
