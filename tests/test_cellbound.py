@@ -406,6 +406,29 @@ def test_compiled_curvature_sums_are_numpy_s(alpha):
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14 * np.abs(want).max())
 
 
+@pytest.mark.parametrize("scale", [1e-20, 1.0, 1e18])
+def test_cell_bounds_hold_at_any_scale_check_scale_allows(scale):
+    """Positions and altitude times L, gains times L^alpha: C is the same, and so are the
+    bounds, compiled or not (the kernel's one fraction had overflowed at L = 1e17)."""
+    alpha, gain = 4.0, scale**4
+    power = min(gain, 1e100)
+    sc = Scenario(tuple(User((x * scale, 0.0), 1.0, power) for x in (0.0, 2.0)),
+                  Channel(power / gain, alpha),
+                  Uav((0.0, 0.0), (2.0 * scale, 0.0), scale, scale), 3.0)
+    centres = np.array([[1.0, 0.0], [1.0, 0.4], [3.0, 0.0], [1.0, 1.5]]) * scale
+    half, radii = 0.05 * scale, np.array([0.0, 0.05]) * scale
+    plain = _cell_bounds(sc, centres, half, radii)
+    unit = dataclasses.replace(sc, users=tuple(User((x, 0.0), 1.0, 1.0) for x in (0.0, 2.0)),
+                               channel=Channel(1.0, alpha),
+                               uav=Uav((0.0, 0.0), (2.0, 0.0), 1.0, 1.0))
+    np.testing.assert_allclose(plain, _cell_bounds(unit, centres / scale, 0.05, radii / scale),
+                               rtol=1e-9)
+    if cellkernel.available():
+        cellkernel.warm_up()
+        np.testing.assert_allclose(_cell_bounds(sc, centres, half, radii, compiled=True),
+                                   plain, rtol=1e-12)
+
+
 def test_a_lattice_goes_on_from_where_it_stopped():
     """resume=: the levels of a run stopped by max_levels or by the clock, then the rest."""
     import time

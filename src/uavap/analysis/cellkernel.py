@@ -149,8 +149,8 @@ def _curvature_rows(to_centre: np.ndarray, z: np.ndarray, zb: np.ndarray,
     """``out[p, i]``: :func:`uavap.analysis.taylor.curvature_sum` at cell p, radius i.
 
     The same bound term by term (``hessian_bounds`` with the powers bounded from the
-    centre's by ``power_bounds``, rounded alike; its two parts over one division), summed
-    in one pass with no temporaries: 5-10x the numpy version's speed. The sums differ from
+    centre's by ``power_bounds``, rounded alike), summed in one pass with no temporaries:
+    5-10x the numpy version's speed. The sums differ from
     numpy's in the last bits, which the margin ``_MARGIN * sum_k |w_k H_k|`` covers.
     """
     n_cells, n_users = to_centre.shape
@@ -184,10 +184,11 @@ def _curvature_rows(to_centre: np.ndarray, z: np.ndarray, zb: np.ndarray,
                     zb_max = z_max**b
                     zb_min = z_min**b
                 near = z_min * (zb_min + g)
-                far = z_max * (zb_max + g)
-                # 4 r^2 phi''_max + 2 phi'(z_max), as one fraction.
-                term = c0 * g * (4.0 * r_max * r_max * ((b + 1.0) * zb_max + g) * far
-                                 - 2.0 * near * near) / (near * near * far)
+                # 4 r^2 phi''_max + 2 phi'(z_max), each part divided as in numpy's (over one
+                # fraction, near^2 far overflowed at scales check_scale allows).
+                second = c0 * g * (((b + 1.0) * zb_max + g) / near) / near
+                slope = -c0 * g / (z_max * (zb_max + g))
+                term = 4.0 * r_max * r_max * second + 2.0 * slope
                 total[i] += term * weights[k]
                 size[i] += abs(term) * weights[k]
         for i in range(n_radii):
@@ -205,7 +206,9 @@ def _compile(name: str) -> Any:
         kernel(tiny, 0, 0, 0, 0, np.empty((1, 1)), np.ones(3, dtype=np.int64),
                np.empty((2, 1)))
         return kernel
-    kernel = njit(cache=True, nogil=True)(_curvature_rows)
+    # error_model="numpy": a division by an underflowed zero gives inf, as in numpy, not a
+    # ZeroDivisionError out of certify.
+    kernel = njit(cache=True, nogil=True, error_model="numpy")(_curvature_rows)
     one = np.ones((1, 1))
     kernel(one, 2.0 * one, 2.0 * one, np.ones(1), np.ones(1), 1.0, 1.0, True, 1.0,
            np.ones(1), np.empty((1, 1)))

@@ -96,8 +96,10 @@ def hessian_bounds(scenario: Scenario, r_min: np.ndarray, r_max: np.ndarray,
         zb_max, zb_min = z_max**b, z_min**b
     else:
         zb_min, zb_max = power_bounds(scenario, centre[0], centre[1], z_min, z_max)
-    second_max = (b / ln2) * gamma * ((b + 1.0) * zb_max + gamma) / (
-        z_min * (zb_min + gamma)) ** 2
+    # Divided twice, not by the square: (z_min (zb_min + gamma))^2 overflowed to inf (and
+    # phi''_max to 0) once gamma z_min passed 1e154, which check_scale allows.
+    near = z_min * (zb_min + gamma)
+    second_max = (b / ln2) * gamma * (((b + 1.0) * zb_max + gamma) / near) / near
     slope_max = -(b / ln2) * gamma / (z_max * (zb_max + gamma))
     return 4.0 * r_max**2 * second_max + 2.0 * slope_max
 

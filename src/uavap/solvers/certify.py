@@ -341,10 +341,11 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
                 remaining = limit - (time.perf_counter() - started)
                 if seed is None or remaining < MIN_RESEED_TIME:
                     return lattice_now
-                # IPOPT's own clock keeps the re-start within the time limit (a plan cut
-                # short is not a success and replaces nothing).
+                # One IPOPT run on IPOPT's own clock keeps the re-start within the time
+                # limit (max_wall_time is per run: a multilevel solve makes several, and
+                # falls back to another); a plan cut short replaces nothing.
                 trial = nlp.solve(sc, nlp.parse_options(
-                    {"n_intervals": best.n_intervals, "init": seed,
+                    {"n_intervals": best.n_intervals, "init": seed, "multilevel": False,
                      "ipopt_options": {"max_wall_time": remaining}}))
                 improved = _improves(trial, best)
                 record["reseeds"].append({"objective": float(trial.objective),
