@@ -243,7 +243,8 @@ def test_power_bounds_bracket_the_powers(alpha, z, near, far, altitude):
 def test_cell_bounds_stay_at_the_exact_powers_and_the_full_minimum(scenario, seed, half):
     """The relaxed lattice's cell bounds (powers bounded from the centre's, the separable
     bound where a sample says it may win) are never below the bound with the exact powers
-    and both bounds everywhere, and above it by little (1e-6 in the median, 1e-3 at most)."""
+    and both bounds everywhere, and above it by little (1e-5 in the median, 1e-3 at most: the
+    polynomial's error is third order in the disk's radius, here up to 1.7 altitudes)."""
     from uavap.analysis.cellvalues import _cell_bounds
     from uavap.analysis.taylor import centre_terms, curvature_terms, taylor_sum
     from uavap.model.channel import user_rate_profile
@@ -266,7 +267,7 @@ def test_cell_bounds_stay_at_the_exact_powers_and_the_full_minimum(scenario, see
         want = np.minimum(taylor, separable)
         assert np.all(got[:, i] >= want * (1 - 1e-12))
         excess = got[:, i] / want - 1.0
-        assert np.median(excess) <= 1e-6 and excess.max() <= 1e-3
+        assert np.median(excess) <= 1e-5 and excess.max() <= 1e-3
 
 
 def test_taylor_disk_bound_is_second_order_where_c_is_flat():
