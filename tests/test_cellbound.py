@@ -519,9 +519,11 @@ def test_a_reseed_replaces_the_answer_only_beyond_round_off():
     assert _improves(best, dataclasses.replace(better, status="max_iter"))  # beats a failure
 
 
-def test_certify_restarts_the_nlp_within_the_time_limit_and_only_from_new_paths(monkeypatch):
+@pytest.mark.parametrize("max_levels", [3, 6])
+def test_certify_restarts_the_nlp_within_the_time_limit_and_only_from_new_paths(
+        monkeypatch, max_levels):
     """Each re-start gets IPOPT's max_wall_time of the time left; a final that added no
-    level to its probe (the probe's coarse path) starts none."""
+    level to its probe (the probe's coarse path) starts none, every other final one."""
     import uavap.solvers.certify as certify_module
     from uavap.solvers.base import get_method
     from uavap.solvers.certify import certify
@@ -541,26 +543,29 @@ def test_certify_restarts_the_nlp_within_the_time_limit_and_only_from_new_paths(
             return nlp.solve(scenario, options)
 
     monkeypatch.setattr(certify_module, "get_method", lambda name: Recording())
-    # Every final's relaxed path counts as leaving the plan.
+    # Two schedules of short levels, at most max_levels of them (the finals end with time
+    # left); every final's relaxed path counts as leaving the plan.
+    monkeypatch.setattr(certify_module, "SCHEDULES", certify_module.SCHEDULES[1:])
+    lattice = certify_module.objective_lattice_bound
+    monkeypatch.setattr(certify_module, "objective_lattice_bound", lambda *args, **kwargs: (
+        lattice(*args, **{**kwargs, "max_levels": max_levels})))
     monkeypatch.setattr(certify_module, "_seed_from",
                         lambda result, lattice: result.trajectory)
     sc = default_scenario().with_horizon(16.0)
-    answer = solve(sc)
     limit = 4.0
-    result = certify(answer, 1e-9, limit)
-    record = result.stats["certify"]
+    record = certify(solve(sc), 1e-9, limit).stats["certify"]
     assert record["time_s"] <= limit + 0.5
-    assert started_with and all(0 < left <= limit for left in started_with)
-    levels = {}
-    new_paths = 0
+    assert all(0 < left <= limit for left in started_with)
+    probe_levels, new_paths = {}, 0
     for run in record["schedules"]:
-        key = tuple(sorted((k, str(v)) for k, v in run.items()
-                           if k not in ("stage", "value", "levels", "grid_step")))
+        key = run.get("refine_time_every")
         if run["stage"] == "probe":
-            levels[key] = run["levels"]
-        elif run["levels"] > levels.get(key, 0):
+            probe_levels[key] = run["levels"]
+        elif run["levels"] > probe_levels.get(key, 0):
             new_paths += 1
-    assert len(record["reseeds"]) == len(started_with) <= new_paths
+    assert len(record["reseeds"]) == len(started_with) == new_paths
+    if max_levels == 6:  # a probe (a tenth of the time) ends before its sixth level
+        assert new_paths >= 1
 
 
 def test_default_lattice_pruned_low_is_run_again_with_the_answer():
