@@ -1,4 +1,4 @@
-"""Compiled step of the relaxed lattice's DP (numba): the max over the stencil.
+"""Compiled parts of the relaxed lattice (numba): the max over the stencil, curvature sums.
 
 :func:`uavap.analysis.cellgrid._transfer` spreads a step's values over the stencil (the
 3x3 box plus an integer disk) with about ``5 V delta / g`` numpy operations over the padded
@@ -10,11 +10,15 @@ numpy filter's, and a maximum is exact, so the values are bit for bit those of
 :func:`~uavap.analysis.cellgrid._transfer` (tested). It holds no GIL (``nogil``): the
 backward pass on a thread of its own runs beside the forward one at full speed.
 
+A second kernel sums the cell bounds' curvature terms (:func:`curvature_sums`, the one part
+of a cell bound without powers or logarithms, which numpy computes faster with SIMD).
+
 :func:`available` is False when numba is not installed or does not import; the lattice
-then uses the numpy filter. numba is imported by :func:`available` (~0.5 s) and the kernel
-compiled (~1 s, then cached on disk in the ``__pycache__`` next to this file) on the first
-call; :func:`wanted` says whether a lattice should pay that, and :func:`warm_up` pays it
-on a thread of its own (certify: its first lattices use numpy meanwhile).
+then uses the numpy filter and sums. numba is imported by :func:`available` (~0.5 s) and
+the kernels compiled (~1 s each, then cached on disk in the ``__pycache__`` next to this
+file) on the first call; :func:`wanted` says whether a lattice should pay that, and
+:func:`warm_up` pays it on a thread of its own (certify: its first lattices use numpy
+meanwhile).
 """
 
 from __future__ import annotations
@@ -150,8 +154,8 @@ def _curvature_rows(to_centre: np.ndarray, z: np.ndarray, zb: np.ndarray,
 
     The same bound term by term (``hessian_bounds`` with the powers bounded from the
     centre's by ``power_bounds``, rounded alike), summed in one pass with no temporaries:
-    5-10x the numpy version's speed. The sums differ from
-    numpy's in the last bits, which the margin ``_MARGIN * sum_k |w_k H_k|`` covers.
+    5-10x the numpy version's speed. The sums differ from numpy's in the last bits, which
+    the margin ``_MARGIN * sum_k |w_k H_k|`` covers.
     """
     n_cells, n_users = to_centre.shape
     n_radii = rhos.shape[0]
