@@ -154,8 +154,8 @@ def _curvature_rows(to_centre: np.ndarray, z: np.ndarray, zb: np.ndarray,
 
     The same bound term by term (``hessian_bounds`` with the powers bounded from the
     centre's by ``power_bounds``, rounded alike), summed in one pass with no temporaries:
-    5-10x the numpy version's speed. The sums differ from numpy's in the last bits, which
-    the margin ``_MARGIN * sum_k |w_k H_k|`` covers.
+    about twice numpy's chunked sums (case 18 of quality.py). The sums differ from numpy's
+    in the last bits, which the margin ``_MARGIN * sum_k |w_k H_k|`` covers.
     """
     n_cells, n_users = to_centre.shape
     n_radii = rhos.shape[0]
