@@ -71,12 +71,13 @@ def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
         gx, gy = (slope * dx) @ ones, (slope * dy) @ ones
         grad_norm = np.sqrt(gx * gx + gy * gy)
         bounds = out[lo : lo + step]
-        curvature = cellkernel.curvature_sums(scenario, to_centre, z, zb, rho_all) if (
-            compiled) else None
+        if compiled:
+            curvature = cellkernel.curvature_sums(scenario, to_centre, z, zb, rho_all)
+        else:
+            curvature = np.column_stack([curvature_sum(scenario, to_centre, z, zb, rho)
+                                         for rho in rho_all])
         for i in range(m):
-            bounds[:, i] = taylor_bound(
-                value, grad_norm, curvature[:, i] if curvature is not None else
-                curvature_sum(scenario, to_centre, z, zb, rho_all[i]), rho_all[i])
+            bounds[:, i] = taylor_bound(value, grad_norm, curvature[:, i], rho_all[i])
         ex = np.maximum(np.abs(dx) - half, 0.0)
         ey = np.maximum(np.abs(dy) - half, 0.0)
         to_cell = np.sqrt(ex * ex + ey * ey)

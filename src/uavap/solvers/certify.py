@@ -69,17 +69,16 @@ SCHEDULES: tuple[dict[str, Any], ...] = (
     {"ratio": 1.5, "lens_boxes": (20_000, 32), "substeps": 6},
     {"refine_time_every": 2},
     {"refine_time_every": 0, "max_ratio": 64.0})
-#: Each schedule first runs in this share of certify's time (a probe: its coarse levels);
-#: then, the smallest bound at equal time first (:func:`_ranked`), each runs again with
-#: all the time left. Against the
-#: schedules in turn (two thirds of the time to the first, the rest to the next, what that
-#: left to the third): the default scenario at T = 20 went 0.268 -> 0.243 % (T = 12, 24, 40
-#: unchanged); the random cases improved in 6 (case 1 4.6 -> 3.6 %, 17 2.0 -> 1.4 %, 26
-#: 3.1 -> 2.3 %), got worse in 1 (case 7, 2.2 -> 3.0 %, its first schedule's probe ranks
-#: it last), median and max unchanged (0.79 and 6.85 %). A final run goes on from its probe
-#: (its levels, lens tiling and next level: ``relaxed_lattice_bound(..., resume=)``) instead
-#: of running the probe's levels again, so the finals keep the probes' share of the time
-#: (the random cases: docs/theory.md, "Speed").
+#: Each schedule first runs in this share of certify's time (a probe: its coarse levels); then, the
+#: smallest bound at equal time first (:func:`_ranked`), each runs again with all the time left.
+#: Against the schedules in turn (two thirds of the time to the first, the rest to the next, what
+#: that left to the third): the default scenario at T = 20 went 0.268 -> 0.243 % (T = 12, 24, 40
+#: unchanged); the random cases improved in 6 (case 1 4.6 -> 3.6 %, 17 2.0 -> 1.4 %, 26 3.1 ->
+#: 2.3 %), got worse in 1 (case 7, 2.2 -> 3.0 %, its first schedule's probe ranks it last), median
+#: and max unchanged (0.79 and 6.85 %). A final run goes on from its probe (its levels, lens tiling
+#: and next level: ``relaxed_lattice_bound(..., resume=)``) instead of running the probe's levels
+#: again, so the finals keep the probes' share of the time (the random cases: docs/theory.md,
+#: "Speed").
 PROBE_SHARE = 0.1
 #: On short horizons (T at most this times the direct flight's time: a thin lens, where the
 #: lattice's relaxed speed decides) certify first spends POTENTIAL_SHARE of its time on the
