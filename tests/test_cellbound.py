@@ -11,6 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from conftest import make_scenario
 from uavap import solve
 from uavap.analysis import cellkernel
 from uavap.analysis.bounds import upper_bound
@@ -255,14 +256,32 @@ def test_lattice_time_limit_is_firm_and_the_bound_stays_rigorous(limit, workers)
     bound = relaxed_lattice_bound(sc, threshold=answer.objective, max_levels=14,
                                   time_limit=limit, workers=workers)
     elapsed = time.perf_counter() - started
-    # The lens caps and cell bounds before a level's passes are not interrupted (~0.1-0.3 s).
-    assert elapsed <= limit + 0.6
+    # A level stops in its passes or between the chunks of its preparation.
+    assert elapsed <= limit + 0.3
     assert bound.value >= answer.objective
     unlimited = relaxed_lattice_bound(sc, threshold=answer.objective,
                                       max_levels=len(bound.levels))
     # The same levels without a limit give the same bound: a level cut short in its
     # backward pass keeps its exact DP value, one cut in its forward pass is dropped.
     assert bound.value == pytest.approx(unlimited.value, rel=1e-12)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_the_time_limit_holds_in_a_levels_preparation(workers):
+    """With many users the first level's cell bounds and lens caps take seconds.
+
+    They stop at the limit too (between chunks of cells and boxes, and between the lens
+    caps' rounds): before, a 0.3 s limit ended 0.8-1.7 s late here, with no level.
+    """
+    import time
+
+    rng = np.random.default_rng(3)
+    sc = make_scenario(rng.uniform(0, 10, (400, 2)), start=(0, 0), end=(10, 10),
+                       horizon=30.0)
+    started = time.perf_counter()
+    bound = relaxed_lattice_bound(sc, max_levels=6, time_limit=0.3, workers=workers)
+    assert time.perf_counter() - started <= 0.3 + 0.3
+    assert not bound.levels and bound.value == math.inf  # no level ended: no bound
 
 
 def test_certify_arguments_are_checked():

@@ -220,6 +220,12 @@ def _distinct(linear: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return unique_linear, lookup[linear]
 
 
+def _check_time(deadline: float, stop: Stop | None) -> None:
+    """Raise :class:`OutOfTime` (no value) past ``deadline`` or once ``stop`` is set."""
+    if time.perf_counter() > deadline or (stop is not None and stop.is_set()):
+        raise OutOfTime(None)
+
+
 def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
                  threshold: float | Callable[[], float],
                  cap: float, lens_caps: bool = True, lens_boxes: tuple[int, int] = (20_000, 8),
@@ -235,7 +241,8 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
 
     ``tiling``: the lens caps' box tiling of the previous level (refined further here and
     left in its place for the next level); empty or None: start uniform. Past
-    ``deadline`` (``time.perf_counter()``) the passes stop with :class:`OutOfTime`.
+    ``deadline`` (``time.perf_counter()``) the level stops with :class:`OutOfTime`: in its
+    passes, or between the parts of its preparation (cell bounds, lens rounds, rewards).
     ``threshold`` may be a function: it is called only for the kept masks, after the passes.
     ``stop`` set stops the passes like the deadline. ``pool``: a thread for the backward
     pass, beside the forward one (the same values: each max is exact). ``compiled``: the
@@ -266,7 +273,8 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
     radii = speed * delta * np.arange(1, substeps + 1) / (2 * substeps)
     piece = delta / (2 * substeps)
     cell_bounds = np.minimum(_cell_bounds(scenario, centres, grid.side / 2.0, radii, pool,
-                                          compiled), cap)
+                                          compiled, deadline), cap)
+    _check_time(deadline, stop)
     # Every piece [p h, (p + 1) h] of time is also capped by the lens bound of that piece.
     edges = np.linspace(0.0, horizon, 2 * substeps * n + 1)
     lens, lens_started = None, time.perf_counter()
@@ -274,7 +282,9 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
         lens, refined = lens_interval_bounds_from(
             scenario, edges[:-1], edges[1:], target_boxes=lens_boxes[0],
             refine_rounds=lens_boxes[1] if not tiling else (lens_boxes[1] + 1) // 2,
-            boxes=tiling[0] if tiling else None, second_order=lens_second_order)
+            boxes=tiling[0] if tiling else None, second_order=lens_second_order,
+            deadline=deadline)
+        _check_time(deadline, stop)  # before the tiling moves on: a resumed level redoes it
         if tiling is not None:
             tiling[:] = [refined]
     lens_time = time.perf_counter() - lens_started if lens_caps else 0.0
@@ -283,6 +293,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
     starts = np.concatenate([[0], np.cumsum(counts)])
 
     def reward(j: int) -> np.ndarray:
+        _check_time(deadline, stop)
         b = cell_bounds[inverse[starts[j] : starts[j + 1]]]
         total = np.zeros(b.shape[0])
         for side in ((2 * substeps * j + offsets - 1) if j < n else None,

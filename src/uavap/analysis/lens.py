@@ -29,6 +29,8 @@ the rounds' work.
 
 from __future__ import annotations
 
+import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -280,7 +282,7 @@ def _live_boxes(scenario: Scenario, centres: np.ndarray, values: np.ndarray,
 
 def _box_bound(
     scenario: Scenario, t_a: np.ndarray, t_b: np.ndarray, target_boxes: int, rounds: int,
-    boxes: LensBoxes | None = None, second_order: bool = False,
+    boxes: LensBoxes | None = None, second_order: bool = False, deadline: float = math.inf,
 ) -> tuple[np.ndarray, LensBoxes]:
     """Per-interval bound from boxes tiling the reachable ellipse, refined where it matters.
 
@@ -293,6 +295,8 @@ def _box_bound(
     tiling (of the same scenario) instead of a uniform one; the refined tiling is returned
     with the bounds. ``second_order``: a box's bound is also at most the Taylor bound over
     its circumscribed disk (:mod:`uavap.analysis.taylor`), the smaller of the two.
+    ``deadline`` (``time.perf_counter()``): no round, and no chunk of boxes, starts after it
+    (fewer rounds give looser bounds; boxes not bounded in time count as +inf: never wrong).
     """
     horizon, speed = scenario.horizon, scenario.uav.max_speed
     reach = speed * horizon
@@ -313,6 +317,9 @@ def _box_bound(
         values = np.empty(centres.shape[0])
         step = max(1, _CHUNK_ENTRIES // scenario.n_users)
         for lo in range(0, centres.shape[0], step):
+            if time.perf_counter() > deadline:  # out of time: the trivial bound, still valid
+                values[lo:] = np.inf
+                break
             half = side[lo : lo + step, None, None] / 2.0
             gap = np.maximum(np.abs(centres[lo : lo + step, None, :] - users[None]) - half, 0.0)
             dist = np.maximum(np.hypot(gap[..., 0], gap[..., 1]) * (1 - _SAFETY), 0.0)
@@ -322,6 +329,8 @@ def _box_bound(
             # the lens caps converge in fewer rounds where the plan hovers or turns.
             step = max(1, step // 4)
             for lo in range(0, centres.shape[0], step):
+                if time.perf_counter() > deadline:
+                    break
                 sl = slice(lo, lo + step)
                 values[sl] = np.minimum(values[sl], taylor_disk_bounds(
                     scenario, centres[sl], side[sl] * (np.sqrt(2.0) / 2.0)))
@@ -345,7 +354,8 @@ def _box_bound(
     limit_start = speed * t_b * (1 + 1e-12)
     limit_end = speed * (horizon - t_a) * (1 + 1e-12)
     # Boxes that can no longer set any interval's bound wait aside (the tiling keeps them).
-    pruning = _live_boxes(scenario, centres, values, to_start, to_end, limit_start, limit_end)
+    pruning = None if time.perf_counter() > deadline else _live_boxes(
+        scenario, centres, values, to_start, to_end, limit_start, limit_end)
     parked: list[tuple[np.ndarray, ...]] = []
     lower_bound = None
     if pruning is not None:
@@ -362,7 +372,7 @@ def _box_bound(
     by_end = np.argsort(to_end, kind="stable")
     for round_index in range(rounds + 1):
         chosen = _first_fits(order, to_start, to_end, limit_start, limit_end, by_start, by_end)
-        if round_index == rounds:
+        if round_index == rounds or time.perf_counter() > deadline:
             break
         # The distinct chosen boxes, sorted (a mark array: np.unique sorts, and imports numpy.ma).
         marked = np.zeros(values.size, dtype=bool)
@@ -494,13 +504,13 @@ def lens_interval_bounds(
 def lens_interval_bounds_from(
     scenario: Scenario, t_a: np.ndarray, t_b: np.ndarray, *,
     target_boxes: int = DEFAULT_BOXES, refine_rounds: int = DEFAULT_REFINE_ROUNDS,
-    boxes: LensBoxes | None = None, second_order: bool = False,
+    boxes: LensBoxes | None = None, second_order: bool = False, deadline: float = math.inf,
 ) -> tuple[np.ndarray, LensBoxes]:
     """:func:`lens_interval_bounds` from the tiling ``boxes`` (None: a uniform one).
 
     Also returns the tiling refined for these intervals: passed to the next, finer call
     it saves the uniform start and keeps the refinement (the bound can only tighten).
-    ``second_order``: see :func:`_box_bound`.
+    ``second_order``, ``deadline``: see :func:`_box_bound`.
     """
     t_a, t_b = np.asarray(t_a, dtype=float), np.asarray(t_b, dtype=float)
     horizon, speed = scenario.horizon, scenario.uav.max_speed
@@ -513,5 +523,5 @@ def lens_interval_bounds_from(
         dist = np.maximum(dist * (1 - _SAFETY) - _SAFETY * scenario.uav.altitude, 0.0)
         out[lo:hi] = (user_rate_profile(scenario, dist) @ scenario.weights) * (1 + _SAFETY)
     box, refined = _box_bound(scenario, t_a, t_b, target_boxes, refine_rounds, boxes,
-                              second_order)
+                              second_order, deadline)
     return np.minimum(out, box), refined
