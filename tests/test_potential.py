@@ -382,3 +382,39 @@ def test_the_cut_lp_agrees_with_linprog(monkeypatch) -> None:
         assert np.array_equal(held, fast._rhs)
         assert np.all(vals @ x_fast <= rhs + 1e-7)
     assert fast._rhs.size < fast.n_rows  # some rows were dropped
+
+
+def test_a_potential_far_behind_the_lattice_stops_and_frees_its_core(monkeypatch) -> None:
+    # T = 1.5 T_min; with POTENTIAL_HOPELESS = 0 the potential's first bound is too far
+    # behind whatever the lattice has: it stops there (one bound, long before its share of
+    # the time), and the lattice's later levels ask for, and get, every core.
+    import time
+
+    from uavap.solvers import certify
+    from uavap.util import default_threads
+
+    monkeypatch.setattr(certify, "POTENTIAL_BESIDE_MIN_TIME", 4.0)
+    monkeypatch.setattr(certify, "POTENTIAL_HOPELESS", 0.0)
+    asked: list[tuple[float, int]] = []
+    original = certify.objective_lattice_bound
+
+    def spy(*args, workers, **kwargs):
+        def recorded() -> int:
+            asked.append((time.perf_counter(), workers()))
+            return asked[-1][1]
+        return original(*args, workers=recorded, **kwargs)
+
+    monkeypatch.setattr(certify, "objective_lattice_bound", spy)
+    base = default_t(12.0)
+    direct = float(np.linalg.norm(np.subtract(base.end, base.start))) / base.uav.max_speed
+    started = time.perf_counter()
+    result = solve(default_t(1.5 * direct), certify=1e-4, time_limit=12.0)
+    record = result.stats["certify"]
+    potential = record["potential"]
+    assert len(potential["values"]) == 1  # one bound, then no refit
+    assert potential["time_s"] < 0.8 * 12.0
+    assert result.upper_bound >= result.throughput
+    assert asked and asked[0][1] == 1  # beside the potential: one thread
+    if default_threads() > 1:
+        assert asked[-1][1] == default_threads()
+    assert time.perf_counter() - started <= 12.0 * 1.15

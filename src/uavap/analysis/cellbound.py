@@ -410,7 +410,7 @@ def relaxed_lattice_bound(
     lens_second_order: bool = True,
     weights: np.ndarray | None = None,
     stop: Stop | None = None,
-    workers: int = 1,
+    workers: int | Callable[[], int] = 1,
     compiled: bool | None = None,
     keep_state: bool = False,
     resume: LatticeBound | None = None,
@@ -473,9 +473,10 @@ def relaxed_lattice_bound(
         Non-negative rate weights (default the scenario's).
     stop : threading.Event, optional
         Once set, the lattice ends as at the time limit (another bound settled the gap).
-    workers : int
+    workers : int or callable
         Threads: with 2 or more, each level's backward pass runs beside its forward pass
-        (the same bound, bit for bit; numpy releases the GIL inside its loops).
+        (the same bound, bit for bit; numpy releases the GIL inside its loops). A function
+        is asked at the start of each level (a core another bound has freed is used).
     compiled : bool, optional
         The steps' max filter and the cells' curvature sums compiled
         (:mod:`uavap.analysis.cellkernel`, numba: the same filter bit for bit, the sums up
@@ -570,11 +571,12 @@ def relaxed_lattice_bound(
             break
         if levels and stop is not None and stop.is_set():
             break
+        threads = workers() if callable(workers) else workers
         forward_only = False
         if levels and time_limit is not None:
             run = _what_fits(levels, state.n_steps, nodes,
                              time_limit - (time.perf_counter() - started),
-                             split=workers > 1 and use_kernel)
+                             split=threads > 1 and use_kernel)
             if run is None:
                 break
             forward_only = run == "forward"
@@ -585,7 +587,7 @@ def relaxed_lattice_bound(
                 scenario, state, substeps, resolved, cap, lens_caps, lens_boxes, tiling,
                 deadline=math.inf if time_limit is None else started + time_limit,
                 lens_second_order=lens_second_order, stop=stop,
-                pool=backward_pool() if workers > 1 else None, compiled=use_kernel,
+                pool=backward_pool() if threads > 1 else None, compiled=use_kernel,
                 forward_only=forward_only, timings=timings)
         except OutOfTime as out:  # the limit is firm: the level stops here
             theta = resolved()
@@ -624,7 +626,7 @@ def relaxed_lattice_bound(
             state = None
             break
         state = _next_state(scenario, state, kept, halve_time,
-                            backward_pool() if workers > 1 else None)
+                            backward_pool() if threads > 1 else None)
         if state is None:  # some step keeps no cell: no relaxed plan reaches theta
             best = min(best, theta)
     if not levels:  # nothing ran: no lattice bound

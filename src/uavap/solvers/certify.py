@@ -99,6 +99,12 @@ POTENTIAL_BESIDE_SHARE = 0.95
 #: fit alone takes 5-15 s (default scenario, T = 20: 15 s at M = 64), and in 10 s it only
 #: took a core from the lattice (T = 20: 0.243 -> 0.268 %).
 POTENTIAL_BESIDE_MIN_TIME = 15.0
+#: Beside the lattice, the potential stops (no further refine round or refit) once its
+#: bound's gap is more than this times the lattice's, and the lattice takes its core back
+#: from its next level on: on quality.py's case 16 (1.72 T_min) the potential's bound was
+#: 1.6 % above the answer where the lattice's was 0.6 %, and the lattice on both cores gave
+#: 0.53 % instead of 0.65 %.
+POTENTIAL_HOPELESS = 2.0
 #: Seconds left below which the potential is not tried (a fit cut short gives a poor phi:
 #: at T = 12 the bound was 13.2 in 2.3 s and 8.65 in 8.5 s).
 POTENTIAL_MIN_TIME = 4.0
@@ -272,11 +278,19 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
                 gap = _gap(best, value)
                 return gap is not None and gap <= tol
 
+            def enough(value: float) -> bool:
+                # Met, or (beside the lattice) too far behind it to be worth its core.
+                if meets(value):
+                    return True
+                gap, ahead = _gap(best, value), _gap(best, combined(best, lattice))
+                return (not alone and gap is not None and ahead is not None
+                        and gap > POTENTIAL_HOPELESS * max(ahead, tol))
+
             def potential_job() -> None:
                 try:
                     found = potential_upper_bound(
                         sc, time_limit=budget, weights=weights, ceiling=best.upper_bound,
-                        workers=None if alone else 1, stop=potential_stop, enough=meets)
+                        workers=None if alone else 1, stop=potential_stop, enough=enough)
                     potential_runs.append(found)
                     met = _gap(best, _tightest(best.upper_bound, found))
                     if met is not None and met <= tol:
@@ -317,11 +331,14 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
                 # better plan replaces the answer, raising the threshold; a probe's path is
                 # a coarse one, and its final run follows).
                 nonlocal best, lattice
-                # Every core when the potential's thread is not running beside.
-                beside = potential_thread is not None and potential_thread.is_alive()
+
+                def threads() -> int:  # asked per level: every core once the potential ends
+                    beside = potential_thread is not None and potential_thread.is_alive()
+                    return 1 if beside else default_threads()
+
                 lattice_now = objective_lattice_bound(
                     sc, threshold_of(best), rtol=tol, time_limit=share, max_levels=14,
-                    stop=lattice_stop, workers=1 if beside else default_threads(),
+                    stop=lattice_stop, workers=threads,
                     compiled=cellkernel.ready(), keep_state=stage == "probe",
                     resume=resume, **schedule)
                 if lattice_now is None or not lattice_now.levels:  # no time for a level
