@@ -17,13 +17,13 @@ from uavap.analysis import cellkernel
 from uavap.analysis.bounds import upper_bound
 from uavap.analysis.cellbound import (
     LatticeLevel,
-    _cell_bounds,
     _predicted_time,
     lattice_applies,
     objective_lattice_bound,
     relaxed_lattice_bound,
 )
 from uavap.analysis.cellgrid import _max_filter, _stencil_widths, _transfer, _Window
+from uavap.analysis.cellvalues import _cell_bounds
 from uavap.errors import ValidationError
 from uavap.io import default_scenario
 from uavap.model.channel import sum_rate
@@ -478,6 +478,32 @@ def test_a_lattice_goes_on_from_where_it_stopped():
         whole.levels[0].dp_value, whole.levels[0].nodes)
     with pytest.raises(ValueError, match="resume"):
         relaxed_lattice_bound(sc, threshold=threshold, max_levels=3, ratio=1.5, resume=first)
+
+
+def test_a_refinement_whose_level_would_not_fit_is_left_to_a_later_call(monkeypatch):
+    """No next level is built that is predicted not to fit: a resumed call builds it."""
+    import uavap.analysis.cellbound as cellbound
+
+    sc = dataclasses.replace(default_scenario(), horizon=24.0)
+    whole = relaxed_lattice_bound(sc, threshold=31.9, max_levels=4)
+    built = []
+    real_next = cellbound._next_state
+
+    def counted(*args, **kwargs):
+        built.append(1)
+        return real_next(*args, **kwargs)
+
+    monkeypatch.setattr(cellbound, "_next_state", counted)
+    monkeypatch.setattr(cellbound, "_what_fits", lambda levels, *args, **kwargs: (
+        "level" if len(levels) < 2 else None))
+    cut = relaxed_lattice_bound(sc, threshold=31.9, max_levels=4, time_limit=1e6,
+                                keep_state=True)
+    assert len(cut.levels) == 2 and len(built) == 1  # the third level was never built
+    assert cut.state is not None and cut.state.pending is not None
+    monkeypatch.undo()
+    rest = relaxed_lattice_bound(sc, threshold=31.9, max_levels=4, resume=cut)
+    assert [a.dp_value for a in rest.levels] == [b.dp_value for b in whole.levels]
+    assert rest.value == whole.value
 
 
 def test_a_level_run_for_its_forward_pass_alone_gives_its_dp_value(monkeypatch):
