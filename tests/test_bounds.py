@@ -215,6 +215,26 @@ def test_taylor_disk_bound_is_above_c_over_the_disk(scenario, seed, rho):
     assert sum_rate(scenario, points).max() <= bound
 
 
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenario=scenarios(), seed=st.integers(0, 2**32 - 1), half=st.floats(1e-3, 2.0))
+def test_taylor_box_bound_is_above_c_over_the_box_and_within_the_disks(scenario, seed, half):
+    """The lens boxes' bound with the square's own linear term: above C on the square (its
+    corners and edges, where the linear term peaks, included), never above the disk's."""
+    from uavap.analysis.taylor import taylor_box_bounds, taylor_disk_bounds
+
+    rng = np.random.default_rng(seed)
+    centre = scenario.user_positions[rng.integers(scenario.n_users)] + rng.normal(0, 1, 2)
+    bound = taylor_box_bounds(scenario, centre[None], np.array([half]))[0]
+    inside = rng.uniform(-half, half, (2000, 2))
+    edge = np.linspace(-half, half, 101)
+    rim = np.concatenate([np.column_stack([edge, np.full(101, s * half)]) for s in (-1, 1)]
+                         + [np.column_stack([np.full(101, s * half), edge]) for s in (-1, 1)])
+    points = centre + np.vstack([inside, rim, [[0.0, 0.0]]])
+    assert sum_rate(scenario, points).max() <= bound
+    disk = taylor_disk_bounds(scenario, centre[None], np.array([half * np.sqrt(2.0)]))[0]
+    assert bound <= disk * (1 + 1e-12)
+
+
 @settings(max_examples=200, deadline=None)
 @given(alpha=st.floats(2.0, 6.0), z=st.floats(1.0, 1e4), near=st.floats(0.0, 1.0),
        far=st.floats(0.0, 3.0), altitude=st.floats(0.2, 1.0))
@@ -246,7 +266,7 @@ def test_cell_bounds_stay_at_the_exact_powers_and_the_full_minimum(scenario, see
     and both bounds everywhere, and above it by little (1e-5 in the median, 1e-3 at most: the
     polynomial's error is third order in the disk's radius, here up to 1.7 altitudes)."""
     from uavap.analysis.cellvalues import _cell_bounds
-    from uavap.analysis.taylor import centre_terms, curvature_terms, taylor_sum
+    from uavap.analysis.taylor import centre_terms, curvature_terms, taylor_bound
     from uavap.model.channel import user_rate_profile
 
     rng = np.random.default_rng(seed)
@@ -258,10 +278,13 @@ def test_cell_bounds_stay_at_the_exact_powers_and_the_full_minimum(scenario, see
     gap = np.maximum(np.abs(diff) - half, 0.0)
     to_cell = np.hypot(gap[..., 0], gap[..., 1])
     to_centre, value_k, grad_k = centre_terms(scenario, diff)
+    grad = grad_k.sum(1)
     for i, radius in enumerate(radii):
         rho = (half * np.sqrt(2.0) + radius) * (1 + 1e-12)
-        taylor = taylor_sum(value_k.sum(1), grad_k.sum(1),
-                            curvature_terms(scenario, to_centre, rho).sum(1), rho)
+        # The linear term over the dilated square: its support function.
+        linear = (half * np.abs(grad).sum(1) + np.hypot(*grad.T) * radius) * (1 + 1e-12)
+        taylor = taylor_bound(value_k.sum(1), np.hypot(*grad.T),
+                              curvature_terms(scenario, to_centre, rho).sum(1), rho, linear)
         separable = user_rate_profile(scenario, np.maximum(to_cell - radius, 0.0)) @ (
             scenario.weights)
         want = np.minimum(taylor, separable)

@@ -104,6 +104,13 @@ def test_cell_bounds_are_above_c_on_the_dilated_cells():
             values = sum_rate(sc, centres[:, None, :] + pts)
             sampled = np.where(inside, values, -np.inf).max(axis=1)
             assert np.all(bounds[:, i] >= sampled)
+            # The rim, where the linear term peaks: each corner plus r in every direction.
+            angle = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+            ring = radius * np.column_stack([np.cos(angle), np.sin(angle)])
+            corners = np.array([[sx, sy] for sx in (-half, half) for sy in (-half, half)])
+            rim = (corners[:, None, :] + ring[None]).reshape(-1, 2)
+            rim_values = sum_rate(sc, (centres[:, None, :] + rim[None]).reshape(-1, 2))
+            assert np.all(bounds[:, i] >= rim_values.reshape(centres.shape[0], -1).max(1))
         # Larger sets, larger bounds (the dilations are nested).
         assert np.all(np.diff(bounds, axis=1) >= 0)
 
@@ -682,8 +689,9 @@ def test_a_wide_default_gap_runs_the_adaptive_lattice_too(monkeypatch):
 
 def test_second_order_caps_and_finer_time_pieces_tighten_the_lattice():
     # Default scenario, T = 24, certify's first schedule at level 3 (threshold auto's answer
-    # 32.0095): 32.1453 with first-order lens caps and 4 sub-steps per half step, 32.1287
-    # with second-order caps, 32.1103 with 6 sub-steps as well (certify's first schedule).
+    # 32.0095): 32.1453 with first-order lens caps and 4 sub-steps per half step, 32.1269
+    # with second-order caps, 32.1088 with 6 sub-steps as well (certify's first schedule;
+    # 32.1287 and 32.1103 before the cells' and boxes' linear terms used their squares).
     sc = default_scenario()
     values = {}
     for substeps, second_order in ((4, False), (4, True), (6, True)):
@@ -691,5 +699,5 @@ def test_second_order_caps_and_finer_time_pieces_tighten_the_lattice():
             sc, threshold=32.00946, ratio=1.5, lens_boxes=(20_000, 32), max_levels=3,
             substeps=substeps, lens_second_order=second_order).value
     assert values[4, False] == pytest.approx(32.1453, abs=2e-4)
-    assert values[4, True] == pytest.approx(32.1287, abs=2e-4)
-    assert values[6, True] == pytest.approx(32.1103, abs=2e-4)
+    assert values[4, True] == pytest.approx(32.1269, abs=2e-4)
+    assert values[6, True] == pytest.approx(32.1088, abs=2e-4)

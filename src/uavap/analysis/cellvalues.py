@@ -81,8 +81,13 @@ def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
         else:
             curvature = np.column_stack([curvature_sum(scenario, to_centre, z, zb, rho)
                                          for rho in rho_all])
+        # The linear term over the square dilated by r, exactly: its support function
+        # half (|gx| + |gy|) + r |grad C| (up to 1 - 1/sqrt 2 of the cell's share less than
+        # |grad C| rho, which bounds it over the circumscribed disk).
+        square = half * (np.abs(gx) + np.abs(gy))
         for i in range(m):
-            bounds[:, i] = taylor_bound(value, grad_norm, curvature[:, i], rho_all[i])
+            linear = (square + grad_norm * radii[i]) * (1 + _SAFETY)
+            bounds[:, i] = taylor_bound(value, grad_norm, curvature[:, i], rho_all[i], linear)
         ex = np.maximum(np.abs(dx) - half, 0.0)
         ey = np.maximum(np.abs(dy) - half, 0.0)
         to_cell = np.sqrt(ex * ex + ey * ey)

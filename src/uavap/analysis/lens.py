@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavap.analysis.static import StaticOptimum, static_optimum
-from uavap.analysis.taylor import taylor_disk_bounds
+from uavap.analysis.taylor import taylor_box_bounds
 from uavap.analysis.zonecells import boxes_blocked
 from uavap.model.channel import (
     _CHUNK_ENTRIES,
@@ -332,8 +332,8 @@ def _box_bound(
                 if time.perf_counter() > deadline:
                     break
                 sl = slice(lo, lo + step)
-                values[sl] = np.minimum(values[sl], taylor_disk_bounds(
-                    scenario, centres[sl], side[sl] * (np.sqrt(2.0) / 2.0)))
+                values[sl] = np.minimum(values[sl], taylor_box_bounds(
+                    scenario, centres[sl], side[sl] / 2.0))
         return values, box_distance(scenario.start), box_distance(scenario.end)
 
     def free(centres: np.ndarray, side: np.ndarray) -> np.ndarray:

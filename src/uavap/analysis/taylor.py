@@ -128,12 +128,15 @@ def curvature_sum(scenario: Scenario, to_centre: np.ndarray, z: np.ndarray, zb: 
 
 
 def taylor_bound(value: np.ndarray, grad_norm: np.ndarray, curvature: np.ndarray,
-                 rho: float | np.ndarray) -> np.ndarray:
+                 rho: float | np.ndarray, linear: np.ndarray | None = None) -> np.ndarray:
     """``C(c) + |grad C(c)| rho + max(M, 0) rho^2 / 2`` from the summed terms, rounded outward.
 
-    ``value``, ``grad_norm`` (``|grad C(c)|``) and ``curvature``: (P,).
+    ``value``, ``grad_norm`` (``|grad C(c)|``) and ``curvature``: (P,). ``linear``: a bound
+    of ``grad C(c) . (s - c)`` over the set (at most ``|grad C(c)| rho``: the set's support
+    function in the gradient's direction) in place of ``|grad C(c)| rho``.
     """
-    bound = (value * (1 + _MARGIN) + grad_norm * (1 + _MARGIN) * rho
+    first = grad_norm * rho if linear is None else linear
+    bound = (value * (1 + _MARGIN) + first * (1 + _MARGIN)
              + np.maximum(curvature, 0.0) * rho**2 / 2.0)
     return bound * (1 + _MARGIN) + 1e-12 * np.abs(value)
 
@@ -154,5 +157,23 @@ def taylor_disk_bounds(scenario: Scenario, centres: np.ndarray, rho: np.ndarray
     return taylor_sum(value_k.sum(axis=1), grad_k.sum(axis=1), curvature_k.sum(axis=1), rho)
 
 
+def taylor_box_bounds(scenario: Scenario, centres: np.ndarray, half: np.ndarray
+                      ) -> np.ndarray:
+    """Upper bounds of C over the squares of half-side ``half`` around ``centres``: (P,).
+
+    :func:`taylor_disk_bounds` over the circumscribed disk, with the linear term over the
+    square itself (its support function ``half (|gx| + |gy|)``, at most the disk's).
+    """
+    diff = centres[:, None, :] - scenario.user_positions[None]
+    to_centre, value_k, grad_k = centre_terms(scenario, diff)
+    half = np.asarray(half, dtype=float)
+    rho = half * np.sqrt(2.0) * (1 + _SAFETY)
+    curvature_k = curvature_terms(scenario, to_centre, rho[:, None])
+    grad = grad_k.sum(axis=1)
+    linear = half * (np.abs(grad[:, 0]) + np.abs(grad[:, 1])) * (1 + _SAFETY)
+    return taylor_bound(value_k.sum(axis=1), np.hypot(grad[:, 0], grad[:, 1]),
+                        curvature_k.sum(axis=1), rho, linear)
+
+
 __all__ = ["centre_terms", "curvature_sum", "curvature_terms", "hessian_bounds", "power_bounds",
-           "taylor_bound", "taylor_disk_bounds", "taylor_sum"]
+           "taylor_bound", "taylor_box_bounds", "taylor_disk_bounds", "taylor_sum"]
