@@ -384,37 +384,59 @@ def test_the_cut_lp_agrees_with_linprog(monkeypatch) -> None:
     assert fast._rhs.size < fast.n_rows  # some rows were dropped
 
 
-def test_a_potential_far_behind_the_lattice_stops_and_frees_its_core(monkeypatch) -> None:
-    # T = 1.5 T_min; with POTENTIAL_HOPELESS = 0 the potential's first bound is too far
-    # behind whatever the lattice has: it stops there (one bound, long before its share of
-    # the time), and the lattice's later levels ask for, and get, every core.
+def test_a_potential_that_gives_up_frees_its_core_for_the_lattice(monkeypatch) -> None:
+    # T = 1.5 T_min: the potential runs beside the lattice. A stand-in that ends after
+    # 1.5 s (as one that gives up would) must be handed the rules (a live ceiling: the
+    # lattice's bound so far, and give_up), and the lattice's later levels ask for, and
+    # get, every core.
     import time
 
+    from uavap.analysis.potential_fit import PotentialRun
     from uavap.solvers import certify
     from uavap.util import default_threads
 
     monkeypatch.setattr(certify, "POTENTIAL_BESIDE_MIN_TIME", 4.0)
-    monkeypatch.setattr(certify, "POTENTIAL_HOPELESS", 0.0)
-    asked: list[tuple[float, int]] = []
+    handed = {}
+
+    def stand_in(scenario, *, ceiling, give_up, **kwargs):
+        time.sleep(1.5)
+        handed.update(ceiling=ceiling(), far=give_up(1e9), near=give_up(-1e9))
+        return PotentialRun(None, (), (math.inf,), 1.5)
+
+    asked: list[int] = []
     original = certify.objective_lattice_bound
 
     def spy(*args, workers, **kwargs):
         def recorded() -> int:
-            asked.append((time.perf_counter(), workers()))
-            return asked[-1][1]
+            asked.append(workers())
+            return asked[-1]
         return original(*args, workers=recorded, **kwargs)
 
+    monkeypatch.setattr(certify, "potential_upper_bound", stand_in)
     monkeypatch.setattr(certify, "objective_lattice_bound", spy)
     base = default_t(12.0)
     direct = float(np.linalg.norm(np.subtract(base.end, base.start))) / base.uav.max_speed
-    started = time.perf_counter()
-    result = solve(default_t(1.5 * direct), certify=1e-4, time_limit=12.0)
-    record = result.stats["certify"]
-    potential = record["potential"]
-    assert len(potential["values"]) == 1  # one bound, then no refit
-    assert potential["time_s"] < 0.8 * 12.0
-    assert result.upper_bound >= result.throughput
-    assert asked and asked[0][1] == 1  # beside the potential: one thread
+    result = solve(default_t(1.5 * direct), certify=1e-4, time_limit=8.0)
+    lattice_value = min(s["value"] for s in result.stats["certify"]["schedules"])
+    assert handed["ceiling"] >= lattice_value  # the best bound when it was asked
+    assert handed["far"] and not handed["near"]  # far behind the lattice: give up
+    assert asked and asked[0] == 1  # beside the potential: one thread
     if default_threads() > 1:
-        assert asked[-1][1] == default_threads()
-    assert time.perf_counter() - started <= 12.0 * 1.15
+        assert asked[-1] == default_threads()
+    assert result.upper_bound >= result.throughput
+
+
+def test_the_potential_stops_when_beaten_or_giving_up() -> None:
+    """A fit above the ceiling (a live one too) gets no bound and no refit; a bound the
+    caller gives up on gets no refit; a ceiling of None changes nothing."""
+    sc = default_t(12.0)
+    options = {"time_limit": 6.0, "n_intervals": 8, "per_interval": 2, "slots": 4,
+               "refits": 2}
+    beaten = potential_upper_bound(sc, ceiling=lambda: 0.0, **options)
+    assert beaten.values == (math.inf,) and len(beaten.fits) == 1 and beaten.bound is None
+    given_up = potential_upper_bound(sc, give_up=lambda value: True, **options)
+    assert len(given_up.values) == 1 and math.isfinite(given_up.values[0])
+    assert len(given_up.fits) == 1
+    free = potential_upper_bound(sc, ceiling=lambda: None, **options)
+    assert free.bound is not None and math.isfinite(free.values[0])
+    assert free.value >= solve(sc).throughput

@@ -12,8 +12,10 @@ plan p, let c_j be a cell holding p(t_j). Then
 * for ``t`` in ``[t_j, t_j + tau]`` (and in ``[t_j - tau, t_j]``), ``p(t)`` lies in the cell
   ``c_j`` dilated by ``V tau``; over such a set ``C`` is at most ``B(c, V tau)``, the
   smaller of the separable bound ``sum_k w_k f_k(dist(u_k, set))`` and the second-order
-  Taylor bound ``C(centre) + |grad C(centre)| rho + M+ rho^2 / 2`` (``rho`` the radius of the
-  set around the cell's centre, ``M`` a bound of the Hessian's largest eigenvalue over it),
+  Taylor bound ``C(centre) + h + M+ rho^2 / 2`` (``h`` the set's support function in the
+  direction of ``grad C(centre)``, at most ``|grad C(centre)| rho``; ``rho`` the radius of
+  the set around the cell's centre, ``M`` a bound of the Hessian's largest eigenvalue over
+  it),
   and never more than ``C-bar`` (a rigorous maximum of C over the reachable ellipse) nor
   than the lens bound of that piece of time.
 
@@ -402,11 +404,6 @@ def relaxed_lattice_bound(
             [0.0, horizon])
         state = None if windows is None else _LevelState(grid, n_steps, windows)
         tiling = []  # the lens caps' boxes, refined level after level
-    if to_refine is not None:  # the refinement the earlier call did not do
-        state = _next_state(scenario, *to_refine)
-        to_refine = None
-        if state is None:
-            best = min(best, resolved())
     node_cap = max_nodes if max_nodes is not None else min(
         MAX_NODES, int(memory_budget() * MEMORY_SHARE / BYTES_PER_NODE))
     use_kernel = cellkernel.wanted(time_limit) if compiled is None else (
@@ -414,6 +411,31 @@ def relaxed_lattice_bound(
     if use_kernel and not cellkernel.ready():
         cellkernel.warm_up()  # here, not inside a level; one that fails leaves numpy
         use_kernel = cellkernel.ready()
+
+    def worth_refining(state: _LevelState, kept: list[np.ndarray], halve_time: bool,
+                       threads: int) -> bool:
+        # Whether the next level could run (memory, time) before building it: 170 million
+        # nodes took 3.2 s on quality.py's case 5 for a level that did not fit. Its nodes,
+        # about: 4 children per kept node, twice the steps when the time is halved (case
+        # 18: 3.99 and 8.67 times the kept nodes).
+        estimate = sum(int(k.sum()) for k in kept) * (8 if halve_time else 4)
+        if estimate > 2 * node_cap:
+            return False
+        if time_limit is None:
+            return True
+        left = time_limit - (time.perf_counter() - started)
+        return left > 0 and _what_fits(
+            levels, state.n_steps * (2 if halve_time else 1), estimate, left,
+            split=threads > 1 and use_kernel) is not None
+
+    if to_refine is not None:  # the refinement an earlier call left: build it if it can run
+        if worth_refining(*to_refine, workers() if callable(workers) else workers):
+            state = _next_state(scenario, *to_refine)
+            to_refine = None
+            if state is None:
+                best = min(best, resolved())
+        else:
+            state = None  # still pending
     while state is not None and len(levels) < max_levels:
         nodes = sum(int(w.mask.sum()) for w in state.windows)
         if nodes > node_cap:
@@ -473,22 +495,10 @@ def relaxed_lattice_bound(
                           or _dilation_decides(value, path_in_cells, theta))
         else:
             halve_time = refine_time_every <= 1 or len(levels) % refine_time_every != 0
-        # The next level's nodes, about: 4 children per kept node, twice the steps when the
-        # time is halved (case 18 of quality.py: 3.99 and 8.67 times the kept nodes).
-        estimate = n_kept * (8 if halve_time else 4)
-        if estimate > 2 * node_cap:  # far past what memory allows: no refinement (seconds)
+        if not worth_refining(state, kept, halve_time, threads):
+            to_refine = (state, kept, halve_time)  # a later call (resume) may refine
             state = None
             break
-        if time_limit is not None:
-            left = time_limit - (time.perf_counter() - started)
-            if left <= 0 or _what_fits(
-                    levels, state.n_steps * (2 if halve_time else 1), estimate, left,
-                    split=threads > 1 and use_kernel) is None:
-                # Out of time, or the next level would not fit: a later call (resume), with
-                # more time, refines (170 million nodes took 3.2 s on case 5 for nothing).
-                to_refine = (state, kept, halve_time)
-                state = None
-                break
         state = _next_state(scenario, state, kept, halve_time,
                             backward_pool() if threads > 1 else None)
         if state is None:  # some step keeps no cell: no relaxed plan reaches theta

@@ -36,9 +36,11 @@ def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
     """Upper bounds of C over each square (centre, half-side) dilated by each radius: (P, m).
 
     The set lies in the disk of radius ``rho = half sqrt 2 + r`` around the centre c. Two
-    bounds, the smaller returned (rounded outward): Taylor's ``C(c) + |grad C(c)| rho +
-    max(M, 0) rho^2 / 2`` with ``M = sum_k w_k M_k`` and ``M_k = 4 r_max^2 phi''_max + 2
-    phi'(z_max)`` bounding the largest eigenvalue of user k's Hessian over the disk
+    bounds, the smaller returned (rounded outward): Taylor's ``C(c) + h + max(M, 0) rho^2 /
+    2``, ``h = half (|gx| + |gy|) + r |grad C(c)|`` the set's support function in the
+    direction of ``grad C(c) = (gx, gy)`` (at most ``|grad C(c)| rho``), with ``M = sum_k
+    w_k M_k`` and ``M_k = 4 r_max^2 phi''_max + 2 phi'(z_max)`` bounding the largest
+    eigenvalue of user k's Hessian over the disk
     (:mod:`uavap.analysis.taylor`, its powers bounded from the centre's), and the separable
     bound ``sum_k w_k f_k(dist(u_k, set))`` where a sample of the cells says it may be the
     smaller (:data:`SAMPLE_STRIDE`). Hybrids (the separable bound for the users within

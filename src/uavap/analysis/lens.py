@@ -294,7 +294,8 @@ def _box_bound(
     plan and are dropped (:mod:`uavap.analysis.zonecells`). ``boxes``: start from this
     tiling (of the same scenario) instead of a uniform one; the refined tiling is returned
     with the bounds. ``second_order``: a box's bound is also at most the Taylor bound over
-    its circumscribed disk (:mod:`uavap.analysis.taylor`), the smaller of the two.
+    it (:func:`~uavap.analysis.taylor.taylor_box_bounds`: the curvature over its
+    circumscribed disk, the linear term over the box), the smaller of the two.
     ``deadline`` (``time.perf_counter()``): no round, and no chunk of boxes, starts after it
     (fewer rounds give looser bounds; boxes not bounded in time count as +inf: never wrong).
     """

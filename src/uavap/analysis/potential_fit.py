@@ -421,9 +421,10 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
                           grid_points: int = 10_000, per_arc: int = 32, refits: int = 3,
                           refine_rounds: int = 12, max_boxes: int = 400_000,
                           weights: np.ndarray | None = None,
-                          ceiling: float | None = None,
+                          ceiling: float | Callable[[], float | None] | None = None,
                           workers: int | None = None, stop: Stop | None = None,
-                          enough: Callable[[float], bool] | None = None) -> PotentialRun:
+                          enough: Callable[[float], bool] | None = None,
+                          give_up: Callable[[float], bool] | None = None) -> PotentialRun:
     """Fit a potential, bound it rigorously, and refit with the points that set the bound.
 
     Each refit adds, per time slot, the centre of the box that set the slot's value and the
@@ -453,9 +454,11 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
         bring its live boxes above ``max_boxes``.
     weights : ndarray, optional
         Non-negative rate weights (default the scenario's).
-    ceiling : float, optional
-        A bound already known: a fit whose sampled value (at most its rigorous bound) is
-        above it is not bounded rigorously (a fit cut short by the time can be poor).
+    ceiling : float or callable, optional
+        A bound already known (or a function giving the best one so far, asked after each
+        fit and each refine round): a fit whose sampled value (at most its rigorous bound)
+        is above it is not bounded rigorously, or no longer, and no refit follows (the same
+        samples give the same fit; a fit cut short by the time can be poor).
     workers : int, optional
         Threads of the rigorous bound (:func:`~uavap.analysis.potential.potential_bound`).
     stop : threading.Event, optional
@@ -464,6 +467,9 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
     enough : callable, optional
         ``enough(value)`` true: a bound this low is good enough (it meets a tolerance);
         no further refine round or refit is started once it is reached.
+    give_up : callable, optional
+        ``give_up(value)`` true for a finished bound (all its refine rounds): not worth a
+        refit (say, far above a bound found otherwise).
 
     Returns
     -------
@@ -494,13 +500,23 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
         fits.append(fit)
         if stop is not None and stop.is_set():  # a fit cut short: not worth its bound
             break
-        if ceiling is not None and fit.sampled_value > ceiling:
+
+        def beaten(sampled: float = fit.sampled_value) -> bool:
+            # No bound of this fit falls below its sampled value: above a bound known (or
+            # found otherwise since), its rounds and refits would be for nothing.
+            known = ceiling() if callable(ceiling) else ceiling
+            return known is not None and sampled > known
+
+        def settled(value: float) -> bool:
+            return (enough is not None and enough(value)) or beaten()
+
+        if beaten():
             values.append(math.inf)
-            last_pass = time.perf_counter() - pass_started
-            continue
+            break
+
         bound = potential_bound(scenario, fit.potential, per_interval=bound_per_interval,
                                 slots=slots, deadline=deadline, workers=workers, stop=stop,
-                                enough=enough, refine_rounds=refine_rounds,
+                                enough=settled, refine_rounds=refine_rounds,
                                 max_boxes=max_boxes)
         values.append(bound.value)
         if best is None or bound.value < best.value:
@@ -510,6 +526,8 @@ def potential_upper_bound(scenario: Scenario, *, time_limit: float = 10.0,
         extra += [(bound.setters, ks), (bound.witness, ks)]
         last_pass = time.perf_counter() - pass_started
         if enough is not None and math.isfinite(best.value) and enough(best.value):
+            break
+        if (give_up is not None and give_up(bound.value)) or beaten():
             break
     return PotentialRun(best, tuple(fits), tuple(values), time.perf_counter() - started)
 

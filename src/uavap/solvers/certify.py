@@ -99,11 +99,14 @@ POTENTIAL_BESIDE_SHARE = 0.95
 #: fit alone takes 5-15 s (default scenario, T = 20: 15 s at M = 64), and in 10 s it only
 #: took a core from the lattice (T = 20: 0.243 -> 0.268 %).
 POTENTIAL_BESIDE_MIN_TIME = 15.0
-#: Beside the lattice, the potential stops (no further refine round or refit) once its
-#: bound's gap is more than this times the lattice's, and the lattice takes its core back
-#: from its next level on: on quality.py's case 16 (1.72 T_min) the potential's bound was
-#: 1.6 % above the answer where the lattice's was 0.6 %, and the lattice on both cores gave
-#: 0.53 % instead of 0.65 %.
+#: Beside the lattice, the potential stops (no refit) once a finished bound of it has a gap
+#: more than this times the lattice's (or the tolerance), and the lattice takes its core
+#: back from its next level on; it stops too when a fit's sampled value (at most its bound)
+#: is above the best bound so far. On quality.py's case 16 (1.72 T_min) the potential's
+#: bound was 1.6 % above the answer where the lattice's was 0.6 %, and the lattice on both
+#: cores gave 0.53 % instead of 0.65 %. Checked after its refine rounds, not within them:
+#: the first rounds are far looser (default scenario at 1.3 T_min: 2.45, 0.68, 0.30, 0.18,
+#: 0.15 % above the answer), and stopped there the potential had lost a bound it would win.
 POTENTIAL_HOPELESS = 2.0
 #: Seconds left below which the potential is not tried (a fit cut short gives a poor phi:
 #: at T = 12 the bound was 13.2 in 2.3 s and 8.65 in 8.5 s).
@@ -278,19 +281,23 @@ def certify(result: Result, tol: float, time_limit: float | None = None,
                 gap = _gap(best, value)
                 return gap is not None and gap <= tol
 
-            def enough(value: float) -> bool:
-                # Met, or (beside the lattice) too far behind it to be worth its core.
-                if meets(value):
-                    return True
-                gap, ahead = _gap(best, value), _gap(best, combined(best, lattice))
-                return (not alone and gap is not None and ahead is not None
+            def known() -> float | None:  # the best bound so far, the lattice's included
+                return combined(best, lattice)
+
+            def give_up(value: float) -> bool:
+                # A finished bound too far behind the lattice's to be worth its core.
+                if alone or lattice is None:
+                    return False
+                gap, ahead = _gap(best, value), _gap(best, lattice.value)
+                return (gap is not None and ahead is not None
                         and gap > POTENTIAL_HOPELESS * max(ahead, tol))
 
             def potential_job() -> None:
                 try:
                     found = potential_upper_bound(
-                        sc, time_limit=budget, weights=weights, ceiling=best.upper_bound,
-                        workers=None if alone else 1, stop=potential_stop, enough=enough)
+                        sc, time_limit=budget, weights=weights, ceiling=known,
+                        workers=None if alone else 1, stop=potential_stop, enough=meets,
+                        give_up=give_up)
                     potential_runs.append(found)
                     met = _gap(best, _tightest(best.upper_bound, found))
                     if met is not None and met <= tol:
