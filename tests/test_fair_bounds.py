@@ -205,8 +205,9 @@ def test_linear_majorant_edge_cases(default_scenario):
 
 
 def test_auto_bounds_max_min_with_the_lattice_of_its_dual_plane(max_min_24):
-    # T = 24: the lattice at the max-min bound's dual weights gives 5.7173 (5.7185 with
-    # first-order lens caps, 5.7288 with 8 rounds of them), the lens at the same weights
+    # T = 24: the lattice at the max-min bound's dual weights gives 5.7166 (5.7173 before
+    # the cells' linear term used their squares; 5.7185 with first-order lens caps, 5.7288
+    # with 8 rounds of them), the lens at the same weights
     # 5.7280: what remains of the gap
     # to 5.1945 is the duality gap, not the lattice.
     from uavap.solvers.lattice import supporting_lattice_bound
@@ -214,7 +215,7 @@ def test_auto_bounds_max_min_with_the_lattice_of_its_dual_plane(max_min_24):
     answer = solve(max_min_24, "nlp")
     value, lattice, (constant, weights) = supporting_lattice_bound(answer)
     assert constant == 0.0 and weights @ max_min_24.weights == pytest.approx(1.0)
-    assert value == pytest.approx(5.7173, abs=2e-4)
+    assert value == pytest.approx(5.7166, abs=2e-4)
     assert answer.objective <= value <= answer.upper_bound
     assert lattice.value == value
 
