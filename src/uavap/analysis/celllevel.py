@@ -101,7 +101,7 @@ def _solve_level(scenario: Scenario, state: _LevelState, substeps: int,
     radii = speed * delta * np.arange(1, substeps + 1) / (2 * substeps)
     piece = delta / (2 * substeps)
     cell_bounds = np.minimum(_cell_bounds(scenario, centres, grid.side / 2.0, radii, pool,
-                                          compiled, deadline), cap)
+                                          compiled, deadline, stop), cap)
     _check_time(deadline, stop)
     # Every piece [p h, (p + 1) h] of time is also capped by the lens bound of that piece.
     edges = np.linspace(0.0, horizon, 2 * substeps * n + 1)

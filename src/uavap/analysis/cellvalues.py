@@ -17,6 +17,7 @@ from uavap.analysis.cellpasses import OutOfTime
 from uavap.analysis.taylor import curvature_sum, taylor_bound
 from uavap.model.channel import _CHUNK_ENTRIES, user_rate_profile
 from uavap.model.scenario import Scenario
+from uavap.util import Stop
 
 _SAFETY = 1e-12
 _MARGIN = 1e-10
@@ -32,7 +33,8 @@ SEPARABLE_GAIN = 1e-6
 
 def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
                  radii: np.ndarray, pool: ThreadPoolExecutor | None = None,
-                 compiled: bool = False, deadline: float = math.inf) -> np.ndarray:
+                 compiled: bool = False, deadline: float = math.inf,
+                 stop: Stop | None = None) -> np.ndarray:
     """Upper bounds of C over each square (centre, half-side) dilated by each radius: (P, m).
 
     The set lies in the disk of radius ``rho = half sqrt 2 + r`` around the centre c. Two
@@ -47,8 +49,9 @@ def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
     ``kappa rho`` of c, Taylor's for the others; kappa = 1, 2, 4) were measured: 0.002 %
     tighter on the default scenario at 3x the cost. ``compiled``: the curvature sums by
     :func:`uavap.analysis.cellkernel.curvature_sums` (loaded; the same bound up to the last
-    bits, which its margin covers). Past ``deadline`` (``time.perf_counter()``) no chunk of
-    cells starts: :class:`~uavap.analysis.cellpasses.OutOfTime` is raised.
+    bits, which its margin covers). Past ``deadline`` (``time.perf_counter()``), or once
+    ``stop`` is set, no chunk of cells starts: :class:`~uavap.analysis.cellpasses.OutOfTime`
+    is raised.
     """
     users = scenario.user_positions
     weights = scenario.weights
@@ -63,7 +66,7 @@ def _cell_bounds(scenario: Scenario, centres: np.ndarray, half: float,
     ones = np.ones(users.shape[0])
 
     def chunk(lo: int) -> None:
-        if time.perf_counter() > deadline:
+        if time.perf_counter() > deadline or (stop is not None and stop.is_set()):
             raise OutOfTime(None)
         block = centres[lo : lo + step]
         dx = block[:, 0, None] - users[None, :, 0]
