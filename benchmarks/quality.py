@@ -458,9 +458,11 @@ def print_certify_table(rows: list[dict[str, Any]], tol: float, limit: float) ->
                        ("cgap", f"--certify {tol:g} --time-limit {limit:g}")):
         values = [r[key] for r in rows if r[key] is not None]
         print(f"gap, {label}: median {statistics.median(values):.4f}, max {max(values):.4f}")
+    longest = max(rows, key=lambda r: r["t_cert"])
     print(f"certify met in {sum(r['met'] for r in rows)}/{len(rows)} cases; median time "
-          f"{statistics.median(r['t_cert'] for r in rows):.1f} s; NLP re-seeds improved the "
-          f"answer in {sum(r['improved'] for r in rows)} cases")
+          f"{statistics.median(r['t_cert'] for r in rows):.1f} s, longest "
+          f"{longest['t_cert']:.1f} s of {limit:g} (case {longest['case']}); NLP re-seeds "
+          f"improved the answer in {sum(r['improved'] for r in rows)} cases")
 
 
 OBJECTIVE_COLUMNS = ("straight", "flyhover", "ts", "sca", "auto")
