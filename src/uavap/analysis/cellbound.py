@@ -412,6 +412,9 @@ def relaxed_lattice_bound(
         cellkernel.warm_up()  # here, not inside a level; one that fails leaves numpy
         use_kernel = cellkernel.ready()
 
+    def threads_now() -> int:
+        return workers() if callable(workers) else workers
+
     def worth_refining(state: _LevelState, kept: list[np.ndarray], halve_time: bool,
                        threads: int) -> bool:
         # Whether the next level could run (memory, time) before building it: 170 million
@@ -429,7 +432,7 @@ def relaxed_lattice_bound(
             split=threads > 1 and use_kernel) is not None
 
     if to_refine is not None:  # the refinement an earlier call left: build it if it can run
-        if worth_refining(*to_refine, workers() if callable(workers) else workers):
+        if worth_refining(*to_refine, threads_now()):
             state = _next_state(scenario, *to_refine)
             to_refine = None
             if state is None:
@@ -445,7 +448,7 @@ def relaxed_lattice_bound(
             break
         if levels and stop is not None and stop.is_set():
             break
-        threads = workers() if callable(workers) else workers
+        threads = threads_now()
         forward_only = False
         if levels and time_limit is not None:
             run = _what_fits(levels, state.n_steps, nodes,

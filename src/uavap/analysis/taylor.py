@@ -141,20 +141,28 @@ def taylor_bound(value: np.ndarray, grad_norm: np.ndarray, curvature: np.ndarray
     return bound * (1 + _MARGIN) + 1e-12 * np.abs(value)
 
 
-def taylor_sum(value: np.ndarray, grad: np.ndarray, curvature: np.ndarray,
-               rho: float | np.ndarray) -> np.ndarray:
-    """:func:`taylor_bound` from the gradient itself: ``grad`` (P, 2)."""
-    return taylor_bound(value, np.hypot(grad[:, 0], grad[:, 1]), curvature, rho)
+def _centre_bounds(scenario: Scenario, centres: np.ndarray, rho: np.ndarray,
+                   half: np.ndarray | None = None) -> np.ndarray:
+    """:func:`taylor_bound` over the disks of radius ``rho`` around ``centres``: (P,).
+
+    ``half``: the sets are the squares of that half-side (``rho`` their circumscribed
+    disks' radii), whose linear term is their support function ``half (|gx| + |gy|)``.
+    """
+    diff = centres[:, None, :] - scenario.user_positions[None]
+    to_centre, value_k, grad_k = centre_terms(scenario, diff)
+    rho = np.asarray(rho, dtype=float) * (1 + _SAFETY)
+    curvature_k = curvature_terms(scenario, to_centre, rho[:, None])
+    grad = grad_k.sum(axis=1)
+    linear = None if half is None else (
+        half * (np.abs(grad[:, 0]) + np.abs(grad[:, 1])) * (1 + _SAFETY))
+    return taylor_bound(value_k.sum(axis=1), np.hypot(grad[:, 0], grad[:, 1]),
+                        curvature_k.sum(axis=1), rho, linear)
 
 
 def taylor_disk_bounds(scenario: Scenario, centres: np.ndarray, rho: np.ndarray
                        ) -> np.ndarray:
     """Upper bounds of C over the disks ``|s - centre| <= rho`` (per centre), shape (P,)."""
-    diff = centres[:, None, :] - scenario.user_positions[None]
-    to_centre, value_k, grad_k = centre_terms(scenario, diff)
-    rho = np.asarray(rho, dtype=float) * (1 + _SAFETY)
-    curvature_k = curvature_terms(scenario, to_centre, rho[:, None])
-    return taylor_sum(value_k.sum(axis=1), grad_k.sum(axis=1), curvature_k.sum(axis=1), rho)
+    return _centre_bounds(scenario, centres, rho)
 
 
 def taylor_box_bounds(scenario: Scenario, centres: np.ndarray, half: np.ndarray
@@ -164,16 +172,9 @@ def taylor_box_bounds(scenario: Scenario, centres: np.ndarray, half: np.ndarray
     :func:`taylor_disk_bounds` over the circumscribed disk, with the linear term over the
     square itself (its support function ``half (|gx| + |gy|)``, at most the disk's).
     """
-    diff = centres[:, None, :] - scenario.user_positions[None]
-    to_centre, value_k, grad_k = centre_terms(scenario, diff)
     half = np.asarray(half, dtype=float)
-    rho = half * np.sqrt(2.0) * (1 + _SAFETY)
-    curvature_k = curvature_terms(scenario, to_centre, rho[:, None])
-    grad = grad_k.sum(axis=1)
-    linear = half * (np.abs(grad[:, 0]) + np.abs(grad[:, 1])) * (1 + _SAFETY)
-    return taylor_bound(value_k.sum(axis=1), np.hypot(grad[:, 0], grad[:, 1]),
-                        curvature_k.sum(axis=1), rho, linear)
+    return _centre_bounds(scenario, centres, half * np.sqrt(2.0), half)
 
 
 __all__ = ["centre_terms", "curvature_sum", "curvature_terms", "hessian_bounds", "power_bounds",
-           "taylor_bound", "taylor_box_bounds", "taylor_disk_bounds", "taylor_sum"]
+           "taylor_bound", "taylor_box_bounds", "taylor_disk_bounds"]
